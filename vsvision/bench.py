@@ -1,0 +1,81 @@
+"""Speed benchmarks (``vsvision bench``): medians of repeated calls on fixed inputs.
+
+A benchmark measures; it never asserts. Results depend on the machine: run it where you compare.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+
+
+def median_time(fn: Callable[[], object], repeat: int, rounds: int = 7) -> float:
+    """Median over ``rounds`` of the mean time of ``repeat`` calls of ``fn``, in seconds."""
+    fn()
+    per: list[float] = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for _ in range(repeat):
+            fn()
+        per.append((time.perf_counter() - t0) / repeat)
+    return float(np.median(per))
+
+
+def _vision(repeat: int) -> Iterator[tuple[str, float]]:
+    import tempfile
+    from pathlib import Path
+
+    from .camera import default_camera
+    from .target import load_cube
+    from .vision.detect import detect
+    from .vision.label import LedLabeller
+    from .vision.pipeline import extract
+    from .vision.synthetic import draw_spots, random_layout
+    from .vision.track import track_windows
+
+    rng = np.random.default_rng(0)
+    centers = random_layout(rng, 8, (256, 512), 30)
+    img = draw_spots((256, 512), centers, [(3.0, 2.0)] * 8, 220, 0, 2.0, rng)
+    yield "detect 8 LEDs, whole 512x256 field", median_time(lambda: detect(img), repeat)
+    cam, cube = default_camera(), load_cube()
+    from .geometry import invert_pose
+    from .vision.synthetic import render_cube_view
+
+    view, _, _ = render_cube_view(cam, cube, invert_pose(cube.nominal_view("front")), rng)
+    lab = LedLabeller(cam, cube)
+    lab.update(detect(view).uv)
+
+    def detect_label() -> None:
+        b = detect(view)
+        lab.update(b.uv)
+
+    yield "detect + label (Hungarian + pose) 4 LEDs", median_time(detect_label, repeat)
+
+    def detect_cold() -> None:
+        b = detect(view)
+        lab.reset()
+        lab.update(b.uv)
+
+    yield "detect + cold-start label 4 LEDs", median_time(detect_cold, repeat)
+    pred = centers + 0.4
+    yield "window tracking of 8 LEDs", median_time(
+        lambda: track_windows(img, pred, noise_sigma=1.5), repeat)
+    with tempfile.TemporaryDirectory() as tmp:
+        stack = np.stack([view] * 200)
+        np.save(Path(tmp) / "s.npy", stack)
+        n = max(1, repeat // 400)
+        t = median_time(lambda: extract([Path(tmp) / "s.npy"], Path(tmp) / "o.csv", cam, cube,
+                                        progress=False), n, rounds=3)
+        yield "vsvision extract on a .npy stack, per field", t / 200
+
+
+def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
+    """Run the named benchmarks; yield one formatted line each (median, µs)."""
+    import cv2
+
+    yield f"# median times, 1 OpenCV thread ({cv2.getNumThreads()}), numpy {np.__version__}"
+    if what in ("vision", "all"):
+        for name, t in _vision(repeat):
+            yield f"{name:48s} {t * 1e6:9.1f} us"

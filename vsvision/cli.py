@@ -1,0 +1,112 @@
+"""The ``vsvision`` command: thin subcommands over library functions.
+
+Exit codes: 0 done, 2 bad input, 3 safe stop, 130 interrupted. Every error the package raises
+on purpose is a :class:`~vsvision.errors.VsvisionError`, printed as one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from . import __version__
+from .errors import EXIT_INTERRUPTED, EXIT_OK, VsvisionError
+
+
+def _camera(path: str | None):
+    from .camera import default_camera, load_camera
+
+    return load_camera(path) if path else default_camera()
+
+
+def cmd_extract(args: argparse.Namespace) -> int:
+    from .resources import resource
+    from .target import load_cube
+    from .vision.pipeline import extract
+
+    inputs = args.inputs or [str(resource("data", "sample"))]
+    n = extract(inputs, args.out, _camera(args.camera), load_cube(args.cube), field=args.field,
+                face=args.face, overlay_dir=args.overlay)
+    print(f"{n} images -> {args.out}")
+    return EXIT_OK
+
+
+def cmd_score(args: argparse.Namespace) -> int:
+    from .vision.score import score_files
+
+    sc = score_files(args.extracted, args.truth, args.match_px)
+    print(sc.format())
+    if args.json:
+        import json
+
+        from .io import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(sc.to_dict(), indent=2) + "\n")
+    return EXIT_OK
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_benchmarks
+
+    for line in run_benchmarks(args.what, repeat=args.repeat):
+        print(line)
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``vsvision``."""
+    p = argparse.ArgumentParser(prog="vsvision", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"vsvision {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    e = sub.add_parser("extract", help="LED centroids from recorded or rendered images -> CSV")
+    e.add_argument("inputs", nargs="*", metavar="INPUT",
+                   help="image folders, image files, videos, .npy/.npz stacks "
+                        "(default: the embedded sample sequence in data/)")
+    e.add_argument("--out", required=True, help="CSV file written")
+    e.add_argument("--field", default="auto", choices=["auto", "even", "odd", "frame"],
+                   help="which field of an interlaced frame to measure (default: auto)")
+    e.add_argument("--camera", help="camera TOML (default: calibration/camera.toml)")
+    e.add_argument("--cube", help="cube TOML (default: sim/cube.toml)")
+    e.add_argument("--face", default="front", choices=["front", "right", "back", "left"],
+                   help="the cube side faced in the first image (default: front)")
+    e.add_argument("--overlay", metavar="DIR", help="write each image with centroids drawn")
+    e.set_defaults(func=cmd_extract)
+
+    s = sub.add_parser("score", help="judge an extraction CSV against rendered ground truth")
+    s.add_argument("extracted", help="CSV written by 'vsvision extract'")
+    s.add_argument("truth", help="truth.csv written by 'vsvision render'")
+    s.add_argument("--match-px", type=float, default=3.0,
+                   help="a blob this close to a true LED image is taken to be it (px)")
+    s.add_argument("--json", help="also write the scores to this JSON file")
+    s.set_defaults(func=cmd_score)
+
+    b = sub.add_parser("bench", help="measure the speed of the pipeline's stages (medians)")
+    b.add_argument("what", nargs="?", default="vision", choices=["vision", "all"])
+    b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or EXIT_OK)
+    except VsvisionError as exc:
+        print(f"vsvision: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("vsvision: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+__all__ = ["build_parser", "main"]

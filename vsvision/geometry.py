@@ -1,0 +1,173 @@
+"""Rigid-motion helpers on arrays: skew matrices, the screw exponential (eq. 6), poses.
+
+Poses are homogeneous ``(..., 4, 4)`` matrices named by their frames: ``world_from_cam`` maps
+camera-frame coordinates to world coordinates. A velocity screw ``T = (vx, vy, vz, ωx, ωy, ωz)``
+(m/s, rad/s) is the camera's velocity relative to the static scene, in the camera frame; a static
+point then moves in the camera frame as ``dp/dt = -V - Ω × p`` (eq. 5).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Skew-symmetric matrix ``[v]×`` of vectors ``(..., 3)`` → ``(..., 3, 3)``."""
+    v = np.asarray(v, dtype=float)
+    if v.shape[-1] != 3:
+        raise ValueError(f"skew expects shape (..., 3), got {v.shape}")
+    z = np.zeros(v.shape[:-1])
+    x, y, w = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1),
+                     np.stack([-y, x, z], -1)], -2)
+
+
+def _series(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``A = sin θ/θ``, ``B = (1-cos θ)/θ²``, ``C = (θ - sin θ)/θ³``, stable near θ = 0."""
+    t2 = theta * theta
+    small = theta < 1e-4
+    ts = np.where(small, 1.0, theta)
+    a = np.where(small, 1 - t2 / 6, np.sin(ts) / ts)
+    b = np.where(small, 0.5 - t2 / 24, (1 - np.cos(ts)) / ts**2)
+    c = np.where(small, 1 / 6 - t2 / 120, (ts - np.sin(ts)) / ts**3)
+    return a, b, c
+
+
+def so3_exp(rotvec: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` from rotation vectors ``(..., 3)`` (rad), Rodrigues."""
+    rotvec = np.asarray(rotvec, dtype=float)
+    theta = np.linalg.norm(rotvec, axis=-1)
+    a, b, _ = _series(theta)
+    k = skew(rotvec)
+    return np.eye(3) + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
+def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
+    """Exponential of a body twist held for ``dt`` seconds.
+
+    Parameters
+    ----------
+    screw : (..., 6) array
+        ``(vx, vy, vz, ωx, ωy, ωz)`` in m/s and rad/s, expressed in the moving (camera) frame.
+    dt : float or (...) array, s.
+
+    Returns
+    -------
+    (..., 4, 4) array
+        ``prev_from_next``: the pose of the frame after ``dt`` in the frame before, so
+        ``world_from_cam(t+dt) = world_from_cam(t) @ se3_exp(T, dt)``.
+    """
+    screw = np.asarray(screw, dtype=float)
+    if screw.shape[-1] != 6:
+        raise ValueError(f"screw must have shape (..., 6), got {screw.shape}")
+    dt = np.asarray(dt, dtype=float)
+    v = screw[..., :3] * dt[..., None]
+    w = screw[..., 3:] * dt[..., None]
+    theta = np.linalg.norm(w, axis=-1)
+    a, b, c = _series(theta)
+    k = skew(w)
+    k2 = k @ k
+    eye = np.eye(3)
+    rot = eye + a[..., None, None] * k + b[..., None, None] * k2
+    jac = eye + b[..., None, None] * k + c[..., None, None] * k2
+    out = np.zeros((*rot.shape[:-2], 4, 4))
+    out[..., :3, :3] = rot
+    out[..., :3, 3] = np.einsum("...ij,...j->...i", jac, v)
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def move_points(points_cam: np.ndarray, screw: np.ndarray, dt: float) -> np.ndarray:
+    """Camera-frame coordinates of static points after the camera moves with ``screw`` for ``dt``.
+
+    The closed-form solution of eq. 5 (the paper's eq. 6):
+    ``p(t) = R(-ωΔt)·p0 - (∫₀^Δt R(-ωs) ds)·V``.
+
+    Parameters
+    ----------
+    points_cam : (N, 3) array, m, camera frame at t0.
+    screw : (6,) array, m/s and rad/s, camera frame.
+    dt : float, s.
+
+    Returns
+    -------
+    (N, 3) array, m, camera frame at ``t0 + dt``.
+    """
+    next_from_prev = invert_pose(se3_exp(screw, dt))
+    return transform_points(next_from_prev, points_cam)
+
+
+def make_pose(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """Homogeneous pose ``(..., 4, 4)`` from rotation ``(..., 3, 3)``, translation ``(..., 3)``."""
+    rotation = np.asarray(rotation, dtype=float)
+    translation = np.asarray(translation, dtype=float)
+    out = np.zeros((*rotation.shape[:-2], 4, 4))
+    out[..., :3, :3] = rotation
+    out[..., :3, 3] = translation
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def invert_pose(a_from_b: np.ndarray) -> np.ndarray:
+    """``b_from_a`` from ``a_from_b``; ``(..., 4, 4)``."""
+    a_from_b = np.asarray(a_from_b, dtype=float)
+    rt = np.swapaxes(a_from_b[..., :3, :3], -1, -2)
+    return make_pose(rt, -np.einsum("...ij,...j->...i", rt, a_from_b[..., :3, 3]))
+
+
+def transform_points(a_from_b: np.ndarray, points_b: np.ndarray) -> np.ndarray:
+    """Points ``(N, 3)`` in frame b → frame a, with ``a_from_b`` ``(4, 4)``.
+
+    Batched: ``a_from_b`` ``(..., 4, 4)`` with points ``(..., N, 3)``.
+    """
+    a_from_b = np.asarray(a_from_b, dtype=float)
+    points_b = np.asarray(points_b, dtype=float)
+    return (np.einsum("...ij,...nj->...ni", a_from_b[..., :3, :3], points_b)
+            + a_from_b[..., None, :3, 3])
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, down: np.ndarray) -> np.ndarray:
+    """``world_from_cam`` of a camera at ``eye`` looking at ``target`` with image-down ≈ ``down``.
+
+    All arguments (3,) in world coordinates (m). Camera z is forward, y down, x = y × z (right).
+    """
+    eye, target, down = (np.asarray(a, dtype=float) for a in (eye, target, down))
+    z = target - eye
+    nz = np.linalg.norm(z)
+    if nz == 0:
+        raise ValueError("look_at: eye and target coincide")
+    z /= nz
+    y = down - np.dot(down, z) * z
+    ny = np.linalg.norm(y)
+    if ny < 1e-9:
+        raise ValueError("look_at: 'down' is parallel to the viewing direction")
+    y /= ny
+    x = np.cross(y, z)
+    return make_pose(np.stack([x, y, z], -1), eye)
+
+
+def pose_to_xyzquat(pose: np.ndarray) -> np.ndarray:
+    """``(..., 4, 4)`` → ``(..., 7)``: ``x, y, z`` (m) then quaternion ``qx, qy, qz, qw``."""
+    from scipy.spatial.transform import Rotation
+
+    pose = np.asarray(pose, dtype=float)
+    flat = pose.reshape(-1, 4, 4)
+    q = Rotation.from_matrix(flat[:, :3, :3]).as_quat()
+    return np.concatenate([flat[:, :3, 3], q], -1).reshape(*pose.shape[:-2], 7)
+
+
+def xyzquat_to_pose(xyzquat: np.ndarray) -> np.ndarray:
+    """``(..., 7)`` (``x, y, z, qx, qy, qz, qw``) → ``(..., 4, 4)``."""
+    from scipy.spatial.transform import Rotation
+
+    a = np.asarray(xyzquat, dtype=float)
+    flat = a.reshape(-1, 7)
+    rot = Rotation.from_quat(flat[:, 3:]).as_matrix()
+    return make_pose(rot, flat[:, :3]).reshape(*a.shape[:-1], 4, 4)
+
+
+def rotation_angle(rot: np.ndarray) -> np.ndarray:
+    """Angle (rad) of rotation matrices ``(..., 3, 3)``."""
+    rot = np.asarray(rot, dtype=float)
+    c = (np.trace(rot, axis1=-2, axis2=-1) - 1) / 2
+    return np.arccos(np.clip(c, -1.0, 1.0))

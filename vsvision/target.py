@@ -1,0 +1,157 @@
+"""The LED cube target: LED positions, ids, faces and visibility.
+
+Cube frame: origin at the centre, y down (the camera's y when it faces a side upright), sides with
+outward normals -z ("front", the paper's side 1), +x ("right", side 2), +z ("back"), -x ("left").
+LED ids 0–7 are fixed; facing the front upright, the paper's per-view order X1 (upper right),
+X2 (upper left), X3 (lower right), X4 (lower left) is ids 0, 1, 2, 3; facing the back, 4, 5, 6, 7.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .geometry import invert_pose
+
+#: Outward normals of the four sides that carry LEDs, in the cube frame.
+FACE_NORMALS = {
+    "front": np.array([0.0, 0.0, -1.0]),
+    "right": np.array([1.0, 0.0, 0.0]),
+    "back": np.array([0.0, 0.0, 1.0]),
+    "left": np.array([-1.0, 0.0, 0.0]),
+}
+FACES = tuple(FACE_NORMALS)
+
+# Signs (x, y, z) of each LED, by id.
+_SIGNS = np.array([
+    [+1, -1, -1], [-1, -1, -1], [+1, +1, -1], [-1, +1, -1],   # front: X1..X4 facing it
+    [-1, -1, +1], [+1, -1, +1], [-1, +1, +1], [+1, +1, +1],   # back:  X1..X4 facing it
+], dtype=float)
+
+
+@dataclass(frozen=True)
+class LedCube:
+    """The paper's 25 cm cube with 8 LEDs (section 3.1).
+
+    Attributes
+    ----------
+    edge_m : float
+        Edge length, m.
+    led_y_m : float
+        ``|y|`` of the LEDs, m.
+    led_offset_m : float
+        Outward push of each LED along its edge's bisector, m (emitter centres).
+    led_radius_m : float
+        Emitter radius, m.
+    """
+
+    edge_m: float = 0.25
+    led_y_m: float = 0.075
+    led_offset_m: float = 0.0
+    led_radius_m: float = 0.004
+
+    def __post_init__(self) -> None:
+        from .errors import ConfigError
+
+        for name in ("edge_m", "led_y_m", "led_radius_m"):
+            val = getattr(self, name)
+            if not np.isfinite(val) or val <= 0:
+                raise ConfigError(f"cube '{name}' must be a finite number > 0, got {val!r}")
+        if not np.isfinite(self.led_offset_m) or not 0 <= self.led_offset_m < self.edge_m / 2:
+            raise ConfigError(f"cube 'led_offset_m' must be in [0, edge_m/2), "
+                              f"got {self.led_offset_m!r}")
+        if self.led_y_m >= self.edge_m / 2:
+            raise ConfigError(f"cube 'led_y_m' must be < edge_m/2, got {self.led_y_m!r}")
+
+    @property
+    def n_leds(self) -> int:
+        """Number of LEDs (8)."""
+        return 8
+
+    @property
+    def points(self) -> np.ndarray:
+        """LED centres in the cube frame, (8, 3), m, row i is LED id i."""
+        h = self.edge_m / 2 + self.led_offset_m / np.sqrt(2.0)
+        return _SIGNS * np.array([h, self.led_y_m, h])
+
+    def led_faces(self) -> np.ndarray:
+        """Outward normals of the two sides each LED's edge joins, (8, 2, 3)."""
+        nx = np.stack([_SIGNS[:, 0], np.zeros(8), np.zeros(8)], -1)
+        nz = np.stack([np.zeros(8), np.zeros(8), _SIGNS[:, 2]], -1)
+        return np.stack([nz, nx], 1)
+
+    def face_leds(self, face: str) -> np.ndarray:
+        """Ids of the four LEDs on side ``face`` (one of :data:`FACES`), (4,) int."""
+        n = FACE_NORMALS[face]
+        return np.flatnonzero(_SIGNS @ n > 0)
+
+    def facing_cos(self, cube_from_cam: np.ndarray) -> np.ndarray:
+        """Per LED, the largest cosine between one of its two sides' normals and the direction
+        from that side's plane towards the camera; (8,). Positive: at least one side faces the
+        camera; small: grazing view.
+
+        Parameters
+        ----------
+        cube_from_cam : (4, 4) pose of the camera in the cube frame.
+        """
+        cam = np.asarray(cube_from_cam, dtype=float)[:3, 3]
+        normals = self.led_faces()                          # (8, 2, 3)
+        foot = normals * (self.edge_m / 2)                  # a point of each side's plane
+        d = cam - foot
+        dist = np.linalg.norm(d, axis=-1)
+        cos = np.einsum("nkj,nkj->nk", normals, d) / np.maximum(dist, 1e-12)
+        return cos.max(axis=1)
+
+    def visible(self, cam_from_cube: np.ndarray, min_facing_cos: float = 0.0) -> np.ndarray:
+        """Which LEDs a camera sees: in front of it and on a side that faces it; (8,) bool.
+
+        Parameters
+        ----------
+        cam_from_cube : (4, 4) pose of the cube in the camera frame.
+        min_facing_cos : float
+            An LED whose best side is seen more obliquely than this cosine is counted hidden.
+        """
+        cam_from_cube = np.asarray(cam_from_cube, dtype=float)
+        pc = self.points_in_camera(cam_from_cube)
+        return (pc[:, 2] > 0) & (self.facing_cos(invert_pose(cam_from_cube)) > min_facing_cos)
+
+    def points_in_camera(self, cam_from_cube: np.ndarray) -> np.ndarray:
+        """LED centres in the camera frame, (8, 3), m."""
+        t = np.asarray(cam_from_cube, dtype=float)
+        return self.points @ t[:3, :3].T + t[:3, 3]
+
+    def nominal_view(self, face: str, distance_m: float = 0.675,
+                     yaw_rad: float = 0.0) -> np.ndarray:
+        """``cube_from_cam`` of an upright camera facing side ``face`` at ``distance_m`` from it,
+        on its normal through the cube's centre, turned by ``yaw_rad`` about the cube's y axis
+        around the centre (positive: towards the next side to the camera's right)."""
+        from .geometry import look_at, so3_exp
+
+        n = FACE_NORMALS[face]
+        rot = so3_exp(np.array([0.0, -yaw_rad, 0.0]))
+        eye = rot @ (n * (self.edge_m / 2 + distance_m))
+        return look_at(eye, np.zeros(3), np.array([0.0, 1.0, 0.0]))
+
+
+def load_cube(path: str | Path | None = None) -> LedCube:
+    """Read a cube TOML file (default: the embedded ``sim/cube.toml``)."""
+    from .config import Strict, validate
+    from .io import read_toml
+    from .resources import resource
+
+    class _CubeFile(Strict):
+        edge_m: float
+        led_y_m: float
+        led_offset_m: float = 0.0
+        led_radius_m: float = 0.004
+
+    path = Path(path) if path is not None else resource("sim", "cube.toml")
+    doc = validate(_CubeFile, read_toml(path), str(path))
+    from .errors import ConfigError
+
+    try:
+        return LedCube(**doc.model_dump())
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None

@@ -1,0 +1,291 @@
+"""LED blob detection over a whole field and sub-pixel centroids in windows.
+
+Detection: threshold (fixed, or automatic from the field's background and peak), external contours
+(OpenCV), rejection of regions too small, too large or too elongated, flagging of merged blobs
+(two LEDs touching) and of blobs at the border or saturated. Centroids: intensity-weighted over a
+window around each region, after subtracting the window's own background (the median of its
+outermost ring of pixels) — one vectorised computation over all windows, shared with the window
+tracker (:mod:`.track`).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+
+cv2.setNumThreads(1)  # OpenCV's threading slows these small images down
+
+#: Quality codes of a measured blob, as written in CSV files.
+QUALITY_NAMES = ("ok", "merged", "border", "saturated", "missing")
+OK, MERGED, BORDER, SATURATED, MISSING = range(5)
+
+
+@dataclass(frozen=True)
+class DetectorParams:
+    """Settings of whole-field detection.
+
+    Attributes
+    ----------
+    threshold : float or None
+        Fixed threshold in the input's grey levels; ``None`` chooses it automatically as
+        ``background + auto_fraction·(max - background)``.
+    auto_fraction : float
+        Fraction of the field's contrast used by the automatic threshold.
+    min_contrast : float
+        Grey levels by which the field's maximum must exceed its background for any blob.
+    min_area_px, max_area_px : float
+        Accepted area of one thresholded region, px² (a merged blob may reach twice the max).
+    max_elongation : float
+        Largest ratio of principal standard deviations of one LED image (a field makes 3×2 px
+        ellipses of round spots: 1.5); more elongated regions are flagged merged if their area
+        allows two LEDs, and rejected beyond twice this ratio.
+    merge_area_factor : float
+        With 3 or more regions, one larger than this factor times the median area is merged.
+    margin_px : int
+        Pixels added around each region's bounding box for its centroid window.
+    max_window_px : int
+        Largest centroid window side, px.
+    saturation : float or None
+        Grey level at or above which a peak is saturated; ``None``: the input type's maximum.
+    """
+
+    threshold: float | None = None
+    auto_fraction: float = 0.3
+    min_contrast: float = 20.0
+    min_area_px: float = 3.0
+    max_area_px: float = 400.0
+    max_elongation: float = 2.0
+    merge_area_factor: float = 1.7
+    margin_px: int = 3
+    max_window_px: int = 41
+    saturation: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.threshold is not None and not np.isfinite(self.threshold):
+            raise ValueError(f"threshold must be finite, got {self.threshold}")
+        if not 0 < self.auto_fraction < 1:
+            raise ValueError(f"auto_fraction must be in (0, 1), got {self.auto_fraction}")
+        if not 0 < self.min_area_px <= self.max_area_px:
+            raise ValueError("need 0 < min_area_px <= max_area_px")
+        if self.margin_px < 1 or self.max_window_px < 3:
+            raise ValueError("need margin_px >= 1 and max_window_px >= 3")
+
+
+@dataclass
+class Blobs:
+    """Measured blobs of one image (K of them).
+
+    Attributes
+    ----------
+    uv : (K, 2) float array, px, sub-pixel centroids (NaN where missing).
+    area : (K,) float array, px², thresholded area.
+    peak : (K,) float array, input grey levels, brightest pixel.
+    quality : (K,) int array, codes of :data:`QUALITY_NAMES`.
+    """
+
+    uv: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    area: np.ndarray = field(default_factory=lambda: np.empty(0))
+    peak: np.ndarray = field(default_factory=lambda: np.empty(0))
+    quality: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int8))
+
+    def __len__(self) -> int:
+        return len(self.uv)
+
+    def subset(self, idx: np.ndarray) -> Blobs:
+        """Blobs ``idx`` (an index or boolean array)."""
+        return Blobs(self.uv[idx], self.area[idx], self.peak[idx], self.quality[idx])
+
+
+def check_image(image: np.ndarray) -> np.ndarray:
+    """A 2-D grey image of a supported type (uint8, uint16, float32), else :class:`InputError`."""
+    if not isinstance(image, np.ndarray) or image.ndim != 2:
+        raise InputError(f"image must be a 2-D grey array, got "
+                         f"{getattr(image, 'shape', type(image).__name__)}")
+    if image.dtype not in (np.uint8, np.uint16, np.float32):
+        if image.dtype == np.float64:
+            return image.astype(np.float32)
+        raise InputError(f"image type {image.dtype} not supported (uint8, uint16 or float32)")
+    if image.size == 0:
+        raise InputError("image is empty")
+    return np.ascontiguousarray(image)
+
+
+_TYPE_MAX = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
+
+
+def saturation_level(image: np.ndarray, params: DetectorParams) -> float:
+    """Grey level counted as saturated for this image."""
+    if params.saturation is not None:
+        return float(params.saturation)
+    return _TYPE_MAX.get(image.dtype, np.inf)
+
+
+def auto_threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | None, float]:
+    """The detection threshold (grey levels; ``None`` when the field has no contrast) and the
+    field's noise standard deviation (grey levels), both from a sparse sample of the field."""
+    _, vmax, _, _ = cv2.minMaxLoc(image)
+    sub = image[::8, ::8].ravel()
+    n = sub.size
+    part = np.partition(sub, (n // 2, (3 * n) // 4))
+    bg = float(part[n // 2])
+    sigma = (float(part[(3 * n) // 4]) - bg) / 0.6745
+    if vmax - bg < params.min_contrast:
+        return None, sigma
+    if params.threshold is not None:
+        return float(params.threshold), sigma
+    return bg + params.auto_fraction * (vmax - bg), sigma
+
+
+@functools.lru_cache(maxsize=64)
+def _window_basis(wh: int, ww: int, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat pixel offsets ``(P,)`` of a window in an image of row ``stride``, the ring-mean
+    vector ``(P,)`` and the moment basis ``(P, 6)`` = ``1, u, v, u², v², uv`` (window px)."""
+    v, u = np.mgrid[:wh, :ww]
+    offsets = (v * stride + u).ravel()
+    ring = ((v == 0) | (v == wh - 1) | (u == 0) | (u == ww - 1)).ravel()
+    ring_mean = (ring / ring.sum()).astype(np.float32)
+    u = u.ravel().astype(np.float32)
+    v = v.ravel().astype(np.float32)
+    basis = np.stack([np.ones_like(u), u, v, u * u, v * v, u * v], 1)
+    return offsets, ring_mean, basis
+
+
+def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int],
+                    threshold: float | None = None, noise_sigma: float = 0.0,
+                    moments: bool = False) -> tuple[np.ndarray, ...]:
+    """Background-subtracted intensity centroids in equal-sized windows, vectorised.
+
+    The background of each window is the mean of its outermost ring of pixels; the centroid
+    weights are the pixels' excess over it, kept only where that excess is above
+    ``max(4·noise_sigma, 4 % of the window's contrast)``, so that background noise far from
+    the spot adds nothing (a tight support without the bias of a high threshold). All windows
+    are reduced together by two matrix products.
+
+    Parameters
+    ----------
+    image : (H, W) C-contiguous array.
+    origins : (K, 2) int array, ``(x0, y0)`` top-left pixel of each window, inside the image.
+    size : ``(wh, ww)`` window height and width, px (both ≥ 3).
+    threshold : grey level for the area count (pixels above it); ``None``: above half the peak.
+    noise_sigma : the image's noise standard deviation, grey levels.
+    moments : also return the spot's second moments.
+
+    Returns
+    -------
+    uv : (K, 2) centroids, px (NaN where the window holds no signal).
+    area : (K,) pixels above the threshold, px².
+    peak : (K,) brightest pixel, grey levels.
+    contrast : (K,) peak minus the window's background, grey levels.
+    cov : (K, 3) weighted second moments ``(σuu, σvv, σuv)``, px²; only with ``moments``.
+    """
+    wh, ww = size
+    offsets, ring_mean, basis = _window_basis(wh, ww, image.shape[1])
+    start = origins[:, 1] * image.shape[1] + origins[:, 0]
+    win = np.take(image.reshape(-1), start[:, None] + offsets).astype(np.float32)   # (K, P)
+    bg = win @ ring_mean
+    peak = win.max(axis=1)
+    contrast = peak - bg
+    lev = (bg + 0.5 * contrast) if threshold is None else np.float32(threshold)
+    area = (win > np.reshape(lev, (-1, 1))).astype(np.float32) @ basis[:, 0]
+    win -= bg[:, None]
+    win *= win > np.maximum(0.04 * contrast, 4.0 * noise_sigma)[:, None]
+    mom = win @ (basis if moments else basis[:, :3])                      # (K, 3 or 6)
+    sw = mom[:, 0]
+    inv = 1.0 / np.maximum(sw, 1e-30)
+    inv[sw <= 0] = np.nan
+    cu = mom[:, 1] * inv
+    cv = mom[:, 2] * inv
+    uv = np.empty((len(origins), 2))
+    uv[:, 0] = origins[:, 0] + cu
+    uv[:, 1] = origins[:, 1] + cv
+    if not moments:
+        return uv, area, peak, contrast
+    cov = mom[:, 3:] * inv[:, None]
+    cov[:, 0] -= cu * cu
+    cov[:, 1] -= cv * cv
+    cov[:, 2] -= cu * cv
+    return uv, area, peak, contrast, cov
+
+
+def window_origins(centers: np.ndarray, size: tuple[int, int],
+                   shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Top-left corners ``(K, 2)`` of windows of ``size`` centred on ``centers`` (px), shifted to
+    stay inside an image of ``shape``; and a (K,) bool, True where a window had to be shifted."""
+    wh, ww = size
+    h, w = shape
+    want = np.rint(np.asarray(centers, dtype=float) - [(ww - 1) / 2, (wh - 1) / 2]).astype(int)
+    got = np.minimum(np.maximum(want, 0), [w - ww, h - wh])
+    return got, (got != want).any(axis=1)
+
+
+def elongation(cov: np.ndarray) -> np.ndarray:
+    """Ratio of principal standard deviations from second moments ``(K, 3)`` → ``(K,)``."""
+    suu, svv, suv = cov[:, 0], cov[:, 1], cov[:, 2]
+    tr = suu + svv
+    disc = np.sqrt((suu - svv) ** 2 + 4 * suv**2)
+    return np.sqrt(np.maximum(tr + disc, 0.0) / np.maximum(tr - disc, 1e-9))
+
+
+def detect(image: np.ndarray, params: DetectorParams | None = None) -> Blobs:
+    """Find LED blobs over a whole image.
+
+    Parameters
+    ----------
+    image : (H, W) grey array (uint8, uint16 or float32).
+    params : detection settings.
+
+    Returns
+    -------
+    Blobs, sorted by ``v`` then ``u``; merged blobs flagged ``MERGED`` (their centroid is that of
+    the merged region, not of either LED), blobs touching the image border ``BORDER``, blobs
+    whose peak reaches saturation ``SATURATED``.
+    """
+    params = params or _DEFAULT
+    image = check_image(image)
+    t, sigma = auto_threshold(image, params)
+    if t is None:
+        return Blobs()
+    if image.dtype == np.uint8:
+        _, mask = cv2.threshold(image, t, 255, cv2.THRESH_BINARY)
+    else:
+        mask = cv2.compare(image, t, cv2.CMP_GT)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return Blobs()
+    boxes = np.array([cv2.boundingRect(c) for c in contours])            # x, y, w, h
+    keep = (boxes[:, 2] * boxes[:, 3] >= params.min_area_px) & \
+           (boxes[:, 2] <= params.max_window_px) & (boxes[:, 3] <= params.max_window_px)
+    boxes = boxes[keep]
+    if not len(boxes):
+        return Blobs()
+    h, w = image.shape
+    m2 = 2 * params.margin_px
+    wh = int(min(boxes[:, 3].max() + m2, params.max_window_px, h))
+    ww = int(min(boxes[:, 2].max() + m2, params.max_window_px, w))
+    centers = boxes[:, :2] + (boxes[:, 2:] - 1) / 2.0
+    origins, shifted = window_origins(centers, (wh, ww), image.shape)
+    uv, area, peak, _, cov = measure_windows(image, origins, (wh, ww), t, sigma, moments=True)
+    elong = elongation(cov)
+    n = len(area)
+    big = (area > params.merge_area_factor * np.sort(area)[n // 2]) if n >= 3 else np.zeros(n, bool)
+    merged = ((elong > params.max_elongation) | big) & (area <= 2 * params.max_area_px) & \
+        (area >= 2 * params.min_area_px)
+    touches = (boxes[:, 0] == 0) | (boxes[:, 1] == 0) | \
+        (boxes[:, 0] + boxes[:, 2] >= w) | (boxes[:, 1] + boxes[:, 3] >= h)
+    ok = (area >= params.min_area_px) & (uv[:, 0] == uv[:, 0]) & \
+        (((area <= params.max_area_px) & (elong <= 2 * params.max_elongation)) | merged)
+    quality = np.zeros(n, dtype=np.int8)
+    quality[peak >= saturation_level(image, params)] = SATURATED
+    quality[shifted | touches] = BORDER
+    quality[merged] = MERGED
+    order = np.lexsort((uv[:, 0], uv[:, 1]))
+    order = order[ok[order]]
+    return Blobs(uv[order], area[order], peak[order], quality[order])
+
+
+_DEFAULT = DetectorParams()

@@ -1,0 +1,292 @@
+"""Labelling ("sorting", as the paper calls it): assign blobs to the cube's LED ids 0–7.
+
+* Cold start, with no prior: from the image geometry alone, given which side of the cube the
+  camera faces (a setting: the four sides look alike, as they did to WINDIS) and an upright camera
+  (the cube's vertical edges appear as columns of two LEDs). Facing one side, its four LEDs come in
+  the paper's per-view order X1 (upper right), X2 (upper left), X3 (lower right), X4 (lower left);
+  with 5–6 LEDs, two sides are in view and the wider one is the side faced.
+* With a prediction: a one-to-one nearest assignment (Hungarian, gated), which rejects spurious
+  blobs (reflections) and reports LEDs not found.
+* :class:`LedLabeller` chains frames: it estimates the cube's pose from the labelled LEDs
+  (OpenCV's solvePnP), projects all eight LEDs with their visibility, and so keeps ids across
+  changes of the visible set while the camera passes around an edge of the cube.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from ..camera import CameraIntrinsics
+from ..errors import ConfigError
+from ..geometry import invert_pose, make_pose, transform_points
+from ..target import FACES, LedCube
+
+
+def face_order(uv: np.ndarray) -> np.ndarray:
+    """The paper's per-view order of four LED images.
+
+    Parameters
+    ----------
+    uv : (4, 2) pixel positions.
+
+    Returns
+    -------
+    (4,) indices into ``uv``: X1 upper right, X2 upper left, X3 lower right, X4 lower left.
+    """
+    uv = np.asarray(uv, dtype=float)
+    if uv.shape != (4, 2):
+        raise ValueError(f"face_order expects (4, 2) positions, got {uv.shape}")
+    by_v = np.argsort(uv[:, 1], kind="stable")
+    upper, lower = by_v[:2], by_v[2:]
+    upper = upper[np.argsort(-uv[upper, 0], kind="stable")]
+    lower = lower[np.argsort(-uv[lower, 0], kind="stable")]
+    return np.concatenate([upper, lower])
+
+
+def _columns(uv: np.ndarray) -> list[list[int]]:
+    """Group LED images into columns (one vertical cube edge each), left to right."""
+    order = np.argsort(uv[:, 0], kind="stable")
+    used: set[int] = set()
+    cols: list[list[int]] = []
+    for i in order:
+        if i in used:
+            continue
+        best, best_du = -1, np.inf
+        for j in order:
+            if j == i or j in used:
+                continue
+            du, dv = abs(uv[j, 0] - uv[i, 0]), abs(uv[j, 1] - uv[i, 1])
+            if du < 0.35 * dv and du < best_du:
+                best, best_du = j, du
+        col = [int(i)] if best < 0 else [int(i), int(best)]
+        used.update(col)
+        cols.append(col)
+    cols.sort(key=lambda c: uv[c, 0].mean())
+    return cols
+
+
+def _edge_columns(cube: LedCube, cam: CameraIntrinsics, face: str,
+                  yaw_rad: float) -> list[np.ndarray]:
+    """Ids of the LEDs on each visible vertical edge, left to right, from a nominal view."""
+    cam_from_cube = invert_pose(cube.nominal_view(face, yaw_rad=yaw_rad))
+    vis = cube.visible(cam_from_cube)
+    uv = cam.project(cube.points_in_camera(cam_from_cube))
+    pts = cube.points
+    edges: dict[tuple, list[int]] = {}
+    for i in np.flatnonzero(vis):
+        edges.setdefault((np.sign(pts[i, 0]), np.sign(pts[i, 2])), []).append(int(i))
+    cols = [np.array(sorted(v, key=lambda k: pts[k, 1])) for v in edges.values()]
+    cols.sort(key=lambda c: uv[c, 0].mean())
+    return cols
+
+
+def cold_start(uv: np.ndarray, face: str, cube: LedCube, cam: CameraIntrinsics) -> np.ndarray:
+    """Label LED images with no prior, from the geometry of what is visible.
+
+    Parameters
+    ----------
+    uv : (K, 2) pixel positions of the blobs (spurious blobs make the result unreliable).
+    face : the side the camera faces, one of ``front, right, back, left``.
+    cube : the target model.
+    cam : intrinsics (only used for a nominal view's left-to-right order).
+
+    Returns
+    -------
+    (K,) LED ids, -1 where a blob cannot be labelled.
+    """
+    if face not in FACES:
+        raise ConfigError(f"face must be one of {', '.join(FACES)}, got {face!r}")
+    uv = np.asarray(uv, dtype=float)
+    ids = np.full(len(uv), -1, dtype=int)
+    if len(uv) < 2:
+        return ids
+    cols = _columns(uv)
+    if len(cols) == 2:
+        edges = _edge_columns(cube, cam, face, 0.0)
+    elif len(cols) == 3:
+        w_left = uv[cols[1], 0].mean() - uv[cols[0], 0].mean()
+        w_right = uv[cols[2], 0].mean() - uv[cols[1], 0].mean()
+        # The side faced is the wider one; the other side is the neighbour on that side.
+        edges = _edge_columns(cube, cam, face, 0.6 if w_left > w_right else -0.6)
+    else:
+        return ids
+    if len(edges) != len(cols):
+        return ids
+    v_mid = np.median(uv[:, 1])
+    for col, edge in zip(cols, edges, strict=True):
+        col = sorted(col, key=lambda k: uv[k, 1])          # upper first
+        if len(col) == 2 and len(edge) == 2:
+            ids[col[0]], ids[col[1]] = edge[0], edge[1]
+        elif len(col) == 1 and len(edge) == 2:
+            ids[col[0]] = edge[0] if uv[col[0], 1] < v_mid else edge[1]
+    return ids
+
+
+def assign(predicted: np.ndarray, uv: np.ndarray, gate_px: float) -> np.ndarray:
+    """One-to-one nearest assignment of blobs to predicted LED positions (Hungarian).
+
+    Parameters
+    ----------
+    predicted : (M, 2) predicted positions, px (NaN rows are not expected).
+    uv : (K, 2) measured blob positions, px.
+    gate_px : largest accepted distance, px.
+
+    Returns
+    -------
+    (M,) index of the blob assigned to each prediction, -1 where none is within the gate.
+    """
+    predicted = np.asarray(predicted, dtype=float)
+    uv = np.asarray(uv, dtype=float)
+    out = np.full(len(predicted), -1, dtype=int)
+    rows = np.flatnonzero(np.isfinite(predicted).all(axis=1))
+    cols = np.flatnonzero(np.isfinite(uv).all(axis=1))
+    if not len(rows) or not len(cols):
+        return out
+    d2 = ((predicted[rows, None, :] - uv[None, cols, :]) ** 2).sum(axis=2)
+    big = 1e12
+    cost = np.where(d2 <= gate_px**2, d2, big)
+    r, c = linear_sum_assignment(cost)
+    ok = cost[r, c] < big
+    out[rows[r[ok]]] = cols[c[ok]]
+    return out
+
+
+class LedLabeller:
+    """Labels LED blobs frame after frame, keeping ids across changes of the visible set.
+
+    Parameters
+    ----------
+    cam : intrinsics of the images labelled (one field's, usually).
+    cube : the target model.
+    face : the side faced at cold start.
+    gate_px : largest distance between a prediction and its blob, px.
+    min_facing_cos : LEDs seen more obliquely than this are not expected.
+
+    Attributes
+    ----------
+    uv : (8, 2) last labelled positions, px (NaN: not seen).
+    predicted : (8, 2) positions predicted for the next frame, px (NaN: not expected).
+    cam_from_cube : (4, 4) last pose estimate, or None.
+    """
+
+    def __init__(self, cam: CameraIntrinsics, cube: LedCube, face: str = "front",
+                 gate_px: float = 8.0, min_facing_cos: float = 0.0) -> None:
+        if face not in FACES:
+            raise ConfigError(f"face must be one of {', '.join(FACES)}, got {face!r}")
+        self.cam, self.cube, self.face = cam, cube, face
+        self.gate_px = float(gate_px)
+        self.min_facing_cos = float(min_facing_cos)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything: the next frame is a cold start."""
+        self.uv = np.full((8, 2), np.nan)
+        self.predicted = np.full((8, 2), np.nan)
+        self.cam_from_cube: np.ndarray | None = None
+        self._expected = np.zeros(8, bool)
+        self._expected_model = np.zeros(8, bool)
+
+    @property
+    def has_prior(self) -> bool:
+        """Whether the next frame is labelled from a prediction."""
+        return bool(np.isfinite(self.predicted).all(axis=1).any())
+
+    def expected(self) -> np.ndarray:
+        """(8,) bool: the LEDs predicted to be visible in the next frame (a blob is searched
+        for a few more, about to appear, but their absence is no loss)."""
+        return self._expected.copy()
+
+    def update(self, uv: np.ndarray, usable: np.ndarray | None = None) -> np.ndarray:
+        """Label one frame's blobs and predict the next frame.
+
+        Tracked LEDs are assigned to their predictions; when blobs are left over or expected
+        LEDs are missing, the cube's pose is estimated from the labelled LEDs (SQPnP) and the
+        leftovers are assigned to the projections of the LEDs not yet tracked.
+
+        Parameters
+        ----------
+        uv : (K, 2) blob positions, px.
+        usable : (K,) bool, blobs that may be labelled (e.g. not merged); default all.
+
+        Returns
+        -------
+        (K,) LED ids, -1 for spurious or unusable blobs.
+        """
+        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+        usable = np.ones(len(uv), bool) if usable is None else np.asarray(usable, bool)
+        ids = np.full(len(uv), -1, dtype=int)
+        cand = np.flatnonzero(usable)
+        if self.has_prior:
+            blob_of = assign(self.predicted, uv[cand], self.gate_px)
+            hit = blob_of >= 0
+            ids[cand[blob_of[hit]]] = np.flatnonzero(hit)
+        else:
+            ids[cand] = cold_start(uv[cand], self.face, self.cube, self.cam)
+            if len(np.unique(ids[ids >= 0])) != np.count_nonzero(ids >= 0):
+                ids[:] = -1
+        prev = self.uv
+        self.uv = np.full((8, 2), np.nan)
+        lab = ids >= 0
+        self.uv[ids[lab]] = uv[lab]
+        left = cand[ids[cand] < 0]
+        lost = self._expected & ~np.isfinite(self.uv[:, 0])
+        model = None
+        if len(left) or lost.any() or not self.has_prior:
+            model = self._model()
+            if model is not None and len(left):
+                proj, vis = model
+                free = vis & ~np.isfinite(self.uv[:, 0])
+                cand_pred = np.where(free[:, None], proj, np.nan)
+                blob_of = assign(cand_pred, uv[left], self.gate_px)
+                hit = blob_of >= 0
+                ids[left[blob_of[hit]]] = np.flatnonzero(hit)
+                self.uv[np.flatnonzero(hit)] = uv[left[blob_of[hit]]]
+        self._predict(prev, model)
+        return ids
+
+    def _model(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Projections (8, 2) and predicted visibility (8,) from a pose fitted to the labelled
+        LEDs; ``None`` with fewer than 4 of them."""
+        seen = np.flatnonzero(np.isfinite(self.uv[:, 0]))
+        pose = self._solve_pose(seen) if len(seen) >= 4 else None
+        self.cam_from_cube = pose
+        if pose is None:
+            return None
+        pts = transform_points(pose, self.cube.points)
+        proj = self.cam.project(pts)
+        inside = self.cam.in_image(proj, 1.0) & (pts[:, 2] > 0)
+        cos = self.cube.facing_cos(invert_pose(pose))
+        self._expected_model = inside & (cos > self.min_facing_cos)
+        return proj, inside & (cos > self.min_facing_cos - 0.1)
+
+    def _predict(self, prev: np.ndarray, model: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """Predicted positions for the next frame: labelled LEDs move on at their image
+        velocity; with a fresh pose, LEDs it shows in view (about to appear) are added."""
+        seen = np.isfinite(self.uv[:, 0])
+        vel = np.where(np.isfinite(prev[:, :1]) & seen[:, None], self.uv - prev, 0.0)
+        pred = np.where(seen[:, None], self.uv + vel, np.nan)
+        if model is not None:
+            proj, vis = model
+            add = vis & ~seen
+            pred[add] = proj[add]
+            self._expected = self._expected_model
+        else:
+            self._expected = seen
+        self.predicted = pred
+
+    def _solve_pose(self, seen: np.ndarray) -> np.ndarray | None:
+        obj = self.cube.points[seen].astype(np.float64)
+        img = self.uv[seen].astype(np.float64)
+        try:
+            ok, rvec, tvec = cv2.solvePnP(obj, img, self.cam.K, None, flags=cv2.SOLVEPNP_SQPNP)
+        except cv2.error:
+            return None
+        if not ok:
+            return None
+        rot, _ = cv2.Rodrigues(rvec)
+        pose = make_pose(rot, tvec.ravel())
+        if pose[2, 3] <= 0:
+            return None
+        return pose

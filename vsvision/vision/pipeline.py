@@ -1,0 +1,197 @@
+"""The vision pipeline end to end, and ``vsvision extract``.
+
+Per image: choose the field (:func:`.fields.select_field`), detect blobs over it, label them
+(:class:`.label.LedLabeller`), and report LEDs expected but not found. ``extract`` writes one CSV
+row per blob (and per missing LED), atomically, also when it stops at a bad input.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..camera import CameraIntrinsics
+from ..errors import InputError
+from ..io import write_bytes_atomic, write_text_atomic
+from ..target import LedCube
+from .detect import MERGED, MISSING, QUALITY_NAMES, Blobs, DetectorParams, detect
+from .fields import select_field
+from .label import LedLabeller
+from .readers import count_images, iter_images
+
+CSV_COLUMNS = ("frame", "field", "led_id", "u_px", "v_px", "area_px", "peak", "quality")
+
+
+@dataclass
+class FieldResult:
+    """What the pipeline measured in one image.
+
+    Attributes
+    ----------
+    frame : index of the input image, from 0.
+    field : ``even``, ``odd`` or ``frame``.
+    blobs : the detected blobs (K).
+    ids : (K,) LED id per blob, -1 unlabelled.
+    missing : ids of LEDs expected but not found.
+    """
+
+    frame: int
+    field: str
+    blobs: Blobs
+    ids: np.ndarray
+    missing: np.ndarray
+
+    def led_uv(self) -> np.ndarray:
+        """(8, 2) positions by LED id, px (NaN where not measured)."""
+        out = np.full((8, 2), np.nan)
+        lab = self.ids >= 0
+        out[self.ids[lab]] = self.blobs.uv[lab]
+        return out
+
+
+class VisionPipeline:
+    """Detection and labelling of LED blobs, image after image.
+
+    Parameters
+    ----------
+    field_cam : intrinsics of the even field (as in ``calibration/camera.toml``).
+    cube : the target model.
+    field : ``auto``, ``even``, ``odd`` or ``frame`` (see :func:`.fields.select_field`).
+    face : the cube side faced at cold start.
+    detector : detection settings.
+    gate_px : labelling gate, px.
+    """
+
+    def __init__(self, field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto",
+                 face: str = "front", detector: DetectorParams | None = None,
+                 gate_px: float = 8.0) -> None:
+        self.field_cam, self.cube, self.field = field_cam, cube, field
+        self.face, self.detector, self.gate_px = face, detector or DetectorParams(), gate_px
+        self._labeller: LedLabeller | None = None
+        self._cam: CameraIntrinsics | None = None
+
+    def process(self, image: np.ndarray, frame: int, source: str = "image") -> FieldResult:
+        """Measure one input image (a field or an interlaced frame)."""
+        img, name, cam = select_field(image, self.field, self.field_cam, source)
+        if self._labeller is None or cam != self._cam:
+            self._labeller = LedLabeller(cam, self.cube, self.face, self.gate_px)
+            self._cam = cam
+        expected = self._labeller.expected()
+        blobs = detect(img, self.detector)
+        ids = self._labeller.update(blobs.uv, blobs.quality != MERGED)
+        found = np.zeros(8, bool)
+        found[ids[ids >= 0]] = True
+        missing = np.flatnonzero(expected & ~found)
+        return FieldResult(frame, name, blobs, ids, missing)
+
+
+def result_rows(res: FieldResult) -> list[tuple]:
+    """CSV rows (see :data:`CSV_COLUMNS`) of one image's result: blobs, then missing LEDs."""
+    b = res.blobs
+    rows = [(res.frame, res.field, i.item(), f"{u:.4f}", f"{v:.4f}", f"{a:g}", f"{p:g}",
+             QUALITY_NAMES[q]) for i, (u, v), a, p, q in zip(res.ids, b.uv, b.area, b.peak,
+                                                             b.quality, strict=True)]
+    rows += [(res.frame, res.field, i.item(), "", "", "", "", QUALITY_NAMES[MISSING])
+             for i in res.missing]
+    return rows
+
+
+def draw_overlay(image: np.ndarray, res: FieldResult) -> np.ndarray:
+    """An 8-bit colour copy of ``image`` with centroids (green: labelled, red: not) and ids."""
+    img = image
+    if img.dtype != np.uint8:
+        hi = float(img.max()) or 1.0
+        img = np.clip(img.astype(np.float32) * (255.0 / hi), 0, 255).astype(np.uint8)
+    out = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    for i, (u, v) in zip(res.ids, res.blobs.uv, strict=True):
+        col = (0, 255, 0) if i >= 0 else (0, 0, 255)
+        c = (int(round(u)), int(round(v)))
+        cv2.drawMarker(out, c, col, cv2.MARKER_CROSS, 7, 1)
+        if i >= 0:
+            cv2.putText(out, str(i), (c[0] + 5, c[1] - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.4, col, 1)
+    return out
+
+
+def write_csv(path: str | os.PathLike, rows: list[tuple]) -> None:
+    """Write extraction rows with the :data:`CSV_COLUMNS` header, atomically."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    w.writerows(rows)
+    write_text_atomic(path, buf.getvalue())
+
+
+def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
+            field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto", face: str = "front",
+            overlay_dir: str | os.PathLike | None = None, detector: DetectorParams | None = None,
+            progress: bool = True,
+            on_result: Callable[[FieldResult], None] | None = None) -> int:
+    """Run the pipeline over recorded images and write the blob table.
+
+    Parameters
+    ----------
+    inputs : folders, image files, videos or ``.npy``/``.npz`` stacks (see :mod:`.readers`).
+    out_csv : the CSV file written (columns :data:`CSV_COLUMNS`; coordinates in the field's own
+        pixel grid).
+    field_cam, cube : the camera's even-field intrinsics and the target model.
+    field, face, detector : see :class:`VisionPipeline`.
+    overlay_dir : if given, each image is written there with centroids and ids drawn.
+    progress : show a progress bar (on a terminal, for inputs of 50 images or more).
+    on_result : called with each image's result.
+
+    Returns
+    -------
+    The number of images processed.
+
+    Raises
+    ------
+    InputError
+        At the first bad input; the CSV then holds every image before it.
+    """
+    from tqdm import tqdm
+
+    pipe = VisionPipeline(field_cam, cube, field, face, detector)
+    rows: list[tuple] = []
+    n_done = 0
+    total = count_images(list(inputs))
+    bar = tqdm(total=total, unit="img", disable=None if progress and (total or 0) >= 50
+               else True, leave=False)
+    ov = Path(overlay_dir) if overlay_dir is not None else None
+    try:
+        for k, (source, img) in enumerate(iter_images(list(inputs))):
+            res = pipe.process(img, k, source)
+            rows.extend(result_rows(res))
+            if ov is not None:
+                ok, png = cv2.imencode(".png", draw_overlay(
+                    select_field(img, field, field_cam, source)[0], res))
+                if not ok:
+                    raise InputError(f"{source}: cannot encode the overlay image")
+                write_bytes_atomic(ov / f"f{k:06d}_{res.field}.png", png.tobytes())
+            if on_result is not None:
+                on_result(res)
+            n_done = k + 1
+            bar.update(1)
+    finally:
+        bar.close()
+        write_csv(out_csv, rows)
+    return n_done
+
+
+def read_extracted(path: str | os.PathLike) -> list[dict]:
+    """Read an extraction CSV back as a list of row dicts (strings), checking its header."""
+    path = Path(path)
+    try:
+        with path.open(newline="") as fh:
+            reader = csv.DictReader(fh)
+            if tuple(reader.fieldnames or ()) != CSV_COLUMNS:
+                raise InputError(f"{path}: not an extraction CSV (header {reader.fieldnames})")
+            return list(reader)
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None

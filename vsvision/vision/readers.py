@@ -1,0 +1,167 @@
+"""Readers of recorded or rendered images: folders and files of images, videos, array stacks.
+
+Every reader yields ``(source, image)`` pairs lazily, ``image`` a 2-D grey array (uint8, uint16
+or float32; colour is converted to grey). A file that cannot be read raises
+:class:`~vsvision.errors.InputError` naming it, after the frames before it were yielded.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+
+IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
+VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".gif", ".webm")
+STACK_EXTS = (".npy", ".npz")
+
+
+def to_grey(img: np.ndarray, source: str) -> np.ndarray:
+    """A 2-D grey array from a grey, BGR or BGRA image of 8 or 16 bits (or float)."""
+    if img.dtype not in (np.uint8, np.uint16, np.float32, np.float64):
+        raise InputError(f"{source}: pixel type {img.dtype} not supported")
+    if img.dtype == np.float64:
+        img = img.astype(np.float32)
+    if img.ndim == 3 and img.shape[2] == 1:
+        img = img[:, :, 0]
+    if img.ndim == 3 and img.shape[2] in (3, 4):
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+    if img.ndim != 2 or img.size == 0:
+        raise InputError(f"{source}: not a grey or colour image (shape {img.shape})")
+    return np.ascontiguousarray(img)
+
+
+def read_image(path: str | os.PathLike) -> np.ndarray:
+    """One image file as a grey array; unreadable or truncated files raise :class:`InputError`."""
+    path = Path(path)
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if img is None:
+        raise InputError(f"{path}: not a readable image (corrupt, truncated or unknown format)")
+    if path.suffix.lower() in (".jpg", ".jpeg", ".png") and not _complete(path, data):
+        raise InputError(f"{path}: truncated image file")
+    return to_grey(img, str(path))
+
+
+def _complete(path: Path, data: np.ndarray) -> bool:
+    tail = data[-12:].tobytes()
+    if path.suffix.lower() == ".png":
+        return b"IEND" in tail
+    return tail.rstrip(b"\x00").endswith(b"\xff\xd9")
+
+
+def _folder_files(folder: Path) -> list[Path]:
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_EXTS and p.is_file())
+    if not files:
+        raise InputError(f"{folder}: folder holds no images ({', '.join(IMAGE_EXTS)})")
+    return files
+
+
+def _read_video(path: Path) -> Iterator[tuple[str, np.ndarray]]:
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise InputError(f"{path}: video cannot be opened")
+    try:
+        k = 0
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            yield f"{path}#{k}", to_grey(frame, f"{path}#{k}")
+            k += 1
+        if k == 0:
+            raise InputError(f"{path}: video holds no readable frame")
+    finally:
+        cap.release()
+
+
+def _read_stack(path: Path) -> Iterator[tuple[str, np.ndarray]]:
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise InputError(f"{path}: not a readable numpy file: {exc}") from None
+    if isinstance(arr, np.lib.npyio.NpzFile):
+        with arr:
+            keys = list(arr.keys())
+            key = next((k for k in ("frames", "images", "fields") if k in keys),
+                       keys[0] if keys else None)
+            if key is None:
+                raise InputError(f"{path}: empty .npz archive")
+            try:
+                arr = arr[key]
+            except (OSError, ValueError, EOFError) as exc:
+                raise InputError(f"{path}: array '{key}' unreadable: {exc}") from None
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3:
+        raise InputError(f"{path}: stack must be shaped (frames, H, W), got {arr.shape}")
+    for k in range(arr.shape[0]):
+        yield f"{path}#{k}", to_grey(np.asarray(arr[k]), f"{path}#{k}")
+
+
+def iter_images(inputs: list[str | os.PathLike]) -> Iterator[tuple[str, np.ndarray]]:
+    """Yield ``(source, grey image)`` for every image of the inputs, in order.
+
+    Parameters
+    ----------
+    inputs : folders of images, image files, video files, or ``.npy``/``.npz`` stacks shaped
+        ``(frames, H, W)``.
+
+    Raises
+    ------
+    InputError
+        A missing input, an empty folder, an unreadable file; images of different sizes.
+    """
+    if not inputs:
+        raise InputError("no input given")
+    shape = None
+    for item in inputs:
+        path = Path(item)
+        if not path.exists():
+            raise InputError(f"{path}: no such file or folder")
+        if path.is_dir():
+            gen: Iterator[tuple[str, np.ndarray]] = ((str(p), read_image(p))
+                                                      for p in _folder_files(path))
+        elif path.suffix.lower() in STACK_EXTS:
+            gen = _read_stack(path)
+        elif path.suffix.lower() in VIDEO_EXTS:
+            gen = _read_video(path)
+        elif path.suffix.lower() in IMAGE_EXTS:
+            gen = iter([(str(path), read_image(path))])
+        else:
+            raise InputError(f"{path}: unknown input type (an image, video, .npy/.npz or folder)")
+        for source, img in gen:
+            if shape is None:
+                shape = img.shape
+            elif img.shape != shape:
+                raise InputError(f"{source}: image size {img.shape[1]}x{img.shape[0]} differs "
+                                 f"from the first image's {shape[1]}x{shape[0]}")
+            yield source, img
+
+
+def count_images(inputs: list[str | os.PathLike]) -> int | None:
+    """Number of images the inputs hold, when cheap to know (else ``None``)."""
+    total = 0
+    for item in inputs:
+        path = Path(item)
+        if path.is_dir():
+            total += sum(1 for p in path.iterdir() if p.suffix.lower() in IMAGE_EXTS)
+        elif path.suffix.lower() == ".npy":
+            try:
+                arr = np.load(path, mmap_mode="r", allow_pickle=False)
+            except (OSError, ValueError):
+                return None
+            total += arr.shape[0] if arr.ndim == 3 else 1
+        elif path.suffix.lower() in IMAGE_EXTS:
+            total += 1
+        else:
+            return None
+    return total

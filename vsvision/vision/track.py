@@ -1,0 +1,135 @@
+"""Window tracking: measure LEDs in small windows around predicted positions.
+
+Predictions may come from the previous field, a filter (see ``vsvision.control``) or a model
+(the cube projected from an estimated pose, :mod:`.label`). Each LED is measured in one window;
+an LED whose window holds no spot (contrast too low, or the spot runs off the window) is reported
+lost, and :func:`track` falls back to whole-field detection for the lost ones only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .detect import (
+    BORDER,
+    MISSING,
+    OK,
+    SATURATED,
+    Blobs,
+    DetectorParams,
+    auto_threshold,
+    check_image,
+    detect,
+    measure_windows,
+    saturation_level,
+    window_origins,
+)
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """Settings of window tracking.
+
+    Attributes
+    ----------
+    window_px : (height, width) of each window, px; large enough for the spot plus the
+        prediction error plus a ring of background.
+    min_contrast : float
+        Grey levels a window's peak must exceed its background by.
+    max_offset_px : float
+        A centroid farther than this from the window's centre (px) is re-measured in a window
+        re-centred on it (once).
+    """
+
+    window_px: tuple[int, int] = (11, 15)
+    min_contrast: float = 20.0
+    max_offset_px: float = 2.0
+
+
+def track_windows(image: np.ndarray, predicted: np.ndarray,
+                  params: TrackerParams | None = None, noise_sigma: float = 0.0) -> Blobs:
+    """Measure one spot per predicted position, each in its own window.
+
+    Parameters
+    ----------
+    image : (H, W) grey array.
+    predicted : (M, 2) predicted pixel positions (px).
+    params : tracking settings.
+    noise_sigma : the image's noise standard deviation, grey levels.
+
+    Returns
+    -------
+    Blobs of length M, in the order of ``predicted``; lost LEDs have NaN ``uv`` and quality
+    ``MISSING``.
+    """
+    params = params or _DEFAULT
+    predicted = np.asarray(predicted, dtype=float)
+    m = len(predicted)
+    if m == 0:
+        return Blobs()
+    size = params.window_px
+    valid = np.isfinite(predicted).all(axis=1)
+    pred = np.where(valid[:, None], predicted, 0.0)
+    origins, shifted = window_origins(pred, size, image.shape)
+    uv, area, peak, contrast = measure_windows(image, origins, size, None, noise_sigma)
+    centre = origins + [(size[1] - 1) / 2, (size[0] - 1) / 2]
+    off = np.abs(uv - centre).max(axis=1)
+    redo = valid & (off > params.max_offset_px) & (contrast >= params.min_contrast)
+    if redo.any():
+        o2, s2 = window_origins(uv[redo], size, image.shape)
+        r = measure_windows(image, o2, size, None, noise_sigma)
+        uv[redo], area[redo], peak[redo], contrast[redo] = r
+        shifted[redo] = s2
+        centre[redo] = o2 + [(size[1] - 1) / 2, (size[0] - 1) / 2]
+        off = np.abs(uv - centre).max(axis=1)
+    lost = ~valid | ~(contrast >= params.min_contrast) | (off > params.max_offset_px + 1.5)
+    quality = np.full(m, OK, dtype=np.int8)
+    quality[peak >= saturation_level(image, _DET)] = SATURATED
+    quality[shifted] = BORDER
+    quality[lost] = MISSING
+    uv[lost] = np.nan
+    return Blobs(uv, area, peak, quality)
+
+
+def track(image: np.ndarray, predicted: np.ndarray, params: TrackerParams | None = None,
+          detector: DetectorParams | None = None, gate_px: float = 8.0) -> Blobs:
+    """Window tracking with whole-field fallback for the LEDs it loses.
+
+    Parameters
+    ----------
+    image : (H, W) grey array.
+    predicted : (M, 2) predicted positions, px (NaN rows: no prediction, always searched).
+    params, detector : tracking and detection settings.
+    gate_px : a fallback detection within this distance of a lost LED's prediction replaces it.
+
+    Returns
+    -------
+    Blobs of length M in the order of ``predicted``.
+    """
+    image = check_image(image)
+    _, sigma = auto_threshold(image, detector or DetectorParams())
+    out = track_windows(image, predicted, params, sigma)
+    lost = out.quality == MISSING
+    has_pred = np.isfinite(np.asarray(predicted, dtype=float)).all(axis=1)
+    need = lost & has_pred
+    if need.any():
+        found = detect(image, detector)
+        if len(found):
+            d = np.linalg.norm(found.uv[None, :, :] - np.asarray(predicted)[need][:, None, :],
+                               axis=2)
+            best = d.argmin(axis=1)
+            close = d[np.arange(len(best)), best] <= gate_px
+            idx = np.flatnonzero(need)[close]
+            src = best[close]
+            out.uv[idx] = found.uv[src]
+            out.area[idx] = found.area[src]
+            out.peak[idx] = found.peak[src]
+            out.quality[idx] = found.quality[src]
+    return out
+
+
+_DEFAULT = TrackerParams()
+_DET = DetectorParams()
+__all__ = ["BORDER", "TrackerParams", "track", "track_windows"]
