@@ -162,7 +162,7 @@ def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int
 
     The background of each window is the mean of its outermost ring of pixels; the centroid
     weights are the pixels' excess over it, kept only where that excess is above
-    ``max(4·noise_sigma, 4 % of the window's contrast)``, so that background noise far from
+    ``max(4·noise_sigma, 1.5 % of the window's contrast)``, so that background noise far from
     the spot adds nothing (a tight support without the bias of a high threshold). All windows
     are reduced together by two matrix products.
 
@@ -193,7 +193,7 @@ def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int
     lev = (bg + 0.5 * contrast) if threshold is None else np.float32(threshold)
     area = (win > np.reshape(lev, (-1, 1))).astype(np.float32) @ basis[:, 0]
     win -= bg[:, None]
-    win *= win > np.maximum(0.04 * contrast, 4.0 * noise_sigma)[:, None]
+    win *= win > np.maximum(0.015 * contrast, 4.0 * noise_sigma)[:, None]
     mom = win @ (basis if moments else basis[:, :3])                      # (K, 3 or 6)
     sw = mom[:, 0]
     inv = 1.0 / np.maximum(sw, 1e-30)

@@ -163,6 +163,7 @@ class LedLabeller:
     face : the side faced at cold start.
     gate_px : largest distance between a prediction and its blob, px.
     min_facing_cos : LEDs seen more obliquely than this are not expected.
+    coast_frames : frames a lost LED is still predicted (at its last image velocity).
 
     Attributes
     ----------
@@ -172,12 +173,14 @@ class LedLabeller:
     """
 
     def __init__(self, cam: CameraIntrinsics, cube: LedCube, face: str = "front",
-                 gate_px: float = 8.0, min_facing_cos: float = 0.0) -> None:
+                 gate_px: float = 8.0, min_facing_cos: float = 0.0,
+                 coast_frames: int = 5) -> None:
         if face not in FACES:
             raise ConfigError(f"face must be one of {', '.join(FACES)}, got {face!r}")
         self.cam, self.cube, self.face = cam, cube, face
         self.gate_px = float(gate_px)
         self.min_facing_cos = float(min_facing_cos)
+        self.coast_frames = int(coast_frames)
         self.reset()
 
     def reset(self) -> None:
@@ -187,6 +190,8 @@ class LedLabeller:
         self.cam_from_cube: np.ndarray | None = None
         self._expected = np.zeros(8, bool)
         self._expected_model = np.zeros(8, bool)
+        self._vel = np.zeros((8, 2))
+        self._age = np.zeros(8, dtype=int)
 
     @property
     def has_prior(self) -> bool:
@@ -223,9 +228,7 @@ class LedLabeller:
             hit = blob_of >= 0
             ids[cand[blob_of[hit]]] = np.flatnonzero(hit)
         else:
-            ids[cand] = cold_start(uv[cand], self.face, self.cube, self.cam)
-            if len(np.unique(ids[ids >= 0])) != np.count_nonzero(ids >= 0):
-                ids[:] = -1
+            ids[cand] = self._robust_cold_start(uv[cand])
         prev = self.uv
         self.uv = np.full((8, 2), np.nan)
         lab = ids >= 0
@@ -239,12 +242,38 @@ class LedLabeller:
                 proj, vis = model
                 free = vis & ~np.isfinite(self.uv[:, 0])
                 cand_pred = np.where(free[:, None], proj, np.nan)
-                blob_of = assign(cand_pred, uv[left], self.gate_px)
+                blob_of = assign(cand_pred, uv[left], self.gate_px / 2)
                 hit = blob_of >= 0
                 ids[left[blob_of[hit]]] = np.flatnonzero(hit)
                 self.uv[np.flatnonzero(hit)] = uv[left[blob_of[hit]]]
         self._predict(prev, model)
         return ids
+
+    def _robust_cold_start(self, uv: np.ndarray, max_err_px: float = 2.0) -> np.ndarray:
+        """Cold start checked by a pose fit: the labelling is kept only if the cube, posed by
+        SQPnP on the labelled blobs, reprojects onto them within ``max_err_px``. Spurious blobs
+        are found by dropping up to two blobs at a time."""
+        from itertools import combinations
+
+        k = len(uv)
+        for drop in range(0, min(2, k - 4) + 1):
+            for gone in combinations(range(k), drop):
+                keep = np.setdiff1d(np.arange(k), gone)
+                ids = np.full(k, -1, dtype=int)
+                ids[keep] = cold_start(uv[keep], self.face, self.cube, self.cam)
+                lab = np.flatnonzero(ids >= 0)
+                if len(lab) < 4 or len(np.unique(ids[lab])) != len(lab):
+                    continue
+                self.uv = np.full((8, 2), np.nan)
+                self.uv[ids[lab]] = uv[lab]
+                pose = self._solve_pose(ids[lab])
+                if pose is None:
+                    continue
+                err = np.linalg.norm(self.cam.project(transform_points(
+                    pose, self.cube.points[ids[lab]])) - uv[lab], axis=1)
+                if err.max() <= max_err_px:
+                    return ids
+        return np.full(k, -1, dtype=int)
 
     def _model(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Projections (8, 2) and predicted visibility (8,) from a pose fitted to the labelled
@@ -263,17 +292,23 @@ class LedLabeller:
 
     def _predict(self, prev: np.ndarray, model: tuple[np.ndarray, np.ndarray] | None) -> None:
         """Predicted positions for the next frame: labelled LEDs move on at their image
-        velocity; with a fresh pose, LEDs it shows in view (about to appear) are added."""
+        velocity; LEDs just lost coast on for ``coast_frames``; with a fresh pose, the LEDs it
+        shows in view (about to appear) are added."""
         seen = np.isfinite(self.uv[:, 0])
-        vel = np.where(np.isfinite(prev[:, :1]) & seen[:, None], self.uv - prev, 0.0)
-        pred = np.where(seen[:, None], self.uv + vel, np.nan)
+        moved = np.isfinite(prev[:, 0]) & seen
+        self._vel[moved] = self.uv[moved] - prev[moved]
+        self._vel[~seen & ~np.isfinite(self.predicted[:, 0])] = 0.0
+        self._age = np.where(seen, 0, self._age + 1)
+        pred = np.where(seen[:, None], self.uv + self._vel, np.nan)
+        coast = ~seen & (self._age <= self.coast_frames) & np.isfinite(self.predicted[:, 0])
+        pred[coast] = self.predicted[coast] + self._vel[coast]
         if model is not None:
             proj, vis = model
             add = vis & ~seen
             pred[add] = proj[add]
             self._expected = self._expected_model
         else:
-            self._expected = seen
+            self._expected = seen | coast
         self.predicted = pred
 
     def _solve_pose(self, seen: np.ndarray) -> np.ndarray | None:

@@ -19,8 +19,9 @@ def draw_spots(shape: tuple[int, int], centers_uv: np.ndarray, radii_px: np.ndar
     ----------
     shape : (height, width) in px.
     centers_uv : (K, 2) array, px; pixel centres at integer coordinates.
-    radii_px : float, (K,) or (K, 2) array
-        Semi-axes ``(ru, rv)`` in px (a scalar or (K,) gives discs).
+    radii_px : float, (2,), (K,) or (K, 2) array
+        Semi-axes in px: one radius for all, ``(ru, rv)`` for all, one radius per spot, or
+        ``(ru, rv)`` per spot.
     peak : grey level of a fully covered pixel above ``background``.
     background : grey level of the background.
     noise_sigma : standard deviation of additive Gaussian noise, grey levels (needs ``rng``).
@@ -34,9 +35,14 @@ def draw_spots(shape: tuple[int, int], centers_uv: np.ndarray, radii_px: np.ndar
     """
     h, w = shape
     centers = np.atleast_2d(np.asarray(centers_uv, dtype=float))
-    radii = np.broadcast_to(np.asarray(radii_px, dtype=float).reshape(-1, 1)
-                            if np.ndim(radii_px) <= 1 else np.asarray(radii_px, dtype=float),
-                            (len(centers), 2))
+    r = np.asarray(radii_px, dtype=float)
+    if r.ndim == 0:
+        r = np.full((len(centers), 2), float(r))
+    elif r.shape == (2,):
+        r = np.tile(r, (len(centers), 1))
+    elif r.shape == (len(centers),):
+        r = np.stack([r, r], -1)
+    radii = np.broadcast_to(r, (len(centers), 2))
     img = np.full((h, w), float(background))
     n = supersample
     offs = (np.arange(n) + 0.5) / n - 0.5
@@ -98,9 +104,10 @@ def render_cube_view(cam, cube, cam_from_cube: np.ndarray, rng: np.random.Genera
     return img, uv, vis
 
 
-def sample_sequence(n_frames: int = 40, seed: int = 0):
-    """A synthetic field sequence: the camera swings from facing the front side to seeing the
-    right side too, so that LEDs enter the view. Yields ``(frame, image, uv (8,2), visible (8,))``.
+def sample_sequence(n_frames: int = 40, seed: int = 0, yaw_step_rad: float = 0.6 / 39):
+    """A synthetic field sequence: the camera swings by ``yaw_step_rad`` a frame from facing the
+    front side towards the right one, so that LEDs enter the view (from frame 10 on, with the
+    defaults). Yields ``(frame, image, uv (8,2), visible (8,))``.
     """
     from ..camera import default_camera
     from ..geometry import invert_pose
@@ -110,7 +117,7 @@ def sample_sequence(n_frames: int = 40, seed: int = 0):
     cube = load_cube()
     rng = np.random.default_rng(seed)
     for k in range(n_frames):
-        yaw = 0.6 * k / max(n_frames - 1, 1)
+        yaw = yaw_step_rad * k
         cam_from_cube = invert_pose(cube.nominal_view("front", yaw_rad=yaw))
         img, uv, vis = render_cube_view(cam, cube, cam_from_cube, rng)
         yield k, img, uv, vis

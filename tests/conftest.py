@@ -1,0 +1,20 @@
+import numpy as np
+import pytest
+
+from vsvision.camera import default_camera
+from vsvision.target import load_cube
+
+
+@pytest.fixture
+def cam():
+    return default_camera()
+
+
+@pytest.fixture
+def cube():
+    return load_cube()
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

@@ -1,0 +1,50 @@
+import subprocess
+import sys
+
+import numpy as np
+
+from vsvision import __version__
+from vsvision.cli import main
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "vsvision", *args], capture_output=True,
+                          text=True, cwd=cwd)
+
+
+def test_version():
+    r = run("--version")
+    assert r.returncode == 0 and __version__ in r.stdout
+
+
+def test_extract_default_sample_and_score(tmp_path, capsys):
+    out = tmp_path / "x.csv"
+    assert main(["extract", "--out", str(out)]) == 0
+    assert "40 images" in capsys.readouterr().out
+    from vsvision.resources import resource
+
+    assert main(["score", str(out), str(resource("data", "sample") / "truth.csv"),
+                 "--json", str(tmp_path / "s.json")]) == 0
+    text = capsys.readouterr().out
+    assert "label_errors  0" in text and (tmp_path / "s.json").exists()
+
+
+def test_bad_input_is_one_line_exit_2(tmp_path):
+    np.save(tmp_path / "s.npy", np.zeros((2, 100, 100), np.uint8))
+    r = run("extract", str(tmp_path / "s.npy"), "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert "s.npy#0: image size 100x100" in r.stderr
+    assert (tmp_path / "x.csv").read_text().startswith("frame,field,led_id")
+    r = run("extract", str(tmp_path / "none"), "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 2 and "no such file" in r.stderr
+    (tmp_path / "cam.toml").write_text("fx = 0.0\nfy = 1.0\nu0 = 1.0\nv0 = 1.0\n"
+                                       "width = 512\nheight = 256\n")
+    r = run("extract", "--camera", str(tmp_path / "cam.toml"), "--out", str(tmp_path / "y.csv"))
+    assert r.returncode == 2 and "cam.toml" in r.stderr and "'fx'" in r.stderr
+
+
+def test_bench_runs(capsys):
+    assert main(["bench", "--repeat", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "window tracking of 8 LEDs" in out and out.count(" us") == 5

@@ -1,0 +1,82 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.linalg import expm
+from scipy.integrate import solve_ivp
+
+from vsvision.geometry import (invert_pose, look_at, move_points, pose_to_xyzquat, se3_exp, skew,
+                               so3_exp, transform_points, xyzquat_to_pose)
+
+vec = st.lists(st.floats(-2, 2, allow_nan=False), min_size=3, max_size=3)
+
+
+def twist_matrix(t):
+    m = np.zeros((4, 4))
+    m[:3, :3] = skew(t[3:])
+    m[:3, 3] = t[:3]
+    return m
+
+
+@given(vec, vec, st.floats(0.0, 3.0))
+def test_se3_exp_matches_matrix_exponential(v, w, dt):
+    t = np.array(v + w)
+    assert se3_exp(t, dt) == pytest.approx(expm(twist_matrix(t) * dt), abs=1e-9)
+
+
+def test_se3_exp_small_angle_and_batch():
+    t = np.array([[0.1, 0, 0, 1e-9, 0, 0], [0, 0.2, 0, 0, 0.5, 0]])
+    out = se3_exp(t, 0.5)
+    assert out.shape == (2, 4, 4)
+    assert out[0] == pytest.approx(expm(twist_matrix(t[0]) * 0.5), abs=1e-12)
+
+
+@given(vec)
+def test_so3_exp_is_rotation(w):
+    r = so3_exp(np.array(w))
+    assert r @ r.T == pytest.approx(np.eye(3), abs=1e-12)
+    assert np.linalg.det(r) == pytest.approx(1.0)
+
+
+@settings(max_examples=25)
+@given(vec, vec)
+def test_move_points_solves_eq5(v, w):
+    """The closed form (eq. 6) against numerical integration of dp/dt = -V - Ω × p (eq. 5)."""
+    v, w = np.array(v) * 0.1, np.array(w)
+    p0 = np.array([[0.1, -0.2, 0.7], [0.0, 0.05, 1.0]])
+    sol = solve_ivp(lambda t, p: (-v - np.cross(w, p.reshape(-1, 3))).ravel(), (0, 0.8),
+                    p0.ravel(), rtol=1e-10, atol=1e-12)
+    got = move_points(p0, np.concatenate([v, w]), 0.8)
+    assert got == pytest.approx(sol.y[:, -1].reshape(-1, 3), abs=1e-7)
+
+
+def test_paper_eq6_formula():
+    """Eq. 6 as printed, with r the unit axis and ω the rate."""
+    r = np.array([0.0, 1.0, 0.0])
+    om, dt = 0.7, 0.9
+    v = np.array([0.01, -0.02, 0.03])
+    p0 = np.array([0.1, 0.2, 0.8])
+    rt = skew(r)
+    a = om * dt
+    p = (np.eye(3) - np.sin(a) * rt + (1 - np.cos(a)) * rt @ rt) @ p0 - (
+        np.eye(3) - (1 - np.cos(a)) / a * rt + (a - np.sin(a)) / a * rt @ rt) @ v * dt
+    assert move_points(p0[None], np.concatenate([v, om * r]), dt)[0] == pytest.approx(p)
+
+
+@given(vec, vec)
+def test_pose_round_trips(x, w):
+    pose = se3_exp(np.array(x + w), 1.0)
+    assert invert_pose(pose) @ pose == pytest.approx(np.eye(4), abs=1e-9)
+    assert xyzquat_to_pose(pose_to_xyzquat(pose)) == pytest.approx(pose, abs=1e-9)
+    p = np.array([[0.3, -0.1, 2.0]])
+    assert transform_points(invert_pose(pose), transform_points(pose, p)) == \
+        pytest.approx(p, abs=1e-9)
+
+
+def test_look_at_convention():
+    pose = look_at([0, 0, -1.0], [0, 0, 0], [0, 1.0, 0])
+    assert pose[:3, 2] == pytest.approx([0, 0, 1])      # z forward
+    assert pose[:3, 1] == pytest.approx([0, 1, 0])      # y down
+    assert pose[:3, 0] == pytest.approx([1, 0, 0])      # x = y × z, right
+    with pytest.raises(ValueError):
+        look_at([0, 0, 0], [0, 0, 0], [0, 1, 0])

@@ -1,0 +1,68 @@
+import numpy as np
+import pytest
+
+from vsvision.geometry import invert_pose
+from vsvision.target import FACES
+from vsvision.vision.label import LedLabeller, assign, cold_start, face_order
+
+
+def view(cube, cam, face, yaw):
+    cam_from_cube = invert_pose(cube.nominal_view(face, yaw_rad=yaw))
+    vis = np.flatnonzero(cube.visible(cam_from_cube))
+    return cam.project(cube.points_in_camera(cam_from_cube))[vis], vis
+
+
+def test_face_order_paper_convention():
+    uv = np.array([[10.0, 90.0], [100.0, 10.0], [12.0, 12.0], [98.0, 88.0]])
+    # X1 upper right, X2 upper left, X3 lower right, X4 lower left
+    assert list(face_order(uv)) == [1, 2, 3, 0]
+
+
+@pytest.mark.parametrize("face", FACES)
+@pytest.mark.parametrize("yaw", [0.0, 0.25, -0.25, 0.55, -0.55])
+def test_cold_start_from_geometry(face, yaw, cube, cam, rng):
+    uv, vis = view(cube, cam, face, yaw)
+    perm = rng.permutation(len(uv))
+    ids = cold_start(uv[perm] + rng.normal(0, 0.2, uv.shape), face, cube, cam)
+    assert list(ids) == list(vis[perm])
+
+
+def test_assign_rejects_spurious_and_reports_missing():
+    pred = np.array([[10.0, 10.0], [50.0, 50.0], [np.nan, np.nan], [90.0, 20.0]])
+    blobs = np.array([[50.5, 49.0], [11.0, 10.0], [200.0, 200.0]])
+    out = assign(pred, blobs, gate_px=5)
+    assert list(out) == [1, 0, -1, -1]
+
+
+def test_ids_persist_around_the_edge_with_reflections_and_dropout(cube, cam, rng):
+    """Camera swings from the front side to the right one: LEDs 5, 7 enter, 1, 3 leave."""
+    lab = LedLabeller(cam, cube, "front")
+    seen_sets = set()
+    for k, yaw in enumerate(np.linspace(0.0, np.pi / 2 - 0.05, 150)):
+        uv, vis = view(cube, cam, "front", yaw)
+        keep = np.ones(len(uv), bool)
+        if k > 5 and k % 7 == 0:
+            keep[rng.integers(len(uv))] = False          # one LED not seen
+        uv, vis = uv[keep], vis[keep]
+        spur = rng.uniform([0, 0], [511, 255], (1, 2))     # a reflection
+        every = cam.project(cube.points_in_camera(invert_pose(cube.nominal_view("front",
+                                                                                yaw_rad=yaw))))
+        far = np.nanmin(np.linalg.norm(every - spur, axis=1)) > 20
+        allb = np.vstack([uv + rng.normal(0, 0.1, uv.shape), spur])
+        ids = lab.update(allb)
+        assert list(ids[:-1]) == list(vis)
+        if far:
+            assert ids[-1] == -1
+        seen_sets.add(tuple(sorted(vis)))
+    assert (0, 2, 5, 7) in seen_sets and any(1 in s and 5 in s for s in seen_sets)
+
+
+def test_expected_and_reset(cube, cam):
+    lab = LedLabeller(cam, cube, "front")
+    uv, vis = view(cube, cam, "front", 0.0)
+    lab.update(uv)
+    assert set(np.flatnonzero(lab.expected())) == set(vis)
+    assert lab.cam_from_cube is not None
+    assert lab.cam_from_cube[2, 3] == pytest.approx(0.675 + 0.125, abs=1e-3)
+    lab.reset()
+    assert not lab.has_prior

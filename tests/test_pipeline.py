@@ -1,0 +1,75 @@
+import csv
+
+import numpy as np
+import pytest
+
+from vsvision.errors import InputError
+from vsvision.resources import resource
+from vsvision.vision.pipeline import CSV_COLUMNS, VisionPipeline, extract, read_extracted
+from vsvision.vision.score import score_files
+from vsvision.vision.synthetic import sample_sequence
+
+
+def test_extract_on_the_committed_sequence_scores_against_its_truth(tmp_path, cam, cube):
+    out = tmp_path / "x.csv"
+    n = extract([resource("data", "sample")], out, cam, cube, progress=False)
+    assert n == 40
+    rows = read_extracted(out)
+    assert rows and set(rows[0]) == set(CSV_COLUMNS)
+    sc = score_files(out, resource("data", "sample") / "truth.csv")
+    assert sc.missed == 0 and sc.spurious == 0 and sc.label_errors == 0
+    assert sc.n_matched == sc.n_truth > 200
+    assert sc.rms_px <= 0.015 and sc.max_px <= 0.05
+    assert abs(sc.bias_u_px) < 0.005 and abs(sc.bias_v_px) < 0.005
+
+
+def test_committed_sequence_is_reproducible():
+    """The committed fields are exactly what the generator draws (seeded)."""
+    from vsvision.vision.readers import read_image
+
+    folder = resource("data", "sample")
+    for k, img, _, _ in sample_sequence(40, 0):
+        if k in (0, 39):
+            assert (read_image(folder / f"f{k:06d}_even.png") == img).all()
+
+
+def test_missing_led_rows_and_overlay(tmp_path, cam, cube):
+    frames = [img for _, img, _, _ in sample_sequence(6, 1)]
+    frames[3] = frames[3].copy()
+    frames[3][80:100, 330:370] = 0          # hide LED 0 (upper right)
+    np.save(tmp_path / "s.npy", np.stack(frames))
+    out = tmp_path / "x.csv"
+    extract([tmp_path / "s.npy"], out, cam, cube, overlay_dir=tmp_path / "ov", progress=False)
+    rows = read_extracted(out)
+    miss = [r for r in rows if r["quality"] == "missing"]
+    assert [(r["frame"], r["led_id"], r["u_px"]) for r in miss] == [("3", "0", "")]
+    assert len(list((tmp_path / "ov").glob("*.png"))) == 6
+    # the LED comes back with its id
+    assert any(r["frame"] == "4" and r["led_id"] == "0" for r in rows)
+
+
+def test_bad_image_midway_keeps_earlier_frames(tmp_path, cam, cube):
+    import cv2
+
+    folder = tmp_path / "seq"
+    folder.mkdir()
+    for k, img, _, _ in sample_sequence(4, 2):
+        cv2.imwrite(str(folder / f"f{k}.png"), img)
+    data = (folder / "f2.png").read_bytes()
+    (folder / "f2.png").write_bytes(data[:100])
+    out = tmp_path / "x.csv"
+    with pytest.raises(InputError, match="f2.png"):
+        extract([folder], out, cam, cube, progress=False)
+    with out.open() as fh:
+        frames = {r["frame"] for r in csv.DictReader(fh)}
+    assert frames == {"0", "1"}
+
+
+def test_pipeline_on_interlaced_frames(cam, cube):
+    from vsvision.vision.fields import interleave
+
+    imgs = [img for _, img, _, _ in sample_sequence(2, 3)]
+    pipe = VisionPipeline(cam, cube, field="odd")
+    res = pipe.process(interleave(imgs[0], imgs[1]), 0)
+    assert res.field == "odd" and (res.ids >= 0).sum() == 4
+    assert np.isfinite(res.led_uv()[:4]).all()
