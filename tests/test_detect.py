@@ -2,8 +2,15 @@ import numpy as np
 import pytest
 
 from vsvision.errors import InputError
-from vsvision.vision.detect import (BORDER, MERGED, OK, SATURATED, DetectorParams, detect,
-                                    measure_windows)
+from vsvision.vision.detect import (
+    BORDER,
+    MERGED,
+    OK,
+    SATURATED,
+    DetectorParams,
+    detect,
+    measure_windows,
+)
 from vsvision.vision.synthetic import draw_spots, random_layout
 
 SHAPE = (256, 512)

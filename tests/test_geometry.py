@@ -2,11 +2,20 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.linalg import expm
 from scipy.integrate import solve_ivp
+from scipy.linalg import expm
 
-from vsvision.geometry import (invert_pose, look_at, move_points, pose_to_xyzquat, se3_exp, skew,
-                               so3_exp, transform_points, xyzquat_to_pose)
+from vsvision.geometry import (
+    invert_pose,
+    look_at,
+    move_points,
+    pose_to_xyzquat,
+    se3_exp,
+    skew,
+    so3_exp,
+    transform_points,
+    xyzquat_to_pose,
+)
 
 vec = st.lists(st.floats(-2, 2, allow_nan=False), min_size=3, max_size=3)
 
