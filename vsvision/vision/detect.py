@@ -129,7 +129,7 @@ def auto_threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | N
     """The detection threshold (grey levels; ``None`` when the field has no contrast) and the
     field's noise standard deviation (grey levels), both from a sparse sample of the field."""
     _, vmax, _, _ = cv2.minMaxLoc(image)
-    sub = image[::8, ::8].ravel()
+    sub = image[::8, ::16].ravel()
     n = sub.size
     part = np.partition(sub, (n // 2, (3 * n) // 4))
     bg = float(part[n // 2])
@@ -251,38 +251,39 @@ def detect(image: np.ndarray, params: DetectorParams | None = None) -> Blobs:
     if t is None:
         return Blobs()
     if image.dtype == np.uint8:
-        _, mask = cv2.threshold(image, t, 255, cv2.THRESH_BINARY)
+        mask = cv2.threshold(image, t, 255, cv2.THRESH_BINARY)[1]
     else:
         mask = cv2.compare(image, t, cv2.CMP_GT)
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    if not contours:
-        return Blobs()
-    boxes = np.array([cv2.boundingRect(c) for c in contours])            # x, y, w, h
-    keep = (boxes[:, 2] * boxes[:, 3] >= params.min_area_px) & \
-           (boxes[:, 2] <= params.max_window_px) & (boxes[:, 3] <= params.max_window_px)
-    boxes = boxes[keep]
-    if not len(boxes):
+    contours = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+    # Per-region bookkeeping on a handful of boxes is cheaper in plain Python than in numpy.
+    maxw, mina = params.max_window_px, params.min_area_px
+    boxes = [b for b in map(cv2.boundingRect, contours)
+             if b[2] * b[3] >= mina and b[2] <= maxw and b[3] <= maxw]
+    if not boxes:
         return Blobs()
     h, w = image.shape
     m2 = 2 * params.margin_px
-    wh = int(min(boxes[:, 3].max() + m2, params.max_window_px, h))
-    ww = int(min(boxes[:, 2].max() + m2, params.max_window_px, w))
-    centers = boxes[:, :2] + (boxes[:, 2:] - 1) / 2.0
-    origins, shifted = window_origins(centers, (wh, ww), image.shape)
+    wh = min(max(b[3] for b in boxes) + m2, maxw, h)
+    ww = min(max(b[2] for b in boxes) + m2, maxw, w)
+    ox, oy, edge = [], [], []
+    for x, y, bw, bh in boxes:
+        x0 = x + (bw - ww) // 2
+        y0 = y + (bh - wh) // 2
+        cx, cy = min(max(x0, 0), w - ww), min(max(y0, 0), h - wh)
+        ox.append(cx)
+        oy.append(cy)
+        edge.append(cx != x0 or cy != y0 or x == 0 or y == 0 or x + bw >= w or y + bh >= h)
+    origins = np.array([ox, oy]).T
     uv, area, peak, _, cov = measure_windows(image, origins, (wh, ww), t, sigma, moments=True)
     elong = elongation(cov)
-    n = len(area)
-    big = (area > params.merge_area_factor * np.sort(area)[n // 2]) if n >= 3 else np.zeros(n, bool)
-    merged = ((elong > params.max_elongation) | big) & (area <= 2 * params.max_area_px) & \
-        (area >= 2 * params.min_area_px)
-    touches = (boxes[:, 0] == 0) | (boxes[:, 1] == 0) | \
-        (boxes[:, 0] + boxes[:, 2] >= w) | (boxes[:, 1] + boxes[:, 3] >= h)
-    ok = (area >= params.min_area_px) & (uv[:, 0] == uv[:, 0]) & \
-        (((area <= params.max_area_px) & (elong <= 2 * params.max_elongation)) | merged)
-    quality = np.zeros(n, dtype=np.int8)
-    quality[peak >= saturation_level(image, params)] = SATURATED
-    quality[shifted | touches] = BORDER
-    quality[merged] = MERGED
+    n = len(boxes)
+    lo, hi = params.min_area_px, params.max_area_px
+    big = area > params.merge_area_factor * np.sort(area)[n // 2] if n >= 3 else False
+    merged = ((elong > params.max_elongation) | big) & (area <= 2 * hi) & (area >= 2 * lo)
+    ok = (area >= lo) & (((area <= hi) & (elong <= 2 * params.max_elongation)) | merged)
+    ok &= uv[:, 0] == uv[:, 0]
+    quality = np.where(merged, MERGED, np.where(edge, BORDER, np.where(
+        peak >= saturation_level(image, params), SATURATED, OK))).astype(np.int8)
     order = np.lexsort((uv[:, 0], uv[:, 1]))
     order = order[ok[order]]
     return Blobs(uv[order], area[order], peak[order], quality[order])
