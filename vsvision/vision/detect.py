@@ -131,9 +131,12 @@ def auto_threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | N
     _, vmax, _, _ = cv2.minMaxLoc(image)
     sub = image[::8, ::16].ravel()
     n = sub.size
-    part = np.partition(sub, (n // 2, (3 * n) // 4))
+    part = np.partition(sub, n // 2)
     bg = float(part[n // 2])
-    sigma = (float(part[(3 * n) // 4]) - bg) / 0.6745
+    # Noise from neighbouring-pixel differences: blind to flat regions such as the cube's faces.
+    rows = image[4::16, :256].astype(np.int32 if image.dtype != np.float32 else np.float32)
+    d = np.abs(rows[:, 1:] - rows[:, :-1]).ravel()
+    sigma = float(np.partition(d, d.size // 2)[d.size // 2]) / (0.6745 * np.sqrt(2.0))
     if vmax - bg < params.min_contrast:
         return None, sigma
     if params.threshold is not None:
@@ -155,6 +158,52 @@ def _window_basis(wh: int, ww: int, stride: int) -> tuple[np.ndarray, np.ndarray
     return offsets, ring_mean, basis
 
 
+@functools.lru_cache(maxsize=64)
+def _ring_path(wh: int, ww: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of a window's outer ring, in order around it (clockwise)."""
+    ys = [0] * ww + list(range(1, wh)) + [wh - 1] * (ww - 1) + list(range(wh - 2, 0, -1))
+    xs = list(range(ww)) + [ww - 1] * (wh - 1) + list(range(ww - 2, -1, -1)) + [0] * (wh - 2)
+    return np.array(ys), np.array(xs)
+
+
+def _step_weights(win: np.ndarray, level: float, peak: float) -> np.ndarray:
+    """Centroid weights of a spot lying over a straight step of the background.
+
+    The step's line is found where the ring crosses from its low to its high level (two
+    crossings); each pixel's background is the level of its side. A spot pixel covering a
+    fraction ``c`` of the pixel over a background ``b`` reads ``b + c·(peak - b)``, so ``c`` is
+    recovered on either side, and the weights are ``c`` over the spot's support (pixels above
+    the high level, grown by one pixel). Without exactly two crossings, the weights are the
+    excess over the high level.
+    """
+    wh, ww = win.shape
+    ys, xs = _ring_path(wh, ww)
+    r = win[ys, xs]
+    lo_v, hi_v = np.percentile(r, [10.0, 90.0])
+    high = r > 0.5 * (lo_v + hi_v)
+    core = win > hi_v + level
+    grown = core.copy()
+    grown[1:] |= core[:-1]
+    grown[:-1] |= core[1:]
+    g2 = grown.copy()
+    g2[:, 1:] |= grown[:, :-1]
+    g2[:, :-1] |= grown[:, 1:]
+    trans = np.flatnonzero(high != np.roll(high, -1))
+    if len(trans) != 2 or high.all() or not high.any():
+        return np.maximum(win - (hi_v + level), 0.0)
+    nxt = (trans + 1) % len(r)
+    px = 0.5 * (xs[trans] + xs[nxt])
+    py = 0.5 * (ys[trans] + ys[nxt])
+    vv, uu = np.mgrid[:wh, :ww]
+    side = (px[1] - px[0]) * (vv - py[0]) - (py[1] - py[0]) * (uu - px[0])
+    ring_side = side[ys, xs]
+    hi_sign = np.sign(np.median(ring_side[high]))
+    lo_level, hi_level = float(r[~high].mean()), float(r[high].mean())
+    bgimg = np.where(np.sign(side) == hi_sign, hi_level, lo_level)
+    cov = np.clip((win - bgimg) / np.maximum(peak - bgimg, 1e-6), 0.0, 1.0)
+    return (cov * g2).astype(np.float32)
+
+
 def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int],
                     threshold: float | None = None, noise_sigma: float = 0.0,
                     moments: bool = False) -> tuple[np.ndarray, ...]:
@@ -163,8 +212,10 @@ def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int
     The background of each window is the mean of its outermost ring of pixels; the centroid
     weights are the pixels' excess over it, kept only where that excess is above
     ``max(4·noise_sigma, 1.5 % of the window's contrast)``, so that background noise far from
-    the spot adds nothing (a tight support without the bias of a high threshold). All windows
-    are reduced together by two matrix products.
+    the spot adds nothing (a tight support without the bias of a high threshold). A window
+    whose ring is not flat (an LED on a step of the background, such as the cube's silhouette)
+    weighs the excess over the ring's brightest pixel instead. All windows are reduced together
+    by matrix products.
 
     Parameters
     ----------
@@ -187,13 +238,28 @@ def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int
     offsets, ring_mean, basis = _window_basis(wh, ww, image.shape[1])
     start = origins[:, 1] * image.shape[1] + origins[:, 0]
     win = np.take(image.reshape(-1), start[:, None] + offsets).astype(np.float32)   # (K, P)
-    bg = win @ ring_mean
+    # Background. Where the window's outer ring is flat (its spread no more than the noise
+    # explains), the ring's mean is subtracted and pixels above the support level weigh their
+    # excess. Where it is not (an LED on the cube's silhouette: a step under the spot), the
+    # weights are the excess over the ring's brightest level plus the support level, so that
+    # neither side of the step weighs in.
+    rv = win[:, ring_mean > 0]
+    bg = rv.mean(axis=1)
+    flat = rv.std(axis=1) <= 2.0 * noise_sigma + 1.0
     peak = win.max(axis=1)
     contrast = peak - bg
     lev = (bg + 0.5 * contrast) if threshold is None else np.float32(threshold)
     area = (win > np.reshape(lev, (-1, 1))).astype(np.float32) @ basis[:, 0]
-    win -= bg[:, None]
-    win *= win > np.maximum(0.015 * contrast, 4.0 * noise_sigma)[:, None]
+    level = np.maximum(0.015 * contrast, 4.0 * noise_sigma)
+    if flat.all():
+        win -= bg[:, None]
+        win *= win > level[:, None]
+    else:
+        for i in np.flatnonzero(~flat):
+            win[i] = _step_weights(win[i].reshape(wh, ww), float(level[i]),
+                                   float(peak[i])).ravel()
+        win[flat] -= bg[flat, None]
+        win[flat] *= win[flat] > level[flat, None]
     mom = win @ (basis if moments else basis[:, :3])                      # (K, 3 or 6)
     sw = mom[:, 0]
     inv = 1.0 / np.maximum(sw, 1e-30)

@@ -1,0 +1,171 @@
+"""The experiment file (TOML): world, robot, camera, sensor, timing, start pose, motion and
+controller. Validated with pydantic: unknown keys, wrong types, NaN and out-of-range values are
+rejected with the file and the dotted key named.
+
+Paths inside a file (``cube``, ``urdf``, ``intrinsics``, ``hand_eye``) are resolved relative to
+the file's folder first, then to the embedded ``sim/`` or ``calibration/`` folders.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from ..config import Strict, validate
+from ..errors import ConfigError
+from ..io import read_toml
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
+
+
+class WorldSection(Strict):
+    """Where the cube is. ``cube_position_m``: its centre in the world (m); ``cube_rpy_rad``: its
+    orientation (URDF roll-pitch-yaw, rad); ``cube``: the cube file (``sim/cube.toml``)."""
+
+    cube_position_m: Vec3 = [-0.35, 0.6, 1.0]
+    cube_rpy_rad: Vec3 = [-math.pi / 2, 0.0, 0.0]
+    cube: str = "cube.toml"
+
+
+class RobotSection(Strict):
+    """The robot: ``urdf`` file, ``substeps_per_frame`` integration substeps of the plant."""
+
+    urdf: str = "afma6.urdf"
+    substeps_per_frame: int = Field(default=8, ge=1, le=1000)
+
+
+class CameraSection(Strict):
+    """The true camera (``intrinsics``: one field's, as ``calibration/camera.toml``) and its
+    ``hand_eye`` transform."""
+
+    intrinsics: str = "camera.toml"
+    hand_eye: str = "hand_eye.toml"
+
+
+class SensorSection(Strict):
+    """Sensor effects (see :class:`vsvision.plant.sensor.SensorModel`) and the render mode:
+    ``fast`` renders the scene only in regions of interest around the LEDs in view."""
+
+    led_peak: float = Field(default=230.0, gt=0)
+    cube_grey: float = Field(default=50.0, ge=0)
+    read_noise: float = Field(default=1.0, ge=0)
+    shot_gain: float = Field(default=0.0, ge=0)
+    saturation: float = Field(default=255.0, gt=0)
+    bit_depth: Literal[8, 16] = 8
+    blur_sigma_px: float = Field(default=0.0, ge=0, le=20)
+    bloom_fraction: float = Field(default=0.0, ge=0, le=1)
+    bloom_sigma_px: float = Field(default=3.0, gt=0, le=50)
+    motion_blur_samples: int = Field(default=1, ge=1, le=64)
+    exposure_s: float = Field(default=0.02, gt=0, le=0.04)
+    supersample: int = Field(default=8, ge=1, le=64)
+    noise_pool: bool = True
+    fast: bool = False
+
+
+
+class TimingSection(Strict):
+    """Timing (NOTES.md): ``frame_period_s`` (40 ms), ``field_offset_s`` between the fields of a
+    frame (20 ms), the ``field`` the vision uses, the vision ``latency_s`` (80 ms), and the
+    experiment's ``duration_s``."""
+
+    frame_period_s: float = Field(default=0.04, gt=0, le=1)
+    field_offset_s: float = Field(default=0.02, ge=0, le=1)
+    field: Literal["even", "odd", "frame"] = "even"
+    latency_s: float = Field(default=0.08, ge=0, le=5)
+    duration_s: float = Field(default=10.0, gt=0, le=3600)
+
+
+class StartSection(Strict):
+    """The start pose: facing side ``face`` upright at ``distance_m`` from it, displaced by
+    ``offset_m`` (camera x right, y down, m) from facing the side's centre."""
+
+    face: Literal["front", "right", "back", "left"] = "front"
+    distance_m: float = Field(default=0.675, gt=0.05, le=5)
+    offset_m: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.0, 0.0]
+
+
+class ConstantMotion(Strict):
+    """A constant camera screw ``screw`` = (vx, vy, vz, ωx, ωy, ωz), m/s and rad/s."""
+
+    type: Literal["constant"]
+    screw: Vec6
+
+
+class HelixMotion(Strict):
+    """The paper's helix: ``radius_m`` R, ``angular_frequency_rad_s`` ω of the circular
+    translation (not a rotation of the camera), forward speed ``vz_m_s``."""
+
+    type: Literal["helix"]
+    radius_m: float = Field(default=0.03, ge=0, le=1)
+    angular_frequency_rad_s: float = Field(default=4 * math.pi / 5, ge=0, le=100)
+    vz_m_s: float = Field(default=0.02, ge=-1, le=1)
+
+
+Motion = Annotated[ConstantMotion | HelixMotion, Field(discriminator="type")]
+
+
+class ExperimentConfig(Strict):
+    """One experiment file."""
+
+    name: str = "experiment"
+    description: str = ""
+    world: WorldSection = WorldSection()
+    robot: RobotSection = RobotSection()
+    camera: CameraSection = CameraSection()
+    sensor: SensorSection = SensorSection()
+    timing: TimingSection = TimingSection()
+    start: StartSection = StartSection()
+    motion: Motion
+    controller: dict | None = None
+
+
+def resolve(name: str, base: Path | None, embedded: str) -> Path:
+    """A file named in an experiment: relative to ``base``, else in the embedded folder."""
+    from ..resources import resource_dir
+
+    p = Path(name).expanduser()
+    if p.is_absolute():
+        cand = [p]
+    else:
+        cand = ([base / p] if base is not None else []) + [resource_dir(embedded) / p]
+    for c in cand:
+        if c.is_file():
+            return c
+    raise ConfigError(f"file '{name}' not found (looked in {', '.join(str(c) for c in cand)})")
+
+
+def experiment_path(name_or_path: str) -> Path:
+    """An experiment named (``helix``) or given by path."""
+    from ..resources import resource_dir
+
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ConfigError(f"{p}: experiment file not found")
+        return p
+    cand = resource_dir("sim") / f"{name_or_path}.toml"
+    if cand.is_file():
+        return cand
+    known = sorted(q.stem for q in resource_dir("sim").glob("*.toml") if q.stem != "cube")
+    raise ConfigError(f"unknown experiment '{name_or_path}' (known: {', '.join(known)}, "
+                      f"or a path to a .toml file)")
+
+
+def load_experiment(name_or_path: str, overrides: dict | None = None) -> tuple[
+        ExperimentConfig, Path]:
+    """Read and validate an experiment; ``overrides`` maps dotted keys to values."""
+    path = experiment_path(name_or_path)
+    data = read_toml(path)
+    for key, value in (overrides or {}).items():
+        node = data
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {key}: '{part}' is not a table")
+        node[parts[-1]] = value
+    return validate(ExperimentConfig, data, str(path)), path

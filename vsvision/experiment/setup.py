@@ -1,0 +1,93 @@
+"""Assembling an experiment from its validated file: models, start pose, motion, world."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..camera import CameraIntrinsics, load_camera
+from ..errors import ConfigError
+from ..geometry import invert_pose, make_pose
+from ..handeye import load_hand_eye
+from ..plant.kinematics import rpy_to_matrix
+from ..reference.screws import ConstantScrew, Helix
+from ..target import LedCube, load_cube
+from .config import ExperimentConfig, resolve
+
+
+@dataclass
+class Setup:
+    """Everything an experiment needs, resolved from its file.
+
+    Attributes
+    ----------
+    cfg : the validated file.  path : where it was read.
+    camera : true intrinsics of the even field.  cube : the LED cube.
+    effector_from_cam, world_from_cube, world_from_cam0 : (4, 4) poses (the last: start pose).
+    motion : the reference motion (``screw_at``, ``start_from_cam``).
+    urdf : robot file.
+    """
+
+    cfg: ExperimentConfig
+    path: Path
+    camera: CameraIntrinsics
+    cube: LedCube
+    effector_from_cam: np.ndarray
+    world_from_cube: np.ndarray
+    world_from_cam0: np.ndarray
+    motion: object
+    urdf: Path
+
+    def n_frames(self) -> int:
+        """Frames in ``duration_s`` at ``frame_period_s`` (the first at t = 0)."""
+        t = self.cfg.timing
+        return int(round(t.duration_s / t.frame_period_s)) + 1
+
+    def make_world(self, rng: np.random.Generator):
+        """The PyBullet world at the start pose (imports pybullet)."""
+        from ..plant.pybullet_world import PyBulletWorld
+        from ..plant.sensor import SensorModel
+
+        s = self.cfg.sensor
+        sensor = SensorModel(**{k: v for k, v in s.model_dump().items() if k != "fast"})
+        sub = self.cfg.timing.frame_period_s / self.cfg.robot.substeps_per_frame
+        world = PyBulletWorld(self.urdf, self.effector_from_cam, self.cube, self.world_from_cube,
+                              self.camera, sensor, rng, sub, fast=s.fast)
+        try:
+            world.reset(self.world_from_cam0)
+        except ConfigError as exc:
+            world.close()
+            raise ConfigError(f"{self.path}: {exc}") from None
+        return world
+
+
+def build_setup(cfg: ExperimentConfig, path: Path) -> Setup:
+    """Resolve files, compute the start pose, and check the cube is in view there."""
+    base = path.parent
+    camera = load_camera(resolve(cfg.camera.intrinsics, base, "calibration"))
+    cube = load_cube(resolve(cfg.world.cube, base, "sim"))
+    hand_eye = load_hand_eye(resolve(cfg.camera.hand_eye, base, "calibration"))
+    urdf = resolve(cfg.robot.urdf, base, "sim")
+    world_from_cube = make_pose(rpy_to_matrix(np.array(cfg.world.cube_rpy_rad)),
+                                np.array(cfg.world.cube_position_m))
+    st = cfg.start
+    cube_from_cam = cube.nominal_view(st.face, st.distance_m)
+    cube_from_cam = cube_from_cam @ make_pose(np.eye(3), [st.offset_m[0], st.offset_m[1], 0.0])
+    world_from_cam0 = world_from_cube @ cube_from_cam
+    cam_from_cube = invert_pose(cube_from_cam)
+    uv = camera.project(cube.points_in_camera(cam_from_cube))
+    vis = cube.visible(cam_from_cube) & camera.in_image(uv, 2.0)
+    if vis.sum() < 4:
+        raise ConfigError(f"{path}: the cube is out of view at the start pose "
+                          f"({int(vis.sum())} LEDs in the image, 4 needed; key 'start')")
+    m = cfg.motion
+    if m.type == "helix":
+        motion: object = Helix(m.radius_m, m.angular_frequency_rad_s, m.vz_m_s)
+    elif m.type == "constant":
+        motion = ConstantScrew(tuple(m.screw))
+    else:  # pragma: no cover - the schema allows no other
+        raise ConfigError(f"{path}: unknown motion type {m.type!r}")
+    return Setup(cfg, path, camera, cube, hand_eye, world_from_cube, world_from_cam0, motion,
+                 urdf)

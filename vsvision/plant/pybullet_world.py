@@ -1,0 +1,303 @@
+"""The PyBullet world: the Cartesian robot carrying the camera, the LED cube, and the renderer.
+
+This is the only module that imports pybullet. The plant is kinematic: a camera screw becomes
+joint velocities through the robot's Jacobian (PyBullet's ``calculateJacobian``), integrated over
+substeps; joint velocity limits (which PyBullet's velocity control does not enforce) scale the
+command down uniformly, position limits stop the joint, and both are reported. Fields are
+rendered with TinyRenderer (no backdrop, inverted: the cube's grey is drawn as its complement on
+the fixed white clear colour, ambient light only), and the LEDs are composited analytically with
+the rendered depth for occlusion (:mod:`.sensor`).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+
+from ..camera import CameraIntrinsics
+from ..errors import ConfigError
+from ..geometry import invert_pose, make_pose, move_points, transform_points
+from ..target import LedCube
+from . import StepReport
+from .kinematics import Chain, gantry_ik, rpy_to_matrix
+from .sensor import NoiseSource, SensorModel, composite_leds, finish
+
+NEAR_M, FAR_M = 0.05, 5.0
+
+
+def projection_matrix(cam: CameraIntrinsics, near: float = NEAR_M, far: float = FAR_M) -> list:
+    """OpenGL projection (column-major 16 floats) that makes TinyRenderer's pixels follow the
+    pinhole model with integer pixel centres (``../shared/notes/pybullet-facts.md``)."""
+    w, h = cam.width, cam.height
+    p = np.zeros((4, 4))
+    p[0, 0] = 2 * cam.fx / w
+    p[0, 2] = 1 - 2 * cam.u0 / w
+    p[1, 1] = 2 * cam.fy / h
+    p[1, 2] = 2 * (cam.v0 + 1) / h - 1
+    p[2, 2] = -(far + near) / (far - near)
+    p[2, 3] = -2 * far * near / (far - near)
+    p[3, 2] = -1.0
+    return p.T.ravel().tolist()
+
+
+def view_matrix(world_from_cam: np.ndarray) -> list:
+    """OpenGL view matrix (column-major) of a camera pose: the eye frame has y up, z backwards."""
+    world_from_gl = world_from_cam @ np.diag([1.0, -1.0, -1.0, 1.0])
+    return invert_pose(world_from_gl).T.ravel().tolist()
+
+
+def _patched_urdf(urdf: Path, effector_from_cam: np.ndarray) -> str:
+    """URDF text with ``camera_joint``'s origin set to the hand-eye transform."""
+    from scipy.spatial.transform import Rotation
+
+    tree = ET.parse(urdf)
+    joint = next((j for j in tree.getroot().findall("joint") if j.get("name") == "camera_joint"),
+                 None)
+    if joint is None:
+        raise ConfigError(f"{urdf}: no joint named 'camera_joint'")
+    origin = joint.find("origin")
+    if origin is None:
+        origin = ET.SubElement(joint, "origin")
+    origin.set("xyz", " ".join(f"{v:.12g}" for v in effector_from_cam[:3, 3]))
+    rpy = Rotation.from_matrix(effector_from_cam[:3, :3]).as_euler("xyz")
+    origin.set("rpy", " ".join(f"{v:.12g}" for v in rpy))
+    return ET.tostring(tree.getroot(), encoding="unicode")
+
+
+class PyBulletWorld:
+    """The simulated robot, cube and camera.
+
+    Parameters
+    ----------
+    urdf : the robot's URDF (joint ``camera_joint`` gets the hand-eye transform).
+    effector_from_cam : (4, 4) hand-eye transform.
+    cube : LED cube model.  world_from_cube : (4, 4) cube pose.
+    field_cam : intrinsics of the even field (the odd field's are derived).
+    sensor : sensor model.  rng : seeded generator for the sensor noise.
+    substep_s : integration substep, s.
+    fast : render the scene only in regions of interest around the LEDs in view.
+    """
+
+    def __init__(self, urdf: Path, effector_from_cam: np.ndarray, cube: LedCube,
+                 world_from_cube: np.ndarray, field_cam: CameraIntrinsics, sensor: SensorModel,
+                 rng: np.random.Generator, substep_s: float = 0.005, fast: bool = False) -> None:
+        self.cube, self.world_from_cube = cube, np.asarray(world_from_cube, dtype=float)
+        self.cube_from_world = invert_pose(self.world_from_cube)
+        self.field_cams = {"even": field_cam, "odd": field_cam.other_field("even")}
+        self.sensor, self.rng, self.fast = sensor, rng, fast
+        self.substep_s = float(substep_s)
+        self.effector_from_cam = np.asarray(effector_from_cam, dtype=float)
+        self.noise = NoiseSource(field_cam.shape, rng, sensor.noise_pool)
+        self.cid = pb.connect(pb.DIRECT)
+        pb.setTimeStep(self.substep_s, physicsClientId=self.cid)
+        pb.setGravity(0, 0, 0, physicsClientId=self.cid)
+        text = _patched_urdf(Path(urdf), self.effector_from_cam)
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as fh:
+            fh.write(text)
+            tmp = fh.name
+        try:
+            self.robot = pb.loadURDF(tmp, useFixedBase=True, physicsClientId=self.cid)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+        self.chain = Chain(urdf)
+        # The chain parsed from the file has the hand-eye of the file; patch its last transform.
+        self._fix_chain_hand_eye()
+        names = {pb.getJointInfo(self.robot, i, physicsClientId=self.cid)[1].decode(): i
+                 for i in range(pb.getNumJoints(self.robot, physicsClientId=self.cid))}
+        self.joint_ids = [names[j.name] for j in self.chain.movable]
+        self.cam_link = names["camera_joint"]          # joint index = child link index
+        self.eff_link = names["effector_joint"]
+        half = cube.edge_m / 2
+        grey = 1.0 - sensor.cube_grey / 255.0
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[half] * 3,
+                                   rgbaColor=[grey, grey, grey, 1], physicsClientId=self.cid)
+        from scipy.spatial.transform import Rotation
+
+        q = Rotation.from_matrix(self.world_from_cube[:3, :3]).as_quat()
+        self.cube_body = pb.createMultiBody(0, -1, vis, self.world_from_cube[:3, 3].tolist(),
+                                            q.tolist(), physicsClientId=self.cid)
+        self.q = np.zeros(len(self.joint_ids))
+        self.time_s = 0.0
+        self._last_screw = np.zeros(6)
+        self._apply_q()
+
+    def _fix_chain_hand_eye(self) -> None:
+        from dataclasses import replace
+
+        self.chain.joints = [replace(j, origin=self.effector_from_cam.copy())
+                             if j.name == "camera_joint" else j for j in self.chain.joints]
+
+    # ---- state ----------------------------------------------------------------------------
+    def close(self) -> None:
+        """Disconnect from PyBullet."""
+        if self.cid is not None and pb.isConnected(self.cid):
+            pb.disconnect(self.cid)
+        self.cid = None
+
+    def __enter__(self) -> PyBulletWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _apply_q(self) -> None:
+        for jid, qi in zip(self.joint_ids, self.q, strict=True):
+            pb.resetJointState(self.robot, jid, float(qi), physicsClientId=self.cid)
+
+    def _link_pose(self, link: int) -> np.ndarray:
+        st = pb.getLinkState(self.robot, link, computeForwardKinematics=True,
+                             physicsClientId=self.cid)
+        rot = np.array(pb.getMatrixFromQuaternion(st[5], physicsClientId=self.cid)).reshape(3, 3)
+        return make_pose(rot, np.array(st[4]))
+
+    @property
+    def world_from_cam(self) -> np.ndarray:
+        """True camera pose (4, 4), from PyBullet's forward kinematics."""
+        return self._link_pose(self.cam_link)
+
+    @property
+    def world_from_effector(self) -> np.ndarray:
+        """True effector pose (4, 4)."""
+        return self._link_pose(self.eff_link)
+
+    @property
+    def cam_from_cube(self) -> np.ndarray:
+        """Pose of the cube in the camera frame (4, 4)."""
+        return invert_pose(self.world_from_cam) @ self.world_from_cube
+
+    def reset(self, world_from_cam: np.ndarray) -> None:
+        """Place the camera at ``world_from_cam`` by inverse kinematics; time restarts at 0.
+
+        Raises
+        ------
+        ConfigError
+            The pose needs joint positions outside the robot's limits.
+        """
+        q = gantry_ik(self.chain, np.asarray(world_from_cam, dtype=float))
+        lo, hi = self.chain.lower, self.chain.upper
+        bad = [f"{j.name}={qi:.3f} not in [{j.lower}, {j.upper}]"
+               for j, qi in zip(self.chain.movable, q, strict=True)
+               if not j.lower - 1e-9 <= qi <= j.upper + 1e-9]
+        if bad:
+            raise ConfigError(f"start pose outside the joint limits: {'; '.join(bad)}")
+        self.q = np.clip(q, lo, hi)
+        self.time_s = 0.0
+        self._last_screw = np.zeros(6)
+        self._apply_q()
+
+    # ---- motion ---------------------------------------------------------------------------
+    def joint_velocities(self, screw: np.ndarray) -> np.ndarray:
+        """Joint velocities (6,) realising the camera screw (6,) at the current joints."""
+        zero = [0.0] * len(self.joint_ids)
+        lin, ang = pb.calculateJacobian(self.robot, self.cam_link, [0.0, 0.0, 0.0],
+                                        self.q.tolist(), zero, zero, physicsClientId=self.cid)
+        jac = np.vstack([np.array(lin), np.array(ang)])
+        rot = self.world_from_cam[:3, :3]
+        twist = np.concatenate([rot @ screw[:3], rot @ screw[3:]])
+        return np.linalg.solve(jac, twist)
+
+    def step(self, screw: np.ndarray, dt: float) -> StepReport:
+        """Apply the camera screw (6,) (m/s, rad/s, camera frame) for ``dt`` seconds."""
+        screw = np.asarray(screw, dtype=float)
+        n = max(1, int(round(dt / self.substep_s)))
+        h = dt / n
+        rep = StepReport()
+        vmax = self.chain.velocity_limits
+        lo, hi = self.chain.lower, self.chain.upper
+        for _ in range(n):
+            qd = self.joint_velocities(screw)
+            ratio = np.max(np.abs(qd) / vmax)
+            if ratio > 1.0:
+                qd = qd / ratio
+                rep.velocity_saturated = True
+                rep.scale = min(rep.scale, 1.0 / ratio)
+            q = self.q + qd * h
+            if (q < lo).any() or (q > hi).any():
+                rep.position_limited = True
+                q = np.clip(q, lo, hi)
+            self.q = q
+            self._apply_q()
+        self._last_screw = screw * rep.scale
+        self.time_s += dt
+        return rep
+
+    # ---- camera ---------------------------------------------------------------------------
+    def led_truth(self, parity: str = "even",
+                  world_from_cam: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Analytic LED projections (8, 2) px in the field's grid and visibility (8,) bool."""
+        cam = self.field_cams[parity]
+        pose = self.world_from_cam if world_from_cam is None else world_from_cam
+        cam_from_cube = invert_pose(pose) @ self.world_from_cube
+        uv = cam.project(self.cube.points_in_camera(cam_from_cube))
+        vis = self.cube.visible(cam_from_cube) & cam.in_image(uv)
+        return uv, vis
+
+    def _scene(self, cam: CameraIntrinsics, pose: np.ndarray,
+               roi: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Rendered grey scene and depth (m) of the full field, or of ``roi`` = x0, y0, w, h."""
+        if roi is not None:
+            x0, y0, w, h = roi
+            from dataclasses import replace
+
+            cam = replace(cam, u0=cam.u0 - x0, v0=cam.v0 - y0, width=int(w), height=int(h))
+        _, _, rgb, depth, _ = pb.getCameraImage(
+            cam.width, cam.height, view_matrix(pose), projection_matrix(cam),
+            renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0,
+            lightAmbientCoeff=1.0, lightDiffuseCoeff=0.0, lightSpecularCoeff=0.0,
+            physicsClientId=self.cid)
+        rgb = np.asarray(rgb, dtype=np.uint8).reshape(cam.height, cam.width, 4)
+        grey = (255.0 - rgb[:, :, 0]).astype(np.float32)
+        d = np.asarray(depth, dtype=np.float32).reshape(cam.height, cam.width)
+        z = FAR_M * NEAR_M / (FAR_M - (FAR_M - NEAR_M) * d)
+        return grey, z
+
+    def render_field(self, parity: str = "even",
+                     world_from_cam: np.ndarray | None = None) -> np.ndarray:
+        """Render the field ``parity`` exposed at the camera's current pose (mid-exposure).
+
+        Returns
+        -------
+        (H, W) uint8 (or uint16) image in the field's grid.
+        """
+        cam = self.field_cams[parity]
+        pose = self.world_from_cam if world_from_cam is None else world_from_cam
+        cam_from_cube = invert_pose(pose) @ self.world_from_cube
+        pts = self.cube.points_in_camera(cam_from_cube)
+        uv = cam.project(pts)
+        draw = (pts[:, 2] > 0.05) & (self.cube.facing_cos(invert_pose(cam_from_cube)) > -0.2) & \
+            cam.in_image(uv, -10.0)
+        s = self.sensor.motion_blur_samples
+        if s > 1:
+            taus = (np.arange(s) + 0.5) / s * self.sensor.exposure_s - self.sensor.exposure_s / 2
+            centres = np.stack([move_points(pts[draw], self._last_screw, tau) for tau in taus])
+        else:
+            centres = pts[draw][None]
+        if not self.fast:
+            grey, z = self._scene(cam, pose)
+            composite_leds(grey, cam, centres, self.cube.led_radius_m, self.sensor, z)
+            return finish(grey, self.sensor, self.noise)
+        img = np.zeros(cam.shape, np.float32)
+        for c in np.rint(uv[draw]).astype(int):
+            half = 16
+            x0, y0 = max(c[0] - half, 0), max(c[1] - half, 0)
+            x1, y1 = min(c[0] + half + 1, cam.width), min(c[1] + half + 1, cam.height)
+            if x1 <= x0 or y1 <= y0:
+                continue
+            grey, z = self._scene(cam, pose, (x0, y0, x1 - x0, y1 - y0))
+            img[y0:y1, x0:x1] = grey
+            composite_leds(img[y0:y1, x0:x1], cam, centres, self.cube.led_radius_m, self.sensor,
+                           z, image_origin=(x0, y0))
+        return finish(img, self.sensor, self.noise)
+
+
+def world_from_cube_pose(position_m: list[float], rpy_rad: list[float]) -> np.ndarray:
+    """The cube's pose (4, 4) from a position (m) and URDF roll-pitch-yaw (rad)."""
+    return make_pose(rpy_to_matrix(np.asarray(rpy_rad, dtype=float)), np.asarray(position_m))
+
+
+__all__ = ["PyBulletWorld", "projection_matrix", "transform_points", "view_matrix",
+           "world_from_cube_pose"]

@@ -1,0 +1,195 @@
+"""The camera sensor, in numpy (no PyBullet): LED emitters integrated over the pixel area and
+composited over the rendered scene with its depth for occlusion, then optics and sensor effects.
+
+LED images are drawn analytically: each LED (a sphere of radius r at camera-frame depth z)
+images as an ellipse of semi-axes ``(fx·r/z, fy·r/z)`` whose pixel coverage is integrated by
+supersampling; pixels where the rendered cube is nearer than the LED's front are hidden. This is
+what makes a noise-free rendered centroid land on the analytic projection (a point-sampled
+renderer is off by ~0.13 px RMS on such small spots). Effects, all settings: optical blur (a
+Gaussian point-spread function), bloom of saturated LEDs, motion blur over the exposure,
+read noise and shot noise (seeded), saturation and quantisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera import CameraIntrinsics
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Sensor and optics settings; grey levels are those of the output image.
+
+    Attributes
+    ----------
+    led_peak : grey level of a pixel fully covered by an LED (before saturation).
+    cube_grey : grey level of the cube's matte faces.
+    read_noise : standard deviation of additive read noise, grey levels.
+    shot_gain : electrons per grey level for shot noise (σ² = signal/gain); 0: none.
+    saturation : largest grey level (the output type's maximum for 8 or 16 bits).
+    bit_depth : 8 or 16.
+    blur_sigma_px : standard deviation of a Gaussian point-spread function, px (0: none).
+    bloom_fraction : a saturated LED spreads this fraction of its excess over ``saturation``
+        into a Gaussian halo of ``bloom_sigma_px``.
+    bloom_sigma_px : halo width, px.
+    motion_blur_samples : sub-exposures averaged for the LEDs (1: none).
+    exposure_s : exposure time of one field, s (its timestamp is mid-exposure).
+    supersample : sub-samples per pixel side for LED coverage.
+    noise_pool : draw noise as random windows of a seeded pool of four fields (fast) instead of
+        fresh draws per pixel.
+    """
+
+    led_peak: float = 230.0
+    cube_grey: float = 50.0
+    read_noise: float = 1.0
+    shot_gain: float = 0.0
+    saturation: float = 255.0
+    bit_depth: int = 8
+    blur_sigma_px: float = 0.0
+    bloom_fraction: float = 0.0
+    bloom_sigma_px: float = 3.0
+    motion_blur_samples: int = 1
+    exposure_s: float = 0.02
+    supersample: int = 8
+    noise_pool: bool = True
+
+
+def led_windows(cam: CameraIntrinsics, centres_cam: np.ndarray, radius_m: float,
+                pad_px: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """Window layout for LED images: origins ``(M, 2)``, uv ``(M, 2)``, radii ``(M, 2)`` (px) and
+    the common window height and width."""
+    uv = cam.project(centres_cam)
+    z = centres_cam[:, 2]
+    radii = np.stack([cam.fx * radius_m / z, cam.fy * radius_m / z], -1)
+    half = np.ceil(radii.max(axis=0)).astype(int) + pad_px
+    ww, wh = 2 * half[0] + 1, 2 * half[1] + 1
+    origins = np.rint(uv).astype(int) - half
+    return origins, uv, radii, int(wh), int(ww)
+
+
+def led_coverage(uv: np.ndarray, radii: np.ndarray, origins: np.ndarray, wh: int, ww: int,
+                 supersample: int) -> np.ndarray:
+    """Fraction of each window pixel covered by each LED's ellipse, ``(M, wh, ww)``.
+
+    Parameters
+    ----------
+    uv : (M, 2) ellipse centres, px.  radii : (M, 2) semi-axes, px.
+    origins : (M, 2) top-left pixel of each window.  supersample : sub-samples per pixel side.
+    """
+    n = supersample
+    offs = (np.arange(n) + 0.5) / n - 0.5
+    su = (np.arange(ww)[:, None] + offs).ravel()                   # (ww·n,)
+    sv = (np.arange(wh)[:, None] + offs).ravel()                   # (wh·n,)
+    du = (origins[:, 0, None] + su[None, :] - uv[:, 0, None]) / radii[:, 0, None]
+    dv = (origins[:, 1, None] + sv[None, :] - uv[:, 1, None]) / radii[:, 1, None]
+    inside = (du[:, None, :] ** 2 + dv[:, :, None] ** 2) <= 1.0     # (M, wh·n, ww·n)
+    return inside.reshape(len(uv), wh, n, ww, n).mean(axis=(2, 4), dtype=np.float32)
+
+
+def composite_leds(image: np.ndarray, cam: CameraIntrinsics, centres_cam: np.ndarray,
+                   radius_m: float, sensor: SensorModel, depth_m: np.ndarray | None = None,
+                   image_origin: tuple[int, int] = (0, 0)) -> None:
+    """Add LED images to ``image`` (float32, modified in place).
+
+    Parameters
+    ----------
+    image : (H, W) float32 scene (grey levels) in the grid of ``cam``, offset by ``image_origin``.
+    cam : intrinsics of the full field.
+    centres_cam : (S, M, 3) LED centres in the camera frame (m) at S sub-exposure times (S = 1:
+        no motion blur); only LEDs to draw.
+    radius_m : LED radius, m.
+    depth_m : (H, W) camera-frame depth of the rendered scene, m (None: no occlusion).
+    image_origin : ``(x0, y0)`` of ``image`` in the field (for regions of interest).
+    """
+    centres_cam = np.asarray(centres_cam, dtype=float)
+    if centres_cam.ndim == 2:
+        centres_cam = centres_cam[None]
+    s, m, _ = centres_cam.shape
+    if m == 0:
+        return
+    pad = 2 + int(np.ceil(3 * max(sensor.blur_sigma_px, 0.0)))
+    h, w = image.shape
+    x0i, y0i = image_origin
+    acc = None
+    for k in range(s):
+        origins, uv, radii, wh, ww = led_windows(cam, centres_cam[k], radius_m, pad)
+        if acc is None:
+            org0, wh0, ww0 = origins, wh, ww
+            acc = np.zeros((m, wh, ww), np.float32)
+        cov = led_coverage(uv, radii, org0, wh0, ww0, sensor.supersample)
+        acc += cov
+    cov = acc / s
+    z_front = centres_cam[s // 2, :, 2] - radius_m
+    for i in range(m):
+        x0, y0 = org0[i, 0] - x0i, org0[i, 1] - y0i
+        xa, ya, xb, yb = max(x0, 0), max(y0, 0), min(x0 + ww0, w), min(y0 + wh0, h)
+        if xa >= xb or ya >= yb:
+            continue
+        c = cov[i, ya - y0: yb - y0, xa - x0: xb - x0]
+        if depth_m is not None:
+            c = c * (depth_m[ya:yb, xa:xb] >= z_front[i])
+        if sensor.blur_sigma_px > 0:
+            import cv2
+
+            c = cv2.GaussianBlur(c, (0, 0), sensor.blur_sigma_px)
+        # The LED is in front of the scene: it covers it ("over" compositing).
+        region = image[ya:yb, xa:xb]
+        region += c * (sensor.led_peak - region)
+    if sensor.bloom_fraction > 0 and sensor.led_peak > sensor.saturation:
+        _bloom(image, cam, centres_cam[s // 2], sensor, image_origin)
+
+
+def _bloom(image: np.ndarray, cam: CameraIntrinsics, centres_cam: np.ndarray,
+           sensor: SensorModel, image_origin: tuple[int, int]) -> None:
+    amp = sensor.bloom_fraction * (sensor.led_peak - sensor.saturation)
+    sig = sensor.bloom_sigma_px
+    half = int(np.ceil(4 * sig))
+    uv = cam.project(centres_cam)
+    h, w = image.shape
+    for u, v in uv:
+        cu, cv_ = int(round(u)) - image_origin[0], int(round(v)) - image_origin[1]
+        ya, yb = max(cv_ - half, 0), min(cv_ + half + 1, h)
+        xa, xb = max(cu - half, 0), min(cu + half + 1, w)
+        if xa >= xb or ya >= yb:
+            continue
+        yy, xx = np.mgrid[ya:yb, xa:xb]
+        g = np.exp(-(((xx + image_origin[0] - u) ** 2) + (yy + image_origin[1] - v) ** 2)
+                   / (2 * sig * sig))
+        image[ya:yb, xa:xb] += (amp * g).astype(np.float32)
+
+
+class NoiseSource:
+    """Seeded read and shot noise for whole fields.
+
+    With ``pool``, standard-normal noise is drawn once for four fields and each field takes a
+    window at a random offset (about 20× faster than fresh draws); otherwise fresh draws.
+    """
+
+    def __init__(self, shape: tuple[int, int], rng: np.random.Generator, pool: bool = True):
+        self.shape, self.rng, self.pool = shape, rng, pool
+        h, w = shape
+        self._pool = rng.standard_normal((2 * h + 1, 2 * w + 1), dtype=np.float32) if pool \
+            else None
+
+    def normal(self) -> np.ndarray:
+        """A standard-normal field (H, W), float32 (a view when pooled: do not modify)."""
+        h, w = self.shape
+        if self._pool is None:
+            return self.rng.standard_normal(self.shape, dtype=np.float32)
+        y, x = self.rng.integers(0, h + 1), self.rng.integers(0, w + 1)
+        return self._pool[y:y + h, x:x + w]
+
+
+def finish(image: np.ndarray, sensor: SensorModel, noise: NoiseSource | None) -> np.ndarray:
+    """Noise, saturation and quantisation: float32 scene → uint8 or uint16 image."""
+    img = image
+    if noise is not None and sensor.read_noise > 0:
+        img = img + sensor.read_noise * noise.normal()
+    if noise is not None and sensor.shot_gain > 0:
+        img = img + np.sqrt(np.maximum(image, 0.0) / sensor.shot_gain) * noise.normal()
+    dtype = np.uint16 if sensor.bit_depth == 16 else np.uint8
+    out = np.clip(img, 0.0, sensor.saturation)
+    return np.rint(out, out=out).astype(dtype)
