@@ -18,3 +18,10 @@ def cube():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+from hypothesis import settings  # noqa: E402
+
+# Shared machines are noisy: property tests are judged on their properties, never on time.
+settings.register_profile("vsvision", deadline=None)
+settings.load_profile("vsvision")

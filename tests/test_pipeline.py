@@ -10,27 +10,33 @@ from vsvision.vision.score import score_files
 from vsvision.vision.synthetic import sample_sequence
 
 
-def test_extract_on_the_committed_sequence_scores_against_its_truth(tmp_path, cam, cube):
+def test_extract_on_the_committed_rendered_sequence_scores_against_its_truth(tmp_path, cam,
+                                                                              cube):
+    """Regression: the rendered helix start in data/sample, scored against its truth and
+    against the score recorded when it was made."""
+    import json
+
     out = tmp_path / "x.csv"
     n = extract([resource("data", "sample")], out, cam, cube, progress=False)
     assert n == 40
     rows = read_extracted(out)
     assert rows and set(rows[0]) == set(CSV_COLUMNS)
+    assert {r["field"] for r in rows} == {"even", "odd"}
     sc = score_files(out, resource("data", "sample") / "truth.csv")
     assert sc.missed == 0 and sc.spurious == 0 and sc.label_errors == 0
-    assert sc.n_matched == sc.n_truth > 200
+    assert sc.n_matched == sc.n_truth == 160
     assert sc.rms_px <= 0.015 and sc.max_px <= 0.05
     assert abs(sc.bias_u_px) < 0.005 and abs(sc.bias_v_px) < 0.005
+    want = json.loads((resource("data", "sample") / "expected_score.json").read_text())
+    for key in ("rms_px", "max_px", "rms_u_px", "rms_v_px"):
+        assert getattr(sc, key) == pytest.approx(want[key], abs=2e-3), key
 
 
-def test_committed_sequence_is_reproducible():
-    """The committed fields are exactly what the generator draws (seeded)."""
-    from vsvision.vision.readers import read_image
-
-    folder = resource("data", "sample")
-    for k, img, _, _ in sample_sequence(40, 0):
-        if k in (0, 39):
-            assert (read_image(folder / f"f{k:06d}_even.png") == img).all()
+def test_only_the_fields_asked_for(tmp_path, cam, cube):
+    out = tmp_path / "x.csv"
+    assert extract([resource("data", "sample")], out, cam, cube, field="odd",
+                   progress=False) == 40
+    assert {r["field"] for r in read_extracted(out)} == {"odd"}
 
 
 def test_missing_led_rows_and_overlay(tmp_path, cam, cube):

@@ -71,11 +71,38 @@ def _vision(repeat: int) -> Iterator[tuple[str, float]]:
         yield "vsvision extract on a .npy stack, per field", t / 200
 
 
+def _sim(repeat: int) -> Iterator[tuple[str, float]]:
+    from .experiment.config import load_experiment
+    from .experiment.setup import build_setup
+
+    cfg, path = load_experiment("helix")
+    setup = build_setup(cfg, path)
+    world = setup.make_world(np.random.default_rng(0))
+    n = max(3, repeat // 100)
+    try:
+        world.fast = False
+        yield "render full-fidelity 512x256 field, helix start", median_time(
+            lambda: world.render_field("even"), n, rounds=5)
+        world.fast = True
+        yield "render fast mode (regions of interest)", median_time(
+            lambda: world.render_field("even"), n, rounds=5)
+        screw = np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.0])
+        yield "plant step of 40 ms (8 substeps)", median_time(
+            lambda: world.step(screw, 0.04), n, rounds=5)
+    finally:
+        world.close()
+
+
 def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
     """Run the named benchmarks; yield one formatted line each (median, µs)."""
     import cv2
 
-    yield f"# median times, 1 OpenCV thread ({cv2.getNumThreads()}), numpy {np.__version__}"
+    from .vision import detect  # noqa: F401  (sets OpenCV to one thread)
+
+    yield f"# median times; OpenCV threads {cv2.getNumThreads()}, numpy {np.__version__}"
     if what in ("vision", "all"):
         for name, t in _vision(repeat):
+            yield f"{name:48s} {t * 1e6:9.1f} us"
+    if what in ("sim", "all"):
+        for name, t in _sim(repeat):
             yield f"{name:48s} {t * 1e6:9.1f} us"

@@ -32,6 +32,37 @@ def cmd_extract(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def parse_sets(items: list[str] | None) -> dict:
+    """``--set a.b=VALUE`` pairs → {dotted key: value}, VALUE a TOML literal."""
+    import tomllib
+
+    from .errors import ConfigError
+
+    out: dict = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            raise ConfigError(f"--set {item!r}: {value!r} is not a TOML value "
+                              f"(quote strings: key='text')") from None
+    return out
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from .experiment.config import load_experiment
+    from .experiment.render import render_sequence
+    from .experiment.setup import build_setup
+
+    cfg, path = load_experiment(args.experiment, parse_sets(args.set))
+    n = render_sequence(build_setup(cfg, path), args.out, args.frames, args.interlaced,
+                        args.seed)
+    print(f"{n} frames -> {args.out}")
+    return EXIT_OK
+
+
 def cmd_score(args: argparse.Namespace) -> int:
     from .vision.score import score_files
 
@@ -74,6 +105,18 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--overlay", metavar="DIR", help="write each image with centroids drawn")
     e.set_defaults(func=cmd_extract)
 
+    r = sub.add_parser("render", help="render an experiment's camera motion open-loop, "
+                                      "with ground truth")
+    r.add_argument("experiment", help="experiment name (helix) or TOML file")
+    r.add_argument("--out", required=True, metavar="DIR", help="folder written")
+    r.add_argument("--frames", type=int, help="number of frames (default: the duration's)")
+    r.add_argument("--interlaced", action="store_true",
+                   help="write interlaced 512x512 frames instead of separate fields")
+    r.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a setting, e.g. --set sensor.read_noise=2.0 (repeatable)")
+    r.set_defaults(func=cmd_render)
+
     s = sub.add_parser("score", help="judge an extraction CSV against rendered ground truth")
     s.add_argument("extracted", help="CSV written by 'vsvision extract'")
     s.add_argument("truth", help="truth.csv written by 'vsvision render'")
@@ -83,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_score)
 
     b = sub.add_parser("bench", help="measure the speed of the pipeline's stages (medians)")
-    b.add_argument("what", nargs="?", default="vision", choices=["vision", "all"])
+    b.add_argument("what", nargs="?", default="vision", choices=["vision", "sim", "all"])
     b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")
     b.set_defaults(func=cmd_bench)
     return p

@@ -22,8 +22,28 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True, frozen=True)
 
 
-def _describe(err: dict) -> str:
-    loc = ".".join(str(p) for p in err.get("loc", ()) if not isinstance(p, int)) or "(top level)"
+def _key_path(loc: tuple, data: object) -> str:
+    """Dotted key of a pydantic error location, without the tags of tagged unions (a location
+    part that is not a key of the data at that level)."""
+    parts: list[str] = []
+    node = data
+    for p in loc:
+        if isinstance(node, dict) and p in node:
+            parts.append(str(p))
+            node = node[p]
+        elif isinstance(node, list) and isinstance(p, int) and p < len(node):
+            parts[-1:] = [f"{parts[-1]}[{p}]"] if parts else [f"[{p}]"]
+            node = node[p]
+        elif isinstance(node, dict) and node.get("type") == p:
+            continue                                    # a union's tag
+        else:
+            parts.append(str(p))
+            node = None
+    return ".".join(parts)
+
+
+def _describe(err: dict, data: object = None) -> str:
+    loc = _key_path(tuple(err.get("loc", ())), data) or "(top level)"
     msg = err.get("msg", "invalid")
     if err.get("type") == "extra_forbidden":
         return f"unknown key '{loc}'"
@@ -47,4 +67,4 @@ def validate(model: type[M], data: Any, source: str = "<config>") -> M:
     except ValidationError as exc:
         errs = exc.errors()
         more = f" (+{len(errs) - 1} more)" if len(errs) > 1 else ""
-        raise ConfigError(f"{source}: {_describe(errs[0])}{more}") from None
+        raise ConfigError(f"{source}: {_describe(errs[0], data)}{more}") from None

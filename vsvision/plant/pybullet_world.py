@@ -27,6 +27,8 @@ from .kinematics import Chain, gantry_ik, rpy_to_matrix
 from .sensor import NoiseSource, SensorModel, composite_leds, finish
 
 NEAR_M, FAR_M = 0.05, 5.0
+#: Half-size of the regions of interest of the fast mode, px (covers a detection window).
+ROI_HALF_PX = 16
 
 
 def projection_matrix(cam: CameraIntrinsics, near: float = NEAR_M, far: float = FAR_M) -> list:
@@ -268,7 +270,8 @@ class PyBulletWorld:
         cam_from_cube = invert_pose(pose) @ self.world_from_cube
         pts = self.cube.points_in_camera(cam_from_cube)
         uv = cam.project(pts)
-        draw = (pts[:, 2] > 0.05) & (self.cube.facing_cos(invert_pose(cam_from_cube)) > -0.2) & \
+        # LEDs whose sides are both turned away (beyond ~93°) are behind the cube: not drawn.
+        draw = (pts[:, 2] > 0.05) & (self.cube.facing_cos(invert_pose(cam_from_cube)) > -0.05) & \
             cam.in_image(uv, -10.0)
         s = self.sensor.motion_blur_samples
         if s > 1:
@@ -280,17 +283,20 @@ class PyBulletWorld:
             grey, z = self._scene(cam, pose)
             composite_leds(grey, cam, centres, self.cube.led_radius_m, self.sensor, z)
             return finish(grey, self.sensor, self.noise)
+        # Regions of interest: the scene is rendered only around the LEDs drawn (a black
+        # field elsewhere); the LEDs are then composited as in a full render.
         img = np.zeros(cam.shape, np.float32)
+        depth = np.full(cam.shape, FAR_M, np.float32)
+        half = ROI_HALF_PX
         for c in np.rint(uv[draw]).astype(int):
-            half = 16
             x0, y0 = max(c[0] - half, 0), max(c[1] - half, 0)
             x1, y1 = min(c[0] + half + 1, cam.width), min(c[1] + half + 1, cam.height)
             if x1 <= x0 or y1 <= y0:
                 continue
             grey, z = self._scene(cam, pose, (x0, y0, x1 - x0, y1 - y0))
             img[y0:y1, x0:x1] = grey
-            composite_leds(img[y0:y1, x0:x1], cam, centres, self.cube.led_radius_m, self.sensor,
-                           z, image_origin=(x0, y0))
+            depth[y0:y1, x0:x1] = z
+        composite_leds(img, cam, centres, self.cube.led_radius_m, self.sensor, depth)
         return finish(img, self.sensor, self.noise)
 
 

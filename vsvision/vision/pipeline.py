@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import io
 import os
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,18 +75,19 @@ class VisionPipeline:
                  gate_px: float = 8.0) -> None:
         self.field_cam, self.cube, self.field = field_cam, cube, field
         self.face, self.detector, self.gate_px = face, detector or DetectorParams(), gate_px
-        self._labeller: LedLabeller | None = None
-        self._cam: CameraIntrinsics | None = None
+        self._labellers: dict[str, LedLabeller] = {}
 
-    def process(self, image: np.ndarray, frame: int, source: str = "image") -> FieldResult:
-        """Measure one input image (a field or an interlaced frame)."""
-        img, name, cam = select_field(image, self.field, self.field_cam, source)
-        if self._labeller is None or cam != self._cam:
-            self._labeller = LedLabeller(cam, self.cube, self.face, self.gate_px)
-            self._cam = cam
-        expected = self._labeller.expected()
+    def process(self, image: np.ndarray, frame: int, source: str = "image",
+                field: str | None = None) -> FieldResult:
+        """Measure one input image (a field or an interlaced frame); ``field`` overrides the
+        pipeline's field choice for this image (e.g. a file known to be an odd field)."""
+        img, name, cam = select_field(image, field or self.field, self.field_cam, source)
+        lab = self._labellers.get(name)
+        if lab is None:
+            lab = self._labellers[name] = LedLabeller(cam, self.cube, self.face, self.gate_px)
+        expected = lab.expected()
         blobs = detect(img, self.detector)
-        ids = self._labeller.update(blobs.uv, blobs.quality != MERGED)
+        ids = lab.update(blobs.uv, blobs.quality != MERGED)
         found = np.zeros(8, bool)
         found[ids[ids >= 0]] = True
         missing = np.flatnonzero(expected & ~found)
@@ -128,6 +130,16 @@ def write_csv(path: str | os.PathLike, rows: list[tuple]) -> None:
     write_text_atomic(path, buf.getvalue())
 
 
+_FIELD_NAME = re.compile(r"f(\d+)_(even|odd)\.[A-Za-z0-9]+$")
+
+
+def _named_field(source: str, index: int) -> tuple[int, str | None]:
+    """Frame number and parity of a field file named as ``vsvision render`` names them
+    (``fNNNNNN_even.png``); otherwise the input's index and no parity."""
+    m = _FIELD_NAME.search(source)
+    return (int(m.group(1)), m.group(2)) if m else (index, None)
+
+
 def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
             field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto", face: str = "front",
             overlay_dir: str | os.PathLike | None = None, detector: DetectorParams | None = None,
@@ -138,6 +150,9 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
     Parameters
     ----------
     inputs : folders, image files, videos or ``.npy``/``.npz`` stacks (see :mod:`.readers`).
+        Files named as ``vsvision render`` writes fields (``fNNNNNN_even.png``,
+        ``fNNNNNN_odd.png``) keep their frame number and parity; with ``field`` even or odd,
+        only those fields are measured.
     out_csv : the CSV file written (columns :data:`CSV_COLUMNS`; coordinates in the field's own
         pixel grid).
     field_cam, cube : the camera's even-field intrinsics and the target model.
@@ -166,7 +181,11 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
     ov = Path(overlay_dir) if overlay_dir is not None else None
     try:
         for k, (source, img) in enumerate(iter_images(list(inputs))):
-            res = pipe.process(img, k, source)
+            frame, parity = _named_field(source, k)
+            if parity is not None and field in ("even", "odd") and parity != field:
+                bar.update(1)
+                continue
+            res = pipe.process(img, frame, source, parity if field == "auto" else None)
             rows.extend(result_rows(res))
             if ov is not None:
                 ok, png = cv2.imencode(".png", draw_overlay(

@@ -1,0 +1,149 @@
+import numpy as np
+import pytest
+
+from vsvision.errors import ConfigError
+from vsvision.experiment.config import load_experiment
+from vsvision.experiment.setup import build_setup
+from vsvision.geometry import invert_pose, se3_exp
+from vsvision.vision.detect import detect
+
+
+@pytest.fixture(scope="module")
+def setup():
+    cfg, path = load_experiment("helix", {"sensor.read_noise": 0.0})
+    return build_setup(cfg, path)
+
+
+@pytest.fixture
+def world(setup):
+    w = setup.make_world(np.random.default_rng(0))
+    yield w
+    w.close()
+
+
+def test_forward_kinematics_against_numpy_chain(world, rng):
+    for _ in range(10):
+        q = rng.uniform(world.chain.lower * 0.5, world.chain.upper * 0.5)
+        world.q = q
+        world._apply_q()
+        assert world.world_from_cam == pytest.approx(world.chain.fk(q), abs=1e-6)
+        eff = world.chain.fk(q, upto="effector")
+        assert world.world_from_effector == pytest.approx(eff, abs=1e-6)
+        assert world.world_from_effector @ world.effector_from_cam == \
+            pytest.approx(world.world_from_cam, abs=1e-6)
+
+
+def test_reset_places_the_camera(world, setup):
+    assert world.world_from_cam == pytest.approx(setup.world_from_cam0, abs=1e-6)  # float32
+    cam_from_cube = world.cam_from_cube
+    assert cam_from_cube[2, 3] == pytest.approx(0.675 + 0.125)
+
+
+def test_constant_screw_follows_the_exponential(world, setup):
+    screw = np.array([0.02, -0.01, 0.03, 0.05, -0.1, 0.08])
+    for _ in range(25):
+        rep = world.step(screw, 0.04)
+        assert not rep.velocity_saturated and not rep.position_limited
+    want = setup.world_from_cam0 @ se3_exp(screw, 1.0)
+    assert world.world_from_cam == pytest.approx(want, abs=2e-4)
+    assert world.time_s == pytest.approx(1.0)
+
+
+def test_velocity_limits_enforced_and_reported(world):
+    p0 = world.world_from_cam[:3, 3].copy()
+    rep = world.step(np.array([0.0, 0.0, 0.5, 0, 0, 0]), 0.1)      # 0.5 m/s forward
+    assert rep.velocity_saturated and rep.scale == pytest.approx(0.4, rel=1e-3)
+    dist = np.linalg.norm(world.world_from_cam[:3, 3] - p0)
+    assert dist == pytest.approx(0.02, rel=1e-2)                   # 0.2 m/s for 0.1 s
+    rep = world.step(np.array([0.0, 0, 0, 0, 0, 2.0]), 0.1)        # 2 rad/s roll
+    assert rep.velocity_saturated
+
+
+def test_position_limits_enforced_and_reported(world):
+    hit = False
+    for _ in range(60):
+        rep = world.step(np.array([0.0, 0.19, 0.0, 0, 0, 0]), 0.1)  # down, towards q3's limit
+        hit |= rep.position_limited
+    assert hit
+    assert world.q[2] == pytest.approx(world.chain.lower[2])
+
+
+def test_start_pose_outside_limits(setup):
+    w = setup.make_world(np.random.default_rng(0))
+    try:
+        with pytest.raises(ConfigError, match="joint limits"):
+            w.reset(setup.world_from_cam0 @ se3_exp(np.array([0, 0, -2.0, 0, 0, 0]), 1.0))
+    finally:
+        w.close()
+
+
+def test_determinism_with_a_seed():
+    cfg, path = load_experiment("helix")
+    s = build_setup(cfg, path)
+    imgs = []
+    for seed in (5, 5, 6):
+        w = s.make_world(np.random.default_rng(seed))
+        imgs.append(w.render_field("even"))
+        w.close()
+    assert (imgs[0] == imgs[1]).all()
+    assert (imgs[0] != imgs[2]).any()
+
+
+def poses_around_start(setup, rng, n, rot=0.15):
+    for _ in range(n):
+        pert = np.concatenate([rng.uniform(-0.1, 0.1, 2), rng.uniform(-0.15, 0.15, 1),
+                               rng.uniform(-rot, rot, 3)])
+        yield setup.world_from_cam0 @ se3_exp(pert, 1.0)
+
+
+def rendered_errors(world, poses, fast=False):
+    world.fast = fast
+    cam = world.field_cams["even"]
+    errs = []
+    for pose in poses:
+        img = world.render_field("even", pose)
+        uv, vis = world.led_truth("even", pose)
+        blobs = detect(img)
+        for i in np.flatnonzero(vis):
+            others = np.delete(uv[vis], np.flatnonzero(np.flatnonzero(vis) == i), axis=0)
+            if (len(others) and np.linalg.norm(others - uv[i], axis=1).min() < 12) or \
+                    not cam.in_image(uv[i], 8.0):
+                continue                      # merged with another LED, or at the border
+            d = np.linalg.norm(blobs.uv - uv[i], axis=1)
+            assert d.min() < 0.5, "an LED in view was not found"
+            errs.append(blobs.uv[d.argmin()] - uv[i])
+    return np.array(errs)
+
+
+def test_rendered_centroids_match_the_analytic_projection(world, setup):
+    """Issue #3's bound, through the #2 pipeline: noise-free, mean bias <= 0.01 px and
+    RMS <= 0.03 px over random poses; the fast mode measures the same."""
+    rng = np.random.default_rng(1)
+    poses = list(poses_around_start(setup, rng, 40))
+    e = rendered_errors(world, poses)
+    assert len(e) > 120
+    assert np.abs(e.mean(axis=0)).max() <= 0.01
+    assert np.sqrt((e**2).sum(axis=1).mean()) <= 0.03
+    ef = rendered_errors(world, poses, fast=True)
+    assert ef == pytest.approx(e, abs=1e-9)
+
+
+def test_leds_partly_hidden_at_grazing_views(world, setup):
+    """Seen past the edge, LEDs of the far side are partly hidden by the cube: found, with
+    a bias of a fraction of a pixel (reported, bounded loosely)."""
+    cube = world.cube
+    errs = []
+    for yaw in np.linspace(0.35, 0.7, 8):
+        cube_from_cam = cube.nominal_view("front", 0.675, yaw)
+        pose = world.world_from_cube @ cube_from_cam
+        cam_from_cube = invert_pose(cube_from_cam)
+        cos = cube.facing_cos(invert_pose(cam_from_cube))
+        img = world.render_field("even", pose)
+        uv, vis = world.led_truth("even", pose)
+        blobs = detect(img)
+        for i in np.flatnonzero(vis & (cos < 0.7)):
+            d = np.linalg.norm(blobs.uv - uv[i], axis=1)
+            if d.min() < 2:
+                errs.append(d.min())
+    assert len(errs) >= 8
+    assert np.mean(errs) < 1.0
