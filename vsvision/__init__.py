@@ -6,6 +6,7 @@ where they are used.
 """
 
 from .camera import CameraIntrinsics, load_camera
+from .control.interaction import interaction_matrix, interaction_matrix_px
 from .errors import ConfigError, InputError, SafeStop, VsvisionError
 
 __version__ = "0.1.0"
@@ -17,5 +18,7 @@ __all__ = [
     "SafeStop",
     "VsvisionError",
     "__version__",
+    "interaction_matrix",
+    "interaction_matrix_px",
     "load_camera",
 ]

@@ -1,0 +1,1 @@
+"""Control: the point interaction matrix and (from #4) the tracking law of eq. 4."""
