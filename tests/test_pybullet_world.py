@@ -130,7 +130,7 @@ def test_rendered_centroids_match_the_analytic_projection(world, setup):
 
 def test_leds_partly_hidden_at_grazing_views(world, setup):
     """Seen past the edge, LEDs of the far side are partly hidden by the cube: found, with
-    a bias of a fraction of a pixel (reported, bounded loosely)."""
+    a bias of a fraction of a pixel (measured: mean 0.07 px, max 0.24 px)."""
     cube = world.cube
     errs = []
     for yaw in np.linspace(0.35, 0.7, 8):
@@ -146,4 +146,4 @@ def test_leds_partly_hidden_at_grazing_views(world, setup):
             if d.min() < 2:
                 errs.append(d.min())
     assert len(errs) >= 8
-    assert np.mean(errs) < 1.0
+    assert np.mean(errs) < 0.15 and np.max(errs) < 0.5
