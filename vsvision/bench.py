@@ -51,14 +51,14 @@ def _vision(repeat: int) -> Iterator[tuple[str, float]]:
         b = detect(view)
         lab.update(b.uv)
 
-    yield "detect + label (Hungarian + pose) 4 LEDs", median_time(detect_label, repeat)
+    yield "detect + label from prediction (Hungarian) 4 LEDs", median_time(detect_label, repeat)
 
     def detect_cold() -> None:
         b = detect(view)
         lab.reset()
         lab.update(b.uv)
 
-    yield "detect + cold-start label 4 LEDs", median_time(detect_cold, repeat)
+    yield "detect + cold-start label (pose-checked) 4 LEDs", median_time(detect_cold, repeat)
     pred = centers + 0.4
     yield "window tracking of 8 LEDs", median_time(
         lambda: track_windows(img, pred, noise_sigma=1.5), repeat)
