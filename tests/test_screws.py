@@ -30,3 +30,42 @@ def test_constant_screw():
     assert c.start_from_cam(np.array([2.0]))[0] == pytest.approx(
         se3_exp(np.array(c.screw), 2.0))
     assert c.screw_at([0.0, 1.0]).shape == (2, 6)
+
+
+def test_rotation_about_a_point_keeps_it_fixed():
+    from vsvision.geometry import transform_points
+    from vsvision.reference.screws import rotation_about_axis
+
+    rot = rotation_about_axis(-np.pi / 5, [0, 1, 0], [0, 0, 0.675])
+    assert rot.screw[:3] == pytest.approx([np.pi / 5 * 0.675, 0, 0])     # V = -ω r̃ d
+    pose = rot.start_from_cam(np.array([2.5]))[0]                         # π/2 about the edge
+    d = np.array([[0, 0, 0.675]])
+    assert transform_points(invert_pose(pose), d) == pytest.approx(d, abs=1e-12)
+    assert pose[:3, 2] == pytest.approx([-1, 0, 0], abs=1e-12)           # turned to look at -x
+
+
+def test_sigmoid_blend_ends_and_antisymmetry():
+    from vsvision.reference.screws import sigmoid_blend
+
+    assert sigmoid_blend(0.0, 1.6) == pytest.approx(1.0)
+    assert sigmoid_blend(1.6, 1.6) == pytest.approx(0.0)
+    a = np.linspace(0, 0.8, 9)
+    assert sigmoid_blend(0.8 + a, 1.6) == pytest.approx(1 - sigmoid_blend(0.8 - a, 1.6))
+    assert (np.diff(sigmoid_blend(np.linspace(0, 1.6, 50), 1.6)) < 0).all()
+
+
+def test_sequence_keeps_each_segments_displacement():
+    from vsvision.reference.screws import Sequence, rotation_about_axis
+
+    rot = rotation_about_axis(-np.pi / 5, [0, 1, 0], [0, 0, 0.675]).screw
+    seq = Sequence(((0.02, 0, 0, 0, 0, 0), rot, (0.02, 0, 0, 0, 0, 0)), (6.25, 2.5, 6.25), 1.6)
+    end = seq.start_from_cam(np.array([seq.duration_s]))[0]
+    # without blends: translate, rotate about the edge, translate
+    plain = (se3_exp(np.array([0.02, 0, 0, 0, 0, 0]), 6.25) @ se3_exp(np.array(rot), 2.5)
+             @ se3_exp(np.array([0.02, 0, 0, 0, 0, 0]), 6.25))
+    assert end[:3, :3] == pytest.approx(plain[:3, :3], abs=1e-6)
+    assert end[:3, 3] == pytest.approx(plain[:3, 3], abs=2e-3)
+    v = body_velocity(seq.start_from_cam, 6.0, 1e-4)
+    assert v == pytest.approx(seq.screw_at(6.0)[0], abs=1e-4)
+    assert seq.screw_at(np.array([6.25]))[0] == pytest.approx(0.5 * (np.array(
+        [0.02, 0, 0, 0, 0, 0]) + np.array(rot)))
