@@ -24,3 +24,58 @@ def test_overrides_and_paths(tmp_path):
     assert resolve("cube.toml", tmp_path, "sim").name == "cube.toml"
     with pytest.raises(ConfigError, match="not a table"):
         load_experiment("helix", {"name.x": 1})
+
+
+def test_cube_edge_path_around_the_edge():
+    import numpy as np
+
+    from vsvision.experiment.setup import build_setup
+    from vsvision.geometry import invert_pose
+
+    cfg, path = load_experiment("cube_edge")
+    s = build_setup(cfg, path)
+    end = s.motion.start_from_cam(np.array([15.0]))[0]
+    cube_from_cam = invert_pose(invert_pose(s.world_from_cam0) @ s.world_from_cube) @ end
+    # ends facing the centre of side 2 (the right side) at 67.5 cm, looking along -x
+    assert cube_from_cam[:3, 3] == pytest.approx([0.8, 0.0, 0.0], abs=2e-3)
+    assert cube_from_cam[:3, 2] == pytest.approx([-1.0, 0.0, 0.0], abs=1e-6)
+
+
+def test_cube_edge_open_loop_hits_the_velocity_limits_only_while_turning():
+    """π/5 rad/s about an edge 67.5 cm away needs the camera to move at 0.42 m/s, above the
+    robot's 0.2 m/s per axis (NOTES.md's choices): the plant saturates, and says so, only
+    while turning; the translations run within the limits."""
+    import numpy as np
+
+    from vsvision.experiment.setup import build_setup
+
+    cfg, path = load_experiment("cube_edge")
+    s = build_setup(cfg, path)
+    w = s.make_world(np.random.default_rng(0))
+    try:
+        saturated = []
+        for k in range(375):
+            t = k * 0.04
+            rep = w.step(s.motion.screw_at(t + 0.02)[0], 0.04)
+            saturated.append(rep.velocity_saturated)
+            assert not rep.position_limited
+        sat_t = np.flatnonzero(saturated) * 0.04
+        assert len(sat_t) > 20
+        assert sat_t.min() > 6.25 - 0.8 - 0.04 and sat_t.max() < 8.75 + 0.8
+    finally:
+        w.close()
+
+
+def test_bad_sequence(tmp_path):
+    from vsvision.experiment.setup import build_setup
+
+    p = tmp_path / "e.toml"
+    p.write_text('[motion]\ntype = "sequence"\nblend_s = 3.0\n[[motion.segments]]\n'
+                 'kind = "translation"\nvelocity_m_s = [0.01, 0.0, 0.0]\nduration_s = 1.0\n')
+    cfg, path = load_experiment(str(p))
+    with pytest.raises(ConfigError, match="blend_s"):
+        build_setup(cfg, path)
+    p.write_text('[motion]\ntype = "sequence"\n[[motion.segments]]\nkind = "spin"\n'
+                 'duration_s = 1.0\n')
+    with pytest.raises(ConfigError, match="motion.segments"):
+        load_experiment(str(p))

@@ -105,7 +105,37 @@ class HelixMotion(Strict):
     vz_m_s: float = Field(default=0.02, ge=-1, le=1)
 
 
-Motion = Annotated[ConstantMotion | HelixMotion, Field(discriminator="type")]
+class TranslationSegment(Strict):
+    """A translation at ``velocity_m_s`` (camera frame) for ``duration_s``."""
+
+    kind: Literal["translation"]
+    velocity_m_s: Vec3
+    duration_s: float = Field(gt=0, le=3600)
+
+
+class RotationSegment(Strict):
+    """A rotation at ``omega_rad_s`` about the unit ``axis`` (camera frame) through
+    ``point_m`` (camera frame, m; e.g. a cube edge on the optical axis), for ``duration_s``
+    (eq. 11)."""
+
+    kind: Literal["rotation"]
+    omega_rad_s: float = Field(ge=-10, le=10)
+    axis: Vec3 = [0.0, 1.0, 0.0]
+    point_m: Vec3 = [0.0, 0.0, 0.675]
+    duration_s: float = Field(gt=0, le=3600)
+
+
+class SequenceMotion(Strict):
+    """Segments linked by the sigmoid blend of eq. 9 over ``blend_s`` (τ) around each
+    junction."""
+
+    type: Literal["sequence"]
+    blend_s: float = Field(default=1.6, ge=0, le=60)
+    segments: Annotated[list[Annotated[TranslationSegment | RotationSegment,
+                                       Field(discriminator="kind")]], Field(min_length=1)]
+
+
+Motion = Annotated[ConstantMotion | HelixMotion | SequenceMotion, Field(discriminator="type")]
 
 
 class ExperimentConfig(Strict):

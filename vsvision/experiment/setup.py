@@ -12,7 +12,7 @@ from ..errors import ConfigError
 from ..geometry import invert_pose, make_pose
 from ..handeye import load_hand_eye
 from ..plant.kinematics import rpy_to_matrix
-from ..reference.screws import ConstantScrew, Helix
+from ..reference.screws import ConstantScrew, Helix, Sequence, rotation_about_axis
 from ..target import LedCube, load_cube
 from .config import ExperimentConfig, resolve
 
@@ -87,6 +87,23 @@ def build_setup(cfg: ExperimentConfig, path: Path) -> Setup:
         motion: object = Helix(m.radius_m, m.angular_frequency_rad_s, m.vz_m_s)
     elif m.type == "constant":
         motion = ConstantScrew(tuple(m.screw))
+    elif m.type == "sequence":
+        screws, durations = [], []
+        for seg in m.segments:
+            if seg.kind == "translation":
+                screws.append((*seg.velocity_m_s, 0.0, 0.0, 0.0))
+            else:
+                if np.linalg.norm(seg.axis) == 0:
+                    raise ConfigError(f"{path}: key 'motion.segments.axis' must not be zero")
+                screws.append(rotation_about_axis(seg.omega_rad_s, np.array(seg.axis),
+                                                  np.array(seg.point_m)).screw)
+            durations.append(seg.duration_s)
+        shortest = min(durations)
+        if m.blend_s > shortest:
+            raise ConfigError(f"{path}: key 'motion.blend_s' ({m.blend_s} s) is longer than the "
+                              f"shortest segment ({shortest} s)")
+        motion = Sequence(tuple(tuple(float(v) for v in sc) for sc in screws),
+                          tuple(durations), m.blend_s)
     else:  # pragma: no cover - the schema allows no other
         raise ConfigError(f"{path}: unknown motion type {m.type!r}")
     return Setup(cfg, path, camera, cube, hand_eye, world_from_cube, world_from_cam0, motion,
