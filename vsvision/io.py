@@ -73,6 +73,17 @@ def save_npz_atomic(path: str | os.PathLike, **arrays: Any) -> None:
     write_bytes_atomic(path, buf.getvalue())
 
 
+def write_csv_atomic(path: str | os.PathLike, header: tuple | list, rows: list) -> None:
+    """Write a CSV table (header row, then ``rows``) atomically."""
+    import csv
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    write_text_atomic(path, buf.getvalue())
+
+
 def write_toml_atomic(path: str | os.PathLike, data: dict) -> None:
     """Write a mapping as TOML, atomically."""
     import tomli_w

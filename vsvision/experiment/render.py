@@ -10,8 +10,6 @@ is interrupted, with every field rendered so far.
 
 from __future__ import annotations
 
-import csv
-import io
 import os
 from pathlib import Path
 
@@ -20,7 +18,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry import pose_to_xyzquat
-from ..io import write_bytes_atomic, write_text_atomic
+from ..io import write_bytes_atomic, write_csv_atomic
 from ..vision.fields import interleave
 from .setup import Setup
 
@@ -35,14 +33,6 @@ def _png(path: Path, img: np.ndarray) -> None:
     if not ok:
         raise InputError(f"{path}: cannot encode image")
     write_bytes_atomic(path, buf.tobytes())
-
-
-def _table(path: Path, header: tuple, rows: list) -> None:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    w.writerows(rows)
-    write_text_atomic(path, buf.getvalue())
 
 
 def advance(world, motion, t0: float, dt: float, substep_s: float) -> None:
@@ -102,6 +92,6 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
             done = k + 1
     finally:
         world.close()
-        _table(out / "truth.csv", TRUTH_COLUMNS, truth)
-        _table(out / "poses.csv", POSE_COLUMNS, poses)
+        write_csv_atomic(out / "truth.csv", TRUTH_COLUMNS, truth)
+        write_csv_atomic(out / "poses.csv", POSE_COLUMNS, poses)
     return done

@@ -20,7 +20,7 @@ import pybullet as pb
 
 from ..camera import CameraIntrinsics
 from ..errors import ConfigError
-from ..geometry import invert_pose, make_pose, move_points, transform_points
+from ..geometry import invert_pose, make_pose, move_points
 from ..target import LedCube
 from . import StepReport
 from .kinematics import Chain, gantry_ik, rpy_to_matrix
@@ -305,5 +305,5 @@ def world_from_cube_pose(position_m: list[float], rpy_rad: list[float]) -> np.nd
     return make_pose(rpy_to_matrix(np.asarray(rpy_rad, dtype=float)), np.asarray(position_m))
 
 
-__all__ = ["PyBulletWorld", "projection_matrix", "transform_points", "view_matrix",
+__all__ = ["PyBulletWorld", "projection_matrix", "view_matrix",
            "world_from_cube_pose"]

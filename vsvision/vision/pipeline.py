@@ -8,7 +8,6 @@ row per blob (and per missing LED), atomically, also when it stops at a bad inpu
 from __future__ import annotations
 
 import csv
-import io
 import os
 import re
 from collections.abc import Callable
@@ -20,7 +19,7 @@ import numpy as np
 
 from ..camera import CameraIntrinsics
 from ..errors import InputError
-from ..io import write_bytes_atomic, write_text_atomic
+from ..io import write_bytes_atomic, write_csv_atomic
 from ..target import LedCube
 from .detect import MERGED, MISSING, QUALITY_NAMES, Blobs, DetectorParams, detect
 from .fields import select_field
@@ -123,11 +122,7 @@ def draw_overlay(image: np.ndarray, res: FieldResult) -> np.ndarray:
 
 def write_csv(path: str | os.PathLike, rows: list[tuple]) -> None:
     """Write extraction rows with the :data:`CSV_COLUMNS` header, atomically."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(CSV_COLUMNS)
-    w.writerows(rows)
-    write_text_atomic(path, buf.getvalue())
+    write_csv_atomic(path, CSV_COLUMNS, rows)
 
 
 _FIELD_NAME = re.compile(r"f(\d+)_(even|odd)\.[A-Za-z0-9]+$")
