@@ -264,9 +264,7 @@ class LedLabeller:
                 lab = np.flatnonzero(ids >= 0)
                 if len(lab) < 4 or len(np.unique(ids[lab])) != len(lab):
                     continue
-                self.uv = np.full((8, 2), np.nan)
-                self.uv[ids[lab]] = uv[lab]
-                pose = self._solve_pose(ids[lab])
+                pose = self._solve_pose(ids[lab], uv[lab])
                 if pose is None:
                     continue
                 err = np.linalg.norm(self.cam.project(transform_points(
@@ -279,7 +277,7 @@ class LedLabeller:
         """Projections (8, 2) and predicted visibility (8,) from a pose fitted to the labelled
         LEDs; ``None`` with fewer than 4 of them."""
         seen = np.flatnonzero(np.isfinite(self.uv[:, 0]))
-        pose = self._solve_pose(seen) if len(seen) >= 4 else None
+        pose = self._solve_pose(seen, self.uv[seen]) if len(seen) >= 4 else None
         self.cam_from_cube = pose
         if pose is None:
             return None
@@ -311,9 +309,11 @@ class LedLabeller:
             self._expected = seen | coast
         self.predicted = pred
 
-    def _solve_pose(self, seen: np.ndarray) -> np.ndarray | None:
-        obj = self.cube.points[seen].astype(np.float64)
-        img = self.uv[seen].astype(np.float64)
+    def _solve_pose(self, ids: np.ndarray, uv: np.ndarray) -> np.ndarray | None:
+        """``cam_from_cube`` (4, 4) fitted (SQPnP) to LEDs ``ids`` (M,) seen at ``uv`` (M, 2) px;
+        ``None`` if the fit fails or puts the cube behind the camera."""
+        obj = self.cube.points[ids].astype(np.float64)
+        img = np.asarray(uv, dtype=np.float64)
         try:
             ok, rvec, tvec = cv2.solvePnP(obj, img, self.cam.K, None, flags=cv2.SOLVEPNP_SQPNP)
         except cv2.error:
