@@ -146,16 +146,15 @@ def auto_threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | N
 
 @functools.lru_cache(maxsize=64)
 def _window_basis(wh: int, ww: int, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flat pixel offsets ``(P,)`` of a window in an image of row ``stride``, the ring-mean
-    vector ``(P,)`` and the moment basis ``(P, 6)`` = ``1, u, v, u², v², uv`` (window px)."""
+    """Flat pixel offsets ``(P,)`` of a window in an image of row ``stride``, the mask of its
+    outer ring ``(P,)`` and the moment basis ``(P, 6)`` = ``1, u, v, u², v², uv`` (window px)."""
     v, u = np.mgrid[:wh, :ww]
     offsets = (v * stride + u).ravel()
     ring = ((v == 0) | (v == wh - 1) | (u == 0) | (u == ww - 1)).ravel()
-    ring_mean = (ring / ring.sum()).astype(np.float32)
     u = u.ravel().astype(np.float32)
     v = v.ravel().astype(np.float32)
     basis = np.stack([np.ones_like(u), u, v, u * u, v * v, u * v], 1)
-    return offsets, ring_mean, basis
+    return offsets, ring, basis
 
 
 @functools.lru_cache(maxsize=64)
@@ -235,7 +234,7 @@ def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int
     cov : (K, 3) weighted second moments ``(σuu, σvv, σuv)``, px²; only with ``moments``.
     """
     wh, ww = size
-    offsets, ring_mean, basis = _window_basis(wh, ww, image.shape[1])
+    offsets, ring, basis = _window_basis(wh, ww, image.shape[1])
     start = origins[:, 1] * image.shape[1] + origins[:, 0]
     win = np.take(image.reshape(-1), start[:, None] + offsets).astype(np.float32)   # (K, P)
     # Background. Where the window's outer ring is flat (its spread no more than the noise
@@ -243,7 +242,7 @@ def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int
     # excess. Where it is not (an LED on the cube's silhouette: a step under the spot), the
     # weights are the excess over the ring's brightest level plus the support level, so that
     # neither side of the step weighs in.
-    rv = win[:, ring_mean > 0]
+    rv = win[:, ring]
     bg = rv.mean(axis=1)
     flat = rv.std(axis=1) <= 2.0 * noise_sigma + 1.0
     peak = win.max(axis=1)
@@ -251,15 +250,12 @@ def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int
     lev = (bg + 0.5 * contrast) if threshold is None else np.float32(threshold)
     area = (win > np.reshape(lev, (-1, 1))).astype(np.float32) @ basis[:, 0]
     level = np.maximum(0.015 * contrast, 4.0 * noise_sigma)
-    if flat.all():
-        win -= bg[:, None]
-        win *= win > level[:, None]
-    else:
-        for i in np.flatnonzero(~flat):
-            win[i] = _step_weights(win[i].reshape(wh, ww), float(level[i]),
-                                   float(peak[i])).ravel()
-        win[flat] -= bg[flat, None]
-        win[flat] *= win[flat] > level[flat, None]
+    steps = [(i, _step_weights(win[i].reshape(wh, ww), float(level[i]), float(peak[i])))
+             for i in np.flatnonzero(~flat)]
+    win -= bg[:, None]
+    win *= win > level[:, None]
+    for i, weights in steps:
+        win[i] = weights.ravel()
     mom = win @ (basis if moments else basis[:, :3])                      # (K, 3 or 6)
     sw = mom[:, 0]
     inv = 1.0 / np.maximum(sw, 1e-30)
