@@ -93,6 +93,25 @@ def _sim(repeat: int) -> Iterator[tuple[str, float]]:
         world.close()
 
 
+def centroid_accuracy(n_fields: int = 100, seed: int = 1) -> Iterator[str]:
+    """Centroid error of whole-field detection on synthetic fields of 8 anti-aliased spots
+    (peak 220 on black, Gaussian noise σ = 2 grey levels): RMS and max distance, px."""
+    from .vision.detect import detect
+    from .vision.synthetic import draw_spots, random_layout
+
+    rng = np.random.default_rng(seed)
+    for name, radii in (("discs r = 3 px", 3.0), ("field ellipses 3x2 px", (3.0, 2.0))):
+        errs = []
+        for _ in range(n_fields):
+            truth = random_layout(rng, 8, (256, 512), 30)
+            blobs = detect(draw_spots((256, 512), truth, radii, 220, 0, 2.0, rng))
+            d = np.linalg.norm(blobs.uv[:, None] - truth[None], axis=2)
+            errs.extend(d.min(axis=1))
+        e = np.array(errs)
+        yield (f"centroid error, {name:22s} RMS {np.sqrt(np.mean(e**2)):.4f} px, "
+               f"max {e.max():.4f} px ({len(e)} spots)")
+
+
 def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
     """Run the named benchmarks; yield one formatted line each (median, µs)."""
     import cv2
@@ -103,6 +122,7 @@ def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
     if what in ("vision", "all"):
         for name, t in _vision(repeat):
             yield f"{name:48s} {t * 1e6:9.1f} us"
+        yield from centroid_accuracy()
     if what in ("sim", "all"):
         for name, t in _sim(repeat):
             yield f"{name:48s} {t * 1e6:9.1f} us"
