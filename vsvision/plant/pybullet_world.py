@@ -23,7 +23,7 @@ from ..errors import ConfigError
 from ..geometry import invert_pose, make_pose, move_points
 from ..target import LedCube
 from . import StepReport
-from .kinematics import Chain, gantry_ik, rpy_to_matrix
+from .kinematics import Chain, gantry_ik
 from .sensor import NoiseSource, SensorModel, composite_leds, finish
 
 NEAR_M, FAR_M = 0.05, 5.0
@@ -300,10 +300,4 @@ class PyBulletWorld:
         return finish(img, self.sensor, self.noise)
 
 
-def world_from_cube_pose(position_m: list[float], rpy_rad: list[float]) -> np.ndarray:
-    """The cube's pose (4, 4) from a position (m) and URDF roll-pitch-yaw (rad)."""
-    return make_pose(rpy_to_matrix(np.asarray(rpy_rad, dtype=float)), np.asarray(position_m))
-
-
-__all__ = ["PyBulletWorld", "projection_matrix", "view_matrix",
-           "world_from_cube_pose"]
+__all__ = ["PyBulletWorld", "projection_matrix", "view_matrix"]
