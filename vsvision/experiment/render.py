@@ -35,10 +35,10 @@ def _png(path: Path, img: np.ndarray) -> None:
     write_bytes_atomic(path, buf.tobytes())
 
 
-def advance(world, motion, t0: float, dt: float, substep_s: float) -> None:
+def advance(world, motion, t0: float, dt: float) -> None:
     """Drive ``world`` open-loop along ``motion`` from ``t0`` for ``dt`` seconds, the screw
-    re-evaluated at every substep (mid-substep)."""
-    n = max(1, int(round(dt / substep_s)))
+    re-evaluated at every one of the world's substeps (mid-substep)."""
+    n = max(1, int(round(dt / world.substep_s)))
     h = dt / n
     for i in range(n):
         world.step(motion.screw_at(t0 + (i + 0.5) * h)[0], h)
@@ -61,7 +61,6 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
     if n < 1:
         raise InputError(f"--frames must be at least 1, got {n}")
     world = setup.make_world(np.random.default_rng(seed))
-    sub = tm.frame_period_s / setup.cfg.robot.substeps_per_frame
     truth: list[tuple] = []
     poses: list[tuple] = []
     done = 0
@@ -71,7 +70,7 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
             fields = {}
             for parity, t in (("even", t_k), ("odd", t_k + tm.field_offset_s)):
                 if parity == "odd":
-                    advance(world, setup.motion, t_k, tm.field_offset_s, sub)
+                    advance(world, setup.motion, t_k, tm.field_offset_s)
                 img = world.render_field(parity)
                 fields[parity] = img
                 uv, vis = world.led_truth(parity)
@@ -88,7 +87,7 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
             if interlaced:
                 _png(out / f"f{k:06d}.png", interleave(fields["even"], fields["odd"]))
             advance(world, setup.motion, t_k + tm.field_offset_s,
-                    tm.frame_period_s - tm.field_offset_s, sub)
+                    tm.frame_period_s - tm.field_offset_s)
             done = k + 1
     finally:
         world.close()
