@@ -35,8 +35,10 @@ def test_extract_on_the_committed_rendered_sequence_scores_against_its_truth(tmp
 def test_only_the_fields_asked_for(tmp_path, cam, cube):
     out = tmp_path / "x.csv"
     assert extract([resource("data", "sample")], out, cam, cube, field="odd",
-                   progress=False) == 40
+                   overlay_dir=tmp_path / "ov", progress=False) == 40
     assert {r["field"] for r in read_extracted(out)} == {"odd"}
+    names = sorted(p.name for p in (tmp_path / "ov").iterdir())
+    assert names == [f"f{k:06d}_odd.png" for k in range(20)]
 
 
 def test_missing_led_rows_and_overlay(tmp_path, cam, cube):

@@ -40,6 +40,7 @@ class FieldResult:
     blobs : the detected blobs (K).
     ids : (K,) LED id per blob, -1 unlabelled.
     missing : ids of LEDs expected but not found.
+    image : (H, W) the image measured (the chosen field), px grid of the coordinates.
     """
 
     frame: int
@@ -47,6 +48,7 @@ class FieldResult:
     blobs: Blobs
     ids: np.ndarray
     missing: np.ndarray
+    image: np.ndarray | None = None
 
     def led_uv(self) -> np.ndarray:
         """(8, 2) positions by LED id, px (NaN where not measured)."""
@@ -90,7 +92,7 @@ class VisionPipeline:
         found = np.zeros(8, bool)
         found[ids[ids >= 0]] = True
         missing = np.flatnonzero(expected & ~found)
-        return FieldResult(frame, name, blobs, ids, missing)
+        return FieldResult(frame, name, blobs, ids, missing, img)
 
 
 def result_rows(res: FieldResult) -> list[tuple]:
@@ -152,7 +154,8 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
         pixel grid).
     field_cam, cube : the camera's even-field intrinsics and the target model.
     field, face, detector : see :class:`VisionPipeline`.
-    overlay_dir : if given, each image is written there with centroids and ids drawn.
+    overlay_dir : if given, each measured field is written there as ``fNNNNNN_<field>.png``
+        (NNNNNN its frame number) with centroids and ids drawn.
     progress : show a progress bar (on a terminal, for inputs of 50 images or more).
     on_result : called with each image's result.
 
@@ -183,11 +186,10 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
             res = pipe.process(img, frame, source, parity if field == "auto" else None)
             rows.extend(result_rows(res))
             if ov is not None:
-                ok, png = cv2.imencode(".png", draw_overlay(
-                    select_field(img, field, field_cam, source)[0], res))
+                ok, png = cv2.imencode(".png", draw_overlay(res.image, res))
                 if not ok:
                     raise InputError(f"{source}: cannot encode the overlay image")
-                write_bytes_atomic(ov / f"f{k:06d}_{res.field}.png", png.tobytes())
+                write_bytes_atomic(ov / f"f{res.frame:06d}_{res.field}.png", png.tobytes())
             if on_result is not None:
                 on_result(res)
             n_done = k + 1
