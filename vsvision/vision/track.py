@@ -26,6 +26,7 @@ from .detect import (
     saturation_level,
     window_origins,
 )
+from .label import assign
 
 
 @dataclass(frozen=True)
@@ -100,9 +101,10 @@ def track(image: np.ndarray, predicted: np.ndarray, params: TrackerParams | None
     Parameters
     ----------
     image : (H, W) grey array.
-    predicted : (M, 2) predicted positions, px (NaN rows: no prediction, always searched).
+    predicted : (M, 2) predicted positions, px (NaN rows: no prediction, reported missing).
     params, detector : tracking and detection settings.
-    gate_px : a fallback detection within this distance of a lost LED's prediction replaces it.
+    gate_px : lost LEDs are matched one-to-one (:func:`.label.assign`) to fallback detections
+        within this distance of their predictions.
 
     Returns
     -------
@@ -117,12 +119,10 @@ def track(image: np.ndarray, predicted: np.ndarray, params: TrackerParams | None
     if need.any():
         found = detect(image, detector)
         if len(found):
-            d = np.linalg.norm(found.uv[None, :, :] - np.asarray(predicted)[need][:, None, :],
-                               axis=2)
-            best = d.argmin(axis=1)
-            close = d[np.arange(len(best)), best] <= gate_px
+            blob_of = assign(np.asarray(predicted, dtype=float)[need], found.uv, gate_px)
+            close = blob_of >= 0
             idx = np.flatnonzero(need)[close]
-            src = best[close]
+            src = blob_of[close]
             out.uv[idx] = found.uv[src]
             out.area[idx] = found.area[src]
             out.peak[idx] = found.peak[src]
