@@ -60,3 +60,23 @@ def test_blur_and_bloom_keep_the_centroid():
         v, u = np.mgrid[:256, :512]
         c = np.array([(img * u).sum(), (img * v).sum()]) / img.sum()
         assert c == pytest.approx(uv, abs=0.02)
+
+
+def test_motion_blur_spreads_the_led_along_its_path_without_clipping():
+    """A spot moving 6 px during the exposure keeps its full energy and its mid-exposure
+    centroid."""
+    sensor = SensorModel(motion_blur_samples=16)
+    start = np.array([0.0, 0.0, 0.8])
+    shift = np.array([6 * 0.8 / CAM.fx, 0.0, 0.0])
+    taus = (np.arange(16) + 0.5) / 16 - 0.5
+    centres = np.stack([[start + t * shift] for t in taus])            # (16, 1, 3)
+    blurred = np.zeros((256, 512), np.float32)
+    composite_leds(blurred, CAM, centres, 0.004, sensor, None)
+    still = np.zeros((256, 512), np.float32)
+    composite_leds(still, CAM, start[None, None], 0.004, SensorModel(), None)
+    assert blurred.sum() == pytest.approx(still.sum(), rel=5e-3)   # supersampling: ~0.3 %
+    v, u = np.mgrid[:256, :512]
+    c = np.array([(blurred * u).sum(), (blurred * v).sum()]) / blurred.sum()
+    assert c == pytest.approx(CAM.project(start[None])[0], abs=0.02)
+    width = [np.ptp(np.flatnonzero(img.sum(axis=0))) for img in (blurred, still)]
+    assert width[0] > width[1] + 4

@@ -92,7 +92,7 @@ def led_coverage(uv: np.ndarray, radii: np.ndarray, origins: np.ndarray, wh: int
 def composite_leds(image: np.ndarray, cam: CameraIntrinsics, centres_cam: np.ndarray,
                    radius_m: float, sensor: SensorModel, depth_m: np.ndarray | None = None,
                    image_origin: tuple[int, int] = (0, 0)) -> None:
-    """Add LED images to ``image`` (float32, modified in place).
+    """Composite LED images over ``image`` (float32, modified in place).
 
     Parameters
     ----------
@@ -110,18 +110,19 @@ def composite_leds(image: np.ndarray, cam: CameraIntrinsics, centres_cam: np.nda
     s, m, _ = centres_cam.shape
     if m == 0:
         return
-    pad = 2 + int(np.ceil(3 * max(sensor.blur_sigma_px, 0.0)))
+    # One window per LED, centred on its mid-exposure image and wide enough for the blur and
+    # for the LED's motion over the exposure.
+    uv_all = cam.project(centres_cam)                                    # (S, M, 2)
+    travel = np.abs(uv_all - uv_all[s // 2]).max() if s > 1 else 0.0
+    pad = 2 + int(np.ceil(3 * max(sensor.blur_sigma_px, 0.0))) + int(np.ceil(travel))
     h, w = image.shape
     x0i, y0i = image_origin
-    acc = None
+    org0, _, _, wh0, ww0 = led_windows(cam, centres_cam[s // 2], radius_m, pad)
+    cov = np.zeros((m, wh0, ww0), np.float32)
     for k in range(s):
-        origins, uv, radii, wh, ww = led_windows(cam, centres_cam[k], radius_m, pad)
-        if acc is None:
-            org0, wh0, ww0 = origins, wh, ww
-            acc = np.zeros((m, wh, ww), np.float32)
-        cov = led_coverage(uv, radii, org0, wh0, ww0, sensor.supersample)
-        acc += cov
-    cov = acc / s
+        _, uv, radii, _, _ = led_windows(cam, centres_cam[k], radius_m, pad)
+        cov += led_coverage(uv, radii, org0, wh0, ww0, sensor.supersample)
+    cov /= s
     z_front = centres_cam[s // 2, :, 2] - radius_m
     for i in range(m):
         x0, y0 = org0[i, 0] - x0i, org0[i, 1] - y0i
