@@ -56,3 +56,12 @@ def test_bad_cube(tmp_path):
     p.write_text("edge_m = 0.25\nled_y_m = 0.075\nleds = 9\n")
     with pytest.raises(ConfigError, match="unknown key 'leds'"):
         load_cube(p)
+
+
+def test_image_of_the_leds(cube, cam):
+    cam_from_cube = invert_pose(cube.nominal_view("front"))
+    uv, vis = cube.image(cam_from_cube, cam)
+    assert uv == pytest.approx(cam.project(cube.points_in_camera(cam_from_cube)))
+    assert list(np.flatnonzero(vis)) == [0, 1, 2, 3]
+    _, vis = cube.image(cam_from_cube, cam, margin_px=130.0)   # LEDs within 130 px of a border
+    assert not vis.any()

@@ -117,6 +117,19 @@ class LedCube:
         pc = self.points_in_camera(cam_from_cube)
         return (pc[:, 2] > 0) & (self.facing_cos(invert_pose(cam_from_cube)) > min_facing_cos)
 
+    def image(self, cam_from_cube: np.ndarray, cam, margin_px: float = 0.0
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """LED images seen by a camera: pixels (8, 2) and visibility (8,) bool — in front of it,
+        on a side that faces it, and inside the image by ``margin_px``.
+
+        Parameters
+        ----------
+        cam_from_cube : (4, 4) pose of the cube in the camera frame.
+        cam : CameraIntrinsics of the image.
+        """
+        uv = cam.project(self.points_in_camera(cam_from_cube))
+        return uv, self.visible(cam_from_cube) & cam.in_image(uv, margin_px)
+
     def points_in_camera(self, cam_from_cube: np.ndarray) -> np.ndarray:
         """LED centres in the camera frame, (8, 3), m."""
         t = np.asarray(cam_from_cube, dtype=float)

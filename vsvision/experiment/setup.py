@@ -77,8 +77,7 @@ def build_setup(cfg: ExperimentConfig, path: Path) -> Setup:
     cube_from_cam = cube_from_cam @ make_pose(np.eye(3), [st.offset_m[0], st.offset_m[1], 0.0])
     world_from_cam0 = world_from_cube @ cube_from_cam
     cam_from_cube = invert_pose(cube_from_cam)
-    uv = camera.project(cube.points_in_camera(cam_from_cube))
-    vis = cube.visible(cam_from_cube) & camera.in_image(uv, 2.0)
+    _, vis = cube.image(cam_from_cube, camera, 2.0)
     if vis.sum() < 4:
         raise ConfigError(f"{path}: the cube is out of view at the start pose "
                           f"({int(vis.sum())} LEDs in the image, 4 needed; key 'start')")

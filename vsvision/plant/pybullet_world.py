@@ -234,9 +234,7 @@ class PyBulletWorld:
         cam = self.field_cams[parity]
         pose = self.world_from_cam if world_from_cam is None else world_from_cam
         cam_from_cube = invert_pose(pose) @ self.world_from_cube
-        uv = cam.project(self.cube.points_in_camera(cam_from_cube))
-        vis = self.cube.visible(cam_from_cube) & cam.in_image(uv)
-        return uv, vis
+        return self.cube.image(cam_from_cube, cam)
 
     def _scene(self, cam: CameraIntrinsics, pose: np.ndarray,
                roi: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -96,8 +96,7 @@ def render_cube_view(cam, cube, cam_from_cube: np.ndarray, rng: np.random.Genera
     visible : (8,) bool.
     """
     pts = cube.points_in_camera(cam_from_cube)
-    uv = cam.project(pts)
-    vis = cube.visible(cam_from_cube) & cam.in_image(uv, 4.0)
+    uv, vis = cube.image(cam_from_cube, cam, 4.0)
     z = pts[vis, 2]
     radii = np.stack([cam.fx * cube.led_radius_m / z, cam.fy * cube.led_radius_m / z], -1)
     img = draw_spots(cam.shape, uv[vis], radii, peak, 0.0, noise_sigma, rng)
