@@ -77,6 +77,41 @@ def cmd_score(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _run_status(metrics: dict) -> int:
+    from .errors import EXIT_SAFE_STOP
+
+    if metrics["status"] == "stopped":
+        print(f"vsvision: safe stop: {metrics['stop_reason']}", file=sys.stderr)
+        return EXIT_SAFE_STOP
+    if metrics["status"] == "interrupted":
+        print("vsvision: interrupted (outputs written for the steps done)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .experiment.run import run_experiment
+
+    res = run_experiment(args.experiment, args.out, args.renderer, args.seed,
+                         parse_sets(args.set), video=args.video)
+    m = res.metrics
+    v = m["velocity_mae"]
+    pe = m.get("position_error_mm", {})
+    print(f"{res.cfg.name}: {m['status']}, {m['steps']} steps in {m['wall_s']:.2f} s "
+          f"({m['sim_s'] / max(m['wall_s'], 1e-9):.0f}x real time); velocity MAE vx {v['vx']:.2f} "
+          f"vy {v['vy']:.2f} vz {v['vz']:.2f} mm/s; image RMS {m['image_rms_px']:.3f} px; "
+          f"position error max {pe.get('max', float('nan')):.2f} mm -> {args.out}")
+    return _run_status(m)
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .experiment.reproduce import reproduce
+
+    report = reproduce(args.out, renderer=args.renderer, seed=args.seed)
+    print(f"reproduction -> {report}")
+    return EXIT_OK
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_benchmarks
 
@@ -116,6 +151,25 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a setting, e.g. --set sensor.read_noise=2.0 (repeatable)")
     r.set_defaults(func=cmd_render)
+
+    x = sub.add_parser("run", help="run a closed-loop experiment: log, metrics, figures, report")
+    x.add_argument("experiment", help="experiment name (helix, cube_edge) or TOML file")
+    x.add_argument("--out", required=True, metavar="DIR", help="folder written")
+    x.add_argument("--renderer", default="pybullet", choices=["pybullet", "analytic"],
+                   help="pybullet: rendered fields through the vision pipeline (default); "
+                        "analytic: projected LEDs with a noise model")
+    x.add_argument("--seed", type=int, default=0, help="seed of every random draw")
+    x.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a setting, VALUE a TOML literal, e.g. "
+                        "--set controller.gain_per_s=0.2 (repeatable)")
+    x.add_argument("--video", action="store_true", help="also write a video of the camera view")
+    x.set_defaults(func=cmd_run)
+
+    q = sub.add_parser("reproduce", help="the paper's two experiments, figures and tables")
+    q.add_argument("--out", default="results", metavar="DIR", help="folder (default: results)")
+    q.add_argument("--renderer", default="pybullet", choices=["pybullet", "analytic"])
+    q.add_argument("--seed", type=int, default=0)
+    q.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser("score", help="judge an extraction CSV against rendered ground truth")
     s.add_argument("extracted", help="CSV written by 'vsvision extract'")

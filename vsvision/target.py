@@ -94,15 +94,19 @@ class LedCube:
 
         Parameters
         ----------
-        cube_from_cam : (4, 4) pose of the camera in the cube frame.
+        cube_from_cam : (..., 4, 4) pose(s) of the camera in the cube frame.
+
+        Returns
+        -------
+        (..., 8) cosines.
         """
-        cam = np.asarray(cube_from_cam, dtype=float)[:3, 3]
+        cam = np.asarray(cube_from_cam, dtype=float)[..., :3, 3]
         normals = self.led_faces()                          # (8, 2, 3)
         foot = normals * (self.edge_m / 2)                  # a point of each side's plane
-        d = cam - foot
+        d = cam[..., None, None, :] - foot
         dist = np.linalg.norm(d, axis=-1)
-        cos = np.einsum("nkj,nkj->nk", normals, d) / np.maximum(dist, 1e-12)
-        return cos.max(axis=1)
+        cos = np.einsum("nkj,...nkj->...nk", normals, d) / np.maximum(dist, 1e-12)
+        return cos.max(axis=-1)
 
     def visible(self, cam_from_cube: np.ndarray, min_facing_cos: float = 0.0) -> np.ndarray:
         """Which LEDs a camera sees: in front of it and on a side that faces it; (8,) bool.

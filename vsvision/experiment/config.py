@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from ..config import Strict, validate
 from ..errors import ConfigError
@@ -32,10 +32,15 @@ class WorldSection(Strict):
 
 
 class RobotSection(Strict):
-    """The robot: ``urdf`` file, ``substeps_per_frame`` integration substeps of the plant."""
+    """The robot: ``urdf`` file, ``substeps_per_frame`` integration substeps of the plant,
+    and joint velocity limits ``max_prismatic_m_s`` / ``max_revolute_rad_s`` replacing the
+    URDF's (0.2 m/s, 0.7 rad/s) when given. The analytic plant applies the same two limits to
+    the camera's world-frame linear and camera-frame angular velocity components."""
 
     urdf: str = "afma6.urdf"
     substeps_per_frame: int = Field(default=8, ge=1, le=1000)
+    max_prismatic_m_s: float | None = Field(default=None, gt=0, le=10)
+    max_revolute_rad_s: float | None = Field(default=None, gt=0, le=50)
 
 
 class CameraSection(Strict):
@@ -137,6 +142,85 @@ class SequenceMotion(Strict):
 
 Motion = Annotated[ConstantMotion | HelixMotion | SequenceMotion, Field(discriminator="type")]
 
+Ramp = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class WeightsSection(Strict):
+    """Feature weights (``vsvision.control.law.feature_weights``), computed along the
+    reference: a C¹ ramp from 0 to 1 as the LED's side turns to face the camera
+    (``facing_cos_ramp``: cosines) times one as it moves in from the image border
+    (``border_ramp_px``: px from the border)."""
+
+    facing_cos_ramp: Ramp = [0.1, 0.35]
+    border_ramp_px: Ramp = [4.0, 24.0]
+
+
+class ControllerSection(Strict):
+    """The tracking law (eq. 4).
+
+    ``intrinsics``: the calibration the controller believes (s*, L̂), e.g. ``coarse.toml``.
+    Exactly one of ``gain_per_s`` (λ, 1/s) or ``gain_per_sample`` (λ·Δt) — the paper's λ has
+    no unit (NOTES.md). ``feed_forward``: the term L̂⁺ ds*/dt. ``interaction_at``: L̂ at
+    ``reference`` s*(t) (the paper), ``current`` s or their ``mean``. ``depth``: Ẑ from the
+    ``reference`` pose, the ``truth`` (simulation only), a ``constant`` ``depth_m`` (default:
+    the mean reference depth at t = 0) or ``biased`` (reference × (1 + ``depth_bias``)).
+    ``max_linear_m_s`` / ``max_angular_rad_s``: command saturation per component.
+    ``max_condition``: a safe stop (exit 3) before L̂ gets more ill-conditioned than this.
+    ``latency_compensation``: ``none`` (the paper), ``aligned`` (compare the measurement with
+    s* at its own exposure time), ``kalman`` (a filterpy filter per LED, constant velocity,
+    ``kalman_accel_px_s2``, ``kalman_meas_px``) or ``commanded`` (measured points moved by the
+    screws commanded since their exposure).
+    """
+
+    intrinsics: str = "camera.toml"
+    gain_per_s: float | None = Field(default=None, ge=0, le=1000)
+    gain_per_sample: float | None = Field(default=None, ge=0, le=2)
+    feed_forward: bool = True
+    interaction_at: Literal["reference", "current", "mean"] = "reference"
+    depth: Literal["reference", "truth", "constant", "biased"] = "reference"
+    depth_m: float | None = Field(default=None, gt=0, le=10)
+    depth_bias: float = Field(default=0.0, gt=-0.9, le=10)
+    max_linear_m_s: float = Field(default=0.2, gt=0, le=10)
+    max_angular_rad_s: float = Field(default=0.7, gt=0, le=50)
+    max_condition: float = Field(default=1000.0, gt=1)
+    latency_compensation: Literal["none", "aligned", "kalman", "commanded"] = "none"
+    kalman_accel_px_s2: float = Field(default=200.0, gt=0)
+    kalman_meas_px: float = Field(default=0.05, gt=0)
+    weights: WeightsSection = WeightsSection()
+
+    @model_validator(mode="after")
+    def _one_gain(self) -> ControllerSection:
+        if (self.gain_per_s is None) == (self.gain_per_sample is None):
+            raise ValueError("give exactly one of 'gain_per_s' (1/s) or 'gain_per_sample' "
+                             "(per 40 ms step): the paper's lambda has no unit")
+        return self
+
+    def gain_1_s(self, dt: float) -> float:
+        """λ in 1/s for the sample period ``dt`` s."""
+        return self.gain_per_s if self.gain_per_s is not None else self.gain_per_sample / dt
+
+
+class AnalyticSection(Strict):
+    """The analytic plant (``--renderer analytic``): Gaussian centroid noise ``noise_px`` =
+    (σu, σv) px per coordinate (defaults: measured on the rendered pipeline, see README), and
+    LEDs nearer the border than ``margin_px`` are not measured."""
+
+    noise_px: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.02, 0.02]
+    margin_px: float = Field(default=2.0, ge=0, le=100)
+
+
+class RunInfo(Strict):
+    """Written by ``vsvision run`` into the ``config.toml`` it leaves (ignored when read back):
+    the package ``version``, ``renderer``, ``seed``, the ``source`` file and the gain in both
+    units."""
+
+    version: str = ""
+    renderer: str = ""
+    seed: int = 0
+    source: str = ""
+    gain_per_s_used: float | None = None
+    gain_per_sample_used: float | None = None
+
 
 class ExperimentConfig(Strict):
     """One experiment file."""
@@ -150,7 +234,9 @@ class ExperimentConfig(Strict):
     timing: TimingSection = TimingSection()
     start: StartSection = StartSection()
     motion: Motion
-    controller: dict | None = None
+    controller: ControllerSection | None = None
+    analytic: AnalyticSection = AnalyticSection()
+    run: RunInfo | None = None
 
 
 def resolve(name: str, base: Path | None, embedded: str) -> Path:

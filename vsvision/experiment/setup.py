@@ -25,6 +25,7 @@ class Setup:
     ----------
     cfg : the validated file.  path : where it was read.
     camera : true intrinsics of the even field.  cube : the LED cube.
+    ctrl_camera : the even-field intrinsics the controller believes (``controller.intrinsics``).
     effector_from_cam, world_from_cube, world_from_cam0 : (4, 4) poses (the last: start pose).
     motion : the reference motion (``screw_at``, ``start_from_cam``).
     urdf : robot file.
@@ -39,6 +40,7 @@ class Setup:
     world_from_cam0: np.ndarray
     motion: object
     urdf: Path
+    ctrl_camera: CameraIntrinsics | None = None
 
     def n_frames(self) -> int:
         """Frames in ``duration_s`` at ``frame_period_s`` (the first at t = 0)."""
@@ -53,14 +55,31 @@ class Setup:
         s = self.cfg.sensor
         sensor = SensorModel(**{k: v for k, v in s.model_dump().items() if k != "fast"})
         sub = self.cfg.timing.frame_period_s / self.cfg.robot.substeps_per_frame
+        r = self.cfg.robot
         world = PyBulletWorld(self.urdf, self.effector_from_cam, self.cube, self.world_from_cube,
-                              self.camera, sensor, rng, sub, fast=s.fast)
+                              self.camera, sensor, rng, sub, fast=s.fast,
+                              max_prismatic_m_s=r.max_prismatic_m_s,
+                              max_revolute_rad_s=r.max_revolute_rad_s)
         try:
             world.reset(self.world_from_cam0)
         except ConfigError as exc:
             world.close()
             raise ConfigError(f"{self.path}: {exc}") from None
         return world
+
+
+    def make_analytic(self, rng: np.random.Generator):
+        """The analytic plant (:mod:`vsvision.plant.analytic`) with this experiment's limits."""
+        from ..plant.analytic import AnalyticPlant
+        from ..plant.kinematics import Chain
+
+        r, a = self.cfg.robot, self.cfg.analytic
+        chain = Chain(self.urdf)
+        lin = [j.velocity for j in chain.movable if j.kind == "prismatic"]
+        ang = [j.velocity for j in chain.movable if j.kind != "prismatic"]
+        return AnalyticPlant(self.cube, self.world_from_cube, self.camera, rng,
+                             tuple(a.noise_px), r.max_prismatic_m_s or min(lin, default=np.inf),
+                             r.max_revolute_rad_s or min(ang, default=np.inf), a.margin_px)
 
 
 def build_setup(cfg: ExperimentConfig, path: Path) -> Setup:
@@ -105,5 +124,7 @@ def build_setup(cfg: ExperimentConfig, path: Path) -> Setup:
                           tuple(durations), m.blend_s)
     else:  # pragma: no cover - the schema allows no other
         raise ConfigError(f"{path}: unknown motion type {m.type!r}")
+    ctrl_camera = (load_camera(resolve(cfg.controller.intrinsics, base, "calibration"))
+                   if cfg.controller is not None else camera)
     return Setup(cfg, path, camera, cube, hand_eye, world_from_cube, world_from_cam0, motion,
-                 urdf)
+                 urdf, ctrl_camera)

@@ -1,9 +1,11 @@
 """Plants: what the control loop drives and what the camera sees.
 
-A plant takes a camera-frame velocity screw, moves, and reports its true poses; a camera plant
-also renders fields. :class:`Plant` is the narrow interface the loop uses; the PyBullet world
-(:mod:`.pybullet_world`, the only module importing pybullet) implements it, and so can a real
-robot and camera.
+A plant takes a camera-frame velocity screw, moves, and measures the LEDs' image positions.
+:class:`Plant` is the narrow interface the control loop uses. Two implementations ship: the
+PyBullet world seen through the vision pipeline (:class:`vsvision.experiment.plants.RenderedPlant`
+over :mod:`.pybullet_world`, the only module importing pybullet) and the analytic plant
+(:mod:`.analytic`: exact kinematics, projected LEDs plus a noise model). A real robot and camera
+implement the same four members.
 """
 
 from __future__ import annotations
@@ -49,5 +51,6 @@ class Plant(Protocol):
     def world_from_cam(self) -> np.ndarray:
         """True camera pose now."""
 
-    def render_field(self, parity: str) -> np.ndarray:
-        """The field ``parity`` exposed now (mid-exposure at the current time)."""
+    def measure(self, parity: str) -> np.ndarray:
+        """LED image positions (8, 2) px in the grid of field ``parity`` (``even``/``odd``),
+        exposed now (mid-exposure at the current time), NaN for LEDs not measured."""

@@ -82,11 +82,15 @@ class PyBulletWorld:
     sensor : sensor model.  rng : seeded generator for the sensor noise.
     substep_s : integration substep, s.
     fast : render the scene only in regions of interest around the LEDs in view.
+    max_prismatic_m_s, max_revolute_rad_s : joint velocity limits replacing the URDF's
+        (None: the URDF's).
     """
 
     def __init__(self, urdf: Path, effector_from_cam: np.ndarray, cube: LedCube,
                  world_from_cube: np.ndarray, field_cam: CameraIntrinsics, sensor: SensorModel,
-                 rng: np.random.Generator, substep_s: float = 0.005, fast: bool = False) -> None:
+                 rng: np.random.Generator, substep_s: float = 0.005, fast: bool = False,
+                 max_prismatic_m_s: float | None = None,
+                 max_revolute_rad_s: float | None = None) -> None:
         self.cube, self.world_from_cube = cube, np.asarray(world_from_cube, dtype=float)
         self.cube_from_world = invert_pose(self.world_from_cube)
         self.field_cams = {"even": field_cam, "odd": field_cam.other_field("even")}
@@ -108,6 +112,9 @@ class PyBulletWorld:
         self.chain = Chain(urdf)
         # The chain parsed from the file has the hand-eye of the file; patch its last transform.
         self._fix_chain_hand_eye()
+        self.vmax = np.array([
+            (max_prismatic_m_s if j.kind == "prismatic" else max_revolute_rad_s) or j.velocity
+            for j in self.chain.movable])
         names = {pb.getJointInfo(self.robot, i, physicsClientId=self.cid)[1].decode(): i
                  for i in range(pb.getNumJoints(self.robot, physicsClientId=self.cid))}
         self.joint_ids = [names[j.name] for j in self.chain.movable]
@@ -208,7 +215,7 @@ class PyBulletWorld:
         n = max(1, int(round(dt / self.substep_s)))
         h = dt / n
         rep = StepReport()
-        vmax = self.chain.velocity_limits
+        vmax = self.vmax
         lo, hi = self.chain.lower, self.chain.upper
         for _ in range(n):
             qd = self.joint_velocities(screw)

@@ -158,11 +158,22 @@ def _window_basis(wh: int, ww: int, stride: int) -> tuple[np.ndarray, np.ndarray
 
 
 @functools.lru_cache(maxsize=64)
-def _ring_path(wh: int, ww: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rows and columns of a window's outer ring, in order around it (clockwise)."""
+def _ring_path(wh: int, ww: int) -> tuple[np.ndarray, ...]:
+    """Rows and columns of a window's outer ring, in order around it (clockwise); the index of
+    each ring pixel's successor; the window's row and column grids."""
     ys = [0] * ww + list(range(1, wh)) + [wh - 1] * (ww - 1) + list(range(wh - 2, 0, -1))
     xs = list(range(ww)) + [ww - 1] * (wh - 1) + list(range(ww - 2, -1, -1)) + [0] * (wh - 2)
-    return np.array(ys), np.array(xs)
+    n = len(ys)
+    vv, uu = np.mgrid[:wh, :ww]
+    return np.array(ys), np.array(xs), (np.arange(n) + 1) % n, vv, uu
+
+
+def _quantile_sorted(x: np.ndarray, q: float) -> float:
+    """Linear-interpolated quantile ``q`` (0..1) of an already sorted 1-D array."""
+    pos = q * (len(x) - 1)
+    i = int(pos)
+    j = min(i + 1, len(x) - 1)
+    return float(x[i] + (pos - i) * (x[j] - x[i]))
 
 
 def _step_weights(win: np.ndarray, level: float, peak: float) -> np.ndarray:
@@ -176,9 +187,10 @@ def _step_weights(win: np.ndarray, level: float, peak: float) -> np.ndarray:
     excess over the high level.
     """
     wh, ww = win.shape
-    ys, xs = _ring_path(wh, ww)
+    ys, xs, nxt_all, vv, uu = _ring_path(wh, ww)
     r = win[ys, xs]
-    lo_v, hi_v = np.percentile(r, [10.0, 90.0])
+    rs = np.sort(r)
+    lo_v, hi_v = _quantile_sorted(rs, 0.1), _quantile_sorted(rs, 0.9)
     high = r > 0.5 * (lo_v + hi_v)
     core = win > hi_v + level
     grown = core.copy()
@@ -187,18 +199,19 @@ def _step_weights(win: np.ndarray, level: float, peak: float) -> np.ndarray:
     g2 = grown.copy()
     g2[:, 1:] |= grown[:, :-1]
     g2[:, :-1] |= grown[:, 1:]
-    trans = np.flatnonzero(high != np.roll(high, -1))
-    if len(trans) != 2 or high.all() or not high.any():
+    trans = np.flatnonzero(high != high[nxt_all])
+    n_high = int(high.sum())
+    if len(trans) != 2 or n_high in (0, len(r)):
         return np.maximum(win - (hi_v + level), 0.0)
-    nxt = (trans + 1) % len(r)
+    nxt = nxt_all[trans]
     px = 0.5 * (xs[trans] + xs[nxt])
     py = 0.5 * (ys[trans] + ys[nxt])
-    vv, uu = np.mgrid[:wh, :ww]
     side = (px[1] - px[0]) * (vv - py[0]) - (py[1] - py[0]) * (uu - px[0])
     ring_side = side[ys, xs]
-    hi_sign = np.sign(np.median(ring_side[high]))
-    lo_level, hi_level = float(r[~high].mean()), float(r[high].mean())
-    bgimg = np.where(np.sign(side) == hi_sign, hi_level, lo_level)
+    hi_pos = 2 * int(np.count_nonzero(ring_side[high] > 0)) > n_high   # the high side's sign
+    r_sum, hi_sum = float(r.sum()), float(r[high].sum())
+    lo_level, hi_level = (r_sum - hi_sum) / (len(r) - n_high), hi_sum / n_high
+    bgimg = np.where((side > 0) == hi_pos, hi_level, lo_level)
     cov = np.clip((win - bgimg) / np.maximum(peak - bgimg, 1e-6), 0.0, 1.0)
     return (cov * g2).astype(np.float32)
 

@@ -78,6 +78,10 @@ class VisionPipeline:
         self.face, self.detector, self.gate_px = face, detector or DetectorParams(), gate_px
         self._labellers: dict[str, LedLabeller] = {}
 
+    def reset(self) -> None:
+        """Forget the labelling state (the next image is a cold start)."""
+        self._labellers.clear()
+
     def process(self, image: np.ndarray, frame: int, source: str = "image",
                 field: str | None = None) -> FieldResult:
         """Measure one input image (a field or an interlaced frame); ``field`` overrides the

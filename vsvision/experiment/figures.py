@@ -1,0 +1,110 @@
+"""Figures of a run (matplotlib, imported here only): the paper's Fig. 4, 5, 7 and 8."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from ..io import write_bytes_atomic
+
+FIGURES = {
+    "image_trajectories.png": "measured and reference feature trajectories in the image (Fig. 4)",
+    "velocities.png": "applied vs desired camera velocities (Fig. 5)",
+    "path_3d.png": "camera path vs the desired one, world frame (Fig. 7)",
+    "x1_x4.png": "X1 vs X1* and X4 vs X4* over time (Fig. 8)",
+}
+LABELS = ("vx (mm/s)", "vy (mm/s)", "vz (mm/s)", "ωx (deg/s)", "ωy (deg/s)", "ωz (deg/s)")
+
+
+def _save(fig, path: Path) -> None:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    write_bytes_atomic(path, buf.getvalue())
+
+
+def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int]) -> list[Path]:
+    """Write the figures of :data:`FIGURES` for a :class:`~vsvision.experiment.loop.RunLog`.
+
+    ``size_px``: (width, height) of the field, px, for the image plot's axes.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    paths = []
+    t = log.t
+    colours = plt.get_cmap("tab10")(np.arange(8))
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i in range(8):
+        ref = log.s_ref[:, i]
+        used = np.isfinite(log.s[:, i, 0])
+        if not used.any():
+            continue
+        rr = np.where(used[:, None], ref, np.nan)
+        ax.plot(rr[:, 0], rr[:, 1], "--", color=colours[i], lw=1)
+        ax.plot(log.s[:, i, 0], log.s[:, i, 1], "-", color=colours[i], lw=1, label=f"LED {i}")
+    ax.set_xlim(0, size_px[0])
+    ax.set_ylim(size_px[1], 0)
+    ax.set_aspect("equal")
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("v (px)")
+    ax.set_title(f"{title}: features used (solid) and s* (dashed)")
+    ax.legend(fontsize=6, ncol=4, loc="lower center")
+    paths.append(out / "image_trajectories.png")
+    _save(fig, paths[-1])
+    plt.close(fig)
+
+    fig, axes = plt.subplots(3, 2, figsize=(9, 6), sharex=True)
+    scale = np.array([1e3] * 3 + [180 / np.pi] * 3)
+    for j in range(6):
+        ax = axes[j % 3, j // 3]
+        ax.plot(t, log.T_ref[:, j] * scale[j], "k--", lw=1, label="desired")
+        ax.plot(t, log.T[:, j] * scale[j], lw=1, label="applied")
+        ax.set_ylabel(LABELS[j], fontsize=8)
+    axes[0, 0].legend(fontsize=7)
+    axes[2, 0].set_xlabel("t (s)")
+    axes[2, 1].set_xlabel("t (s)")
+    fig.suptitle(f"{title}: camera velocity screw (camera frame)")
+    fig.tight_layout()
+    paths.append(out / "velocities.png")
+    _save(fig, paths[-1])
+    plt.close(fig)
+
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    p, pr = log.pose[:, :3, 3] * 100, log.pose_ref[:, :3, 3] * 100
+    ax.plot(*pr.T, "k--", lw=1, label="desired")
+    ax.plot(*p.T, lw=1, label="camera")
+    ax.set_xlabel("x (cm)")
+    ax.set_ylabel("y (cm)")
+    ax.set_zlabel("z (cm)")
+    ax.legend(fontsize=7)
+    ax.set_title(f"{title}: camera path (world frame)")
+    paths.append(out / "path_3d.png")
+    _save(fig, paths[-1])
+    plt.close(fig)
+
+    fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True)
+    for col, led in enumerate((0, 3)):
+        for row, (name, c) in enumerate((("u", 0), ("v", 1))):
+            ax = axes[row, col]
+            ax.plot(t, log.s_ref[:, led, c], "k--", lw=1, label=f"X{led + 1}*")
+            ax.plot(t, log.s[:, led, c], lw=1, label=f"X{led + 1}")
+            ax.set_ylabel(f"{name} (px)")
+            ax.legend(fontsize=7)
+    axes[1, 0].set_xlabel("t (s)")
+    axes[1, 1].set_xlabel("t (s)")
+    fig.suptitle(f"{title}: X1 (upper right) and X4 (lower left) over time")
+    fig.tight_layout()
+    paths.append(out / "x1_x4.png")
+    _save(fig, paths[-1])
+    plt.close(fig)
+    return paths
+
+
+__all__ = ["FIGURES", "write_figures"]

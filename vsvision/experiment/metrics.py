@@ -1,0 +1,100 @@
+"""Metrics of a run, from its log (pure functions on the log's arrays)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import invert_pose, rotation_angle
+
+VELOCITY_KEYS = ("vx", "vy", "vz", "wx", "wy", "wz")
+
+
+def velocity_mae(T: np.ndarray, T_ref: np.ndarray) -> dict[str, float]:
+    """Mean absolute error of the applied screw (n, 6) against the desired one, as the paper's
+    Table 1: ``vx, vy, vz`` in mm/s, ``wx, wy, wz`` in deg/s."""
+    err = np.abs(np.asarray(T) - np.asarray(T_ref)).mean(axis=0) if len(T) else np.full(6, np.nan)
+    scale = np.array([1e3] * 3 + [180.0 / np.pi] * 3)
+    return {k: float(v) for k, v in zip(VELOCITY_KEYS, err * scale, strict=True)}
+
+
+def image_rms_px(s: np.ndarray, s_ref: np.ndarray) -> float:
+    """``√mean(du² + dv²)`` over the features present in ``s`` (n, 8, 2) px (NaN: unused)."""
+    d2 = ((np.asarray(s) - np.asarray(s_ref)) ** 2).sum(axis=-1)
+    ok = np.isfinite(d2)
+    return float(np.sqrt(d2[ok].mean())) if ok.any() else float("nan")
+
+
+def path_errors(pose: np.ndarray, pose_ref: np.ndarray) -> dict:
+    """Time-aligned camera position and orientation errors, and the along-track lag.
+
+    Parameters
+    ----------
+    pose, pose_ref : (n, 4, 4) world-from-camera, true and desired.
+
+    Returns
+    -------
+    ``position_error_mm`` {rms, max}; ``lag_mm`` {mean, max}: the error's component along the
+    desired direction of travel, positive when the camera is behind (steps where the desired
+    camera moves slower than 1 mm/s are left out); ``orientation_error_deg`` {rms, max}.
+    """
+    p, pr = pose[:, :3, 3], pose_ref[:, :3, 3]
+    d = p - pr
+    dist = np.linalg.norm(d, axis=1) * 1e3
+    tangent = np.gradient(pr, axis=0) if len(pr) > 1 else np.zeros_like(pr)
+    speed = np.linalg.norm(tangent, axis=1)
+    moving = speed > 1e-3 * 0.04
+    lag = -(d[moving] * tangent[moving]).sum(1) / speed[moving] * 1e3
+    ang = np.degrees(rotation_angle(invert_pose(pose_ref)[..., :3, :3] @ pose[..., :3, :3]))
+
+    def stats(x: np.ndarray, kind: str) -> dict:
+        if not len(x):
+            return {kind: float("nan"), "max": float("nan")}
+        first = float(np.sqrt((x ** 2).mean())) if kind == "rms" else float(x.mean())
+        return {kind: first, "max": float(np.abs(x).max())}
+
+    return {"position_error_mm": stats(dist, "rms"), "lag_mm": stats(lag, "mean"),
+            "orientation_error_deg": stats(ang, "rms")}
+
+
+def step_changes(T: np.ndarray, T_ref: np.ndarray, weights: np.ndarray) -> dict:
+    """Largest step-to-step change of the feedback part ``T - T*`` (m/s and rad/s, as one norm
+    of the 6-vector) at feature-set switches (a weight strictly between 0 and 1, or changing,
+    at either step) and on steady stretches (weights constant), and the largest jump of the
+    applied T itself at a switch."""
+    if len(T) < 2:
+        return {"switch_steps": 0, "switch_max_dT": float("nan"),
+                "steady_max_dT": float("nan"), "switch_max_dT_applied": float("nan")}
+    fb = np.asarray(T) - np.asarray(T_ref)
+    dfb = np.linalg.norm(np.diff(fb, axis=0), axis=1)
+    dT = np.linalg.norm(np.diff(T, axis=0), axis=1)
+    w = np.asarray(weights)
+    partial = ((w > 1e-9) & (w < 1 - 1e-9)).any(axis=1)
+    changing = (np.abs(np.diff(w, axis=0)) > 1e-9).any(axis=1)
+    switch = changing | partial[1:] | partial[:-1]
+    steady = ~switch
+    return {"switch_steps": int(switch.sum()),
+            "switch_max_dT": float(dfb[switch].max()) if switch.any() else float("nan"),
+            "steady_max_dT": float(dfb[steady].max()) if steady.any() else float("nan"),
+            "switch_max_dT_applied": float(dT[switch].max()) if switch.any() else float("nan")}
+
+
+def run_metrics(log, sim_s: float | None = None) -> dict:
+    """Every metric of ``metrics.json`` from a :class:`~vsvision.experiment.loop.RunLog`."""
+    out = {"status": log.status, "stop_reason": log.stop_reason,
+           "steps": int(log.n),
+           "velocity_mae": velocity_mae(log.T, log.T_ref),
+           "image_rms_px": image_rms_px(log.s, log.s_ref),
+           "image_rms_true_px": image_rms_px(
+               np.where(np.isfinite(log.s), log.s_true, np.nan), log.s_ref),
+           **(path_errors(log.pose, log.pose_ref) if log.n else {}),
+           "feature_switches": step_changes(log.T, log.T_ref, log.weights),
+           "saturated_steps": int((log.scale < 1 - 1e-12).sum()),
+           "max_condition": float(np.nanmax(log.cond)) if np.isfinite(log.cond).any()
+           else float("nan"),
+           "sim_s": float(sim_s if sim_s is not None else (log.t[-1] + log.t[1] - log.t[0]
+                                                          if log.n > 1 else 0.0)),
+           "wall_s": float(log.wall_s)}
+    return out
+
+
+__all__ = ["image_rms_px", "path_errors", "run_metrics", "step_changes", "velocity_mae"]

@@ -1,0 +1,78 @@
+"""The two plants an experiment runs on (both implement :class:`vsvision.plant.Plant`).
+
+``pybullet``: the PyBullet world renders the field and the #2 vision pipeline measures it
+(:class:`RenderedPlant`); ``analytic``: :class:`vsvision.plant.analytic.AnalyticPlant`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..vision.pipeline import VisionPipeline
+from .setup import Setup
+
+RENDERERS = ("pybullet", "analytic")
+
+
+class RenderedPlant:
+    """The PyBullet world seen through the vision pipeline.
+
+    Attributes
+    ----------
+    world : :class:`vsvision.plant.pybullet_world.PyBulletWorld`.
+    pipeline : :class:`vsvision.vision.pipeline.VisionPipeline` (one labeller per field).
+    last_image : the last field rendered, (H, W).
+    """
+
+    def __init__(self, world, pipeline: VisionPipeline) -> None:
+        self.world, self.pipeline = world, pipeline
+        self.last_image: np.ndarray | None = None
+        self._frame = 0
+
+    @property
+    def time_s(self) -> float:
+        """Plant time, s."""
+        return self.world.time_s
+
+    def reset(self, world_from_cam: np.ndarray) -> None:
+        """Place the camera (4, 4); the vision starts cold."""
+        self.world.reset(world_from_cam)
+        self.pipeline.reset()
+        self._frame = 0
+
+    def step(self, screw: np.ndarray, dt: float):
+        """Apply the camera screw (6,) for ``dt`` s."""
+        return self.world.step(screw, dt)
+
+    @property
+    def world_from_cam(self) -> np.ndarray:
+        """True camera pose (4, 4)."""
+        return self.world.world_from_cam
+
+    def measure(self, parity: str) -> np.ndarray:
+        """Render field ``parity`` now and measure it: LED pixels (8, 2), NaN not found."""
+        img = self.world.render_field(parity)
+        self.last_image = img
+        res = self.pipeline.process(img, self._frame, source="rendered field", field=parity)
+        self._frame += 1
+        return res.led_uv()
+
+    def close(self) -> None:
+        """Release PyBullet."""
+        self.world.close()
+
+
+def make_plant(setup: Setup, renderer: str, rng: np.random.Generator):
+    """The plant ``renderer`` (``pybullet`` or ``analytic``) of an experiment."""
+    if renderer == "analytic":
+        return setup.make_analytic(rng)
+    if renderer != "pybullet":
+        raise ConfigError(f"unknown renderer {renderer!r} (choose {' or '.join(RENDERERS)})")
+    world = setup.make_world(rng)
+    pipeline = VisionPipeline(setup.camera, setup.cube, field=setup.cfg.timing.field,
+                              face=setup.cfg.start.face)
+    return RenderedPlant(world, pipeline)
+
+
+__all__ = ["RENDERERS", "RenderedPlant", "make_plant"]

@@ -1,0 +1,183 @@
+"""``vsvision run``: one closed-loop experiment and everything it writes.
+
+Output in the run's folder: ``log.npz`` (see :class:`~vsvision.experiment.loop.RunLog`; the
+issue's keys ``t, s, s_ref, T, T_ref, pose, pose_ref, weights, cond`` plus ``s_meas, t_meas,
+s_true, scale``), ``config.toml`` (every setting used, with the package version, renderer and
+seed; it runs again as an experiment file), ``metrics.json``, the figures of
+:data:`~vsvision.experiment.figures.FIGURES`, ``report.md``, and with ``video`` a video. Every
+file is written atomically; a run that stops (safe stop, Ctrl-C) still writes them all, for the
+steps done.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..io import save_npz_atomic, write_text_atomic, write_toml_atomic
+from .config import ExperimentConfig, load_experiment
+from .figures import FIGURES, write_figures
+from .loop import RunLog, make_plan, run_loop
+from .metrics import run_metrics
+from .setup import build_setup
+
+
+@dataclass
+class RunResult:
+    """A finished run: its log, metrics, output folder and the files written."""
+
+    log: RunLog
+    metrics: dict
+    out_dir: Path
+    files: list[Path]
+    cfg: ExperimentConfig
+
+
+def _finite(obj):
+    """NaN/inf → None, recursively (strict JSON)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def used_config(cfg: ExperimentConfig, renderer: str, seed: int, source: Path) -> dict:
+    """The settings of a run as a TOML-ready mapping, with a ``[run]`` table."""
+    data = cfg.model_dump(exclude_none=True, exclude={"run"})
+    data["run"] = {"version": __version__, "renderer": renderer, "seed": int(seed),
+                   "source": str(source)}
+    if cfg.controller is not None:
+        dt = cfg.timing.frame_period_s
+        lam = cfg.controller.gain_1_s(dt)
+        data["run"]["gain_per_s_used"] = lam
+        data["run"]["gain_per_sample_used"] = lam * dt
+    return data
+
+
+def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybullet",
+                   seed: int = 0, overrides: dict | None = None, video: bool = False,
+                   figures: bool = True, progress: bool = True) -> RunResult:
+    """Load, run and write one experiment (see the module docstring).
+
+    Raises
+    ------
+    ConfigError
+        The experiment file, a setting or an override is invalid (nothing is written).
+    """
+    from ..errors import ConfigError
+    from .plants import make_plant
+
+    t_start = time.perf_counter()
+    cfg, path = load_experiment(experiment, overrides)
+    if cfg.controller is None:
+        raise ConfigError(f"{path}: missing key 'controller' (a run needs the tracking law's "
+                          f"settings, e.g. gain_per_sample)")
+    if cfg.timing.field == "frame":
+        raise ConfigError(f"{path}: key 'timing.field': a closed loop measures one field "
+                          f"('even' or 'odd'), got 'frame'")
+    setup = build_setup(cfg, path)
+    plan = make_plan(setup)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plant = make_plant(setup, renderer, np.random.default_rng(seed))
+    try:
+        log = run_loop(setup, plant, plan, progress=progress, keep_images=video)
+    finally:
+        close = getattr(plant, "close", None)
+        if close is not None:
+            close()
+    files = write_outputs(setup, log, out, renderer, seed, video, figures)
+    metrics = json.loads((out / "metrics.json").read_text())
+    metrics["command_s"] = time.perf_counter() - t_start
+    return RunResult(log, metrics, out, files, cfg)
+
+
+def write_outputs(setup, log: RunLog, out: Path, renderer: str, seed: int, video: bool,
+                  figures: bool = True) -> list[Path]:
+    """Write log, config, metrics, figures, report (and video) of a run into ``out``."""
+    cfg = setup.cfg
+    files = [out / "log.npz", out / "config.toml", out / "metrics.json"]
+    save_npz_atomic(files[0], **log.arrays())
+    write_toml_atomic(files[1], used_config(cfg, renderer, seed, setup.path))
+    metrics = run_metrics(log)
+    metrics["renderer"], metrics["seed"] = renderer, int(seed)
+    write_text_atomic(files[2], json.dumps(_finite(metrics), indent=2) + "\n")
+    cam = setup.camera
+    if figures and log.n > 1:
+        files += write_figures(log, out, cfg.name, (cam.width, cam.height))
+    if video and log.n:
+        from .video import write_video
+
+        files.append(write_video(log, out, (cam.width, cam.height),
+                                 1.0 / cfg.timing.frame_period_s))
+    files.append(out / "report.md")
+    write_text_atomic(files[-1], run_report(cfg, metrics, renderer, seed,
+                                            [f.name for f in files]))
+    return files
+
+
+def _fmt(v, nd: int = 2) -> str:
+    return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
+
+
+def run_report(cfg: ExperimentConfig, m: dict, renderer: str, seed: int,
+               files: list[str]) -> str:
+    """``report.md`` of one run: settings, metrics against the paper's Table 1, figures."""
+    c, tm = cfg.controller, cfg.timing
+    dt = tm.frame_period_s
+    lam = c.gain_1_s(dt)
+    vm = m["velocity_mae"]
+    pe, lag, oe = (m.get("position_error_mm", {}), m.get("lag_mm", {}),
+                   m.get("orientation_error_deg", {}))
+    sw = m["feature_switches"]
+    lines = [
+        f"# {cfg.name}: {cfg.description}", "",
+        f"Status: **{m['status']}**" + (f" — {m['stop_reason']}" if m["stop_reason"] else ""),
+        f"({m['steps']} steps, {_fmt(m['sim_s'])} s simulated in {_fmt(m['wall_s'])} s of "
+        f"loop time; renderer `{renderer}`, seed {seed}, vsvision {__version__}).", "",
+        "## Settings", "",
+        f"- gain λ = {lam:.4g} /s = {lam * dt:.4g} per {dt * 1e3:.0f} ms sample; feed-forward "
+        f"{'on' if c.feed_forward else 'off'}; L̂ at `{c.interaction_at}`, depth `{c.depth}`",
+        f"- controller intrinsics `{c.intrinsics}`, true `{cfg.camera.intrinsics}`; field "
+        f"`{tm.field}`, latency {tm.latency_s * 1e3:.0f} ms, compensation "
+        f"`{c.latency_compensation}`",
+        f"- saturation {c.max_linear_m_s} m/s, {c.max_angular_rad_s} rad/s; max condition "
+        f"{c.max_condition:g}; motion `{cfg.motion.type}`, {tm.duration_s} s", "",
+        "## Velocity error (mean absolute, as the paper's Table 1)", "",
+        "| | vx (mm/s) | vy (mm/s) | vz (mm/s) | ωx (deg/s) | ωy (deg/s) | ωz (deg/s) |",
+        "|---|---|---|---|---|---|---|",
+        "| this run | " + " | ".join(_fmt(vm[k], 3) for k in ("vx", "vy", "vz", "wx", "wy",
+                                                             "wz")) + " |",
+        "| paper (helix) | 5.51 | 7.20 | 0.38 | 0.31 | 0.14 | 0.006 |", "",
+        "## Tracking", "",
+        f"- image error the law saw (delayed measurement vs s*(t_k)): "
+        f"{_fmt(m['image_rms_px'], 3)} px RMS; true image vs s*(t_k): "
+        f"{_fmt(m['image_rms_true_px'], 3)} px RMS",
+        f"- camera position error (time-aligned): RMS {_fmt(pe.get('rms'))} mm, max "
+        f"{_fmt(pe.get('max'))} mm; along-track lag mean {_fmt(lag.get('mean'))} mm "
+        f"(negative: ahead of the reference)",
+        f"- orientation error: RMS {_fmt(oe.get('rms'), 3)}°, max {_fmt(oe.get('max'), 3)}°",
+        f"- feature-set switches: {sw['switch_steps']} steps; largest step change of the "
+        f"feedback T − T* there {_fmt(sw['switch_max_dT'], 5)}, on steady stretches "
+        f"{_fmt(sw['steady_max_dT'], 5)} (m/s, rad/s; norm of the 6-vector)",
+        f"- saturated steps: {m['saturated_steps']}; largest condition of L̂: "
+        f"{_fmt(m['max_condition'], 1)}", "",
+        "## Files", "",
+        *[f"- `{name}`" + (f": {FIGURES[name]}" if name in FIGURES else "") for name in files],
+        "",
+    ]
+    figs = [f for f in files if f in FIGURES]
+    lines += [f"![{FIGURES[f]}]({f})" for f in figs]
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["RunResult", "run_experiment", "run_report", "used_config", "write_outputs"]

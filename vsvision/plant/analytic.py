@@ -1,0 +1,86 @@
+"""The analytic plant: exact camera kinematics and projected LEDs with a noise model.
+
+For fast studies: no robot model and no rendering. The commanded screw, held over a step, moves
+the camera exactly (SE(3) exponential, eq. 6), after a velocity saturation like the gantry's —
+each linear component of the camera's velocity in the world frame (the prismatic axes) at most
+``max_linear_m_s``, each angular component at most ``max_angular_rad_s``, the screw scaled
+uniformly. A measurement is the exact projection (eq. 7) of the LEDs in view (on a side facing
+the camera, inside the image by ``margin_px``) plus independent Gaussian noise of standard
+deviation ``noise_px = (σu, σv)`` per coordinate, drawn from the seeded generator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..camera import CameraIntrinsics
+from ..geometry import invert_pose, se3_exp
+from ..target import LedCube
+from . import StepReport
+
+
+class AnalyticPlant:
+    """A camera moved exactly, measuring projected LEDs with noise (implements
+    :class:`vsvision.plant.Plant`).
+
+    Parameters
+    ----------
+    cube : the LED cube.  world_from_cube : (4, 4) its pose.
+    field_cam : true intrinsics of the even field (the odd field's are derived).
+    rng : seeded generator of the measurement noise.
+    noise_px : (σu, σv) standard deviations, px.
+    max_linear_m_s, max_angular_rad_s : velocity limits (inf: none).
+    margin_px : an LED nearer the border than this is not measured.
+    """
+
+    def __init__(self, cube: LedCube, world_from_cube: np.ndarray, field_cam: CameraIntrinsics,
+                 rng: np.random.Generator, noise_px: tuple[float, float] = (0.03, 0.03),
+                 max_linear_m_s: float = np.inf, max_angular_rad_s: float = np.inf,
+                 margin_px: float = 2.0) -> None:
+        self.cube = cube
+        self.world_from_cube = np.asarray(world_from_cube, dtype=float)
+        self.field_cams = {"even": field_cam, "odd": field_cam.other_field("even")}
+        self.rng = rng
+        self.noise_px = np.asarray(noise_px, dtype=float)
+        if self.noise_px.shape != (2,) or (self.noise_px < 0).any():
+            raise ValueError(f"noise_px must be two values >= 0, got {noise_px!r}")
+        self.max_linear_m_s, self.max_angular_rad_s = float(max_linear_m_s), float(max_angular_rad_s)
+        self.margin_px = float(margin_px)
+        self.time_s = 0.0
+        self._pose = np.eye(4)
+
+    def reset(self, world_from_cam: np.ndarray) -> None:
+        """Place the camera at ``world_from_cam`` (4, 4); time restarts at 0."""
+        self._pose = np.array(world_from_cam, dtype=float)
+        self.time_s = 0.0
+
+    @property
+    def world_from_cam(self) -> np.ndarray:
+        """True camera pose (4, 4)."""
+        return self._pose
+
+    def step(self, screw: np.ndarray, dt: float) -> StepReport:
+        """Hold the camera screw (6,) (m/s, rad/s, camera frame) for ``dt`` s."""
+        screw = np.asarray(screw, dtype=float)
+        lin_world = self._pose[:3, :3] @ screw[:3]
+        ratio = max(np.abs(lin_world).max() / self.max_linear_m_s,
+                    np.abs(screw[3:]).max() / self.max_angular_rad_s)
+        rep = StepReport()
+        if ratio > 1.0:
+            screw = screw / ratio
+            rep.velocity_saturated, rep.scale = True, 1.0 / ratio
+        self._pose = self._pose @ se3_exp(screw, dt)
+        self.time_s += dt
+        return rep
+
+    def measure(self, parity: str) -> np.ndarray:
+        """Projected LEDs (8, 2) px with noise in field ``parity``'s grid; NaN out of view."""
+        cam = self.field_cams[parity]
+        cam_from_cube = invert_pose(self._pose) @ self.world_from_cube
+        uv, vis = self.cube.image(cam_from_cube, cam, self.margin_px)
+        uv = uv + self.rng.standard_normal((len(uv), 2)) * self.noise_px
+        uv[~vis] = np.nan
+        return uv
+
+
+__all__ = ["AnalyticPlant"]
