@@ -41,15 +41,17 @@ def test_cube_edge_path_around_the_edge():
     assert cube_from_cam[:3, 2] == pytest.approx([-1.0, 0.0, 0.0], abs=1e-6)
 
 
-def test_cube_edge_open_loop_hits_the_velocity_limits_only_while_turning():
-    """π/5 rad/s about an edge 67.5 cm away needs the camera to move at 0.42 m/s, above the
-    robot's 0.2 m/s per axis (NOTES.md's choices): the plant saturates, and says so, only
-    while turning; the translations run within the limits."""
+@pytest.mark.parametrize(("limit", "saturates"), [(0.2, True), (None, False)])
+def test_cube_edge_velocity_limits(limit, saturates):
+    """π/5 rad/s about an edge 67.5 cm away needs the camera to move at 0.42 m/s: with the
+    URDF's 0.2 m/s per axis (NOTES.md's default) the plant saturates, and says so, only while
+    turning; the experiment's own 0.5 m/s limit lets it run unsaturated."""
     import numpy as np
 
     from vsvision.experiment.setup import build_setup
 
-    cfg, path = load_experiment("cube_edge")
+    cfg, path = load_experiment("cube_edge", {"robot.max_prismatic_m_s": limit} if limit
+                                else None)
     s = build_setup(cfg, path)
     w = s.make_world(np.random.default_rng(0))
     try:
@@ -60,6 +62,9 @@ def test_cube_edge_open_loop_hits_the_velocity_limits_only_while_turning():
             saturated.append(rep.velocity_saturated)
             assert not rep.position_limited
         sat_t = np.flatnonzero(saturated) * 0.04
+        if not saturates:
+            assert len(sat_t) == 0
+            return
         assert len(sat_t) > 20
         assert sat_t.min() > 6.25 - 0.8 - 0.04 and sat_t.max() < 8.75 + 0.8
     finally:

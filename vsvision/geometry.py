@@ -77,6 +77,39 @@ def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
     return out
 
 
+def se3_log(prev_from_next: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
+    """The constant body twist that moves a frame by ``prev_from_next`` in ``dt`` seconds: the
+    inverse of :func:`se3_exp` (rotation angles below π).
+
+    Parameters
+    ----------
+    prev_from_next : (..., 4, 4) relative poses.
+    dt : float or (...) array, s (> 0).
+
+    Returns
+    -------
+    (..., 6) screws ``(vx, vy, vz, ωx, ωy, ωz)``, m/s and rad/s, in the moving frame.
+    """
+    from scipy.spatial.transform import Rotation
+
+    m = np.asarray(prev_from_next, dtype=float)
+    if m.shape[-2:] != (4, 4):
+        raise ValueError(f"se3_log expects (..., 4, 4) poses, got {m.shape}")
+    lead = m.shape[:-2]
+    w = Rotation.from_matrix(m[..., :3, :3].reshape(-1, 3, 3)).as_rotvec().reshape(*lead, 3)
+    theta = np.linalg.norm(w, axis=-1)
+    a, b, _ = _series(theta)
+    k = skew(w)
+    # V⁻¹ = I - K/2 + (1/θ²)(1 - A/(2B)) K², with the limit 1/12 at θ → 0
+    small = theta < 1e-4
+    ts = np.where(small, 1.0, theta)
+    d = np.where(small, 1.0 / 12.0 + theta ** 2 / 720.0, (1 - a / (2 * b)) / ts ** 2)
+    vinv = np.eye(3) - 0.5 * k + d[..., None, None] * (k @ k)
+    v = np.einsum("...ij,...j->...i", vinv, m[..., :3, 3])
+    dt = np.asarray(dt, dtype=float)[..., None]
+    return np.concatenate([v, w], axis=-1) / dt
+
+
 def move_points(points_cam: np.ndarray, screw: np.ndarray, dt: float) -> np.ndarray:
     """Camera-frame coordinates of static points after the camera moves with ``screw`` for ``dt``.
 

@@ -56,13 +56,17 @@ def feature_weights(facing_cos: np.ndarray, margin_px: np.ndarray,
     return np.where(np.isfinite(w), w, 0.0)
 
 
-def weighted_pinv(L: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Weighted pseudo-inverse ``(W L)⁺ W`` of a stacked interaction matrix.
+def weighted_pinv(L: np.ndarray, weights: np.ndarray, damping: float = 0.0
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Weighted pseudo-inverse ``(W L)⁺ W`` of a stacked interaction matrix, optionally damped.
 
     Parameters
     ----------
     L : (..., 2N, 6) interaction matrix (rows x1, y1, x2, y2, …).
     weights : (..., N) per-point weights >= 0.
+    damping : μ, in the units of L's singular values: each singular value σ of ``W L`` is
+        inverted as ``σ/(σ² + μ²)`` (damped least squares, Levenberg–Marquardt): directions
+        the features hardly see (σ ≪ μ) are not driven; 0: the plain pseudo-inverse.
 
     Returns
     -------
@@ -70,6 +74,14 @@ def weighted_pinv(L: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.nd
     cond : (...) condition number of ``W L`` (inf when rank deficient).
     rank : (...) int, numerical rank of ``W L`` (6 needed to control all six axes).
     """
+    (pinv,), cond, rank = weighted_pinvs(L, weights, (damping,))
+    return pinv, cond, rank
+
+
+def weighted_pinvs(L: np.ndarray, weights: np.ndarray, dampings: tuple[float, ...]
+                   ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """:func:`weighted_pinv` for several dampings from one SVD: a list of (..., 6, 2N)
+    pseudo-inverses (one per damping), the condition number and the rank."""
     L = np.asarray(L, dtype=float)
     w = np.repeat(np.sqrt(np.clip(np.asarray(weights, dtype=float), 0.0, None)), 2, axis=-1)
     if L.shape[-2] != w.shape[-1] or L.shape[-1] != 6:
@@ -79,21 +91,26 @@ def weighted_pinv(L: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.nd
     u, sv, vt = np.linalg.svd(a, full_matrices=False)       # a = u diag(sv) vt
     smax = sv[..., :1]
     keep = sv > RANK_RTOL * np.maximum(smax, 1e-300)
-    inv = np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)
-    pinv = np.einsum("...ji,...j,...kj->...ik", vt, inv, u) * w[..., None, :]
+    out = []
+    for mu in dampings:
+        inv = np.where(keep, sv / np.where(keep, sv * sv + mu * mu, 1.0), 0.0)
+        out.append(np.einsum("...ji,...j,...kj->...ik", vt, inv, u) * w[..., None, :])
     rank = keep.sum(axis=-1)
     with np.errstate(divide="ignore"):
         cond = np.where(rank == 6, sv[..., 0] / np.where(keep, sv, np.inf).min(axis=-1), np.inf)
-    return pinv, cond, rank
+    return out, cond, rank
 
 
 def tracking_law(pinv: np.ndarray, error_px: np.ndarray, ds_ref_px_s: np.ndarray,
-                 gain_per_s: float, feed_forward: bool = True) -> np.ndarray:
+                 gain_per_s: float, feed_forward: bool = True,
+                 pinv_ff: np.ndarray | None = None) -> np.ndarray:
     """The tracking law of eq. 4.
 
     Parameters
     ----------
-    pinv : (..., 6, 2N) ``L̂⁺`` (weighted, pixel units).
+    pinv : (..., 6, 2N) ``L̂⁺`` (weighted, pixel units) applied to the error.
+    pinv_ff : (..., 6, 2N) the one applied to ``ds*/dt`` (default ``pinv``; a damped
+        ``pinv`` would lose part of the reference's own motion).
     error_px : (..., 2N) ``s - s*(t)``, px (entries of zero-weight points are ignored; NaN
         allowed there).
     ds_ref_px_s : (..., 2N) ``ds*/dt``, px/s.
@@ -108,7 +125,7 @@ def tracking_law(pinv: np.ndarray, error_px: np.ndarray, ds_ref_px_s: np.ndarray
     t = -gain_per_s * np.einsum("...ij,...j->...i", pinv, e)
     if feed_forward:
         d = np.where(np.isfinite(ds_ref_px_s), ds_ref_px_s, 0.0)
-        t = t + np.einsum("...ij,...j->...i", pinv, d)
+        t = t + np.einsum("...ij,...j->...i", pinv if pinv_ff is None else pinv_ff, d)
     return t
 
 
@@ -129,4 +146,4 @@ def saturate(screw: np.ndarray, max_linear_m_s: float, max_angular_rad_s: float
 
 
 __all__ = ["border_margin_px", "feature_weights", "saturate", "smoothstep", "tracking_law",
-           "weighted_pinv"]
+           "weighted_pinv", "weighted_pinvs"]

@@ -149,10 +149,12 @@ class WeightsSection(Strict):
     """Feature weights (``vsvision.control.law.feature_weights``), computed along the
     reference: a C¹ ramp from 0 to 1 as the LED's side turns to face the camera
     (``facing_cos_ramp``: cosines) times one as it moves in from the image border
-    (``border_ramp_px``: px from the border)."""
+    (``border_ramp_px``: px from the border); a feature that (re)appears in the measurements
+    rises at most ``max_rise_per_s`` (weight per second)."""
 
-    facing_cos_ramp: Ramp = [0.1, 0.35]
+    facing_cos_ramp: Ramp = [0.05, 0.6]
     border_ramp_px: Ramp = [4.0, 24.0]
+    max_rise_per_s: float = Field(default=2.5, gt=0)
 
 
 class ControllerSection(Strict):
@@ -160,12 +162,22 @@ class ControllerSection(Strict):
 
     ``intrinsics``: the calibration the controller believes (s*, L̂), e.g. ``coarse.toml``.
     Exactly one of ``gain_per_s`` (λ, 1/s) or ``gain_per_sample`` (λ·Δt) — the paper's λ has
-    no unit (NOTES.md). ``feed_forward``: the term L̂⁺ ds*/dt. ``interaction_at``: L̂ at
+    no unit (NOTES.md). ``feed_forward``: the term L̂⁺ ds*/dt, with ``feed_forward_hold`` =
+    ``step`` (the rate of the constant screw taking the desired pose from t_k to t_k+1, exact
+    for a command held over the step) or ``instant`` (ds*/dt at t_k, eq. 4 read literally: a
+    lag of half a step). ``reference_anchor``: s*(t) projects the cube ``model`` at the
+    nominal start pose, or the ``first_field`` measured at rest, back-projected at the model
+    depths (so that e(0) = 0 and the reference is what this camera can see);
+    ``reanchor_entering``: a feature entering the set keeps only the error that the pose error
+    seen by the features already used explains, the rest becomes its reference offset (its
+    model reference is inconsistent with this camera by as much). ``interaction_at``: L̂ at
     ``reference`` s*(t) (the paper), ``current`` s or their ``mean``. ``depth``: Ẑ from the
     ``reference`` pose, the ``truth`` (simulation only), a ``constant`` ``depth_m`` (default:
     the mean reference depth at t = 0) or ``biased`` (reference × (1 + ``depth_bias``)).
     ``max_linear_m_s`` / ``max_angular_rad_s``: command saturation per component.
     ``max_condition``: a safe stop (exit 3) before L̂ gets more ill-conditioned than this.
+    ``damping``: μ of a damped least-squares L̂⁺ for the error term (px per unit screw; the
+    weak directions of four coplanar LEDs have singular values ~10-20), 0: none.
     ``latency_compensation``: ``none`` (the paper), ``aligned`` (compare the measurement with
     s* at its own exposure time), ``kalman`` (a filterpy filter per LED, constant velocity,
     ``kalman_accel_px_s2``, ``kalman_meas_px``) or ``commanded`` (measured points moved by the
@@ -176,6 +188,9 @@ class ControllerSection(Strict):
     gain_per_s: float | None = Field(default=None, ge=0, le=1000)
     gain_per_sample: float | None = Field(default=None, ge=0, le=2)
     feed_forward: bool = True
+    feed_forward_hold: Literal["step", "instant"] = "step"
+    reference_anchor: Literal["model", "first_field"] = "first_field"
+    reanchor_entering: bool = False
     interaction_at: Literal["reference", "current", "mean"] = "reference"
     depth: Literal["reference", "truth", "constant", "biased"] = "reference"
     depth_m: float | None = Field(default=None, gt=0, le=10)
@@ -183,6 +198,7 @@ class ControllerSection(Strict):
     max_linear_m_s: float = Field(default=0.2, gt=0, le=10)
     max_angular_rad_s: float = Field(default=0.7, gt=0, le=50)
     max_condition: float = Field(default=1000.0, gt=1)
+    damping: float = Field(default=0.0, ge=0)
     latency_compensation: Literal["none", "aligned", "kalman", "commanded"] = "none"
     kalman_accel_px_s2: float = Field(default=200.0, gt=0)
     kalman_meas_px: float = Field(default=0.05, gt=0)
@@ -205,7 +221,7 @@ class AnalyticSection(Strict):
     (σu, σv) px per coordinate (defaults: measured on the rendered pipeline, see README), and
     LEDs nearer the border than ``margin_px`` are not measured."""
 
-    noise_px: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.02, 0.02]
+    noise_px: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.007, 0.007]
     margin_px: float = Field(default=2.0, ge=0, le=100)
 
 

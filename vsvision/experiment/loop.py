@@ -30,9 +30,10 @@ from ..control.law import (
     saturate,
     tracking_law,
     weighted_pinv,
+    weighted_pinvs,
 )
 from ..control.predict import KalmanPredictor, predict_from_commands
-from ..geometry import invert_pose
+from ..geometry import invert_pose, se3_log
 from ..plant.latency import DelayLine
 from ..reference.features import feature_reference
 from .setup import Setup
@@ -46,9 +47,13 @@ class RunLog:
     ----------
     t : (n,) s.  s : (n, 8, 2) px, the (delayed, compensated) features the law used, NaN
     where unused.  s_meas : (n, 8, 2) px, the raw measurement used (before compensation).
-    t_meas : (n,) exposure time of that measurement, s.  s_ref : (n, 8, 2) px, s*(t_k).
+    t_meas : (n,) exposure time of that measurement, s.  s_ref : (n, 8, 2) px, s*(t_k) (plus
+    the entry offsets of features re-anchored as they entered, ``reanchor_entering``).
     s_true : (n, 8, 2) px, the true LED images at t_k (true camera), NaN out of view.
     T, T_ref : (n, 6) applied and desired screws (m/s, rad/s, camera frame).
+    T_fb : (n, 6) the feedback part of the command, ``-λ·L̂⁺·e`` (before saturation).
+    switch_jump : (n,) where the weights changed, the norm of the command change due to the
+        weight change alone (same errors and L̂, previous weights); 0 elsewhere.
     pose, pose_ref : (n, 4, 4) world-from-camera, true and desired.
     weights : (n, 8).  cond : (n,) condition number of the weighted L̂.
     scale : (n,) saturation factor (controller and plant; 1: none).
@@ -64,6 +69,8 @@ class RunLog:
     s_true: np.ndarray
     T: np.ndarray
     T_ref: np.ndarray
+    T_fb: np.ndarray
+    switch_jump: np.ndarray
     pose: np.ndarray
     pose_ref: np.ndarray
     weights: np.ndarray
@@ -90,7 +97,8 @@ class RunLog:
         return {f: getattr(self, f) for f in ARRAY_FIELDS}
 
 
-ARRAY_FIELDS = ("t", "s", "s_meas", "t_meas", "s_ref", "s_true", "T", "T_ref", "pose",
+ARRAY_FIELDS = ("t", "s", "s_meas", "t_meas", "s_ref", "s_true", "T", "T_ref", "T_fb",
+                "switch_jump", "pose",
                 "pose_ref", "weights", "cond", "scale")
 
 
@@ -117,10 +125,38 @@ class Plan:
     rank: np.ndarray | None
     gain_per_s: float
     cam: CameraIntrinsics  # controller's field intrinsics
+    ds_ff: np.ndarray      # (n, 8, 2) px/s, the image rate fed forward
+    anchored: bool = False  # built from the first field
+    pinv_fb: np.ndarray | None = None   # damped L̂⁺ for the error (controller.damping)
 
 
-def make_plan(setup: Setup) -> Plan:
-    """Reference, weights and (when possible) L̂⁺ along the whole run."""
+def anchored_points(setup: Setup, first_uv: np.ndarray) -> np.ndarray:
+    """The LEDs in the start camera frame (8, 3), m, as the controller sees them in its first
+    field ``first_uv`` (8, 2) px: each measured LED back-projected with the believed
+    intrinsics at its model depth. A calibration error maps the camera-frame points linearly,
+    ``p ↦ K̂⁻¹K·p`` (first two rows affine in x/z, y/z); that map is fitted on the measured LEDs
+    (least squares, 3 or more) and applied to the others, so that all eight stay one
+    consistent set."""
+    cam = field_camera(setup.ctrl_camera, setup.cfg.timing.field)
+    cam0_from_cube = invert_pose(setup.world_from_cam0) @ setup.world_from_cube
+    model = setup.cube.points_in_camera(cam0_from_cube)
+    pts = model.copy()
+    ok = np.isfinite(first_uv).all(axis=1)
+    xy = cam.pixels_to_normalized(first_uv[ok])
+    pts[ok] = np.concatenate([xy, np.ones((len(xy), 1))], axis=1) * model[ok, 2:3]
+    if 3 <= ok.sum() < len(ok):
+        # x_a = a·x + b·z (and y likewise), with z kept: fit (a, b) per row on the measured.
+        for r in (0, 1):
+            m = np.stack([model[ok, r], model[ok, 2]], axis=1)
+            coef, *_ = np.linalg.lstsq(m, pts[ok, r], rcond=None)
+            pts[~ok, r] = np.stack([model[~ok, r], model[~ok, 2]], axis=1) @ coef
+    return pts
+
+
+def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
+    """Reference, weights and (when possible) L̂⁺ along the whole run; ``first_uv`` (8, 2) px,
+    the first field, anchors the reference when ``controller.reference_anchor`` is
+    ``first_field``."""
     cfg = setup.cfg
     tm, c = cfg.timing, cfg.controller
     dt = tm.frame_period_s
@@ -130,9 +166,24 @@ def make_plan(setup: Setup) -> Plan:
     off = tm.field_offset_s if parity == "odd" else 0.0
     cam = field_camera(setup.ctrl_camera, parity)
     cam0_from_cube = invert_pose(setup.world_from_cam0) @ setup.world_from_cube
-    ref = feature_reference(setup.motion, t, cam, setup.cube, cam0_from_cube)
+    anchor = None
+    if c.reference_anchor == "first_field":
+        if first_uv is None:
+            raise ValueError("make_plan: reference_anchor = 'first_field' needs first_uv")
+        anchor = anchored_points(setup, np.asarray(first_uv, dtype=float))
+    ref = feature_reference(setup.motion, t, cam, setup.cube, cam0_from_cube, anchor)
     ref_e = ref if off == 0 else feature_reference(setup.motion, t + off, cam, setup.cube,
-                                                   cam0_from_cube)
+                                                   cam0_from_cube, anchor)
+    if c.feed_forward_hold == "step":
+        # The constant screw that takes the desired pose from t_k to t_k+1 exactly (the
+        # command is held over the step), fed forward as the image rate L(s*, Z*)·T_k.
+        nxt = setup.motion.start_from_cam(np.array([n * dt]))
+        poses = np.concatenate([ref.cam0_from_cam, nxt], axis=0)
+        step = se3_log(invert_pose(poses[:-1]) @ poses[1:], dt)
+        ds_ff = np.einsum("nij,nj->ni", interaction_matrix_px(ref.s, ref.depth, cam),
+                          step).reshape(n, 8, 2)
+    else:
+        ds_ff = ref.ds
     cube_from_cam = invert_pose(cam0_from_cube) @ ref.cam0_from_cam
     facing = setup.cube.facing_cos(cube_from_cam)
     margin = border_margin_px(ref.s, cam.width, cam.height)
@@ -147,11 +198,12 @@ def make_plan(setup: Setup) -> Plan:
         depth = np.full_like(ref.depth, z0)
     else:
         depth = np.full_like(ref.depth, np.nan)
-    pinv = cond = rank = None
+    pinv = pinv_fb = cond = rank = None
     if c.interaction_at == "reference" and c.depth != "truth":
         lhat = interaction_matrix_px(ref.s, depth, cam)
-        pinv, cond, rank = weighted_pinv(lhat, w)
-    return Plan(t, ref, ref_e, depth, w, pinv, cond, rank, c.gain_1_s(dt), cam)
+        (pinv, pinv_fb), cond, rank = weighted_pinvs(lhat, w, (0.0, c.damping))
+    return Plan(t, ref, ref_e, depth, w, pinv, cond, rank, c.gain_1_s(dt), cam, ds_ff,
+                anchor is not None, pinv_fb)
 
 
 def _commands_since(t_e: float, t_now: float, t_log: np.ndarray, T_log: np.ndarray, k: int,
@@ -167,6 +219,132 @@ def _commands_since(t_e: float, t_now: float, t_log: np.ndarray, T_log: np.ndarr
     return screws, durs
 
 
+class TrackingController:
+    """The controller side of the loop at each step: latency compensation, weights, L̂⁺,
+    the safe-stop checks and the tracking law (eq. 4). Holds the state that carries over
+    between steps (previous weights, entry offsets, the Kalman filters).
+
+    Parameters
+    ----------
+    setup : the experiment.  plan : its measurement-independent part.
+    log : the run's log (the commanded screws so far are read from it; the controller writes
+        ``s``, ``s_ref``, ``weights``, ``cond``, ``T_fb``, ``switch_jump``).
+    """
+
+    def __init__(self, setup: Setup, plan: Plan, log: RunLog) -> None:
+        cfg = setup.cfg
+        self.setup, self.plan, self.log = setup, plan, log
+        self.c, self.tm = cfg.controller, cfg.timing
+        self.dt = self.tm.frame_period_s
+        self.off = self.tm.field_offset_s if self.tm.field == "odd" else 0.0
+        self.n = len(plan.t)
+        self.ds = plan.ds_ff.reshape(self.n, 16)
+        self.rise = self.c.weights.max_rise_per_s * self.dt
+        self.offset = np.zeros((8, 2))
+        self.w_prev: np.ndarray | None = None
+        self.kf = (KalmanPredictor(8, self.c.kalman_accel_px_s2, self.c.kalman_meas_px,
+                                   reset_after_s=4 * self.dt)
+                   if self.c.latency_compensation == "kalman" else None)
+        self._kf_t = -np.inf
+
+    def compensate(self, k: int, t_e: float, uv_m: np.ndarray, depth_true) -> np.ndarray:
+        """The features (8, 2) px the law compares with s*(t_k), from the measurement
+        ``uv_m`` exposed at ``t_e`` (``depth_true(j)``: true depths at step j, for ``truth``)."""
+        c, plan, dt = self.c, self.plan, self.dt
+        comp = c.latency_compensation
+        if comp == "none":
+            return uv_m
+        j_e = min(max(int(round((t_e - self.off) / dt)), 0), self.n - 1)
+        if comp == "aligned":
+            # the measurement against s* at its own exposure: e = s(t_e) - s*(t_e)
+            ref_e = plan.ref_exposed.s[j_e] if t_e >= 0 else plan.ref.s[0]
+            return uv_m - ref_e + plan.ref.s[k]
+        tk = plan.t[k]
+        if comp == "kalman":
+            if t_e > self._kf_t:
+                self.kf.update(t_e, uv_m)
+                self._kf_t = t_e
+            return self.kf.predict(tk, self.tm.latency_s + self.off + 4 * dt)
+        z_e = plan.depth[j_e] if c.depth != "truth" else depth_true(max(j_e, 0))
+        screws, durs = _commands_since(t_e, tk, plan.t, self.log.T, k, dt)
+        return predict_from_commands(uv_m, z_e, plan.cam, screws, durs) if screws else uv_m
+
+    def interaction(self, k: int, s_used: np.ndarray, avail: np.ndarray,
+                    depth_now: np.ndarray | None) -> np.ndarray:
+        """L̂ (16, 6) px at step k per ``interaction_at`` and ``depth``."""
+        c, plan = self.c, self.plan
+        z = depth_now if c.depth == "truth" else plan.depth[k]
+        s_ref = plan.ref.s[k]
+        if c.interaction_at == "reference":
+            return interaction_matrix_px(s_ref, z, plan.cam)
+        cur = interaction_matrix_px(np.where(avail[:, None], s_used, s_ref), z, plan.cam)
+        if c.interaction_at == "current":
+            return cur
+        return 0.5 * (cur + interaction_matrix_px(s_ref, z, plan.cam))
+
+    def command(self, k: int, t_e: float, uv_m: np.ndarray, depth_true) -> np.ndarray:
+        """The screw (6,) (before saturation) of step k.
+
+        Raises
+        ------
+        StopRun
+            L̂ rank-deficient or worse conditioned than ``controller.max_condition``.
+        """
+        c, plan, log = self.c, self.plan, self.log
+        mu = c.damping
+        s_used = self.compensate(k, t_e, uv_m, depth_true)
+        avail = np.isfinite(s_used).all(axis=1)
+        w_plan = plan.weights[k]
+        w = np.where(avail, w_plan, 0.0)
+        if self.w_prev is not None:
+            w = np.minimum(w, self.w_prev + self.rise)   # (re)appearing features ramp in
+        depth_now = depth_true(k) if c.depth == "truth" else None
+        lhat = None
+        if plan.pinv is not None and (w == w_plan).all():
+            pinv, pinv_fb = plan.pinv[k], plan.pinv_fb[k]
+            cond, rank = plan.cond[k], plan.rank[k]
+        else:
+            lhat = self.interaction(k, s_used, avail, depth_now)
+            (pinv, pinv_fb), cond, rank = weighted_pinvs(lhat, w, (0.0, mu))
+        log.weights[k], log.cond[k] = w, cond
+        if rank < 6 or not cond <= c.max_condition:
+            what = f"rank {int(rank)}" if rank < 6 else f"condition {cond:.3g} >"
+            raise StopRun(f"L̂ {what} controller.max_condition = {c.max_condition:g} at "
+                          f"t = {plan.t[k]:.2f} s ({int((w > 0).sum())} features in use)")
+        self.offset[w == 0] = 0.0
+        if c.reanchor_entering and self.w_prev is not None:
+            entering = (w > 0) & (self.w_prev == 0)
+            old = (self.w_prev > 0) & avail
+            if entering.any() and old.sum() >= 3:
+                # Entering features keep only the error that the pose error seen by the
+                # features already in use explains; the rest (an inconsistent model or
+                # calibration) becomes their reference offset.
+                lhat = self.interaction(k, s_used, avail, depth_now) if lhat is None else lhat
+                p_old, _, r_old = weighted_pinv(lhat, np.where(old, self.w_prev, 0.0))
+                if r_old == 6:
+                    e_all = s_used - plan.ref.s[k] - self.offset
+                    x = p_old @ np.where(np.isfinite(e_all), e_all, 0.0).reshape(16)
+                    self.offset[entering] = (e_all - (lhat @ x).reshape(8, 2))[entering]
+        s_ref_k = plan.ref.s[k] + self.offset
+        log.s_ref[k] = s_ref_k
+        e = (s_used - s_ref_k).reshape(16)
+        lam, ff = plan.gain_per_s, c.feed_forward
+        screw = tracking_law(pinv_fb, e, self.ds[k], lam, ff, pinv)
+        log.T_fb[k] = tracking_law(pinv_fb, e, self.ds[k], lam, False)
+        if self.w_prev is not None and (w != self.w_prev).any():
+            # The command change due to the feature-set change alone: the same errors and
+            # L̂ under the previous step's weights.
+            lhat = self.interaction(k, s_used, avail, depth_now) if lhat is None else lhat
+            (pp, pp_fb), _, rank_prev = weighted_pinvs(lhat, self.w_prev, (0.0, mu))
+            if rank_prev == 6:
+                alt = tracking_law(pp_fb, e, self.ds[k], lam, ff, pp)
+                log.switch_jump[k] = float(np.linalg.norm(screw - alt))
+        self.w_prev = w
+        used = w > 0
+        log.s[k][used] = s_used[used]
+        return screw
+
+
 def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = True,
              keep_images: bool = False) -> RunLog:
     """Run the closed loop of ``setup`` on ``plant`` (a :class:`vsvision.plant.Plant`).
@@ -179,47 +357,46 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
 
     cfg = setup.cfg
     tm, c = cfg.timing, cfg.controller
-    plan = plan or make_plan(setup)
     dt = tm.frame_period_s
-    n = len(plan.t)
     parity = tm.field
     off = tm.field_offset_s if parity == "odd" else 0.0
-    cam = plan.cam
-    ref, ref_e = plan.ref, plan.ref_exposed
-    s_ref_flat = ref.s.reshape(n, 16)
-    ds_flat = ref.ds.reshape(n, 16)
-    lam, ff = plan.gain_per_s, c.feed_forward
-    comp = c.latency_compensation
-    planned = plan.pinv is not None
-    pts_cube = setup.cube.points
-    cam_true = field_camera(setup.camera, parity)
-
-    log = RunLog(t=plan.t.copy(), s=np.full((n, 8, 2), np.nan), s_meas=np.full((n, 8, 2), np.nan),
-                 t_meas=np.full(n, np.nan), s_ref=ref.s.copy(), s_true=np.full((n, 8, 2), np.nan),
-                 T=np.zeros((n, 6)), T_ref=ref.screw.copy(), pose=np.zeros((n, 4, 4)),
-                 pose_ref=setup.world_from_cam0 @ ref.cam0_from_cam, weights=np.zeros((n, 8)),
-                 cond=np.full(n, np.nan), scale=np.ones(n))
     line = DelayLine(tm.latency_s)
-    kf = (KalmanPredictor(8, c.kalman_accel_px_s2, c.kalman_meas_px, reset_after_s=4 * dt)
-          if comp == "kalman" else None)
-    last_kf_t = -np.inf
-
     plant.reset(setup.world_from_cam0)
     # Pre-roll: the camera rests at the start pose, fields exposed before t = 0 enter the line.
     n_pre = int(math.ceil((tm.latency_s + off) / dt - 1e-9)) + 1
     for j in range(-n_pre, 0):
         line.push(j * dt + off, plant.measure(parity))
+    if plan is None or c.reference_anchor == "first_field":
+        plan = make_plan(setup, line.ready(0.0)[1])
+    n = len(plan.t)
+    ref = plan.ref
+    pts_cube = setup.cube.points
+    cam_true = field_camera(setup.camera, parity)
+    log = RunLog(t=plan.t.copy(), s=np.full((n, 8, 2), np.nan), s_meas=np.full((n, 8, 2), np.nan),
+                 t_meas=np.full(n, np.nan), s_ref=ref.s.copy(), s_true=np.full((n, 8, 2), np.nan),
+                 T=np.zeros((n, 6)), T_ref=ref.screw.copy(), T_fb=np.zeros((n, 6)),
+                 switch_jump=np.zeros(n), pose=np.zeros((n, 4, 4)),
+                 pose_ref=setup.world_from_cam0 @ ref.cam0_from_cam, weights=np.zeros((n, 8)),
+                 cond=np.full(n, np.nan), scale=np.ones(n))
+    ctrl = TrackingController(setup, plan, log)
+
+    def points_cam(pose: np.ndarray) -> np.ndarray:
+        cam_from_cube = invert_pose(pose) @ setup.world_from_cube
+        return pts_cube @ cam_from_cube[:3, :3].T + cam_from_cube[:3, 3]
+
+    def depth_true(j: int) -> np.ndarray:
+        return points_cam(log.pose[j])[:, 2]
 
     def true_image(pose: np.ndarray) -> np.ndarray:
-        pc = transform(pose)
-        uv = cam_true.project(pc)
+        uv = cam_true.project(points_cam(pose))
         uv[~(setup.cube.visible(invert_pose(pose) @ setup.world_from_cube)
              & cam_true.in_image(uv))] = np.nan
         return uv
 
-    def transform(pose: np.ndarray) -> np.ndarray:
-        cam_from_cube = invert_pose(pose) @ setup.world_from_cube
-        return pts_cube @ cam_from_cube[:3, :3].T + cam_from_cube[:3, 3]
+    def expose(t: float) -> None:
+        line.push(t, plant.measure(parity))
+        if keep_images:
+            log.images.append(getattr(plant, "last_image", None))
 
     wall0 = time.perf_counter()
     k = 0
@@ -230,74 +407,21 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
             pose_k = plant.world_from_cam.copy()
             log.pose[k] = pose_k
             if off == 0:
-                uv_new = plant.measure(parity)
-                line.push(tk, uv_new)
-                if keep_images:
-                    log.images.append(getattr(plant, "last_image", None))
-            got = line.ready(tk)
-            t_e, uv_m = got
+                expose(tk)
+            t_e, uv_m = line.ready(tk)
             log.t_meas[k], log.s_meas[k] = t_e, uv_m
-            j_e = min(max(int(round((t_e - off) / dt)), 0), n - 1)
-            # ---- latency compensation: the features the law compares with s*(t_k)
-            if comp == "none":
-                s_used = uv_m
-            elif comp == "aligned":
-                # the measurement against s* at its own exposure: e = s(t_e) - s*(t_e)
-                s_used = uv_m - (ref_e.s[j_e] if t_e >= 0 else ref.s[0]) + ref.s[k]
-            elif comp == "kalman":
-                if t_e > last_kf_t:
-                    kf.update(t_e, uv_m)
-                    last_kf_t = t_e
-                s_used = kf.predict(tk, tm.latency_s + off + 4 * dt)
-            else:                                              # commanded
-                z_e = plan.depth[j_e] if c.depth != "truth" else \
-                    transform(log.pose[j_e] if t_e >= 0 else setup.world_from_cam0)[:, 2]
-                screws, durs = _commands_since(t_e, tk, plan.t, log.T, k, dt)
-                s_used = predict_from_commands(uv_m, z_e, cam, screws, durs) if screws \
-                    else uv_m
-            avail = np.isfinite(s_used).all(axis=1)
-            w_plan = plan.weights[k]
-            w = np.where(avail, w_plan, 0.0)
-            if planned and avail[w_plan > 0].all():
-                pinv, cond, rank = plan.pinv[k], plan.cond[k], plan.rank[k]
-            else:
-                if c.depth == "truth":
-                    z = transform(pose_k)[:, 2]
-                else:
-                    z = plan.depth[k]
-                s_fill = np.where(avail[:, None], s_used, ref.s[k])
-                if c.interaction_at == "current":
-                    lhat = interaction_matrix_px(s_fill, z, cam)
-                elif c.interaction_at == "mean":
-                    lhat = 0.5 * (interaction_matrix_px(s_fill, z, cam)
-                                  + interaction_matrix_px(ref.s[k], z, cam))
-                else:
-                    lhat = interaction_matrix_px(ref.s[k], z, cam)
-                pinv, cond, rank = weighted_pinv(lhat, w)
-            log.weights[k] = w
-            log.cond[k] = cond
-            if rank < 6 or not cond <= c.max_condition:
-                raise StopRun(f"L̂ {'rank ' + str(int(rank)) if rank < 6 else 'condition'} "
-                              f"{cond:.3g} > controller.max_condition = {c.max_condition:g} at "
-                              f"t = {tk:.2f} s ({int((w > 0).sum())} features in use)")
-            e = s_used.reshape(16) - s_ref_flat[k]
-            screw = tracking_law(pinv, e, ds_flat[k], lam, ff)
+            screw = ctrl.command(k, t_e, uv_m, depth_true)
             screw, scale = saturate(screw, c.max_linear_m_s, c.max_angular_rad_s)
-            used = w > 0
-            log.s[k][used] = s_used[used]
-            # ---- apply over [t_k, t_k + Δt), exposing the odd field on the way
+            # apply over [t_k, t_k + Δt), exposing the odd field on the way
             if off > 0:
                 r1 = plant.step(screw, off)
-                uv_new = plant.measure(parity)
-                line.push(tk + off, uv_new)
-                if keep_images:
-                    log.images.append(getattr(plant, "last_image", None))
-                r2 = plant.step(screw, dt - off)
-                reps = (r1, r2)
+                expose(tk + off)
+                reps = (r1, plant.step(screw, dt - off))
             else:
                 reps = (plant.step(screw, dt),)
-            log.T[k] = screw * min(r.scale for r in reps)
-            log.scale[k] = float(scale) * min(r.scale for r in reps)
+            plant_scale = min(r.scale for r in reps)
+            log.T[k] = screw * plant_scale
+            log.scale[k] = float(scale) * plant_scale
             log.s_true[k] = true_image(pose_k)
             bar.update()
             if any(r.position_limited for r in reps):
@@ -313,4 +437,4 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
     return log if k == n else log.truncated(k)
 
 
-__all__ = ["Plan", "RunLog", "field_camera", "make_plan", "run_loop"]
+__all__ = ["Plan", "RunLog", "TrackingController", "field_camera", "make_plan", "run_loop"]

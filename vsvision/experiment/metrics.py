@@ -24,6 +24,23 @@ def image_rms_px(s: np.ndarray, s_ref: np.ndarray) -> float:
     return float(np.sqrt(d2[ok].mean())) if ok.any() else float("nan")
 
 
+def distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Distance of each point (n, 3) to the polyline ``path`` (m, 3), same unit; (n,)."""
+    points, path = np.asarray(points, float), np.asarray(path, float)
+    if len(path) == 1:
+        return np.linalg.norm(points - path[0], axis=1)
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    den = np.maximum((ab * ab).sum(1), 1e-300)
+    best = np.full(len(points), np.inf)
+    for lo in range(0, len(points), 256):                     # bounded memory
+        p = points[lo:lo + 256, None, :]
+        u = np.clip(((p - a) * ab).sum(-1) / den, 0.0, 1.0)
+        d = np.linalg.norm(p - (a + u[..., None] * ab), axis=-1)
+        best[lo:lo + 256] = d.min(axis=1)
+    return best
+
+
 def path_errors(pose: np.ndarray, pose_ref: np.ndarray) -> dict:
     """Time-aligned camera position and orientation errors, and the along-track lag.
 
@@ -33,7 +50,9 @@ def path_errors(pose: np.ndarray, pose_ref: np.ndarray) -> dict:
 
     Returns
     -------
-    ``position_error_mm`` {rms, max}; ``lag_mm`` {mean, max}: the error's component along the
+    ``position_error_mm`` {rms, max}; ``path_deviation_mm`` {rms, max}: distance to the
+    nearest point of the desired path (the path, not the schedule: the paper's "within ±1 cm
+    of the desired path"); ``lag_mm`` {mean, max}: the error's component along the
     desired direction of travel, positive when the camera is behind (steps where the desired
     camera moves slower than 1 mm/s are left out); ``orientation_error_deg`` {rms, max}.
     """
@@ -52,30 +71,32 @@ def path_errors(pose: np.ndarray, pose_ref: np.ndarray) -> dict:
         first = float(np.sqrt((x ** 2).mean())) if kind == "rms" else float(x.mean())
         return {kind: first, "max": float(np.abs(x).max())}
 
-    return {"position_error_mm": stats(dist, "rms"), "lag_mm": stats(lag, "mean"),
+    dev = distance_to_path(p, pr) * 1e3
+    return {"position_error_mm": stats(dist, "rms"), "path_deviation_mm": stats(dev, "rms"),
+            "lag_mm": stats(lag, "mean"),
             "orientation_error_deg": stats(ang, "rms")}
 
 
-def step_changes(T: np.ndarray, T_ref: np.ndarray, weights: np.ndarray) -> dict:
-    """Largest step-to-step change of the feedback part ``T - T*`` (m/s and rad/s, as one norm
-    of the 6-vector) at feature-set switches (a weight strictly between 0 and 1, or changing,
-    at either step) and on steady stretches (weights constant), and the largest jump of the
-    applied T itself at a switch."""
-    if len(T) < 2:
-        return {"switch_steps": 0, "switch_max_dT": float("nan"),
-                "steady_max_dT": float("nan"), "switch_max_dT_applied": float("nan")}
-    fb = np.asarray(T) - np.asarray(T_ref)
-    dfb = np.linalg.norm(np.diff(fb, axis=0), axis=1)
-    dT = np.linalg.norm(np.diff(T, axis=0), axis=1)
+def step_changes(T_fb: np.ndarray, switch_jump: np.ndarray, weights: np.ndarray) -> dict:
+    """Feature-set switches against steady stretches (m/s and rad/s, one norm of the 6-vector).
+
+    ``switch_max_dT``: the largest command change caused by a weight change alone (the log's
+    ``switch_jump``: the same errors and L̂ under the previous weights); ``steady_max_dT``: the
+    largest step-to-step change of the feedback part ``T_fb = -λ·L̂⁺·e`` where the weights
+    stay constant (noise and the loop's own dynamics); ``switch_steps``: steps whose weights
+    changed.
+    """
     w = np.asarray(weights)
-    partial = ((w > 1e-9) & (w < 1 - 1e-9)).any(axis=1)
-    changing = (np.abs(np.diff(w, axis=0)) > 1e-9).any(axis=1)
-    switch = changing | partial[1:] | partial[:-1]
-    steady = ~switch
-    return {"switch_steps": int(switch.sum()),
-            "switch_max_dT": float(dfb[switch].max()) if switch.any() else float("nan"),
-            "steady_max_dT": float(dfb[steady].max()) if steady.any() else float("nan"),
-            "switch_max_dT_applied": float(dT[switch].max()) if switch.any() else float("nan")}
+    if len(w) < 2:
+        return {"switch_steps": 0, "switch_max_dT": float("nan"),
+                "steady_max_dT": float("nan")}
+    changing = (np.abs(np.diff(w, axis=0)) > 0).any(axis=1)
+    dfb = np.linalg.norm(np.diff(np.asarray(T_fb), axis=0), axis=1)
+    steady = ~changing
+    jumps = np.asarray(switch_jump)[1:][changing]
+    return {"switch_steps": int(changing.sum()),
+            "switch_max_dT": float(jumps.max()) if len(jumps) else float("nan"),
+            "steady_max_dT": float(dfb[steady].max()) if steady.any() else float("nan")}
 
 
 def run_metrics(log, sim_s: float | None = None) -> dict:
@@ -87,7 +108,7 @@ def run_metrics(log, sim_s: float | None = None) -> dict:
            "image_rms_true_px": image_rms_px(
                np.where(np.isfinite(log.s), log.s_true, np.nan), log.s_ref),
            **(path_errors(log.pose, log.pose_ref) if log.n else {}),
-           "feature_switches": step_changes(log.T, log.T_ref, log.weights),
+           "feature_switches": step_changes(log.T_fb, log.switch_jump, log.weights),
            "saturated_steps": int((log.scale < 1 - 1e-12).sum()),
            "max_condition": float(np.nanmax(log.cond)) if np.isfinite(log.cond).any()
            else float("nan"),

@@ -166,9 +166,10 @@ def run_report(cfg: ExperimentConfig, m: dict, renderer: str, seed: int,
         f"{_fmt(pe.get('max'))} mm; along-track lag mean {_fmt(lag.get('mean'))} mm "
         f"(negative: ahead of the reference)",
         f"- orientation error: RMS {_fmt(oe.get('rms'), 3)}°, max {_fmt(oe.get('max'), 3)}°",
-        f"- feature-set switches: {sw['switch_steps']} steps; largest step change of the "
-        f"feedback T − T* there {_fmt(sw['switch_max_dT'], 5)}, on steady stretches "
-        f"{_fmt(sw['steady_max_dT'], 5)} (m/s, rad/s; norm of the 6-vector)",
+        f"- feature-set switches: {sw['switch_steps']} steps with changing weights; largest "
+        f"command change due to a weight change alone {_fmt(sw['switch_max_dT'], 5)}, largest "
+        f"step change of the feedback on steady stretches {_fmt(sw['steady_max_dT'], 5)} "
+        f"(m/s, rad/s; norm of the 6-vector)",
         f"- saturated steps: {m['saturated_steps']}; largest condition of L̂: "
         f"{_fmt(m['max_condition'], 1)}", "",
         "## Files", "",

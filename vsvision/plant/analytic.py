@@ -44,7 +44,8 @@ class AnalyticPlant:
         self.noise_px = np.asarray(noise_px, dtype=float)
         if self.noise_px.shape != (2,) or (self.noise_px < 0).any():
             raise ValueError(f"noise_px must be two values >= 0, got {noise_px!r}")
-        self.max_linear_m_s, self.max_angular_rad_s = float(max_linear_m_s), float(max_angular_rad_s)
+        self.max_linear_m_s = float(max_linear_m_s)
+        self.max_angular_rad_s = float(max_angular_rad_s)
         self.margin_px = float(margin_px)
         self.time_s = 0.0
         self._pose = np.eye(4)

@@ -36,7 +36,8 @@ class FeatureReference:
 
 
 def feature_reference(motion, t: np.ndarray, cam: CameraIntrinsics, cube: LedCube,
-                      cam0_from_cube: np.ndarray) -> FeatureReference:
+                      cam0_from_cube: np.ndarray,
+                      points_cam0: np.ndarray | None = None) -> FeatureReference:
     """s*(t), ds*/dt, depths and visibility along ``motion``.
 
     Parameters
@@ -44,11 +45,17 @@ def feature_reference(motion, t: np.ndarray, cam: CameraIntrinsics, cube: LedCub
     motion : has ``screw_at(t)`` (n, 6) and ``start_from_cam(t)`` (n, 4, 4).
     t : (n,) times, s.  cam : intrinsics of the image measured.  cube : target model.
     cam0_from_cube : (4, 4) the cube's pose in the camera frame at t = 0.
+    points_cam0 : (8, 3) the LEDs in the camera frame at t = 0, m, replacing the model's
+        (e.g. the first field back-projected); visibility still follows the model.
     """
     t = np.atleast_1d(np.asarray(t, dtype=float))
     poses = motion.start_from_cam(t)                                    # cam0_from_cam
     cam_from_cube = invert_pose(poses) @ cam0_from_cube                 # (n, 4, 4)
-    pts = transform_points(cam_from_cube, np.broadcast_to(cube.points, (len(t), 8, 3)))
+    if points_cam0 is None:
+        pts = transform_points(cam_from_cube, np.broadcast_to(cube.points, (len(t), 8, 3)))
+    else:
+        pts = transform_points(invert_pose(poses),
+                               np.broadcast_to(np.asarray(points_cam0, float), (len(t), 8, 3)))
     s = cam.project(pts)
     depth = pts[..., 2]
     screw = motion.screw_at(t)

@@ -92,11 +92,24 @@ class VisionPipeline:
             lab = self._labellers[name] = LedLabeller(cam, self.cube, self.face, self.gate_px)
         expected = lab.expected()
         blobs = detect(img, self.detector)
-        ids = lab.update(blobs.uv, blobs.quality != MERGED)
+        ids = lab.update(blobs.uv, usable_blobs(blobs, lab.predicted, self.gate_px))
         found = np.zeros(8, bool)
         found[ids[ids >= 0]] = True
         missing = np.flatnonzero(expected & ~found)
         return FieldResult(frame, name, blobs, ids, missing, img)
+
+
+def usable_blobs(blobs: Blobs, predicted: np.ndarray, gate_px: float) -> np.ndarray:
+    """(K,) bool: the blobs the labeller may use. Merged-flagged blobs are left out, unless
+    exactly one LED is predicted within ``2·gate_px`` of it (a lone LED flagged for its size,
+    e.g. one nearer the camera than the others)."""
+    usable = blobs.quality != MERGED
+    if usable.all() or not np.isfinite(predicted).any():
+        return usable
+    for i in np.flatnonzero(~usable):
+        d = np.linalg.norm(predicted - blobs.uv[i], axis=1)
+        usable[i] = int(np.count_nonzero(d < 2 * gate_px)) == 1
+    return usable
 
 
 def result_rows(res: FieldResult) -> list[tuple]:
