@@ -89,12 +89,12 @@ class CameraIntrinsics:
     def pixels_to_normalized(self, uv: np.ndarray) -> np.ndarray:
         """Pixels ``(..., 2)`` → normalised coordinates ``(x/z, y/z)`` ``(..., 2)``."""
         uv = np.asarray(uv, dtype=float)
-        return np.stack([(uv[..., 0] - self.u0) / self.fx, (uv[..., 1] - self.v0) / self.fy], -1)
+        return (uv - (self.u0, self.v0)) / (self.fx, self.fy)
 
     def normalized_to_pixels(self, xy: np.ndarray) -> np.ndarray:
         """Normalised coordinates ``(..., 2)`` → pixels ``(..., 2)``."""
         xy = np.asarray(xy, dtype=float)
-        return np.stack([self.u0 + self.fx * xy[..., 0], self.v0 + self.fy * xy[..., 1]], -1)
+        return xy * (self.fx, self.fy) + (self.u0, self.v0)
 
     def in_image(self, uv: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
         """Whether pixels ``(..., 2)`` lie inside the image by ``margin_px``; ``(...)`` bool."""
@@ -152,10 +152,8 @@ def project_normalized(points_cam: np.ndarray) -> np.ndarray:
     p = np.asarray(points_cam, dtype=float)
     if p.shape[-1] != 3:
         raise ValueError(f"points must have shape (..., 3), got {p.shape}")
-    z = p[..., 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(z > 0, 1.0 / z, np.nan)
-    return p[..., :2] * inv[..., None]
+    z = p[..., 2:]
+    return np.divide(p[..., :2], z, out=np.full(p.shape[:-1] + (2,), np.nan), where=z > 0)
 
 
 def load_camera(path: str | Path) -> CameraIntrinsics:

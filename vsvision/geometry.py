@@ -16,10 +16,12 @@ def skew(v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     if v.shape[-1] != 3:
         raise ValueError(f"skew expects shape (..., 3), got {v.shape}")
-    z = np.zeros(v.shape[:-1])
+    k = np.zeros((*v.shape[:-1], 3, 3))
     x, y, w = v[..., 0], v[..., 1], v[..., 2]
-    return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1),
-                     np.stack([-y, x, z], -1)], -2)
+    k[..., 0, 1], k[..., 0, 2] = -w, y
+    k[..., 1, 0], k[..., 1, 2] = w, -x
+    k[..., 2, 0], k[..., 2, 1] = -y, x
+    return k
 
 
 def _series(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -60,6 +62,8 @@ def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
     screw = np.asarray(screw, dtype=float)
     if screw.shape[-1] != 6:
         raise ValueError(f"screw must have shape (..., 6), got {screw.shape}")
+    if screw.ndim == 1 and np.ndim(dt) == 0:
+        return _se3_exp_one(screw, float(dt))
     dt = np.asarray(dt, dtype=float)
     v = screw[..., :3] * dt[..., None]
     w = screw[..., 3:] * dt[..., None]
@@ -75,6 +79,31 @@ def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
     out[..., :3, 3] = np.einsum("...ij,...j->...i", jac, v)
     out[..., 3, 3] = 1.0
     return out
+
+
+def _se3_exp_one(screw: np.ndarray, dt: float) -> np.ndarray:
+    """:func:`se3_exp` of one screw (6,) and one ``dt``: the same formulas
+    (``R = I + A·K + B·K²``, ``t = (I + B·K + C·K²)·v``) on Python floats, for the closed loop
+    that calls it once per step (array overhead would dominate)."""
+    import math
+
+    vx, vy, vz, wx, wy, wz = (float(c) * dt for c in screw)
+    t2 = wx * wx + wy * wy + wz * wz
+    theta = math.sqrt(t2)
+    if theta < 1e-4:
+        a, b, c = 1 - t2 / 6, 0.5 - t2 / 24, 1 / 6 - t2 / 120
+    else:
+        sn = math.sin(theta)
+        a, b, c = sn / theta, (1 - math.cos(theta)) / t2, (theta - sn) / (t2 * theta)
+    # K = [w]x and K² = w wᵀ - |w|² I
+    xx, yy, zz, xy, xz, yz = wx * wx, wy * wy, wz * wz, wx * wy, wx * wz, wy * wz
+    k2 = ((xx - t2, xy, xz), (xy, yy - t2, yz), (xz, yz, zz - t2))
+    k = ((0.0, -wz, wy), (wz, 0.0, -wx), (-wy, wx, 0.0))
+    rot = [[(i == j) + a * k[i][j] + b * k2[i][j] for j in range(3)] for i in range(3)]
+    jac = [[(i == j) + b * k[i][j] + c * k2[i][j] for j in range(3)] for i in range(3)]
+    tr = [jac[i][0] * vx + jac[i][1] * vy + jac[i][2] * vz for i in range(3)]
+    return np.array([rot[0] + [tr[0]], rot[1] + [tr[1]], rot[2] + [tr[2]],
+                     [0.0, 0.0, 0.0, 1.0]])
 
 
 def se3_log(prev_from_next: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:

@@ -29,6 +29,9 @@ _SIGNS = np.array([
     [+1, -1, -1], [-1, -1, -1], [+1, +1, -1], [-1, +1, -1],   # front: X1..X4 facing it
     [-1, -1, +1], [+1, -1, +1], [-1, +1, +1], [+1, +1, +1],   # back:  X1..X4 facing it
 ], dtype=float)
+_LED_FACES = np.stack([np.stack([np.zeros(8), np.zeros(8), _SIGNS[:, 2]], -1),
+                       np.stack([_SIGNS[:, 0], np.zeros(8), np.zeros(8)], -1)], 1)
+_LED_FACES.setflags(write=False)
 
 
 @dataclass(frozen=True)
@@ -76,11 +79,10 @@ class LedCube:
         h = self.edge_m / 2 + self.led_offset_m / np.sqrt(2.0)
         return _SIGNS * np.array([h, self.led_y_m, h])
 
+
     def led_faces(self) -> np.ndarray:
         """Outward normals of the two sides each LED's edge joins, (8, 2, 3)."""
-        nx = np.stack([_SIGNS[:, 0], np.zeros(8), np.zeros(8)], -1)
-        nz = np.stack([np.zeros(8), np.zeros(8), _SIGNS[:, 2]], -1)
-        return np.stack([nz, nx], 1)
+        return _LED_FACES.copy()
 
     def face_leds(self, face: str) -> np.ndarray:
         """Ids of the four LEDs on side ``face`` (one of :data:`FACES`), (4,) int."""
@@ -101,43 +103,54 @@ class LedCube:
         (..., 8) cosines.
         """
         cam = np.asarray(cube_from_cam, dtype=float)[..., :3, 3]
-        normals = self.led_faces()                          # (8, 2, 3)
-        foot = normals * (self.edge_m / 2)                  # a point of each side's plane
-        d = cam[..., None, None, :] - foot
-        dist = np.linalg.norm(d, axis=-1)
-        cos = np.einsum("nkj,...nkj->...nk", normals, d) / np.maximum(dist, 1e-12)
-        return cos.max(axis=-1)
+        half = self.edge_m / 2                              # each side's plane: n·p = half
+        if cam.ndim == 1:
+            nc = _LED_FACES @ cam                           # n·cam, (8, 2)
+            r2 = float(cam @ cam)
+        else:
+            nc = np.einsum("nkj,...j->...nk", _LED_FACES, cam)  # (..., 8, 2)
+            r2 = np.einsum("...j,...j->...", cam, cam)[..., None, None]
+        # |cam - half·n|² = |cam|² - 2·half·n·cam + half²
+        dist = np.sqrt(np.maximum(r2 - 2 * half * nc + half * half, 1e-24))
+        return ((nc - half) / dist).max(axis=-1)
 
-    def visible(self, cam_from_cube: np.ndarray, min_facing_cos: float = 0.0) -> np.ndarray:
+    def visible(self, cam_from_cube: np.ndarray, min_facing_cos: float = 0.0, *,
+                cube_from_cam: np.ndarray | None = None,
+                points_cam: np.ndarray | None = None) -> np.ndarray:
         """Which LEDs a camera sees: in front of it and on a side that faces it; (8,) bool.
 
         Parameters
         ----------
-        cam_from_cube : (4, 4) pose of the cube in the camera frame.
+        cam_from_cube : (..., 4, 4) pose(s) of the cube in the camera frame.
         min_facing_cos : float
             An LED whose best side is seen more obliquely than this cosine is counted hidden.
+        cube_from_cam, points_cam : the inverse pose and the LEDs in the camera frame, when
+            the caller has them already (saves their computation).
         """
         cam_from_cube = np.asarray(cam_from_cube, dtype=float)
-        pc = self.points_in_camera(cam_from_cube)
-        return (pc[:, 2] > 0) & (self.facing_cos(invert_pose(cam_from_cube)) > min_facing_cos)
+        pc = self.points_in_camera(cam_from_cube) if points_cam is None else points_cam
+        inv = invert_pose(cam_from_cube) if cube_from_cam is None else cube_from_cam
+        return (pc[..., 2] > 0) & (self.facing_cos(inv) > min_facing_cos)
 
-    def image(self, cam_from_cube: np.ndarray, cam, margin_px: float = 0.0
-              ) -> tuple[np.ndarray, np.ndarray]:
-        """LED images seen by a camera: pixels (8, 2) and visibility (8,) bool — in front of it,
-        on a side that faces it, and inside the image by ``margin_px``.
+    def image(self, cam_from_cube: np.ndarray, cam, margin_px: float = 0.0, *,
+              cube_from_cam: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """LED images seen by a camera: pixels (..., 8, 2) and visibility (..., 8) bool — in
+        front of it, on a side that faces it, and inside the image by ``margin_px``.
 
         Parameters
         ----------
-        cam_from_cube : (4, 4) pose of the cube in the camera frame.
+        cam_from_cube : (..., 4, 4) pose(s) of the cube in the camera frame.
         cam : CameraIntrinsics of the image.
         """
-        uv = cam.project(self.points_in_camera(cam_from_cube))
-        return uv, self.visible(cam_from_cube) & cam.in_image(uv, margin_px)
+        pc = self.points_in_camera(cam_from_cube)
+        uv = cam.project(pc)
+        vis = self.visible(cam_from_cube, cube_from_cam=cube_from_cam, points_cam=pc)
+        return uv, vis & cam.in_image(uv, margin_px)
 
     def points_in_camera(self, cam_from_cube: np.ndarray) -> np.ndarray:
-        """LED centres in the camera frame, (8, 3), m."""
+        """LED centres in the camera frame for poses (..., 4, 4) → (..., 8, 3), m."""
         t = np.asarray(cam_from_cube, dtype=float)
-        return self.points @ t[:3, :3].T + t[:3, 3]
+        return self.points @ np.swapaxes(t[..., :3, :3], -1, -2) + t[..., None, :3, 3]
 
     def nominal_view(self, face: str, distance_m: float = 0.675,
                      yaw_rad: float = 0.0) -> np.ndarray:

@@ -122,10 +122,10 @@ def tracking_law(pinv: np.ndarray, error_px: np.ndarray, ds_ref_px_s: np.ndarray
     (..., 6) camera screw (vx, vy, vz, ωx, ωy, ωz), m/s and rad/s, camera frame.
     """
     e = np.where(np.isfinite(error_px), error_px, 0.0)
-    t = -gain_per_s * np.einsum("...ij,...j->...i", pinv, e)
+    t = -gain_per_s * (pinv @ e[..., None])[..., 0]
     if feed_forward:
         d = np.where(np.isfinite(ds_ref_px_s), ds_ref_px_s, 0.0)
-        t = t + np.einsum("...ij,...j->...i", pinv if pinv_ff is None else pinv_ff, d)
+        t = t + ((pinv if pinv_ff is None else pinv_ff) @ d[..., None])[..., 0]
     return t
 
 

@@ -311,7 +311,8 @@ class TrackingController:
             what = f"rank {int(rank)}" if rank < 6 else f"condition {cond:.3g} >"
             raise StopRun(f"L̂ {what} controller.max_condition = {c.max_condition:g} at "
                           f"t = {plan.t[k]:.2f} s ({int((w > 0).sum())} features in use)")
-        self.offset[w == 0] = 0.0
+        if c.reanchor_entering:
+            self.offset[w == 0] = 0.0
         if c.reanchor_entering and self.w_prev is not None:
             entering = (w > 0) & (self.w_prev == 0)
             old = (self.w_prev > 0) & avail
@@ -329,9 +330,10 @@ class TrackingController:
         log.s_ref[k] = s_ref_k
         e = (s_used - s_ref_k).reshape(16)
         lam, ff = plan.gain_per_s, c.feed_forward
-        screw = tracking_law(pinv_fb, e, self.ds[k], lam, ff, pinv)
-        log.T_fb[k] = tracking_law(pinv_fb, e, self.ds[k], lam, False)
-        if self.w_prev is not None and (w != self.w_prev).any():
+        fb = tracking_law(pinv_fb, e, self.ds[k], lam, False)
+        screw = fb + pinv @ self.ds[k] if ff else fb
+        log.T_fb[k] = fb
+        if self.w_prev is not None and not np.array_equal(w, self.w_prev):
             # The command change due to the feature-set change alone: the same errors and
             # L̂ under the previous step's weights.
             lhat = self.interaction(k, s_used, avail, depth_now) if lhat is None else lhat
@@ -387,12 +389,6 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
     def depth_true(j: int) -> np.ndarray:
         return points_cam(log.pose[j])[:, 2]
 
-    def true_image(pose: np.ndarray) -> np.ndarray:
-        uv = cam_true.project(points_cam(pose))
-        uv[~(setup.cube.visible(invert_pose(pose) @ setup.world_from_cube)
-             & cam_true.in_image(uv))] = np.nan
-        return uv
-
     def expose(t: float) -> None:
         line.push(t, plant.measure(parity))
         if keep_images:
@@ -422,7 +418,6 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
             plant_scale = min(r.scale for r in reps)
             log.T[k] = screw * plant_scale
             log.scale[k] = float(scale) * plant_scale
-            log.s_true[k] = true_image(pose_k)
             bar.update()
             if any(r.position_limited for r in reps):
                 raise StopRun(f"a joint reached its position limit at t = {tk:.2f} s")
@@ -434,6 +429,9 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
     finally:
         bar.close()
     log.wall_s = time.perf_counter() - wall0
+    if k:
+        uv, vis = setup.cube.image(invert_pose(log.pose[:k]) @ setup.world_from_cube, cam_true)
+        log.s_true[:k] = np.where(vis[..., None], uv, np.nan)
     return log if k == n else log.truncated(k)
 
 

@@ -47,12 +47,18 @@ class AnalyticPlant:
         self.max_linear_m_s = float(max_linear_m_s)
         self.max_angular_rad_s = float(max_angular_rad_s)
         self.margin_px = float(margin_px)
+        self._inv_limits = np.array([1 / self.max_linear_m_s] * 3
+                                    + [1 / self.max_angular_rad_s] * 3)
         self.time_s = 0.0
-        self._pose = np.eye(4)
+        self._cube_from_world = invert_pose(self.world_from_cube)
+        self.reset(self.world_from_cube @ np.diag([1.0, 1.0, 1.0, 1.0]))
 
     def reset(self, world_from_cam: np.ndarray) -> None:
         """Place the camera at ``world_from_cam`` (4, 4); time restarts at 0."""
         self._pose = np.array(world_from_cam, dtype=float)
+        # kept alongside the pose so that a measurement needs no inversion
+        self._cube_from_cam = self._cube_from_world @ self._pose
+        self._cam_from_cube = invert_pose(self._cube_from_cam)
         self.time_s = 0.0
 
     @property
@@ -63,22 +69,24 @@ class AnalyticPlant:
     def step(self, screw: np.ndarray, dt: float) -> StepReport:
         """Hold the camera screw (6,) (m/s, rad/s, camera frame) for ``dt`` s."""
         screw = np.asarray(screw, dtype=float)
-        lin_world = self._pose[:3, :3] @ screw[:3]
-        ratio = max(np.abs(lin_world).max() / self.max_linear_m_s,
-                    np.abs(screw[3:]).max() / self.max_angular_rad_s)
+        world = np.concatenate([self._pose[:3, :3] @ screw[:3], screw[3:]])
+        ratio = float(np.abs(world * self._inv_limits).max())
         rep = StepReport()
         if ratio > 1.0:
             screw = screw / ratio
             rep.velocity_saturated, rep.scale = True, 1.0 / ratio
-        self._pose = self._pose @ se3_exp(screw, dt)
+        step = se3_exp(screw, dt)                    # prev_from_next
+        self._pose = self._pose @ step
+        self._cube_from_cam = self._cube_from_cam @ step
+        self._cam_from_cube = invert_pose(step) @ self._cam_from_cube
         self.time_s += dt
         return rep
 
     def measure(self, parity: str) -> np.ndarray:
         """Projected LEDs (8, 2) px with noise in field ``parity``'s grid; NaN out of view."""
         cam = self.field_cams[parity]
-        cam_from_cube = invert_pose(self._pose) @ self.world_from_cube
-        uv, vis = self.cube.image(cam_from_cube, cam, self.margin_px)
+        uv, vis = self.cube.image(self._cam_from_cube, cam, self.margin_px,
+                                  cube_from_cam=self._cube_from_cam)
         uv = uv + self.rng.standard_normal((len(uv), 2)) * self.noise_px
         uv[~vis] = np.nan
         return uv

@@ -61,5 +61,6 @@ def feature_reference(motion, t: np.ndarray, cam: CameraIntrinsics, cube: LedCub
     screw = motion.screw_at(t)
     lpx = interaction_matrix_px(s, depth, cam)                          # (n, 16, 6)
     ds = np.einsum("nij,nj->ni", lpx, screw).reshape(len(t), 8, 2)
-    vis = np.stack([cube.visible(c) for c in cam_from_cube]) & cam.in_image(s)
+    vis = cube.visible(cam_from_cube, cube_from_cam=invert_pose(cam_from_cube), points_cam=pts) \
+        & cam.in_image(s)
     return FeatureReference(t, s, ds, depth, vis, screw, poses)
