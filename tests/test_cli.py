@@ -48,3 +48,26 @@ def test_bench_runs(capsys):
     assert main(["bench", "--repeat", "2"]) == 0
     out = capsys.readouterr().out
     assert "window tracking of 8 LEDs" in out and out.count(" us") == 5
+
+
+def test_run_analytic(tmp_path):
+    r = run("run", "helix", "--renderer", "analytic", "--out", str(tmp_path / "r"),
+            "--set", "timing.duration_s=1.0")
+    assert r.returncode == 0, r.stderr
+    assert "helix: completed" in r.stdout and (tmp_path / "r" / "metrics.json").exists()
+
+
+def test_run_bad_set_is_one_line(tmp_path):
+    r = run("run", "helix", "--renderer", "analytic", "--out", str(tmp_path),
+            "--set", "controller.gain_per_s=0.2")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "gain_per_s" in r.stderr
+    r = run("run", "nosuch", "--out", str(tmp_path))
+    assert r.returncode == 2 and "unknown experiment 'nosuch'" in r.stderr
+
+
+def test_run_safe_stop_exit_3(tmp_path):
+    r = run("run", "helix", "--renderer", "analytic", "--out", str(tmp_path),
+            "--set", "motion={type='constant', screw=[0.1, 0.0, 0.0, 0.0, 0.0, 0.0]}")
+    assert r.returncode == 3, r.stderr
+    assert "safe stop" in r.stderr and (tmp_path / "log.npz").exists()

@@ -175,7 +175,10 @@ class ControllerSection(Strict):
     ``reference`` pose, the ``truth`` (simulation only), a ``constant`` ``depth_m`` (default:
     the mean reference depth at t = 0) or ``biased`` (reference × (1 + ``depth_bias``)).
     ``max_linear_m_s`` / ``max_angular_rad_s``: command saturation per component.
-    ``max_condition``: a safe stop (exit 3) before L̂ gets more ill-conditioned than this.
+    ``max_condition``: a safe stop (exit 3) before L̂ gets more ill-conditioned than this;
+    ``min_features``: and before the sum of the feature weights falls below this (three
+    points are the fewest that fix six axes; the condition number alone jumps at the last
+    step of a fading feature).
     ``damping``: μ of a damped least-squares L̂⁺ for the error term (px per unit screw; the
     weak directions of four coplanar LEDs have singular values ~10-20), 0: none.
     ``latency_compensation``: ``none`` (the paper), ``aligned`` (compare the measurement with
@@ -198,6 +201,7 @@ class ControllerSection(Strict):
     max_linear_m_s: float = Field(default=0.2, gt=0, le=10)
     max_angular_rad_s: float = Field(default=0.7, gt=0, le=50)
     max_condition: float = Field(default=1000.0, gt=1)
+    min_features: float = Field(default=3.0, ge=0, le=8)
     damping: float = Field(default=0.0, ge=0)
     latency_compensation: Literal["none", "aligned", "kalman", "commanded"] = "none"
     kalman_accel_px_s2: float = Field(default=200.0, gt=0)

@@ -28,6 +28,7 @@ from ..control.law import (
     border_margin_px,
     feature_weights,
     saturate,
+    smoothstep,
     tracking_law,
     weighted_pinv,
     weighted_pinvs,
@@ -296,6 +297,12 @@ class TrackingController:
         avail = np.isfinite(s_used).all(axis=1)
         w_plan = plan.weights[k]
         w = np.where(avail, w_plan, 0.0)
+        # the measured features fade out near the border too (they may lead the reference)
+        lo, hi = self.c.weights.border_ramp_px
+        margin = border_margin_px(s_used, plan.cam.width, plan.cam.height)
+        near = avail & (margin < hi)
+        if near.any():
+            w[near] *= smoothstep(margin[near], lo, hi)
         if self.w_prev is not None:
             w = np.minimum(w, self.w_prev + self.rise)   # (re)appearing features ramp in
         depth_now = depth_true(k) if c.depth == "truth" else None
@@ -307,10 +314,17 @@ class TrackingController:
             lhat = self.interaction(k, s_used, avail, depth_now)
             (pinv, pinv_fb), cond, rank = weighted_pinvs(lhat, w, (0.0, mu))
         log.weights[k], log.cond[k] = w, cond
-        if rank < 6 or not cond <= c.max_condition:
-            what = f"rank {int(rank)}" if rank < 6 else f"condition {cond:.3g} >"
-            raise StopRun(f"L̂ {what} controller.max_condition = {c.max_condition:g} at "
-                          f"t = {plan.t[k]:.2f} s ({int((w > 0).sum())} features in use)")
+        n_eff = float(w.sum())
+        if rank < 6 or not cond <= c.max_condition or n_eff < c.min_features:
+            if rank < 6:
+                what = f"L̂ has rank {int(rank)}"
+            elif n_eff < c.min_features:
+                what = (f"{n_eff:.2f} features in use (sum of weights) < "
+                        f"controller.min_features = {c.min_features:g}")
+            else:
+                what = f"L̂ condition {cond:.3g} > controller.max_condition = {c.max_condition:g}"
+            raise StopRun(f"{what} at t = {plan.t[k]:.2f} s ({int((w > 0).sum())} features "
+                          f"with a weight)")
         if c.reanchor_entering:
             self.offset[w == 0] = 0.0
         if c.reanchor_entering and self.w_prev is not None:

@@ -85,7 +85,8 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
         raise ConfigError(f"{path}: key 'timing.field': a closed loop measures one field "
                           f"('even' or 'odd'), got 'frame'")
     setup = build_setup(cfg, path)
-    plan = make_plan(setup)
+    # the plan needs the first field when the reference is anchored on it (run_loop builds it)
+    plan = make_plan(setup) if cfg.controller.reference_anchor == "model" else None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plant = make_plant(setup, renderer, np.random.default_rng(seed))

@@ -25,13 +25,15 @@ class DelayLine:
             raise ValueError(f"latency_s must be >= 0, got {latency_s!r}")
         self.latency_s = float(latency_s)
         self._queue: deque[tuple[float, Any]] = deque()
+        self._last_t = -float("inf")
         self.latest: tuple[float, Any] | None = None
 
     def push(self, t_exposed_s: float, item: Any) -> None:
         """Queue ``item`` exposed at ``t_exposed_s`` (times must not decrease)."""
-        if self._queue and t_exposed_s < self._queue[-1][0]:
+        if t_exposed_s < self._last_t:
             raise ValueError(f"exposure times must not decrease: {t_exposed_s} after "
-                             f"{self._queue[-1][0]}")
+                             f"{self._last_t}")
+        self._last_t = float(t_exposed_s)
         self._queue.append((float(t_exposed_s), item))
 
     def ready(self, t_now_s: float) -> tuple[float, Any] | None:

@@ -1,0 +1,174 @@
+"""The closed loop on both plants: the paper's claims, latency, switches, safe stops."""
+
+import numpy as np
+import pytest
+
+from vsvision.experiment.config import load_experiment
+from vsvision.experiment.loop import make_plan, run_loop
+from vsvision.experiment.metrics import run_metrics
+from vsvision.experiment.plants import make_plant
+from vsvision.experiment.setup import build_setup
+
+PERFECT = {"controller.intrinsics": "camera.toml"}
+ALIGNED = {"controller.latency_compensation": "aligned"}
+
+
+def run(exp, renderer="analytic", seed=0, **overrides):
+    ov = {k.replace("__", "."): v for k, v in overrides.items()}
+    cfg, path = load_experiment(exp, ov)
+    setup = build_setup(cfg, path)
+    plant = make_plant(setup, renderer, np.random.default_rng(seed))
+    try:
+        log = run_loop(setup, plant, progress=False)
+    finally:
+        getattr(plant, "close", lambda: None)()
+    return log, run_metrics(log)
+
+
+@pytest.mark.parametrize("renderer", ["analytic", "pybullet"])
+def test_feed_forward_makes_the_helix_image_error_ten_times_smaller(renderer):
+    """With the measurement compared at its exposure time, feed-forward on vs off: the image
+    error is ≥ 10x smaller with it (without it the error must drive the whole motion)."""
+    _, on = run("helix", renderer, **{"controller.latency_compensation": "aligned"})
+    _, off = run("helix", renderer, **{"controller.latency_compensation": "aligned",
+                                       "controller.feed_forward": False})
+    assert on["status"] == off["status"] == "completed"
+    assert off["image_rms_px"] > 10 * on["image_rms_px"]
+    assert off["image_rms_px"] > 5.0           # ≈ |ds*/dt| / λ
+
+
+def test_noise_free_perfect_calibration_tracks_at_the_noise_floor():
+    _, m = run("helix", **PERFECT, **ALIGNED, **{"analytic.noise_px": [0.0, 0.0]})
+    assert m["image_rms_px"] < 1e-6 and m["position_error_mm"]["max"] < 1e-6
+    # with the analytic noise, the image error is the noise itself
+    _, noisy = run("helix", **PERFECT, **ALIGNED, **{"analytic.noise_px": [0.05, 0.05]})
+    assert noisy["image_rms_px"] == pytest.approx(0.05 * np.sqrt(2), rel=0.15)
+
+
+def test_rendered_helix_with_perfect_calibration_sits_at_the_vision_noise_floor():
+    log, m = run("helix", "pybullet", **PERFECT, **ALIGNED)
+    # the centroid noise of the rendered pipeline is ~0.01 px per coordinate (README)
+    assert m["image_rms_true_px"] < 0.05
+    assert m["position_error_mm"]["max"] < 1.0
+    assert np.isfinite(log.s[:, :4]).all()         # the four front LEDs used all along
+
+
+@pytest.mark.parametrize("renderer", ["analytic", "pybullet"])
+def test_cube_edge_path(renderer):
+    """Around the edge: with a perfect calibration the camera stays within 2 mm of the desired
+    path (within 1.1 mm of the desired pose with latency compensation); with the coarse
+    calibration of NOTES.md within 1 cm RMS but up to ~1.25 cm — the paper's ±1 cm is not met
+    by 2.5 mm (README)."""
+    _, coarse = run("cube_edge", renderer)
+    _, perfect = run("cube_edge", renderer, **PERFECT)
+    _, best = run("cube_edge", renderer, **PERFECT, **ALIGNED)
+    for m in (coarse, perfect, best):
+        assert m["status"] == "completed" and m["saturated_steps"] == 0
+    assert coarse["path_deviation_mm"]["rms"] < 10.0
+    assert coarse["path_deviation_mm"]["max"] < 14.0
+    assert perfect["path_deviation_mm"]["max"] < 2.0
+    assert best["position_error_mm"]["max"] < 1.5
+
+
+def test_uncompensated_latency_puts_the_camera_ahead_by_the_latency():
+    """With feed-forward and an 80 ms delay, the law settles where the delayed image matches
+    s*(t): the camera runs 80 ms ahead (v·δ ≈ 6 mm on the helix); compensation removes it."""
+    _, none = run("helix", **PERFECT)
+    speed = 0.03 * 4 * np.pi / 5                                  # ωR, m/s
+    assert none["lag_mm"]["mean"] == pytest.approx(-speed * 0.08 * 1e3, rel=0.1)
+    for comp in ("aligned", "commanded", "kalman"):
+        _, m = run("helix", **PERFECT, **{"controller.latency_compensation": comp})
+        assert abs(m["lag_mm"]["mean"]) < 0.25 * abs(none["lag_mm"]["mean"]), comp
+
+
+def test_latency_makes_per_sample_gains_unstable():
+    """NOTES.md: with the two-sample delay a discrete integrator loop is stable only below a
+    per-sample gain of ~0.62 (the root of z³ - z² + g on the unit circle). At 0.5 the
+    feedback-only helix runs unsaturated; at 0.75 the error oscillates up to the saturation
+    (a limit cycle) and keeps growing."""
+    free = {"controller.feed_forward": False, "analytic.noise_px": [0.0, 0.0]}
+    logs = {}
+    for g in (0.5, 0.75):
+        logs[g], m = run("helix", **PERFECT, **free, **{"controller.gain_per_sample": g})
+        logs[g].sat = m["saturated_steps"]
+    assert logs[0.5].sat == 0 and logs[0.75].sat > 50
+    e = np.sqrt(np.nanmean(((logs[0.75].s - logs[0.75].s_ref) ** 2).sum(-1), axis=1))
+    assert np.nanmax(e[175:225]) > 1.3 * np.nanmax(e[25:75])
+    roots = np.abs(np.roots([1, -1, 0, 0.62]))
+    assert roots.max() == pytest.approx(1.0, abs=2e-3)
+
+
+def test_weights_ramp_so_switches_do_not_jump():
+    """Around the edge with a perfect calibration the command change caused by the changing
+    feature set is no larger than the steady step-to-step change; a hard switch is larger."""
+    _, m = run("cube_edge", "pybullet", **PERFECT, **ALIGNED)
+    sw = m["feature_switches"]
+    assert sw["switch_steps"] > 20
+    assert sw["switch_max_dT"] <= sw["steady_max_dT"]
+    _, hard = run("cube_edge", **PERFECT, **ALIGNED,
+                  **{"controller.weights.facing_cos_ramp": [0.1, 0.1],
+                     "controller.weights.max_rise_per_s": 1000.0})
+    _, ramp = run("cube_edge", **PERFECT, **ALIGNED)
+    assert hard["feature_switches"]["switch_max_dT"] > \
+        2 * ramp["feature_switches"]["switch_max_dT"]
+
+
+def test_model_anchor_with_a_coarse_calibration_drifts():
+    _, anchored = run("helix")
+    _, model = run("helix", **{"controller.reference_anchor": "model"})
+    assert model["position_error_mm"]["rms"] > 3 * anchored["position_error_mm"]["rms"]
+
+
+def test_safe_stop_before_a_singularity_keeps_the_steps_done():
+    """A camera sliding sideways loses the LEDs one after the other: the run stops safely
+    when L̂ is about to lose rank, with the steps done logged."""
+    slide = {"motion": {"type": "constant", "screw": [0.1, 0.0, 0.0, 0.0, 0.0, 0.0]}}
+    log, m = run("helix", **slide)
+    assert m["status"] == "stopped" and "controller.min_features" in m["stop_reason"]
+    assert "rank" not in m["stop_reason"]            # stopped before the rank is lost
+    assert 10 < log.n < 251 and np.isfinite(log.T).all()
+    assert np.nanmax(log.cond) <= 1000.0
+    # a condition limit stops it too
+    _, m2 = run("helix", **slide, **{"controller.max_condition": 140.0})
+    assert m2["status"] == "stopped" and "max_condition" in m2["stop_reason"]
+
+
+def test_other_settings_run(cam):
+    for ov in ({"controller.interaction_at": "current"}, {"controller.interaction_at": "mean"},
+               {"controller.depth": "truth"}, {"controller.depth": "constant"},
+               {"controller.depth": "biased", "controller.depth_bias": 0.2},
+               {"controller.damping": 30.0}, {"controller.reanchor_entering": True},
+               {"controller.feed_forward_hold": "instant"}, {"timing.field": "odd"},
+               {"timing.latency_s": 0.0}):
+        _, m = run("cube_edge", **ov)
+        assert m["status"] == "completed", ov
+        assert m["path_deviation_mm"]["max"] < 60.0, ov
+
+
+def test_instant_feed_forward_lags_half_a_step():
+    _, step = run("cube_edge", **PERFECT, **{"controller.gain_per_sample": 0.0,
+                                             "analytic.noise_px": [0.0, 0.0]})
+    _, inst = run("cube_edge", **PERFECT, **{"controller.gain_per_sample": 0.0,
+                                             "analytic.noise_px": [0.0, 0.0],
+                                             "controller.feed_forward_hold": "instant"})
+    assert step["position_error_mm"]["max"] < 1e-5
+    assert inst["position_error_mm"]["max"] == pytest.approx(0.42 * 0.02 * 1e3, rel=0.1)
+
+
+def test_deterministic_for_a_seed():
+    a, _ = run("helix", seed=3)
+    b, _ = run("helix", seed=3)
+    c, _ = run("helix", seed=4)
+    np.testing.assert_array_equal(a.T, b.T)
+    assert not np.array_equal(a.T, c.T)
+
+
+def test_plan_is_reusable_for_the_model_anchor():
+    cfg, path = load_experiment("helix", {"controller.reference_anchor": "model"})
+    setup = build_setup(cfg, path)
+    plan = make_plan(setup)
+    assert plan.pinv.shape == (251, 6, 16) and (plan.rank == 6).all()
+    plant = make_plant(setup, "analytic", np.random.default_rng(0))
+    a = run_loop(setup, plant, plan, progress=False)
+    b = run_loop(setup, plant, plan, progress=False)
+    assert a.status == "completed" and a.n == b.n == 251

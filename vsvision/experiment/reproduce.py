@@ -1,0 +1,171 @@
+"""``vsvision reproduce``: the paper's two experiments, their figures, and tables side by side
+with its Table 1 and its ±1 cm claim, plus the variants that explain the differences.
+
+Each run lands in its own folder of ``out`` (as ``vsvision run`` writes it); ``README.md`` in
+``out`` ties them together.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..io import write_text_atomic
+
+#: The paper's Table 1 (helix): mean absolute velocity errors, mm/s and deg/s.
+PAPER_TABLE1 = {"vx": 5.51, "vy": 7.20, "vz": 0.38, "wx": 0.31, "wy": 0.14, "wz": 0.006}
+PAPER_DESIRED = {"vx": 75.4, "vy": 75.4, "vz": 20.0, "wx": 0.0, "wy": 0.0, "wz": 0.0}
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One run of the reproduction: folder ``name``, ``experiment``, ``overrides``, why."""
+
+    name: str
+    experiment: str
+    overrides: dict
+    why: str
+    figures: bool = False
+
+
+VARIANTS = (
+    Variant("helix", "helix", {},
+            "the paper's helix: λ = 0.2 read per sample, coarse calibration, no latency "
+            "compensation", True),
+    Variant("helix_gain_per_s", "helix", {"controller.gain_per_sample": None,
+                                          "controller.gain_per_s": 0.2},
+            "the same with λ = 0.2 read per second (the paper's unit is ambiguous)", True),
+    Variant("helix_no_feed_forward", "helix", {"controller.feed_forward": False},
+            "feed-forward off: the reference's motion must be produced by the error alone"),
+    Variant("helix_aligned", "helix", {"controller.latency_compensation": "aligned"},
+            "latency compensated (measurement compared with s* at its exposure time)"),
+    Variant("helix_aligned_no_feed_forward", "helix",
+            {"controller.latency_compensation": "aligned", "controller.feed_forward": False},
+            "latency compensated, feed-forward off"),
+    Variant("helix_model_anchor", "helix", {"controller.reference_anchor": "model"},
+            "s* from the cube model at the nominal pose instead of the first field"),
+    Variant("cube_edge", "cube_edge", {},
+            "the paper's path around the edge: λ = 0.1 per sample, coarse calibration", True),
+    Variant("cube_edge_gain_per_s", "cube_edge", {"controller.gain_per_sample": None,
+                                                  "controller.gain_per_s": 0.1},
+            "the same with λ = 0.1 read per second", True),
+    Variant("cube_edge_perfect", "cube_edge", {"controller.intrinsics": "camera.toml"},
+            "perfect calibration"),
+    Variant("cube_edge_perfect_aligned", "cube_edge",
+            {"controller.intrinsics": "camera.toml",
+             "controller.latency_compensation": "aligned"},
+            "perfect calibration and latency compensation"),
+    Variant("cube_edge_0.2m_s", "cube_edge", {"robot.max_prismatic_m_s": 0.2,
+                                              "controller.max_linear_m_s": 0.2},
+            "the robot limited to 0.2 m/s per axis (ViSP's default): π/5 rad/s at 67.5 cm "
+            "needs 0.42 m/s"),
+)
+
+
+def _f(v, nd: int = 2) -> str:
+    return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
+
+
+def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed: int = 0,
+              progress: bool = True, variants: tuple[Variant, ...] = VARIANTS) -> Path:
+    """Run every variant into ``out_dir`` and write ``out_dir/README.md``; returns its path."""
+    from .run import run_experiment
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    for v in variants:
+        res = run_experiment(v.experiment, out / v.name, renderer, seed, dict(v.overrides),
+                             figures=v.figures, progress=progress)
+        results[v.name] = res
+    path = out / "README.md"
+    write_text_atomic(path, reproduction_report(results, variants, renderer, seed))
+    summary = {name: r.metrics for name, r in results.items()}
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
+    return path
+
+
+def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: str,
+                        seed: int) -> str:
+    """The reproduction's README.md."""
+    from .. import __version__
+
+    lines = [
+        "# Reproduction of Berry, Martinet & Gallice, *Visual feedback in camera motion "
+        "generation*", "",
+        f"vsvision {__version__}, renderer `{renderer}`, seed {seed}. Every run's folder holds "
+        "its `log.npz`, `config.toml` (every setting used), `metrics.json` and `report.md`; the "
+        "four main runs also their figures (the paper's Fig. 4, 5, 7, 8).", "",
+        "## Settings used, and why", "",
+        "- 25 Hz loop, the even field of 512×256 px, 80 ms vision latency (two samples), the "
+        "coarse calibration of NOTES.md (fx +3 %, fy −2 %, u0 +5 px, v0 −3 px) for the "
+        "controller, as in the paper (\"a coarsely calibrated vision system has been used for "
+        "all the experimentations\").",
+        "- λ has no unit in the paper: the main runs read it per sample (0.2 and 0.1 per 40 ms "
+        "step = 5 /s and 2.5 /s), the `_gain_per_s` runs per second.",
+        "- L̂ is taken along s*(t) with the reference's depths (the paper's choice); the "
+        "feed-forward is the image rate of the constant screw that reaches the next desired "
+        "pose in one step (exact for a command held over the step).",
+        "- s*(t) starts from the field measured at rest (`reference_anchor = first_field`): "
+        "with a mis-calibrated camera the image of the cube model can never be matched, and "
+        "the residual drives the camera along the weakly observed vx/ωy and vy/ωx directions "
+        "(see `helix_model_anchor`).",
+        "- The path around the edge needs 0.42 m/s (π/5 rad/s at 67.5 cm): the experiment "
+        "raises the robot's 0.2 m/s limit to 0.5 m/s (see `cube_edge_0.2m_s`).", "",
+    ]
+    if "helix" in results:
+        lines += ["## Helix: Table 1 (mean absolute velocity error)", "",
+                  "| | vx (mm/s) | vy (mm/s) | vz (mm/s) | ωx (deg/s) | ωy (deg/s) | ωz (deg/s) |",
+                  "|---|---|---|---|---|---|---|",
+                  "| desired (max) | " + " | ".join(_f(PAPER_DESIRED[k], 1) for k in
+                                                   PAPER_DESIRED) + " |",
+                  "| paper | " + " | ".join(_f(PAPER_TABLE1[k], 3) for k in PAPER_TABLE1)
+                  + " |"]
+        for v in variants:
+            if v.experiment == "helix" and v.name in results:
+                m = results[v.name].metrics["velocity_mae"]
+                lines.append(f"| [`{v.name}`]({v.name}/report.md) | "
+                             + " | ".join(_f(m[k], 3) for k in PAPER_TABLE1) + " |")
+        lines += ["", "| run | what | image RMS seen (px) | true image RMS (px) | position "
+                  "error RMS / max (mm) | along-track lag (mm) | vy/vx error |",
+                  "|---|---|---|---|---|---|---|"]
+        for v in variants:
+            if v.experiment == "helix" and v.name in results:
+                m = results[v.name].metrics
+                pe, vm = m.get("position_error_mm", {}), m["velocity_mae"]
+                ratio = vm["vy"] / vm["vx"] if vm["vx"] else float("nan")
+                lines.append(f"| `{v.name}` | {v.why} | {_f(m['image_rms_px'], 3)} | "
+                             f"{_f(m['image_rms_true_px'], 3)} | {_f(pe.get('rms'))} / "
+                             f"{_f(pe.get('max'))} | {_f(m.get('lag_mm', {}).get('mean'))} | "
+                             f"{_f(ratio)} |")
+        lines += ["", "The paper's Vy/Vx error ratio is 1.31.", ""]
+    if "cube_edge" in results:
+        lines += ["## Around the edge: the ±1 cm claim", "",
+                  "| run | what | path deviation RMS / max (mm) | position error (time-aligned)"
+                  " RMS / max (mm) | saturated steps | largest switch jump / steady change |",
+                  "|---|---|---|---|---|---|"]
+        for v in variants:
+            if v.experiment == "cube_edge" and v.name in results:
+                m = results[v.name].metrics
+                pd, pe = m.get("path_deviation_mm", {}), m.get("position_error_mm", {})
+                sw = m["feature_switches"]
+                ok = pd.get("max") is not None and pd["max"] <= 10.0
+                lines.append(f"| `{v.name}` | {v.why} | {_f(pd.get('rms'))} / "
+                             f"{_f(pd.get('max'))} {'✓' if ok else '✗'} | {_f(pe.get('rms'))} "
+                             f"/ {_f(pe.get('max'))} | {m['saturated_steps']} | "
+                             f"{_f(sw['switch_max_dT'], 4)} / {_f(sw['steady_max_dT'], 4)} |")
+        lines += ["", "Path deviation: distance from the camera to the nearest point of the "
+                  "desired path; position error: to the desired pose at the same time (it "
+                  "includes running ahead of or behind the schedule).", ""]
+    lines += ["## Runs", ""]
+    for v in variants:
+        if v.name in results:
+            m = results[v.name].metrics
+            lines.append(f"- [`{v.name}`]({v.name}/report.md): {v.why} — {m['status']}, "
+                         f"{m['steps']} steps, loop {_f(m['wall_s'])} s")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["PAPER_TABLE1", "VARIANTS", "Variant", "reproduce", "reproduction_report"]
