@@ -93,6 +93,49 @@ def _sim(repeat: int) -> Iterator[tuple[str, float]]:
         world.close()
 
 
+def loop_speed(rounds: int = 5) -> Iterator[str]:
+    """Closed-loop speed on the helix (10 s of motion at 25 Hz): the loop alone (``wall_s``),
+    the loop with its plan (reference, weights, L̂⁺ along the run), and for the rendered mode
+    the whole ``run`` (figures and outputs included); medians of ``rounds`` runs, as multiples
+    of real time. Peers for scale (same machine kind): Corke's toolbox ~150 µs per IBVS step
+    without rendering, ViSP's ``computeControlLaw`` ~6.4 µs."""
+    import tempfile
+
+    from .experiment.config import load_experiment
+    from .experiment.loop import run_loop
+    from .experiment.plants import make_plant
+    from .experiment.run import run_experiment
+    from .experiment.setup import build_setup
+
+    cfg, path = load_experiment("helix")
+    setup = build_setup(cfg, path)
+    sim_s = setup.n_frames() * cfg.timing.frame_period_s
+    for renderer, n in (("analytic", rounds * 4), ("pybullet", rounds)):
+        plant = make_plant(setup, renderer, np.random.default_rng(0))
+        loop, total = [], []
+        try:
+            for _ in range(n):
+                t0 = time.perf_counter()
+                log = run_loop(setup, plant, progress=False)
+                total.append(time.perf_counter() - t0)
+                loop.append(log.wall_s)
+        finally:
+            getattr(plant, "close", lambda: None)()
+        lm, tm = float(np.median(loop)), float(np.median(total))
+        yield (f"helix loop, {renderer:8s} {lm * 1e3:8.1f} ms = {sim_s / lm:6.0f}x real time "
+               f"({lm / log.n * 1e6:.0f} us/step); with its plan {tm * 1e3:.1f} ms = "
+               f"{sim_s / tm:.0f}x")
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = []
+        for _ in range(max(1, rounds // 2)):
+            t0 = time.perf_counter()
+            run_experiment("helix", tmp, "pybullet", 0, progress=False)
+            cmd.append(time.perf_counter() - t0)
+        c = float(np.median(cmd))
+        yield (f"vsvision run helix (pybullet, figures, outputs) {c:.2f} s = "
+               f"{sim_s / c:.1f}x real time")
+
+
 def centroid_accuracy(n_fields: int = 100, seed: int = 1) -> Iterator[str]:
     """Centroid error of whole-field detection on synthetic fields of 8 anti-aliased spots
     (peak 220 on black, Gaussian noise σ = 2 grey levels): RMS and max distance, px."""
@@ -126,3 +169,5 @@ def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
     if what in ("sim", "all"):
         for name, t in _sim(repeat):
             yield f"{name:48s} {t * 1e6:9.1f} us"
+    if what in ("loop", "all"):
+        yield from loop_speed()

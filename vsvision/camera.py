@@ -57,6 +57,12 @@ class CameraIntrinsics:
             if isinstance(val, bool) or not isinstance(val, int) or not 0 < val <= 100_000:
                 raise ConfigError(f"camera '{name}' must be a whole number of px in 1..100000, "
                                   f"got {val!r}")
+        # arrays used on every projection (not fields: replace() recomputes them)
+        for name, val in (("_f", (self.fx, self.fy)), ("_c", (self.u0, self.v0)),
+                          ("_hi", (self.width - 0.5, self.height - 0.5))):
+            arr = np.array(val)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
 
     @property
     def K(self) -> np.ndarray:
@@ -89,20 +95,18 @@ class CameraIntrinsics:
     def pixels_to_normalized(self, uv: np.ndarray) -> np.ndarray:
         """Pixels ``(..., 2)`` → normalised coordinates ``(x/z, y/z)`` ``(..., 2)``."""
         uv = np.asarray(uv, dtype=float)
-        return (uv - (self.u0, self.v0)) / (self.fx, self.fy)
+        return (uv - self._c) / self._f
 
     def normalized_to_pixels(self, xy: np.ndarray) -> np.ndarray:
         """Normalised coordinates ``(..., 2)`` → pixels ``(..., 2)``."""
         xy = np.asarray(xy, dtype=float)
-        return xy * (self.fx, self.fy) + (self.u0, self.v0)
+        return xy * self._f + self._c
 
     def in_image(self, uv: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
         """Whether pixels ``(..., 2)`` lie inside the image by ``margin_px``; ``(...)`` bool."""
         uv = np.asarray(uv, dtype=float)
-        with np.errstate(invalid="ignore"):
-            return ((uv[..., 0] >= -0.5 + margin_px) & (uv[..., 0] <= self.width - 0.5 - margin_px)
-                    & (uv[..., 1] >= -0.5 + margin_px)
-                    & (uv[..., 1] <= self.height - 0.5 - margin_px))
+        lo = -0.5 + margin_px                      # NaN compares False: outside
+        return ((uv >= lo) & (uv <= self._hi - margin_px)).all(axis=-1)
 
     # ---- interlaced fields -------------------------------------------------------------
     def field(self, parity: Parity) -> CameraIntrinsics:
@@ -153,6 +157,8 @@ def project_normalized(points_cam: np.ndarray) -> np.ndarray:
     if p.shape[-1] != 3:
         raise ValueError(f"points must have shape (..., 3), got {p.shape}")
     z = p[..., 2:]
+    if (z > 0).all():                       # the usual case: a plain division
+        return p[..., :2] / z
     return np.divide(p[..., :2], z, out=np.full(p.shape[:-1] + (2,), np.nan), where=z > 0)
 
 

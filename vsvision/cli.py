@@ -180,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_score)
 
     b = sub.add_parser("bench", help="measure the speed of the pipeline's stages (medians)")
-    b.add_argument("what", nargs="?", default="vision", choices=["vision", "sim", "all"])
+    b.add_argument("what", nargs="?", default="vision", choices=["vision", "sim", "loop", "all"])
     b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")
     b.set_defaults(func=cmd_bench)
     return p

@@ -95,14 +95,20 @@ def _se3_exp_one(screw: np.ndarray, dt: float) -> np.ndarray:
     else:
         sn = math.sin(theta)
         a, b, c = sn / theta, (1 - math.cos(theta)) / t2, (theta - sn) / (t2 * theta)
-    # K = [w]x and K² = w wᵀ - |w|² I
-    xx, yy, zz, xy, xz, yz = wx * wx, wy * wy, wz * wz, wx * wy, wx * wz, wy * wz
-    k2 = ((xx - t2, xy, xz), (xy, yy - t2, yz), (xz, yz, zz - t2))
-    k = ((0.0, -wz, wy), (wz, 0.0, -wx), (-wy, wx, 0.0))
-    rot = [[(i == j) + a * k[i][j] + b * k2[i][j] for j in range(3)] for i in range(3)]
-    jac = [[(i == j) + b * k[i][j] + c * k2[i][j] for j in range(3)] for i in range(3)]
-    tr = [jac[i][0] * vx + jac[i][1] * vy + jac[i][2] * vz for i in range(3)]
-    return np.array([rot[0] + [tr[0]], rot[1] + [tr[1]], rot[2] + [tr[2]],
+    # K = [w]x and K² = w wᵀ - |w|² I, written out
+    xy, xz, yz = wx * wy, wx * wz, wy * wz
+    d0, d1, d2 = wx * wx - t2, wy * wy - t2, wz * wz - t2
+    r00, r11, r22 = 1 + b * d0, 1 + b * d1, 1 + b * d2
+    r01, r10 = b * xy - a * wz, b * xy + a * wz
+    r02, r20 = b * xz + a * wy, b * xz - a * wy
+    r12, r21 = b * yz - a * wx, b * yz + a * wx
+    j00, j11, j22 = 1 + c * d0, 1 + c * d1, 1 + c * d2
+    j01, j10 = c * xy - b * wz, c * xy + b * wz
+    j02, j20 = c * xz + b * wy, c * xz - b * wy
+    j12, j21 = c * yz - b * wx, c * yz + b * wx
+    return np.array([[r00, r01, r02, j00 * vx + j01 * vy + j02 * vz],
+                     [r10, r11, r12, j10 * vx + j11 * vy + j12 * vz],
+                     [r20, r21, r22, j20 * vx + j21 * vy + j22 * vz],
                      [0.0, 0.0, 0.0, 1.0]])
 
 

@@ -75,9 +75,14 @@ class LedCube:
 
     @property
     def points(self) -> np.ndarray:
-        """LED centres in the cube frame, (8, 3), m, row i is LED id i."""
-        h = self.edge_m / 2 + self.led_offset_m / np.sqrt(2.0)
-        return _SIGNS * np.array([h, self.led_y_m, h])
+        """LED centres in the cube frame, (8, 3), m, row i is LED id i (read-only)."""
+        pts = self.__dict__.get("_points")
+        if pts is None:
+            h = self.edge_m / 2 + self.led_offset_m / np.sqrt(2.0)
+            pts = _SIGNS * np.array([h, self.led_y_m, h])
+            pts.setflags(write=False)
+            object.__setattr__(self, "_points", pts)      # cached (the dataclass is frozen)
+        return pts
 
 
     def led_faces(self) -> np.ndarray:

@@ -30,8 +30,7 @@ def border_margin_px(uv: np.ndarray, width: int, height: int) -> np.ndarray:
     """Distance of pixels ``uv`` (..., N, 2) to the nearest image border, px (..., N);
     negative outside, NaN for NaN pixels."""
     uv = np.asarray(uv, dtype=float)
-    u, v = uv[..., 0], uv[..., 1]
-    return np.minimum(np.minimum(u, width - 1 - u), np.minimum(v, height - 1 - v))
+    return np.minimum(uv, (width - 1.0, height - 1.0) - uv).min(axis=-1)
 
 
 def feature_weights(facing_cos: np.ndarray, margin_px: np.ndarray,
@@ -139,8 +138,13 @@ def saturate(screw: np.ndarray, max_linear_m_s: float, max_angular_rad_s: float
     screw : (..., 6) the saturated screw.  scale : (...) factor applied (1: unchanged).
     """
     screw = np.asarray(screw, dtype=float)
-    ratio = np.maximum(np.abs(screw[..., :3]).max(axis=-1) / max_linear_m_s,
-                       np.abs(screw[..., 3:]).max(axis=-1) / max_angular_rad_s)
+    a = np.abs(screw)
+    ratio = np.maximum(a[..., :3].max(axis=-1) / max_linear_m_s,
+                       a[..., 3:].max(axis=-1) / max_angular_rad_s)
+    if screw.ndim == 1:
+        if ratio <= 1.0:
+            return screw, np.float64(1.0)
+        return screw / ratio, np.float64(1.0 / ratio)
     scale = 1.0 / np.maximum(ratio, 1.0)
     return screw * scale[..., None], scale
 

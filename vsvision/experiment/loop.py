@@ -129,6 +129,7 @@ class Plan:
     ds_ff: np.ndarray      # (n, 8, 2) px/s, the image rate fed forward
     anchored: bool = False  # built from the first field
     pinv_fb: np.ndarray | None = None   # damped L̂⁺ for the error (controller.damping)
+    ff_screw: np.ndarray | None = None  # (n, 6) the feed-forward L̂⁺·ds*/dt along the plan
 
 
 def anchored_points(setup: Setup, first_uv: np.ndarray) -> np.ndarray:
@@ -199,12 +200,14 @@ def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
         depth = np.full_like(ref.depth, z0)
     else:
         depth = np.full_like(ref.depth, np.nan)
-    pinv = pinv_fb = cond = rank = None
+    pinv = pinv_fb = cond = rank = ff_screw = None
     if c.interaction_at == "reference" and c.depth != "truth":
         lhat = interaction_matrix_px(ref.s, depth, cam)
         (pinv, pinv_fb), cond, rank = weighted_pinvs(lhat, w, (0.0, c.damping))
+        ds_flat = np.where(np.isfinite(ds_ff), ds_ff, 0.0).reshape(n, 16)
+        ff_screw = np.einsum("nij,nj->ni", pinv, ds_flat)      # L̂⁺·ds*/dt per step
     return Plan(t, ref, ref_e, depth, w, pinv, cond, rank, c.gain_1_s(dt), cam, ds_ff,
-                anchor is not None, pinv_fb)
+                anchor is not None, pinv_fb, ff_screw)
 
 
 def _commands_since(t_e: float, t_now: float, t_log: np.ndarray, T_log: np.ndarray, k: int,
@@ -307,9 +310,11 @@ class TrackingController:
             w = np.minimum(w, self.w_prev + self.rise)   # (re)appearing features ramp in
         depth_now = depth_true(k) if c.depth == "truth" else None
         lhat = None
+        ff_screw = None
         if plan.pinv is not None and (w == w_plan).all():
             pinv, pinv_fb = plan.pinv[k], plan.pinv_fb[k]
             cond, rank = plan.cond[k], plan.rank[k]
+            ff_screw = plan.ff_screw[k]
         else:
             lhat = self.interaction(k, s_used, avail, depth_now)
             (pinv, pinv_fb), cond, rank = weighted_pinvs(lhat, w, (0.0, mu))
@@ -327,7 +332,7 @@ class TrackingController:
                           f"with a weight)")
         if c.reanchor_entering:
             self.offset[w == 0] = 0.0
-        if c.reanchor_entering and self.w_prev is not None:
+        if c.reanchor_entering and self.w_prev is not None and self.offset is not None:
             entering = (w > 0) & (self.w_prev == 0)
             old = (self.w_prev > 0) & avail
             if entering.any() and old.sum() >= 3:
@@ -340,14 +345,20 @@ class TrackingController:
                     e_all = s_used - plan.ref.s[k] - self.offset
                     x = p_old @ np.where(np.isfinite(e_all), e_all, 0.0).reshape(16)
                     self.offset[entering] = (e_all - (lhat @ x).reshape(8, 2))[entering]
-        s_ref_k = plan.ref.s[k] + self.offset
-        log.s_ref[k] = s_ref_k
+        if c.reanchor_entering:
+            s_ref_k = plan.ref.s[k] + self.offset
+            log.s_ref[k] = s_ref_k
+        else:
+            s_ref_k = plan.ref.s[k]                  # log.s_ref holds it already
         e = (s_used - s_ref_k).reshape(16)
         lam, ff = plan.gain_per_s, c.feed_forward
         fb = tracking_law(pinv_fb, e, self.ds[k], lam, False)
-        screw = fb + pinv @ self.ds[k] if ff else fb
+        if not ff:
+            screw = fb
+        else:
+            screw = fb + (pinv @ self.ds[k] if ff_screw is None else ff_screw)
         log.T_fb[k] = fb
-        if self.w_prev is not None and not np.array_equal(w, self.w_prev):
+        if self.w_prev is not None and (w != self.w_prev).any():
             # The command change due to the feature-set change alone: the same errors and
             # L̂ under the previous step's weights.
             lhat = self.interaction(k, s_used, avail, depth_now) if lhat is None else lhat
@@ -412,8 +423,9 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
     k = 0
     bar = tqdm(total=n, unit="step", disable=None if progress else True, leave=False)
     try:
+        times = plan.t.tolist()
         for k in range(n):
-            tk = plan.t[k]
+            tk = times[k]
             pose_k = plant.world_from_cam.copy()
             log.pose[k] = pose_k
             if off == 0:
@@ -429,9 +441,9 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
                 reps = (r1, plant.step(screw, dt - off))
             else:
                 reps = (plant.step(screw, dt),)
-            plant_scale = min(r.scale for r in reps)
-            log.T[k] = screw * plant_scale
-            log.scale[k] = float(scale) * plant_scale
+            plant_scale = reps[0].scale if off == 0 else min(r.scale for r in reps)
+            log.T[k] = screw if plant_scale == 1.0 else screw * plant_scale
+            log.scale[k] = scale * plant_scale
             bar.update()
             if any(r.position_limited for r in reps):
                 raise StopRun(f"a joint reached its position limit at t = {tk:.2f} s")
