@@ -104,7 +104,6 @@ def loop_speed(rounds: int = 5) -> Iterator[str]:
     from .experiment.config import load_experiment
     from .experiment.loop import run_loop
     from .experiment.plants import make_plant
-    from .experiment.run import run_experiment
     from .experiment.setup import build_setup
 
     cfg, path = load_experiment("helix")
@@ -126,13 +125,17 @@ def loop_speed(rounds: int = 5) -> Iterator[str]:
                f"({lm / log.n * 1e6:.0f} us/step); with its plan {tm * 1e3:.1f} ms = "
                f"{sim_s / tm:.0f}x")
     with tempfile.TemporaryDirectory() as tmp:
+        import subprocess
+        import sys
+
         cmd = []
         for _ in range(max(1, rounds // 2)):
             t0 = time.perf_counter()
-            run_experiment("helix", tmp, "pybullet", 0, progress=False)
+            subprocess.run([sys.executable, "-m", "vsvision", "run", "helix", "--out", tmp],
+                           check=True, capture_output=True)
             cmd.append(time.perf_counter() - t0)
         c = float(np.median(cmd))
-        yield (f"vsvision run helix (pybullet, figures, outputs) {c:.2f} s = "
+        yield (f"vsvision run helix (new process, pybullet, figures, outputs) {c:.2f} s = "
                f"{sim_s / c:.1f}x real time")
 
 
