@@ -172,3 +172,18 @@ def test_plan_is_reusable_for_the_model_anchor():
     a = run_loop(setup, plant, plan, progress=False)
     b = run_loop(setup, plant, plan, progress=False)
     assert a.status == "completed" and a.n == b.n == 251
+
+
+@pytest.mark.parametrize("renderer", ["analytic", "pybullet"])
+def test_pose_based_depth(renderer):
+    """depth = "pose" (#6): the cube's pose fitted to each measured field gives the depths of
+    L̂; with a perfect calibration they are within 0.5 % RMS of the truth (0.01 % typical, up
+    to 1 % from the 80 ms staleness while accelerating) — as good as the reference's own
+    depths on a path tracked this closely, and far better than a constant."""
+    _, pose = run("cube_edge", renderer, **PERFECT, **{"controller.depth": "pose"})
+    _, ref = run("cube_edge", renderer, **PERFECT)
+    _, const = run("cube_edge", renderer, **PERFECT, **{"controller.depth": "constant"})
+    assert pose["status"] == "completed"
+    assert pose["depth_error_pct"] < 0.5 and ref["depth_error_pct"] < 0.5
+    assert const["depth_error_pct"] > 5.0
+    assert pose["path_deviation_mm"]["max"] < 3.0

@@ -112,6 +112,45 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .errors import ConfigError
+    from .target import load_cube
+
+    if args.perturb is not None:
+        from .calib.perturb import write_perturbed
+
+        if args.perturb < 1:
+            raise ConfigError(f"--perturb must be at least 1, got {args.perturb}")
+        paths = write_perturbed(_camera(args.camera), args.perturb, args.seed, args.out,
+                                args.f_sd, args.c_sd)
+        print(f"{len(paths)} perturbed camera files -> {args.out}")
+        return EXIT_OK
+    from .experiment.calibrate import calibrate, load_truth, simulate_views
+
+    inputs, poses = list(args.images), args.poses
+    if args.simulate is not None:
+        if inputs or poses:
+            raise ConfigError("--simulate renders its own views: give no IMAGES or --poses")
+        folder = Path(args.out).with_name(Path(args.out).stem + "_views")
+        simulate_views(folder, args.simulate, args.seed)
+        inputs, poses = [str(folder)], str(folder / "poses.csv")
+        max_views = args.views or args.simulate
+    else:
+        if not inputs:
+            raise ConfigError("give the calibration IMAGES (or --simulate N)")
+        max_views = args.views
+    truth = load_truth(Path(inputs[0])) if len(inputs) == 1 and Path(inputs[0]).is_dir() \
+        else None
+    rep = calibrate(inputs, args.out, poses, _camera(args.camera), load_cube(args.cube),
+                    args.field, args.face, args.distortion, max_views, args.hand_eye_out, truth)
+    for line in rep.lines():
+        print(line)
+    print(f"-> {args.out}")
+    return EXIT_OK
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_benchmarks
 
@@ -170,6 +209,32 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--renderer", default="pybullet", choices=["pybullet", "analytic"])
     q.add_argument("--seed", type=int, default=0)
     q.set_defaults(func=cmd_reproduce)
+
+    c = sub.add_parser("calibrate", help="intrinsics (and hand-eye) from LED images at known "
+                                         "robot poses; --simulate renders the views first")
+    c.add_argument("images", nargs="*", metavar="IMAGES",
+                   help="image folders/files/stacks of the cube (fields as 'vsvision render' "
+                        "writes them)")
+    c.add_argument("--poses", help="poses.csv of the robot (the format 'vsvision render' "
+                                   "writes); gives the hand-eye transform")
+    c.add_argument("--out", required=True, help="camera TOML written (with --perturb: a folder)")
+    c.add_argument("--hand-eye-out", help="hand-eye TOML written (default: OUT_hand_eye.toml)")
+    c.add_argument("--simulate", type=int, metavar="N",
+                   help="render N views of a simulated camera first (into OUT_views/)")
+    c.add_argument("--perturb", type=int, metavar="N",
+                   help="instead: write N perturbed copies of --camera into the folder OUT")
+    c.add_argument("--f-sd", type=float, default=0.03, help="--perturb: focal sd, relative")
+    c.add_argument("--c-sd", type=float, default=5.0, help="--perturb: principal point sd, px")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--views", type=int, help="use at most N views, spread over the sequence")
+    c.add_argument("--distortion", action="store_true", help="also estimate k1, k2")
+    c.add_argument("--camera", help="initial guess / camera to perturb (default: "
+                                    "calibration/camera.toml)")
+    c.add_argument("--cube", help="cube TOML (default: sim/cube.toml)")
+    c.add_argument("--field", default="even", choices=["even", "odd"])
+    c.add_argument("--face", default="front", choices=["front", "right", "back", "left"],
+                   help="the side faced in the first image")
+    c.set_defaults(func=cmd_calibrate)
 
     s = sub.add_parser("score", help="judge an extraction CSV against rendered ground truth")
     s.add_argument("extracted", help="CSV written by 'vsvision extract'")

@@ -173,7 +173,9 @@ class ControllerSection(Strict):
     model reference is inconsistent with this camera by as much). ``interaction_at``: L̂ at
     ``reference`` s*(t) (the paper), ``current`` s or their ``mean``. ``depth``: Ẑ from the
     ``reference`` pose, the ``truth`` (simulation only), a ``constant`` ``depth_m`` (default:
-    the mean reference depth at t = 0) or ``biased`` (reference × (1 + ``depth_bias``)).
+    the mean reference depth at t = 0), ``biased`` (reference × (1 + ``depth_bias``)) or
+    ``pose`` (the cube's pose fitted to each measured field, SQPnP then Levenberg–Marquardt,
+    with the believed intrinsics: the depths the paper wished it had).
     ``max_linear_m_s`` / ``max_angular_rad_s``: command saturation per component.
     ``max_condition``: a safe stop (exit 3) before L̂ gets more ill-conditioned than this;
     ``min_features``: and before the sum of the feature weights falls below this (three
@@ -195,7 +197,7 @@ class ControllerSection(Strict):
     reference_anchor: Literal["model", "first_field"] = "first_field"
     reanchor_entering: bool = False
     interaction_at: Literal["reference", "current", "mean"] = "reference"
-    depth: Literal["reference", "truth", "constant", "biased"] = "reference"
+    depth: Literal["reference", "truth", "constant", "biased", "pose"] = "reference"
     depth_m: float | None = Field(default=None, gt=0, le=10)
     depth_bias: float = Field(default=0.0, gt=-0.9, le=10)
     max_linear_m_s: float = Field(default=0.2, gt=0, le=10)

@@ -37,6 +37,7 @@ from ..control.predict import KalmanPredictor, predict_from_commands
 from ..geometry import invert_pose, se3_log
 from ..plant.latency import DelayLine
 from ..reference.features import feature_reference
+from ..vision.label import solve_pose
 from .setup import Setup
 
 
@@ -57,6 +58,7 @@ class RunLog:
         weight change alone (same errors and L̂, previous weights); 0 elsewhere.
     pose, pose_ref : (n, 4, 4) world-from-camera, true and desired.
     weights : (n, 8).  cond : (n,) condition number of the weighted L̂.
+    depth : (n, 8) the depths Ẑ in L̂, m.  depth_true : (n, 8) the true depths at t_k, m.
     scale : (n,) saturation factor (controller and plant; 1: none).
     status : ``completed``, ``stopped`` or ``interrupted``.  stop_reason : why not completed.
     wall_s : seconds the loop took.
@@ -76,6 +78,8 @@ class RunLog:
     pose_ref: np.ndarray
     weights: np.ndarray
     cond: np.ndarray
+    depth: np.ndarray
+    depth_true: np.ndarray
     scale: np.ndarray
     status: str = "completed"
     stop_reason: str = ""
@@ -100,7 +104,7 @@ class RunLog:
 
 ARRAY_FIELDS = ("t", "s", "s_meas", "t_meas", "s_ref", "s_true", "T", "T_ref", "T_fb",
                 "switch_jump", "pose",
-                "pose_ref", "weights", "cond", "scale")
+                "pose_ref", "weights", "cond", "depth", "depth_true", "scale")
 
 
 class StopRun(Exception):
@@ -191,8 +195,8 @@ def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
     margin = border_margin_px(ref.s, cam.width, cam.height)
     w = feature_weights(facing, margin, tuple(c.weights.facing_cos_ramp),
                         tuple(c.weights.border_ramp_px)) * ref.visible
-    if c.depth == "reference":
-        depth = ref.depth
+    if c.depth in ("reference", "pose"):       # pose: the reference's depths stand in until
+        depth = ref.depth                       # a pose is estimated (and if one fails)
     elif c.depth == "biased":
         depth = ref.depth * (1.0 + c.depth_bias)
     elif c.depth == "constant":
@@ -201,7 +205,7 @@ def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
     else:
         depth = np.full_like(ref.depth, np.nan)
     pinv = pinv_fb = cond = rank = ff_screw = None
-    if c.interaction_at == "reference" and c.depth != "truth":
+    if c.interaction_at == "reference" and c.depth not in ("truth", "pose"):
         lhat = interaction_matrix_px(ref.s, depth, cam)
         (pinv, pinv_fb), cond, rank = weighted_pinvs(lhat, w, (0.0, c.damping))
         ds_flat = np.where(np.isfinite(ds_ff), ds_ff, 0.0).reshape(n, 16)
@@ -250,6 +254,7 @@ class TrackingController:
                                    reset_after_s=4 * self.dt)
                    if self.c.latency_compensation == "kalman" else None)
         self._kf_t = -np.inf
+        self._pose_t, self._pose_z, self._pose = None, None, None
 
     def compensate(self, k: int, t_e: float, uv_m: np.ndarray, depth_true) -> np.ndarray:
         """The features (8, 2) px the law compares with s*(t_k), from the measurement
@@ -273,11 +278,26 @@ class TrackingController:
         screws, durs = _commands_since(t_e, tk, plan.t, self.log.T, k, dt)
         return predict_from_commands(uv_m, z_e, plan.cam, screws, durs) if screws else uv_m
 
+    def pose_depth(self, t_e: float, uv_m: np.ndarray) -> np.ndarray | None:
+        """Depths (8,) m of all LEDs from the cube's pose fitted to the measured LEDs exposed
+        at ``t_e`` (#6's depth source, ``depth = "pose"``) with the believed intrinsics — SQPnP
+        at first, then Levenberg–Marquardt from the previous pose so that the track stays on
+        one of the two near-equal fits four coplanar LEDs allow; None when fewer than 4 LEDs
+        are measured or the fit fails."""
+        if self._pose_t == t_e:
+            return self._pose_z
+        ok = np.isfinite(uv_m).all(axis=1)
+        pose = solve_pose(np.flatnonzero(ok), uv_m[ok], self.setup.cube, self.plan.cam,
+                          refine=True, guess=self._pose) if ok.sum() >= 4 else None
+        self._pose_t, self._pose = t_e, pose
+        self._pose_z = None if pose is None else self.setup.cube.points_in_camera(pose)[:, 2]
+        return self._pose_z
+
     def interaction(self, k: int, s_used: np.ndarray, avail: np.ndarray,
                     depth_now: np.ndarray | None) -> np.ndarray:
         """L̂ (16, 6) px at step k per ``interaction_at`` and ``depth``."""
         c, plan = self.c, self.plan
-        z = depth_now if c.depth == "truth" else plan.depth[k]
+        z = depth_now if depth_now is not None else plan.depth[k]
         s_ref = plan.ref.s[k]
         if c.interaction_at == "reference":
             return interaction_matrix_px(s_ref, z, plan.cam)
@@ -308,7 +328,9 @@ class TrackingController:
             w[near] *= smoothstep(margin[near], lo, hi)
         if self.w_prev is not None:
             w = np.minimum(w, self.w_prev + self.rise)   # (re)appearing features ramp in
-        depth_now = depth_true(k) if c.depth == "truth" else None
+        depth_now = depth_true(k) if c.depth == "truth" else \
+            self.pose_depth(t_e, uv_m) if c.depth == "pose" else None
+        log.depth[k] = plan.depth[k] if depth_now is None else depth_now
         lhat = None
         ff_screw = None
         if plan.pinv is not None and (w == w_plan).all():
@@ -404,7 +426,8 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
                  T=np.zeros((n, 6)), T_ref=ref.screw.copy(), T_fb=np.zeros((n, 6)),
                  switch_jump=np.zeros(n), pose=np.zeros((n, 4, 4)),
                  pose_ref=setup.world_from_cam0 @ ref.cam0_from_cam, weights=np.zeros((n, 8)),
-                 cond=np.full(n, np.nan), scale=np.ones(n))
+                 cond=np.full(n, np.nan), depth=plan.depth.copy(),
+                 depth_true=np.full((n, 8), np.nan), scale=np.ones(n))
     ctrl = TrackingController(setup, plan, log)
 
     def points_cam(pose: np.ndarray) -> np.ndarray:
@@ -456,8 +479,10 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
         bar.close()
     log.wall_s = time.perf_counter() - wall0
     if k:
-        uv, vis = setup.cube.image(invert_pose(log.pose[:k]) @ setup.world_from_cube, cam_true)
+        cam_from_cube = invert_pose(log.pose[:k]) @ setup.world_from_cube
+        uv, vis = setup.cube.image(cam_from_cube, cam_true)
         log.s_true[:k] = np.where(vis[..., None], uv, np.nan)
+        log.depth_true[:k] = setup.cube.points_in_camera(cam_from_cube)[..., 2]
     return log if k == n else log.truncated(k)
 
 

@@ -99,6 +99,16 @@ def step_changes(T_fb: np.ndarray, switch_jump: np.ndarray, weights: np.ndarray)
             "steady_max_dT": float(dfb[steady].max()) if steady.any() else float("nan")}
 
 
+def depth_error_pct(depth: np.ndarray, depth_true: np.ndarray, weights: np.ndarray) -> float:
+    """RMS relative error of the depths Ẑ in L̂ against the truth, %, over the features used
+    (weight > 0)."""
+    used = (np.asarray(weights) > 0) & np.isfinite(depth) & np.isfinite(depth_true)
+    if not used.any():
+        return float("nan")
+    rel = (np.asarray(depth)[used] - np.asarray(depth_true)[used]) / np.asarray(depth_true)[used]
+    return float(np.sqrt(np.mean(rel ** 2)) * 100)
+
+
 def run_metrics(log, sim_s: float | None = None) -> dict:
     """Every metric of ``metrics.json`` from a :class:`~vsvision.experiment.loop.RunLog`."""
     out = {"status": log.status, "stop_reason": log.stop_reason,
@@ -109,6 +119,7 @@ def run_metrics(log, sim_s: float | None = None) -> dict:
                np.where(np.isfinite(log.s), log.s_true, np.nan), log.s_ref),
            **(path_errors(log.pose, log.pose_ref) if log.n else {}),
            "feature_switches": step_changes(log.T_fb, log.switch_jump, log.weights),
+           "depth_error_pct": depth_error_pct(log.depth, log.depth_true, log.weights),
            "saturated_steps": int((log.scale < 1 - 1e-12).sum()),
            "max_condition": float(np.nanmax(log.cond)) if np.isfinite(log.cond).any()
            else float("nan"),

@@ -171,6 +171,7 @@ def run_report(cfg: ExperimentConfig, m: dict, renderer: str, seed: int,
         f"command change due to a weight change alone {_fmt(sw['switch_max_dT'], 5)}, largest "
         f"step change of the feedback on steady stretches {_fmt(sw['steady_max_dT'], 5)} "
         f"(m/s, rad/s; norm of the 6-vector)",
+        f"- depths in L̂ (`{c.depth}`): {_fmt(m.get('depth_error_pct'), 3)} % RMS from the truth",
         f"- saturated steps: {m['saturated_steps']}; largest condition of L̂: "
         f"{_fmt(m['max_condition'], 1)}", "",
         "## Files", "",

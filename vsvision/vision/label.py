@@ -153,6 +153,38 @@ def assign(predicted: np.ndarray, uv: np.ndarray, gate_px: float) -> np.ndarray:
     return out
 
 
+def solve_pose(ids: np.ndarray, uv: np.ndarray, cube: LedCube, cam: CameraIntrinsics,
+               refine: bool = False, guess: np.ndarray | None = None) -> np.ndarray | None:
+    """The cube's pose ``cam_from_cube`` (4, 4) from LEDs ``ids`` (M,) seen at ``uv`` (M, 2) px,
+    M >= 4: SQPnP (the global minimum), or Levenberg–Marquardt from ``guess`` (4, 4) — which
+    keeps a track on one branch where four coplanar LEDs allow two nearly equal fits — and
+    optionally refined by Levenberg–Marquardt; ``None`` if the fit fails or puts the cube
+    behind the camera."""
+    obj = cube.points[np.asarray(ids, dtype=int)].astype(np.float64)
+    img = np.ascontiguousarray(uv, dtype=np.float64)
+    if len(obj) < 4:
+        return None
+    try:
+        if guess is not None:
+            rvec0, _ = cv2.Rodrigues(np.asarray(guess, dtype=np.float64)[:3, :3])
+            tvec0 = np.asarray(guess, dtype=np.float64)[:3, 3].reshape(3, 1).copy()
+            ok, rvec, tvec = cv2.solvePnP(obj, img, cam.K, None, rvec0, tvec0, True,
+                                          flags=cv2.SOLVEPNP_ITERATIVE)
+        else:
+            ok, rvec, tvec = cv2.solvePnP(obj, img, cam.K, None, flags=cv2.SOLVEPNP_SQPNP)
+        if ok and refine:
+            rvec, tvec = cv2.solvePnPRefineLM(obj, img, cam.K, None, rvec, tvec)
+    except cv2.error:
+        return None
+    if not ok:
+        return None
+    rot, _ = cv2.Rodrigues(rvec)
+    pose = make_pose(rot, np.asarray(tvec).ravel())
+    if pose[2, 3] <= 0:
+        return None
+    return pose
+
+
 class LedLabeller:
     """Labels LED blobs frame after frame, keeping ids across changes of the visible set.
 
@@ -164,6 +196,8 @@ class LedLabeller:
     gate_px : largest distance between a prediction and its blob, px.
     min_facing_cos : LEDs seen more obliquely than this are not expected.
     coast_frames : frames a lost LED is still predicted (at its last image velocity).
+    cold_start_tol_px : largest reprojection error of the pose fit that checks a cold start,
+        px (raise it when the intrinsics are only roughly known, e.g. before calibration).
 
     Attributes
     ----------
@@ -174,13 +208,14 @@ class LedLabeller:
 
     def __init__(self, cam: CameraIntrinsics, cube: LedCube, face: str = "front",
                  gate_px: float = 8.0, min_facing_cos: float = 0.0,
-                 coast_frames: int = 5) -> None:
+                 coast_frames: int = 5, cold_start_tol_px: float = 2.0) -> None:
         if face not in FACES:
             raise ConfigError(f"face must be one of {', '.join(FACES)}, got {face!r}")
         self.cam, self.cube, self.face = cam, cube, face
         self.gate_px = float(gate_px)
         self.min_facing_cos = float(min_facing_cos)
         self.coast_frames = int(coast_frames)
+        self.cold_start_tol_px = float(cold_start_tol_px)
         self.reset()
 
     def reset(self) -> None:
@@ -228,7 +263,7 @@ class LedLabeller:
             hit = blob_of >= 0
             ids[cand[blob_of[hit]]] = np.flatnonzero(hit)
         else:
-            ids[cand] = self._robust_cold_start(uv[cand])
+            ids[cand] = self._robust_cold_start(uv[cand], self.cold_start_tol_px)
         prev = self.uv
         self.uv = np.full((8, 2), np.nan)
         lab = ids >= 0
@@ -310,18 +345,6 @@ class LedLabeller:
         self.predicted = pred
 
     def _solve_pose(self, ids: np.ndarray, uv: np.ndarray) -> np.ndarray | None:
-        """``cam_from_cube`` (4, 4) fitted (SQPnP) to LEDs ``ids`` (M,) seen at ``uv`` (M, 2) px;
-        ``None`` if the fit fails or puts the cube behind the camera."""
-        obj = self.cube.points[ids].astype(np.float64)
-        img = np.asarray(uv, dtype=np.float64)
-        try:
-            ok, rvec, tvec = cv2.solvePnP(obj, img, self.cam.K, None, flags=cv2.SOLVEPNP_SQPNP)
-        except cv2.error:
-            return None
-        if not ok:
-            return None
-        rot, _ = cv2.Rodrigues(rvec)
-        pose = make_pose(rot, tvec.ravel())
-        if pose[2, 3] <= 0:
-            return None
-        return pose
+        """``cam_from_cube`` (4, 4) fitted to LEDs ``ids`` seen at ``uv`` (see
+        :func:`solve_pose`)."""
+        return solve_pose(ids, uv, self.cube, self.cam)

@@ -69,13 +69,15 @@ class VisionPipeline:
     face : the cube side faced at cold start.
     detector : detection settings.
     gate_px : labelling gate, px.
+    cold_start_tol_px : see :class:`.label.LedLabeller`.
     """
 
     def __init__(self, field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto",
                  face: str = "front", detector: DetectorParams | None = None,
-                 gate_px: float = 8.0) -> None:
+                 gate_px: float = 8.0, cold_start_tol_px: float = 2.0) -> None:
         self.field_cam, self.cube, self.field = field_cam, cube, field
         self.face, self.detector, self.gate_px = face, detector or DetectorParams(), gate_px
+        self.cold_start_tol_px = cold_start_tol_px
         self._labellers: dict[str, LedLabeller] = {}
 
     def reset(self) -> None:
@@ -89,7 +91,8 @@ class VisionPipeline:
         img, name, cam = select_field(image, field or self.field, self.field_cam, source)
         lab = self._labellers.get(name)
         if lab is None:
-            lab = self._labellers[name] = LedLabeller(cam, self.cube, self.face, self.gate_px)
+            lab = self._labellers[name] = LedLabeller(cam, self.cube, self.face, self.gate_px,
+                                                      cold_start_tol_px=self.cold_start_tol_px)
         expected = lab.expected()
         blobs = detect(img, self.detector)
         ids = lab.update(blobs.uv, usable_blobs(blobs, lab.predicted, self.gate_px))

@@ -1,0 +1,65 @@
+"""``vsvision calibrate``: rendered views through the vision pipeline to intrinsics and
+hand-eye (the issue's target: from ≤ 20 views, fx, fy within 0.5 %, u0, v0 within 1 px)."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from vsvision.camera import default_camera, load_camera
+from vsvision.errors import InputError
+from vsvision.experiment.calibrate import calibrate, load_truth, read_poses, simulate_views
+from vsvision.handeye import load_hand_eye
+
+
+@pytest.fixture(scope="module")
+def views(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("views")
+    simulate_views(folder, 20, seed=2)
+    return folder
+
+
+def test_simulated_calibration_meets_the_targets(views, tmp_path, cube):
+    truth_cam, truth_he = load_truth(views)
+    assert abs(truth_cam.fx / default_camera().fx - 1) > 1e-3      # not the guess
+    rep = calibrate([str(views)], tmp_path / "cam.toml", views / "poses.csv",
+                    default_camera(), cube, max_views=20, truth=(truth_cam, truth_he))
+    c = load_camera(tmp_path / "cam.toml")
+    assert abs(c.fx / truth_cam.fx - 1) < 0.005 and abs(c.fy / truth_cam.fy - 1) < 0.005
+    assert abs(c.u0 - truth_cam.u0) < 1.0 and abs(c.v0 - truth_cam.v0) < 1.0
+    assert len(rep.intrinsics.frames) <= 20 and rep.intrinsics.rms_px < 0.1
+    he = load_hand_eye(tmp_path / "cam_hand_eye.toml")
+    from vsvision.calib.handeye import hand_eye_error
+
+    dt, dr = hand_eye_error(he, truth_he)
+    assert dt < 3.0 and dr < 0.2
+    assert any("vs truth" in line for line in rep.lines())
+
+
+def test_poses_that_do_not_match(views, tmp_path, cube):
+    bad = tmp_path / "poses.csv"
+    lines = (views / "poses.csv").read_text().splitlines()
+    bad.write_text("\n".join(lines[:5]) + "\n")
+    with pytest.raises(InputError, match="poses and images do not match"):
+        calibrate([str(views)], tmp_path / "c.toml", bad, default_camera(), cube)
+    (tmp_path / "junk.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(InputError, match="not a poses table"):
+        read_poses(tmp_path / "junk.csv")
+
+
+def test_cli_simulate_and_errors(tmp_path):
+    def run(*a):
+        return subprocess.run([sys.executable, "-m", "vsvision", "calibrate", *a],
+                              capture_output=True, text=True)
+
+    r = run("--simulate", "12", "--seed", "4", "--out", str(tmp_path / "c.toml"))
+    assert r.returncode == 0, r.stderr
+    assert "vs truth" in r.stdout and (tmp_path / "c_hand_eye.toml").exists()
+    r = run(str(tmp_path / "c_views"), "--views", "2", "--out", str(tmp_path / "d.toml"))
+    assert r.returncode == 2 and "3 needed" in r.stderr and "Traceback" not in r.stderr
+    r = run("--out", str(tmp_path / "e.toml"))
+    assert r.returncode == 2 and "IMAGES" in r.stderr
+    r = run("--perturb", "2", "--out", str(tmp_path / "pert"))
+    assert r.returncode == 0 and (tmp_path / "pert" / "coarse_001.toml").exists()
+    assert np.isfinite(load_camera(tmp_path / "pert" / "coarse_000.toml").fx)
