@@ -151,6 +151,19 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_study(args: argparse.Namespace) -> int:
+    from .errors import ConfigError
+    from .studies.named import run_named
+
+    executor = "dask" if args.dask else ("serial" if args.workers == 1 else "processes")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    path = run_named(args.name, args.out, args.quick, executor, args.workers, args.dask,
+                     args.renderer)
+    print(f"{args.name} -> {path}")
+    return EXIT_OK
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_benchmarks
 
@@ -235,6 +248,16 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--face", default="front", choices=["front", "right", "back", "left"],
                    help="the side faced in the first image")
     c.set_defaults(func=cmd_calibrate)
+
+    y = sub.add_parser("study", help="a named study: many runs, results.csv, summary, plots")
+    y.add_argument("name", choices=["anisotropy", "latency", "calibration"])
+    y.add_argument("--out", required=True, metavar="DIR", help="folder written (resumable)")
+    y.add_argument("--quick", action="store_true", help="a small version (tests, CI)")
+    y.add_argument("--workers", type=int, help="parallel processes (default: all cores; 1: "
+                                               "in this process)")
+    y.add_argument("--dask", metavar="ADDRESS", help="run on this dask.distributed scheduler")
+    y.add_argument("--renderer", default="analytic", choices=["analytic", "pybullet"])
+    y.set_defaults(func=cmd_study)
 
     s = sub.add_parser("score", help="judge an extraction CSV against rendered ground truth")
     s.add_argument("extracted", help="CSV written by 'vsvision extract'")

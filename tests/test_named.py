@@ -1,0 +1,48 @@
+"""The named studies (quick versions) and ``vsvision study``."""
+
+import subprocess
+import sys
+
+from vsvision.studies.named import STUDIES, run_named, unstable
+from vsvision.studies.runner import read_results
+
+SIX = ("vx_mae", "vy_mae", "vz_mae", "wx_mae", "wy_mae", "wz_mae", "image_rms_px")
+
+
+def test_anisotropy_quick(tmp_path):
+    summary = run_named("anisotropy", tmp_path, quick=True, workers=2, progress=False)
+    rows = read_results(tmp_path / "results.csv")
+    assert {"sigma_u_px", "sigma_v_px", "focal_ratio", "seed", *SIX} <= set(rows[0])
+    text = summary.read_text()
+    assert "prediction" in text and (tmp_path / "anisotropy_noise.png").stat().st_size > 1000
+    by = {(r["group"], r["sigma_u_px"], r["sigma_v_px"]): r for r in rows}
+    u_only, v_only = by[("noise", 0.1, 0.0)], by[("noise", 0.0, 0.1)]
+    # which noise drives which component: v noise drives vx, u noise drives vy
+    assert v_only["vx_mae"] > 3 * u_only["vx_mae"] and u_only["vy_mae"] > 3 * v_only["vy_mae"]
+
+
+def test_latency_quick(tmp_path):
+    run_named("latency", tmp_path, quick=True, workers=2, progress=False)
+    rows = read_results(tmp_path / "results.csv")
+    comp = {(r["latency_s"], r["compensation"]): r for r in rows if r["kind"] == "compensation"}
+    assert comp[(0.08, "none")]["lag_mm"] < -4.0 < comp[(0.08, "aligned")]["lag_mm"]
+    stab = {(r["latency_s"], r["gain_per_sample"]): r for r in rows if r["kind"] == "stability"}
+    assert not unstable(stab[(0.08, 0.5)]) and unstable(stab[(0.08, 0.9)])
+    assert "predicted limit" in (tmp_path / "summary.md").read_text()
+
+
+def test_calibration_quick_and_cli(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "vsvision", "study", "calibration", "--quick",
+                        "--out", str(tmp_path), "--workers", "2"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rows = {(x["parameter"], x["error"]): x for x in read_results(tmp_path / "results.csv")}
+    assert not unstable(rows[("none", 0)]) and unstable(rows[("depth_pct", 250)])
+    assert rows[("fx_pct", 5)]["position_rms_mm"] > rows[("none", 0)]["position_rms_mm"]
+    assert (tmp_path / "calibration_errors.png").exists()
+    r = subprocess.run([sys.executable, "-m", "vsvision", "study", "calibration", "--quick",
+                        "--out", str(tmp_path), "--workers", "0"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--workers" in r.stderr
+
+
+def test_all_named():
+    assert set(STUDIES) == {"anisotropy", "latency", "calibration"}

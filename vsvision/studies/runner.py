@@ -1,0 +1,213 @@
+"""Running a study's runs on an executor, resumably.
+
+A study is a list of :class:`RunSpec` (experiment, overrides, seed, renderer, and the swept
+parameters to report). :func:`run_one` runs one in the calling process and returns its table
+row; it is a pure function of the spec, so every executor — ``serial``, ``processes``
+(default, :mod:`concurrent.futures`), or ``dask`` (an existing ``dask.distributed`` scheduler)
+— gives the same rows. :func:`run_study` writes ``results.csv`` atomically after every finished
+run and skips the runs already in it, so an interrupted study resumes and loses no finished run.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError, InputError
+from ..io import write_csv_atomic
+
+METRIC_COLUMNS = ("status", "vx_mae", "vy_mae", "vz_mae", "wx_mae", "wy_mae", "wz_mae",
+                  "image_rms_px", "image_rms_true_px", "position_rms_mm", "position_max_mm",
+                  "path_max_mm", "lag_mm", "saturated_steps", "growth", "depth_error_pct",
+                  "wall_s")
+EXECUTORS = ("serial", "processes", "dask")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a study.
+
+    Attributes
+    ----------
+    id : unique within the study (the resume key).  experiment : name or path.
+    overrides : dotted keys → values (``None`` unsets an optional key).
+    seed : of every random draw.  renderer : ``analytic`` or ``pybullet``.
+    params : the swept settings, as the table's leading columns.
+    """
+
+    id: str
+    experiment: str
+    overrides: dict = field(default_factory=dict)
+    seed: int = 0
+    renderer: str = "analytic"
+    params: dict = field(default_factory=dict)
+
+
+def growth(log) -> float:
+    """Largest image error in the last quarter of a run over that in its second quarter (> 1:
+    the error grows, as in an unstable loop); NaN for runs too short."""
+    e = np.sqrt(np.nanmean(((log.s - log.s_ref) ** 2).sum(-1), axis=1)) if log.n else []
+    q = len(e) // 4
+    if q < 2:
+        return float("nan")
+    early, late = np.nanmax(e[q:2 * q]), np.nanmax(e[3 * q:])
+    return float(late / early) if early > 0 else float("nan")
+
+
+def run_one(spec: RunSpec) -> dict:
+    """Run ``spec`` and return its row: ``id``, the params, ``seed``, then
+    :data:`METRIC_COLUMNS` (velocity MAEs in mm/s and deg/s)."""
+    from ..experiment.config import load_experiment
+    from ..experiment.loop import run_loop
+    from ..experiment.metrics import run_metrics
+    from ..experiment.plants import make_plant
+    from ..experiment.setup import build_setup
+
+    cfg, path = load_experiment(spec.experiment, dict(spec.overrides))
+    setup = build_setup(cfg, path)
+    plant = make_plant(setup, spec.renderer, np.random.default_rng(spec.seed))
+    try:
+        log = run_loop(setup, plant, progress=False)
+    finally:
+        getattr(plant, "close", lambda: None)()
+    m = run_metrics(log)
+    v = m["velocity_mae"]
+    row = {"id": spec.id, **spec.params, "seed": spec.seed, "status": m["status"],
+           **{f"{k}_mae": v[k] for k in ("vx", "vy", "vz", "wx", "wy", "wz")},
+           "image_rms_px": m["image_rms_px"], "image_rms_true_px": m["image_rms_true_px"],
+           "position_rms_mm": m.get("position_error_mm", {}).get("rms", math.nan),
+           "position_max_mm": m.get("position_error_mm", {}).get("max", math.nan),
+           "path_max_mm": m.get("path_deviation_mm", {}).get("max", math.nan),
+           "lag_mm": m.get("lag_mm", {}).get("mean", math.nan),
+           "saturated_steps": m["saturated_steps"], "growth": growth(log),
+           "depth_error_pct": m["depth_error_pct"], "wall_s": m["wall_s"]}
+    return row
+
+
+def read_results(path: Path) -> list[dict]:
+    """The rows of an existing ``results.csv`` (numbers parsed), or [] if there is none."""
+    if not path.is_file():
+        return []
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except (OSError, csv.Error) as exc:
+        raise InputError(f"{path}: cannot read the study's results: {exc}") from None
+    if rows and "id" not in rows[0]:
+        raise InputError(f"{path}: not a study's results.csv (no 'id' column)")
+    return [{k: _parse(v) for k, v in r.items()} for r in rows]
+
+
+def _parse(v: str):
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return v
+    return int(f) if f.is_integer() and "." not in v and "e" not in v.lower() else f
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.6g}"
+    return str(v)
+
+
+def write_results(path: Path, rows: list[dict], columns: list[str]) -> None:
+    """Write ``rows`` (ordered as given) atomically."""
+    write_csv_atomic(path, columns, [[_fmt(r.get(c, "")) for c in columns] for r in rows])
+
+
+def _iter_results(specs: list[RunSpec], executor: str, workers: int | None,
+                  dask_address: str | None) -> Iterable[dict]:
+    if executor == "serial" or not specs:
+        for s in specs:
+            yield run_one(s)
+    elif executor == "processes":
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        n = workers or os.cpu_count() or 1
+        with ProcessPoolExecutor(max_workers=n) as pool:
+            futures = [pool.submit(run_one, s) for s in specs]
+            try:
+                for f in as_completed(futures):
+                    yield f.result()
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+    elif executor == "dask":
+        if not dask_address:
+            raise ConfigError("the dask executor needs --dask ADDRESS (a scheduler)")
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise ConfigError("--dask needs dask.distributed: pip install 'vsvision[dask]'") \
+                from None
+        try:
+            client = Client(dask_address, timeout=10)
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(f"--dask {dask_address}: cannot reach the scheduler ({exc})") \
+                from None
+        try:
+            futures = client.map(run_one, specs, key=[f"vsvision-{s.id}" for s in specs],
+                                 pure=False)
+            for f in as_completed(futures):
+                yield f.result()
+        finally:
+            client.close()
+    else:
+        raise ConfigError(f"unknown executor {executor!r} (choose {', '.join(EXECUTORS)})")
+
+
+def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "processes",
+              workers: int | None = None, dask_address: str | None = None,
+              progress: bool = True, on_row: Callable[[dict], None] | None = None) -> list[dict]:
+    """Run every spec not yet in ``out_dir/results.csv``; returns all rows in spec order.
+
+    ``results.csv`` is rewritten (atomically) after each finished run, so a study stopped at
+    any moment resumes from its finished runs.
+    """
+    from tqdm import tqdm
+
+    ids = [s.id for s in specs]
+    if len(set(ids)) != len(ids):
+        raise ConfigError("study run ids must be unique")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "results.csv"
+    known = {str(r["id"]): r for r in read_results(path)}
+    todo = [s for s in specs if s.id not in known]
+    param_cols: list[str] = []
+    for s in specs:
+        param_cols += [k for k in s.params if k not in param_cols]
+    columns = ["id", *param_cols, "seed", *METRIC_COLUMNS]
+    done = dict(known)
+    order = {s.id: i for i, s in enumerate(specs)}
+
+    def rows_sorted() -> list[dict]:
+        return sorted(done.values(), key=lambda r: order.get(str(r["id"]), len(order)))
+
+    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="run",
+               disable=None if progress else True, leave=False)
+    try:
+        for row in _iter_results(todo, executor, workers, dask_address):
+            done[str(row["id"])] = row
+            write_results(path, rows_sorted(), columns)
+            if on_row is not None:
+                on_row(row)
+            bar.update()
+    finally:
+        bar.close()
+        if done:
+            write_results(path, rows_sorted(), columns)
+    return rows_sorted()
+
+
+__all__ = ["EXECUTORS", "METRIC_COLUMNS", "RunSpec", "growth", "read_results", "run_one",
+           "run_study", "write_results"]
