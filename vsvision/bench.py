@@ -139,6 +139,20 @@ def loop_speed(rounds: int = 5) -> Iterator[str]:
                f"{sim_s / c:.1f}x real time")
 
 
+def batch_speed(runs: int = 4000, workers: int | None = None) -> Iterator[str]:
+    """Run-steps per second of the vectorised analytic path (:mod:`vsvision.studies.batch`)
+    on the helix, its ``runs`` split over the machine's cores: stepping alone, and end to end
+    (processes, plans, noise draws, metrics). Corke's toolbox: ~7·10³ IBVS steps per second."""
+    from .studies.batch import run_batch_parallel
+
+    ov = {"controller.intrinsics": "camera.toml", "controller.reference_anchor": "model"}
+    seeds = np.arange(runs)
+    _, t = run_batch_parallel("helix", ov, seeds, np.full((runs, 2), 0.05), workers=workers)
+    yield (f"batch path, {runs} helix runs x 251 steps: stepping "
+           f"{t['run_steps'] / t['step_s'] / 1e6:.2f}e6 run-steps/s, end to end "
+           f"{t['run_steps'] / t['wall_s'] / 1e6:.2f}e6 run-steps/s ({t['wall_s']:.1f} s)")
+
+
 def centroid_accuracy(n_fields: int = 100, seed: int = 1) -> Iterator[str]:
     """Centroid error of whole-field detection on synthetic fields of 8 anti-aliased spots
     (peak 220 on black, Gaussian noise σ = 2 grey levels): RMS and max distance, px."""
@@ -174,3 +188,5 @@ def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
             yield f"{name:48s} {t * 1e6:9.1f} us"
     if what in ("loop", "all"):
         yield from loop_speed()
+    if what in ("batch", "all"):
+        yield from batch_speed()

@@ -95,18 +95,27 @@ class CameraIntrinsics:
     def pixels_to_normalized(self, uv: np.ndarray) -> np.ndarray:
         """Pixels ``(..., 2)`` → normalised coordinates ``(x/z, y/z)`` ``(..., 2)``."""
         uv = np.asarray(uv, dtype=float)
+        if uv.ndim >= 2 and uv.shape[-1] == 2:          # (..., N, 2): one pass over N·2
+            k = uv.shape[-2]
+            flat = uv.reshape(*uv.shape[:-2], 2 * k)
+            return ((flat - np.tile(self._c, k)) / np.tile(self._f, k)).reshape(uv.shape)
         return (uv - self._c) / self._f
 
     def normalized_to_pixels(self, xy: np.ndarray) -> np.ndarray:
         """Normalised coordinates ``(..., 2)`` → pixels ``(..., 2)``."""
         xy = np.asarray(xy, dtype=float)
+        if xy.ndim >= 2 and xy.shape[-1] == 2:          # (..., N, 2): one pass over N·2
+            k = xy.shape[-2]
+            flat = xy.reshape(*xy.shape[:-2], 2 * k)
+            return (flat * np.tile(self._f, k) + np.tile(self._c, k)).reshape(xy.shape)
         return xy * self._f + self._c
 
     def in_image(self, uv: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
         """Whether pixels ``(..., 2)`` lie inside the image by ``margin_px``; ``(...)`` bool."""
         uv = np.asarray(uv, dtype=float)
         lo = -0.5 + margin_px                      # NaN compares False: outside
-        return ((uv >= lo) & (uv <= self._hi - margin_px)).all(axis=-1)
+        ok = (uv >= lo) & (uv <= self._hi - margin_px)
+        return ok[..., 0] & ok[..., 1]
 
     # ---- interlaced fields -------------------------------------------------------------
     def field(self, parity: Parity) -> CameraIntrinsics:

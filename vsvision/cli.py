@@ -155,7 +155,12 @@ def cmd_study(args: argparse.Namespace) -> int:
     from .errors import ConfigError
     from .studies.named import run_named
 
-    executor = "dask" if args.dask else ("serial" if args.workers == 1 else "processes")
+    if args.dask:
+        executor = "dask"
+    elif args.workers == 1:
+        executor = "serial"
+    else:       # analytic runs that differ by seed and noise are stepped together
+        executor = "batch" if args.renderer == "analytic" else "processes"
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
     path = run_named(args.name, args.out, args.quick, executor, args.workers, args.dask,
@@ -268,7 +273,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_score)
 
     b = sub.add_parser("bench", help="measure the speed of the pipeline's stages (medians)")
-    b.add_argument("what", nargs="?", default="vision", choices=["vision", "sim", "loop", "all"])
+    b.add_argument("what", nargs="?", default="vision",
+                   choices=["vision", "sim", "loop", "batch", "all"])
     b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")
     b.set_defaults(func=cmd_bench)
     return p

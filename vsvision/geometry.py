@@ -26,12 +26,19 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 def _series(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``A = sin θ/θ``, ``B = (1-cos θ)/θ²``, ``C = (θ - sin θ)/θ³``, stable near θ = 0."""
+    theta = np.asarray(theta, dtype=float)
     t2 = theta * theta
     small = theta < 1e-4
-    ts = np.where(small, 1.0, theta)
-    a = np.where(small, 1 - t2 / 6, np.sin(ts) / ts)
-    b = np.where(small, 0.5 - t2 / 24, (1 - np.cos(ts)) / ts**2)
-    c = np.where(small, 1 / 6 - t2 / 120, (ts - np.sin(ts)) / ts**3)
+    any_small = bool(small.any())
+    ts = np.where(small, 1.0, theta) if any_small else theta
+    sn = np.sin(ts)
+    a = sn / ts
+    b = (1 - np.cos(ts)) / (ts * ts)
+    c = (ts - sn) / (ts * ts * ts)
+    if any_small:
+        a = np.where(small, 1 - t2 / 6, a)
+        b = np.where(small, 0.5 - t2 / 24, b)
+        c = np.where(small, 1 / 6 - t2 / 120, c)
     return a, b, c
 
 
@@ -65,51 +72,78 @@ def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
     if screw.ndim == 1 and np.ndim(dt) == 0:
         return _se3_exp_one(screw, float(dt))
     dt = np.asarray(dt, dtype=float)
-    v = screw[..., :3] * dt[..., None]
-    w = screw[..., 3:] * dt[..., None]
-    theta = np.linalg.norm(w, axis=-1)
-    a, b, c = _series(theta)
-    k = skew(w)
-    k2 = k @ k
-    eye = np.eye(3)
-    rot = eye + a[..., None, None] * k + b[..., None, None] * k2
-    jac = eye + b[..., None, None] * k + c[..., None, None] * k2
-    out = np.zeros((*rot.shape[:-2], 4, 4))
-    out[..., :3, :3] = rot
-    out[..., :3, 3] = np.einsum("...ij,...j->...i", jac, v)
-    out[..., 3, 3] = 1.0
-    return out
+    lead = np.broadcast_shapes(screw.shape[:-1], dt.shape)
+    if screw.ndim == 2 and dt.ndim <= 1:
+        return _se3_exp_many(screw, np.broadcast_to(dt, lead) if dt.ndim else dt)
+    v = (screw[..., :3] * dt[..., None]).reshape(-1, 3)
+    w = (screw[..., 3:] * dt[..., None]).reshape(-1, 3)
+    t2 = (w * w).sum(axis=1)
+    a, b, c = _series(np.sqrt(t2))
+    # K = [w]x and K² = w wᵀ - |w|² I as (m, 9) rows (row-major 3×3), one pass each
+    k = skew(w).reshape(-1, 9)
+    k2 = (w[:, :, None] * w[:, None, :]).reshape(-1, 9)
+    k2[:, ::4] -= t2[:, None]
+    eye = np.eye(3).reshape(9)
+    rot = eye + a[:, None] * k + b[:, None] * k2
+    jac = (eye + b[:, None] * k + c[:, None] * k2).reshape(-1, 3, 3)
+    out = np.zeros((len(w), 4, 4))
+    out[:, :3, :3] = rot.reshape(-1, 3, 3)
+    out[:, :3, 3] = np.einsum("rij,rj->ri", jac, v)
+    out[:, 3, 3] = 1.0
+    return out.reshape(*lead, 4, 4)
+
+
+def _se3_entries(vx, vy, vz, wx, wy, wz, sin, cos, sqrt):
+    """The 12 entries of ``se3_exp`` (rotation rows, then translation) from the screw
+    components already multiplied by dt: ``R = I + A·K + B·K²``, ``t = (I + B·K + C·K²)·v``
+    with K = [w]x, K² = w wᵀ - |w|² I. Works on floats (``math``) and on arrays (``numpy``);
+    terms near θ = 0 use their series."""
+    t2 = wx * wx + wy * wy + wz * wz
+    theta = sqrt(t2)
+    if isinstance(theta, float):
+        if theta < 1e-4:
+            a, b, c = 1 - t2 / 6, 0.5 - t2 / 24, 1 / 6 - t2 / 120
+        else:
+            sn = sin(theta)
+            a, b, c = sn / theta, (1 - cos(theta)) / t2, (theta - sn) / (t2 * theta)
+    else:
+        a, b, c = _series(theta)
+    xy, xz, yz = wx * wy, wx * wz, wy * wz
+    d0, d1, d2 = wx * wx - t2, wy * wy - t2, wz * wz - t2
+    r = (1 + b * d0, b * xy - a * wz, b * xz + a * wy,
+         b * xy + a * wz, 1 + b * d1, b * yz - a * wx,
+         b * xz - a * wy, b * yz + a * wx, 1 + b * d2)
+    j = (1 + c * d0, c * xy - b * wz, c * xz + b * wy,
+         c * xy + b * wz, 1 + c * d1, c * yz - b * wx,
+         c * xz - b * wy, c * yz + b * wx, 1 + c * d2)
+    t = (j[0] * vx + j[1] * vy + j[2] * vz, j[3] * vx + j[4] * vy + j[5] * vz,
+         j[6] * vx + j[7] * vy + j[8] * vz)
+    return r, t
 
 
 def _se3_exp_one(screw: np.ndarray, dt: float) -> np.ndarray:
-    """:func:`se3_exp` of one screw (6,) and one ``dt``: the same formulas
-    (``R = I + A·K + B·K²``, ``t = (I + B·K + C·K²)·v``) on Python floats, for the closed loop
-    that calls it once per step (array overhead would dominate)."""
+    """:func:`se3_exp` of one screw (6,) and one ``dt``, on Python floats (the closed loop
+    calls it once per step; array overhead would dominate)."""
     import math
 
-    vx, vy, vz, wx, wy, wz = (float(c) * dt for c in screw)
-    t2 = wx * wx + wy * wy + wz * wz
-    theta = math.sqrt(t2)
-    if theta < 1e-4:
-        a, b, c = 1 - t2 / 6, 0.5 - t2 / 24, 1 / 6 - t2 / 120
-    else:
-        sn = math.sin(theta)
-        a, b, c = sn / theta, (1 - math.cos(theta)) / t2, (theta - sn) / (t2 * theta)
-    # K = [w]x and K² = w wᵀ - |w|² I, written out
-    xy, xz, yz = wx * wy, wx * wz, wy * wz
-    d0, d1, d2 = wx * wx - t2, wy * wy - t2, wz * wz - t2
-    r00, r11, r22 = 1 + b * d0, 1 + b * d1, 1 + b * d2
-    r01, r10 = b * xy - a * wz, b * xy + a * wz
-    r02, r20 = b * xz + a * wy, b * xz - a * wy
-    r12, r21 = b * yz - a * wx, b * yz + a * wx
-    j00, j11, j22 = 1 + c * d0, 1 + c * d1, 1 + c * d2
-    j01, j10 = c * xy - b * wz, c * xy + b * wz
-    j02, j20 = c * xz + b * wy, c * xz - b * wy
-    j12, j21 = c * yz - b * wx, c * yz + b * wx
-    return np.array([[r00, r01, r02, j00 * vx + j01 * vy + j02 * vz],
-                     [r10, r11, r12, j10 * vx + j11 * vy + j12 * vz],
-                     [r20, r21, r22, j20 * vx + j21 * vy + j22 * vz],
-                     [0.0, 0.0, 0.0, 1.0]])
+    r, t = _se3_entries(*(float(c) * dt for c in screw), math.sin, math.cos, math.sqrt)
+    return np.array([[r[0], r[1], r[2], t[0]], [r[3], r[4], r[5], t[1]],
+                     [r[6], r[7], r[8], t[2]], [0.0, 0.0, 0.0, 1.0]])
+
+
+def _se3_exp_many(screw: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """:func:`se3_exp` of (m, 6) screws, component by component on (m,) arrays."""
+    sdt = screw * dt[..., None] if np.ndim(dt) else screw * float(dt)
+    cols = [np.ascontiguousarray(sdt[:, i]) for i in range(6)]
+    r, t = _se3_entries(*cols, np.sin, np.cos, np.sqrt)
+    out = np.empty((len(screw), 4, 4))
+    flat = out.reshape(len(screw), 16)
+    for i, col in enumerate((0, 1, 2, 4, 5, 6, 8, 9, 10)):
+        flat[:, col] = r[i]
+    flat[:, 3], flat[:, 7], flat[:, 11] = t
+    flat[:, 12:15] = 0.0
+    flat[:, 15] = 1.0
+    return out
 
 
 def se3_log(prev_from_next: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:

@@ -113,11 +113,12 @@ class LedCube:
             nc = _LED_FACES @ cam                           # n·cam, (8, 2)
             r2 = float(cam @ cam)
         else:
-            nc = np.einsum("nkj,...j->...nk", _LED_FACES, cam)  # (..., 8, 2)
-            r2 = np.einsum("...j,...j->...", cam, cam)[..., None, None]
+            nc = (cam @ _LED_FACES.reshape(16, 3).T).reshape(*cam.shape[:-1], 8, 2)
+            r2 = (cam * cam).sum(axis=-1)[..., None, None]
         # |cam - half·n|² = |cam|² - 2·half·n·cam + half²
         dist = np.sqrt(np.maximum(r2 - 2 * half * nc + half * half, 1e-24))
-        return ((nc - half) / dist).max(axis=-1)
+        cos = (nc - half) / dist
+        return np.maximum(cos[..., 0], cos[..., 1])       # (faster than max over a 2-axis)
 
     def visible(self, cam_from_cube: np.ndarray, min_facing_cos: float = 0.0, *,
                 cube_from_cam: np.ndarray | None = None,
@@ -155,7 +156,12 @@ class LedCube:
     def points_in_camera(self, cam_from_cube: np.ndarray) -> np.ndarray:
         """LED centres in the camera frame for poses (..., 4, 4) → (..., 8, 3), m."""
         t = np.asarray(cam_from_cube, dtype=float)
-        return self.points @ np.swapaxes(t[..., :3, :3], -1, -2) + t[..., None, :3, 3]
+        if t.ndim == 2:
+            return self.points @ t[:3, :3].T + t[:3, 3]
+        lead = t.shape[:-2]
+        rot = np.ascontiguousarray(t[..., :3, :3]).reshape(-1, 3)       # one BLAS product
+        pts = (rot @ self.points.T).reshape(*lead, 3, len(self.points))
+        return np.swapaxes(pts, -1, -2) + t[..., None, :3, 3]
 
     def nominal_view(self, face: str, distance_m: float = 0.675,
                      yaw_rad: float = 0.0) -> np.ndarray:

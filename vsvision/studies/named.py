@@ -369,7 +369,7 @@ STUDIES = {
 }
 
 
-def run_named(name: str, out_dir: str | Path, quick: bool = False, executor: str = "processes",
+def run_named(name: str, out_dir: str | Path, quick: bool = False, executor: str = "batch",
               workers: int | None = None, dask_address: str | None = None,
               renderer: str = "analytic", progress: bool = True) -> Path:
     """Run study ``name`` into ``out_dir``; returns the summary's path."""

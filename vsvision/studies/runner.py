@@ -26,7 +26,7 @@ METRIC_COLUMNS = ("status", "vx_mae", "vy_mae", "vz_mae", "wx_mae", "wy_mae", "w
                   "image_rms_px", "image_rms_true_px", "position_rms_mm", "position_max_mm",
                   "path_max_mm", "lag_mm", "saturated_steps", "growth", "depth_error_pct",
                   "wall_s")
-EXECUTORS = ("serial", "processes", "dask")
+EXECUTORS = ("serial", "processes", "dask", "batch")
 
 
 @dataclass(frozen=True)
@@ -60,12 +60,28 @@ def growth(log) -> float:
     return float(late / early) if early > 0 else float("nan")
 
 
+def _row(spec: RunSpec, log) -> dict:
+    """The table row of a finished run."""
+    from ..experiment.metrics import run_metrics
+
+    m = run_metrics(log)
+    v = m["velocity_mae"]
+    return {"id": spec.id, **spec.params, "seed": spec.seed, "status": m["status"],
+            **{f"{k}_mae": v[k] for k in ("vx", "vy", "vz", "wx", "wy", "wz")},
+            "image_rms_px": m["image_rms_px"], "image_rms_true_px": m["image_rms_true_px"],
+            "position_rms_mm": m.get("position_error_mm", {}).get("rms", math.nan),
+            "position_max_mm": m.get("position_error_mm", {}).get("max", math.nan),
+            "path_max_mm": m.get("path_deviation_mm", {}).get("max", math.nan),
+            "lag_mm": m.get("lag_mm", {}).get("mean", math.nan),
+            "saturated_steps": m["saturated_steps"], "growth": growth(log),
+            "depth_error_pct": m["depth_error_pct"], "wall_s": m["wall_s"]}
+
+
 def run_one(spec: RunSpec) -> dict:
     """Run ``spec`` and return its row: ``id``, the params, ``seed``, then
     :data:`METRIC_COLUMNS` (velocity MAEs in mm/s and deg/s)."""
     from ..experiment.config import load_experiment
     from ..experiment.loop import run_loop
-    from ..experiment.metrics import run_metrics
     from ..experiment.plants import make_plant
     from ..experiment.setup import build_setup
 
@@ -76,18 +92,7 @@ def run_one(spec: RunSpec) -> dict:
         log = run_loop(setup, plant, progress=False)
     finally:
         getattr(plant, "close", lambda: None)()
-    m = run_metrics(log)
-    v = m["velocity_mae"]
-    row = {"id": spec.id, **spec.params, "seed": spec.seed, "status": m["status"],
-           **{f"{k}_mae": v[k] for k in ("vx", "vy", "vz", "wx", "wy", "wz")},
-           "image_rms_px": m["image_rms_px"], "image_rms_true_px": m["image_rms_true_px"],
-           "position_rms_mm": m.get("position_error_mm", {}).get("rms", math.nan),
-           "position_max_mm": m.get("position_error_mm", {}).get("max", math.nan),
-           "path_max_mm": m.get("path_deviation_mm", {}).get("max", math.nan),
-           "lag_mm": m.get("lag_mm", {}).get("mean", math.nan),
-           "saturated_steps": m["saturated_steps"], "growth": growth(log),
-           "depth_error_pct": m["depth_error_pct"], "wall_s": m["wall_s"]}
-    return row
+    return _row(spec, log)
 
 
 def read_results(path: Path) -> list[dict]:
@@ -123,9 +128,48 @@ def write_results(path: Path, rows: list[dict], columns: list[str]) -> None:
     write_csv_atomic(path, columns, [[_fmt(r.get(c, "")) for c in columns] for r in rows])
 
 
+def _iter_batched(specs: list[RunSpec], workers: int | None) -> Iterable[dict]:
+    """The ``batch`` executor: analytic runs that differ only by seed (and noise) are stepped
+    together by :mod:`.batch`; runs it does not support, or whose features left the plan,
+    run one by one (in processes)."""
+    from ..experiment.config import load_experiment
+    from ..experiment.setup import build_setup
+    from .batch import check_supported, run_batch, run_logs
+
+    groups: dict[str, list[RunSpec]] = {}
+    rest: list[RunSpec] = []
+    for s in specs:
+        if s.renderer != "analytic":
+            rest.append(s)
+            continue
+        key = repr(sorted((k, repr(v)) for k, v in s.overrides.items()
+                          if k != "analytic.noise_px") + [("_exp", s.experiment)])
+        groups.setdefault(key, []).append(s)
+    for group in groups.values():
+        ov = {k: v for k, v in group[0].overrides.items() if k != "analytic.noise_px"}
+        cfg, path = load_experiment(group[0].experiment, ov)
+        setup = build_setup(cfg, path)
+        try:
+            check_supported(setup)
+            noise = [s.overrides.get("analytic.noise_px", cfg.analytic.noise_px) for s in group]
+            res = run_batch(setup, np.array([s.seed for s in group]), np.array(noise, float))
+        except ConfigError:
+            rest.extend(group)
+            continue
+        logs = run_logs(res, setup)
+        for s, log, exact in zip(group, logs, res.exact, strict=True):
+            if exact:
+                yield _row(s, log)
+            else:
+                rest.append(s)
+    yield from _iter_results(rest, "processes" if len(rest) > 1 else "serial", workers, None)
+
+
 def _iter_results(specs: list[RunSpec], executor: str, workers: int | None,
                   dask_address: str | None) -> Iterable[dict]:
-    if executor == "serial" or not specs:
+    if executor == "batch":
+        yield from _iter_batched(specs, workers)
+    elif executor == "serial" or not specs:
         for s in specs:
             yield run_one(s)
     elif executor == "processes":
