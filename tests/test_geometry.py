@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
@@ -89,3 +90,19 @@ def test_look_at_convention():
     assert pose[:3, 0] == pytest.approx([1, 0, 0])      # x = y × z, right
     with pytest.raises(ValueError):
         look_at([0, 0, 0], [0, 0, 0], [0, 1, 0])
+
+
+@given(arrays(float, (7, 6), elements=st.floats(-3, 3)),
+       arrays(float, 7, elements=st.floats(0.0, 2.0)))
+def test_se3_exp_paths_agree(screws, dts):
+    """The component-wise path for many screws, the scalar path for one, and the general
+    broadcasting path give the same exponentials (and se3_log inverts them)."""
+    from vsvision.geometry import se3_exp, se3_log
+
+    many = se3_exp(screws, dts)
+    one = np.stack([se3_exp(s, float(d)) for s, d in zip(screws, dts, strict=True)])
+    general = se3_exp(screws[None], dts[None])[0]
+    np.testing.assert_allclose(many, one, atol=1e-12)
+    np.testing.assert_allclose(many, general, atol=1e-12)
+    small = screws * 0.1
+    np.testing.assert_allclose(se3_log(se3_exp(small, 1.0), 1.0), small, atol=1e-9)

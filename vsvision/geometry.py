@@ -73,8 +73,8 @@ def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
         return _se3_exp_one(screw, float(dt))
     dt = np.asarray(dt, dtype=float)
     lead = np.broadcast_shapes(screw.shape[:-1], dt.shape)
-    if screw.ndim == 2 and dt.ndim <= 1:
-        return _se3_exp_many(screw, np.broadcast_to(dt, lead) if dt.ndim else dt)
+    if screw.ndim == 2 and dt.ndim <= 1 and screw.shape[:-1] == lead:
+        return _se3_exp_many(screw, dt)
     v = (screw[..., :3] * dt[..., None]).reshape(-1, 3)
     w = (screw[..., 3:] * dt[..., None]).reshape(-1, 3)
     t2 = (w * w).sum(axis=1)

@@ -52,7 +52,9 @@ class RunLog:
     t_meas : (n,) exposure time of that measurement, s.  s_ref : (n, 8, 2) px, s*(t_k) (plus
     the entry offsets of features re-anchored as they entered, ``reanchor_entering``).
     s_true : (n, 8, 2) px, the true LED images at t_k (true camera), NaN out of view.
-    T, T_ref : (n, 6) applied and desired screws (m/s, rad/s, camera frame).
+    T, T_ref : (n, 6) applied and desired screws (m/s, rad/s, camera frame); T_ref is T*(t_k).
+    T_held : (n, 6) the desired screw held over [t_k, t_k+1) (takes the desired pose from t_k
+        to t_k+1 exactly; what a sampled command can follow).
     T_fb : (n, 6) the feedback part of the command, ``-λ·L̂⁺·e`` (before saturation).
     switch_jump : (n,) where the weights changed, the norm of the command change due to the
         weight change alone (same errors and L̂, previous weights); 0 elsewhere.
@@ -72,6 +74,7 @@ class RunLog:
     s_true: np.ndarray
     T: np.ndarray
     T_ref: np.ndarray
+    T_held: np.ndarray
     T_fb: np.ndarray
     switch_jump: np.ndarray
     pose: np.ndarray
@@ -102,8 +105,8 @@ class RunLog:
         return {f: getattr(self, f) for f in ARRAY_FIELDS}
 
 
-ARRAY_FIELDS = ("t", "s", "s_meas", "t_meas", "s_ref", "s_true", "T", "T_ref", "T_fb",
-                "switch_jump", "pose",
+ARRAY_FIELDS = ("t", "s", "s_meas", "t_meas", "s_ref", "s_true", "T", "T_ref", "T_held",
+                "T_fb", "switch_jump", "pose",
                 "pose_ref", "weights", "cond", "depth", "depth_true", "scale")
 
 
@@ -134,6 +137,7 @@ class Plan:
     anchored: bool = False  # built from the first field
     pinv_fb: np.ndarray | None = None   # damped L̂⁺ for the error (controller.damping)
     ff_screw: np.ndarray | None = None  # (n, 6) the feed-forward L̂⁺·ds*/dt along the plan
+    step_screw: np.ndarray | None = None  # (n, 6) the desired screw held over each step
 
 
 def anchored_points(setup: Setup, first_uv: np.ndarray) -> np.ndarray:
@@ -180,12 +184,12 @@ def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
     ref = feature_reference(setup.motion, t, cam, setup.cube, cam0_from_cube, anchor)
     ref_e = ref if off == 0 else feature_reference(setup.motion, t + off, cam, setup.cube,
                                                    cam0_from_cube, anchor)
+    # The constant screw that takes the desired pose from t_k to t_k+1 exactly (the command
+    # is held over the step): fed forward as the image rate L(s*, Z*)·T_k ("step").
+    nxt = setup.motion.start_from_cam(np.array([n * dt]))
+    poses = np.concatenate([ref.cam0_from_cam, nxt], axis=0)
+    step = se3_log(invert_pose(poses[:-1]) @ poses[1:], dt)
     if c.feed_forward_hold == "step":
-        # The constant screw that takes the desired pose from t_k to t_k+1 exactly (the
-        # command is held over the step), fed forward as the image rate L(s*, Z*)·T_k.
-        nxt = setup.motion.start_from_cam(np.array([n * dt]))
-        poses = np.concatenate([ref.cam0_from_cam, nxt], axis=0)
-        step = se3_log(invert_pose(poses[:-1]) @ poses[1:], dt)
         ds_ff = np.einsum("nij,nj->ni", interaction_matrix_px(ref.s, ref.depth, cam),
                           step).reshape(n, 8, 2)
     else:
@@ -211,7 +215,7 @@ def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
         ds_flat = np.where(np.isfinite(ds_ff), ds_ff, 0.0).reshape(n, 16)
         ff_screw = np.einsum("nij,nj->ni", pinv, ds_flat)      # L̂⁺·ds*/dt per step
     return Plan(t, ref, ref_e, depth, w, pinv, cond, rank, c.gain_1_s(dt), cam, ds_ff,
-                anchor is not None, pinv_fb, ff_screw)
+                anchor is not None, pinv_fb, ff_screw, step)
 
 
 def _commands_since(t_e: float, t_now: float, t_log: np.ndarray, T_log: np.ndarray, k: int,
@@ -423,8 +427,8 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
     cam_true = field_camera(setup.camera, parity)
     log = RunLog(t=plan.t.copy(), s=np.full((n, 8, 2), np.nan), s_meas=np.full((n, 8, 2), np.nan),
                  t_meas=np.full(n, np.nan), s_ref=ref.s.copy(), s_true=np.full((n, 8, 2), np.nan),
-                 T=np.zeros((n, 6)), T_ref=ref.screw.copy(), T_fb=np.zeros((n, 6)),
-                 switch_jump=np.zeros(n), pose=np.zeros((n, 4, 4)),
+                 T=np.zeros((n, 6)), T_ref=ref.screw.copy(), T_held=plan.step_screw.copy(),
+                 T_fb=np.zeros((n, 6)), switch_jump=np.zeros(n), pose=np.zeros((n, 4, 4)),
                  pose_ref=setup.world_from_cam0 @ ref.cam0_from_cam, weights=np.zeros((n, 8)),
                  cond=np.full(n, np.nan), depth=plan.depth.copy(),
                  depth_true=np.full((n, 8), np.nan), scale=np.ones(n))

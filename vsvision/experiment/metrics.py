@@ -114,6 +114,7 @@ def run_metrics(log, sim_s: float | None = None) -> dict:
     out = {"status": log.status, "stop_reason": log.stop_reason,
            "steps": int(log.n),
            "velocity_mae": velocity_mae(log.T, log.T_ref),
+           "velocity_mae_held": velocity_mae(log.T, log.T_held),
            "image_rms_px": image_rms_px(log.s, log.s_ref),
            "image_rms_true_px": image_rms_px(
                np.where(np.isfinite(log.s), log.s_true, np.nan), log.s_ref),

@@ -229,7 +229,8 @@ def run_logs(res: BatchResult, setup: Setup) -> list:
     for i in range(len(res.T)):
         logs.append(RunLog(t=plan.t.copy(), s=res.s[i], s_meas=res.s_meas[i],
                            t_meas=res.t_meas.copy(), s_ref=res.s_ref.copy(), s_true=s_true[i],
-                           T=res.T[i], T_ref=res.T_ref.copy(), T_fb=res.T_fb[i],
+                           T=res.T[i], T_ref=res.T_ref.copy(), T_held=plan.step_screw.copy(),
+                           T_fb=res.T_fb[i],
                            switch_jump=res.switch_jump[i], pose=res.pose[i],
                            pose_ref=res.pose_ref.copy(), weights=res.weights.copy(),
                            cond=plan.cond.copy(), depth=plan.depth.copy(),
