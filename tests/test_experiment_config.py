@@ -84,3 +84,29 @@ def test_bad_sequence(tmp_path):
                  'duration_s = 1.0\n')
     with pytest.raises(ConfigError, match="motion.segments"):
         load_experiment(str(p))
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_values = st.one_of(st.none(), st.booleans(), st.integers(-10, 10),
+                    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=5),
+                    st.lists(st.floats(-2, 2), max_size=4))
+
+
+@settings(max_examples=60)
+@given(st.dictionaries(st.sampled_from(["controller.gain_per_s", "controller.gain_per_sample",
+                                        "timing.latency_s", "timing.field", "motion.radius_m",
+                                        "start.distance_m", "faults.dropout", "faults.freeze",
+                                        "controller.depth", "sensor.read_noise",
+                                        "world.cube_position_m", "analytic.noise_px",
+                                        "controller.weights.facing_cos_ramp", "nosuch.key"]),
+                       _values, max_size=4))
+def test_random_settings_are_valid_or_one_line_errors(overrides):
+    """Any mix of keys and values: the experiment loads, or a ConfigError names the key —
+    never another exception."""
+    try:
+        load_experiment("helix", overrides)
+    except ConfigError as exc:
+        msg = str(exc)
+        assert ("\n" not in msg and "helix.toml" in msg) or msg.startswith("--set")

@@ -45,4 +45,15 @@ def test_calibration_quick_and_cli(tmp_path):
 
 
 def test_all_named():
-    assert set(STUDIES) == {"anisotropy", "latency", "calibration"}
+    assert set(STUDIES) == {"anisotropy", "latency", "calibration", "faults"}
+
+
+def test_faults_quick(tmp_path):
+    """The fault matrix: no crash, no lost log; tracking kept with 20 % dropout and two
+    reflections per field (analytic plant)."""
+    run_named("faults", tmp_path, quick=True, progress=False)
+    rows = read_results(tmp_path / "results.csv")
+    assert rows and not [r for r in rows if r["status"] in ("crashed", "error")]
+    both = [r for r in rows if r["fault"] == "dropout+spurious"]
+    assert both and all(r["status"] == "completed" for r in both)
+    assert "fault matrix" in (tmp_path / "summary.md").read_text()

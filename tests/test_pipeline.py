@@ -81,3 +81,41 @@ def test_pipeline_on_interlaced_frames(cam, cube):
     res = pipe.process(interleave(imgs[0], imgs[1]), 0)
     assert res.field == "odd" and (res.ids >= 0).sum() == 4
     assert np.isfinite(res.led_uv()[:4]).all()
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+
+@settings(max_examples=25, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(arrays(np.uint8, st.sampled_from([(256, 512), (512, 512), (64, 80), (3, 3)]),
+              elements=st.integers(0, 255)),
+       st.integers(0, 6))
+def test_extract_on_random_images_never_crashes(tmp_path, img, n_spots):
+    """Random images (noise, random bright squares, odd sizes): extract either measures them
+    or stops with a one-line InputError, and its CSV is always well formed."""
+    import csv
+
+    from vsvision.camera import default_camera
+    from vsvision.errors import InputError
+    from vsvision.target import load_cube
+    from vsvision.vision.pipeline import CSV_COLUMNS, extract
+
+    img = img.copy()
+    rng = np.random.default_rng(n_spots)
+    for _ in range(n_spots):
+        y, x = rng.integers(0, img.shape[0]), rng.integers(0, img.shape[1])
+        img[y:y + 4, x:x + 5] = 250
+    stack = tmp_path / "s.npy"
+    np.save(stack, np.stack([img, img]))
+    out = tmp_path / "x.csv"
+    try:
+        extract([str(stack)], out, default_camera(), load_cube(), progress=False)
+    except InputError as exc:
+        assert "\n" not in str(exc)
+    with out.open() as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    for r in rows[1:]:
+        assert len(r) == len(CSV_COLUMNS) and int(r[0]) >= 0

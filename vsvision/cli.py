@@ -92,8 +92,11 @@ def _run_status(metrics: dict) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from .experiment.run import run_experiment
 
-    res = run_experiment(args.experiment, args.out, args.renderer, args.seed,
-                         parse_sets(args.set), video=args.video)
+    sets = parse_sets(args.set)
+    for key, value in parse_sets(args.fault).items():
+        sets[f"faults.{key}"] = value
+    res = run_experiment(args.experiment, args.out, args.renderer, args.seed, sets,
+                         video=args.video)
     m = res.metrics
     v = m["velocity_mae"]
     pe = m.get("position_error_mm", {})
@@ -220,6 +223,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a setting, VALUE a TOML literal, e.g. "
                         "--set controller.gain_per_s=0.2 (repeatable)")
     x.add_argument("--video", action="store_true", help="also write a video of the camera view")
+    x.add_argument("--fault", action="append", metavar="NAME=VALUE",
+                   help="inject a fault (repeatable): dropout=0.2, spurious=2, drop_frames=0.1, "
+                        "jitter_s=0.04, occlusion=[[0,2.0,3.0]], freeze=[3.0,3.5], "
+                        "noise_burst=[2.0,4.0,10.0]")
     x.set_defaults(func=cmd_run)
 
     q = sub.add_parser("reproduce", help="the paper's two experiments, figures and tables")
@@ -255,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_calibrate)
 
     y = sub.add_parser("study", help="a named study: many runs, results.csv, summary, plots")
-    y.add_argument("name", choices=["anisotropy", "latency", "calibration"])
+    y.add_argument("name", choices=["anisotropy", "latency", "calibration", "faults"])
     y.add_argument("--out", required=True, metavar="DIR", help="folder written (resumable)")
     y.add_argument("--quick", action="store_true", help="a small version (tests, CI)")
     y.add_argument("--workers", type=int, help="parallel processes (default: all cores; 1: "

@@ -180,7 +180,11 @@ class ControllerSection(Strict):
     ``max_condition``: a safe stop (exit 3) before L̂ gets more ill-conditioned than this;
     ``min_features``: and before the sum of the feature weights falls below this (three
     points are the fewest that fix six axes; the condition number alone jumps at the last
-    step of a fading feature).
+    step of a fading feature) for longer than ``lost_timeout_s`` (meanwhile the reference's
+    motion alone is fed forward). A safe stop ramps the velocity to zero over
+    ``stop_ramp_s``. LEDs lost for at most ``coast_s`` (and a whole measurement that late) are
+    replaced by their prediction from the commanded motion; a feature whose error is more
+    than ``outlier_px`` from the others' median error is dropped for the step.
     ``damping``: μ of a damped least-squares L̂⁺ for the error term (px per unit screw; the
     weak directions of four coplanar LEDs have singular values ~10-20), 0: none.
     ``latency_compensation``: ``none`` (the paper), ``aligned`` (compare the measurement with
@@ -204,6 +208,10 @@ class ControllerSection(Strict):
     max_angular_rad_s: float = Field(default=0.7, gt=0, le=50)
     max_condition: float = Field(default=1000.0, gt=1)
     min_features: float = Field(default=3.0, ge=0, le=8)
+    lost_timeout_s: float = Field(default=0.2, ge=0, le=10)
+    stop_ramp_s: float = Field(default=0.4, ge=0, le=10)
+    coast_s: float = Field(default=0.2, ge=0, le=10)
+    outlier_px: float = Field(default=6.0, gt=0)
     damping: float = Field(default=0.0, ge=0)
     latency_compensation: Literal["none", "aligned", "kalman", "commanded"] = "none"
     kalman_accel_px_s2: float = Field(default=200.0, gt=0)
@@ -229,6 +237,40 @@ class AnalyticSection(Strict):
 
     noise_px: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.007, 0.007]
     margin_px: float = Field(default=2.0, ge=0, le=100)
+
+
+class FaultsSection(Strict):
+    """Fault injection (:mod:`vsvision.plant.faults`): ``dropout`` per LED and field
+    (probability), ``occlusion`` = list of ``[led_id, t0_s, t1_s]``, ``spurious`` reflections
+    per field (Poisson mean), ``drop_frames`` (probability a field is lost), ``jitter_s``
+    (extra latency, uniform in [0, jitter_s]), ``freeze`` = ``[t0_s, t1_s]`` (the image
+    frozen), ``noise_burst`` = ``[t0_s, t1_s, factor]`` (the sensor noise multiplied)."""
+
+    dropout: float = Field(default=0.0, ge=0, le=1)
+    occlusion: list[Annotated[list[float], Field(min_length=3, max_length=3)]] = []
+    spurious: float = Field(default=0.0, ge=0, le=100)
+    drop_frames: float = Field(default=0.0, ge=0, le=1)
+    jitter_s: float = Field(default=0.0, ge=0, le=1)
+    freeze: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
+    noise_burst: Annotated[list[float], Field(min_length=3, max_length=3)] | None = None
+
+    @model_validator(mode="after")
+    def _check(self) -> FaultsSection:
+        for led, t0, t1 in self.occlusion:
+            if led != int(led) or not 0 <= led < 8 or not t0 <= t1:
+                raise ValueError(f"occlusion [{led}, {t0}, {t1}]: an LED id 0-7 and t0 <= t1")
+        for name, iv in (("freeze", self.freeze), ("noise_burst", self.noise_burst)):
+            if iv is not None and not iv[0] <= iv[1]:
+                raise ValueError(f"{name}: t0 must not exceed t1")
+        if self.noise_burst is not None and self.noise_burst[2] < 0:
+            raise ValueError("noise_burst: the factor must be >= 0")
+        return self
+
+    @property
+    def active(self) -> bool:
+        """Whether any fault is injected."""
+        return bool(self.dropout or self.occlusion or self.spurious or self.drop_frames
+                    or self.jitter_s or self.freeze or self.noise_burst)
 
 
 class RunInfo(Strict):
@@ -258,6 +300,7 @@ class ExperimentConfig(Strict):
     motion: Motion
     controller: ControllerSection | None = None
     analytic: AnalyticSection = AnalyticSection()
+    faults: FaultsSection = FaultsSection()
     run: RunInfo | None = None
 
 

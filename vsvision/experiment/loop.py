@@ -34,6 +34,7 @@ from ..control.law import (
     weighted_pinvs,
 )
 from ..control.predict import KalmanPredictor, predict_from_commands
+from ..errors import ConfigError
 from ..geometry import invert_pose, se3_log
 from ..plant.latency import DelayLine
 from ..reference.features import feature_reference
@@ -259,11 +260,18 @@ class TrackingController:
                    if self.c.latency_compensation == "kalman" else None)
         self._kf_t = -np.inf
         self._pose_t, self._pose_z, self._pose = None, None, None
+        self._last_uv = np.full((8, 2), np.nan)
+        self._last_t = np.full(8, -np.inf)
+        self._seen_t = None
+        self.coasted = np.zeros(8, bool)
+        self.lost_since: float | None = None
+        self.rejected = 0
 
     def compensate(self, k: int, t_e: float, uv_m: np.ndarray, depth_true) -> np.ndarray:
         """The features (8, 2) px the law compares with s*(t_k), from the measurement
         ``uv_m`` exposed at ``t_e`` (``depth_true(j)``: true depths at step j, for ``truth``)."""
         c, plan, dt = self.c, self.plan, self.dt
+        uv_m = self.coast(t_e, uv_m, depth_true)
         comp = c.latency_compensation
         if comp == "none":
             return uv_m
@@ -297,6 +305,88 @@ class TrackingController:
         self._pose_z = None if pose is None else self.setup.cube.points_in_camera(pose)[:, 2]
         return self._pose_z
 
+    def prime(self, fields: list[np.ndarray], t_s: float) -> None:
+        """Learn the LEDs seen in the fields taken at rest before t = 0 (any of them is where
+        the LED is at ``t_s``), so that an LED missing from the first field is coasted."""
+        for uv in fields:
+            seen = np.isfinite(uv[:, 0])
+            self._last_uv[seen], self._last_t[seen] = uv[seen], t_s
+
+    def freshen(self, k: int, t_e: float, uv_m: np.ndarray, depth_true
+                ) -> tuple[float, np.ndarray]:
+        """A measurement older than expected (a field lost, frozen or late) moved forward to
+        the exposure time it should have had, by the screws commanded since (eq. 6); beyond
+        ``coast_s`` it is no measurement at all (all NaN)."""
+        t_want = float(self.plan.t[k]) - self.tm.latency_s + self.off
+        age = t_want - t_e
+        if age <= 1e-9:
+            return t_e, uv_m
+        if age > self.c.coast_s + 1e-9:
+            return t_want, np.full_like(uv_m, np.nan)
+        j = min(max(int(round((t_e - self.off) / self.dt)), 0), self.n - 1)
+        z = self.plan.depth[j] if self.c.depth != "truth" else depth_true(j)
+        screws, durs = _commands_since(t_e, t_want, self.plan.t, self.log.T, k, self.dt)
+        moved = predict_from_commands(uv_m, z, self.plan.cam, screws, durs) if screws \
+            else uv_m
+        return t_want, moved
+
+    def reject_outliers(self, k: int, s_used: np.ndarray) -> np.ndarray:
+        """Features whose error differs from the median error of the others by more than
+        ``controller.outlier_px`` (a reflection taken for an LED, a mislabel) are dropped
+        for this step (NaN), so that one bad centroid cannot jolt the command."""
+        e = s_used - self.plan.ref.s[k]
+        ok = np.isfinite(e[:, 0]) & (self.plan.weights[k] > 0)
+        if ok.sum() < 3:
+            return s_used
+        med = np.median(e[ok], axis=0)
+        bad = ok & (np.linalg.norm(e - med, axis=1) > self.c.outlier_px)
+        if not bad.any():
+            return s_used
+        if ok.sum() >= 4:
+            # a large but consistent error (the camera off its path) is no outlier: only the
+            # residuals of the least-squares camera motion explaining the errors count
+            lhat = interaction_matrix_px(self.plan.ref.s[k], self.plan.depth[k], self.plan.cam)
+            rows = np.repeat(ok, 2)
+            x, *_ = np.linalg.lstsq(lhat[rows], e[ok].reshape(-1), rcond=None)
+            resid = np.full(8, 0.0)
+            resid[ok] = np.linalg.norm((lhat[rows] @ x).reshape(-1, 2) - e[ok], axis=1)
+            bad = ok & (resid > self.c.outlier_px)
+            if not bad.any():
+                return s_used
+            if bad.sum() > 1:                 # drop the worst only; the others may be fine
+                bad = resid == resid.max()
+        out = s_used.copy()
+        out[bad] = np.nan
+        self.rejected += int(bad.sum())
+        return out
+
+    def coast(self, t_e: float, uv_m: np.ndarray, depth_true) -> np.ndarray:
+        """The measurement with briefly missing LEDs (seen within ``controller.coast_s``)
+        filled by prediction: their last measured position moved by the screws commanded
+        since (eq. 6, with the reference's depths), so that a dropout does not jolt the
+        command."""
+        seen = np.isfinite(uv_m[:, 0])
+        if t_e != self._seen_t:
+            self._last_uv[seen], self._last_t[seen] = uv_m[seen], t_e
+            self._seen_t = t_e
+        lost = ~seen & (t_e - self._last_t <= self.c.coast_s + 1e-9) & \
+            np.isfinite(self._last_t)
+        if not lost.any():
+            return uv_m
+        out = uv_m.copy()
+        j = min(max(int(round((t_e - self.off) / self.dt)), 0), self.n - 1)
+        z = self.plan.depth[j] if self.c.depth != "truth" else depth_true(j)
+        for t_last in np.unique(self._last_t[lost]):
+            ids = lost & (self._last_t == t_last)
+            screws, durs = _commands_since(t_last, t_e, self.plan.t, self.log.T,
+                                           int(np.searchsorted(self.plan.t, t_e + 1e-9)),
+                                           self.dt)
+            pred = predict_from_commands(self._last_uv[ids], z[ids], self.plan.cam, screws,
+                                         durs) if screws else self._last_uv[ids]
+            out[ids] = pred
+        self.coasted = lost
+        return out
+
     def interaction(self, k: int, s_used: np.ndarray, avail: np.ndarray,
                     depth_now: np.ndarray | None) -> np.ndarray:
         """L̂ (16, 6) px at step k per ``interaction_at`` and ``depth``."""
@@ -320,7 +410,9 @@ class TrackingController:
         """
         c, plan, log = self.c, self.plan, self.log
         mu = c.damping
+        t_e, uv_m = self.freshen(k, t_e, uv_m, depth_true)
         s_used = self.compensate(k, t_e, uv_m, depth_true)
+        s_used = self.reject_outliers(k, s_used)
         avail = np.isfinite(s_used).all(axis=1)
         w_plan = plan.weights[k]
         w = np.where(avail, w_plan, 0.0)
@@ -346,12 +438,27 @@ class TrackingController:
             (pinv, pinv_fb), cond, rank = weighted_pinvs(lhat, w, (0.0, mu))
         log.weights[k], log.cond[k] = w, cond
         n_eff = float(w.sum())
-        if rank < 6 or not cond <= c.max_condition or n_eff < c.min_features:
-            if rank < 6:
-                what = f"L̂ has rank {int(rank)}"
-            elif n_eff < c.min_features:
+        tk = float(plan.t[k])
+        # "too few" counts the features measured (or coasted), not those still ramping in
+        w_avail = np.where(avail, w_plan, 0.0)
+        few = float(w_avail.sum()) < c.min_features or int((w_avail > 0).sum()) < 3
+        if few:
+            # too few features: the reference's motion alone, until the timeout
+            self.lost_since = tk if self.lost_since is None else self.lost_since
+            if tk - self.lost_since < c.lost_timeout_s - 1e-9:
+                log.weights[k] = w
+                self.w_prev = w
+                return plan.ff_screw[k].copy() if plan.ff_screw is not None and \
+                    c.feed_forward else np.zeros(6)
+        else:
+            self.lost_since = None
+        if few or rank < 6 or not cond <= c.max_condition:
+            if few:
                 what = (f"{n_eff:.2f} features in use (sum of weights) < "
-                        f"controller.min_features = {c.min_features:g}")
+                        f"controller.min_features = {c.min_features:g} for "
+                        f"controller.lost_timeout_s = {c.lost_timeout_s:g} s")
+            elif rank < 6:
+                what = f"L̂ has rank {int(rank)}"
             else:
                 what = f"L̂ condition {cond:.3g} > controller.max_condition = {c.max_condition:g}"
             raise StopRun(f"{what} at t = {plan.t[k]:.2f} s ({int((w > 0).sum())} features "
@@ -398,6 +505,24 @@ class TrackingController:
         return screw
 
 
+def ramp_down(plant, log: RunLog, k: int, ramp_s: float, dt: float, off: float,
+              expose=None) -> int:
+    """After a safe stop at step ``k``: the last applied screw ramped linearly to zero over
+    ``ramp_s`` (logged as steps k, k+1, …, within the log's length); returns the steps kept."""
+    last = log.T[k - 1].copy() if k > 0 else np.zeros(6)
+    n_ramp = int(math.ceil(ramp_s / dt - 1e-9))
+    for j in range(n_ramp):
+        if k >= len(log.t):
+            break
+        screw = last * (1.0 - (j + 1) / n_ramp)
+        log.pose[k] = plant.world_from_cam
+        rep = plant.step(screw, dt)
+        log.T[k] = screw * rep.scale
+        log.weights[k] = 0.0
+        k += 1
+    return k
+
+
 def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = True,
              keep_images: bool = False) -> RunLog:
     """Run the closed loop of ``setup`` on ``plant`` (a :class:`vsvision.plant.Plant`).
@@ -417,10 +542,25 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
     plant.reset(setup.world_from_cam0)
     # Pre-roll: the camera rests at the start pose, fields exposed before t = 0 enter the line.
     n_pre = int(math.ceil((tm.latency_s + off) / dt - 1e-9)) + 1
-    for j in range(-n_pre, 0):
-        line.push(j * dt + off, plant.measure(parity))
+    pre: list[np.ndarray] = []
+    for _ in range(100 * n_pre):              # fields lost to a fault are not delivered
+        uv0 = plant.measure(parity)
+        if uv0 is not None:
+            pre.append(uv0)
+        if len(pre) == n_pre:
+            break
+    if not pre:
+        raise ConfigError(f"{setup.path}: no field delivered at the start pose")
+    pre = [pre[0]] * (n_pre - len(pre)) + pre
+    for j, uv0 in zip(range(-n_pre, 0), pre, strict=True):
+        line.push(j * dt + off, uv0)          # at rest, the delivery delay does not matter
+    # the camera is at rest: each LED's image is its position in any pre-roll field
+    at_rest = np.full((8, 2), np.nan)
+    for uv0 in pre:
+        seen = np.isfinite(uv0[:, 0])
+        at_rest[seen] = uv0[seen]
     if plan is None or c.reference_anchor == "first_field":
-        plan = make_plan(setup, line.ready(0.0)[1])
+        plan = make_plan(setup, at_rest)
     n = len(plan.t)
     ref = plan.ref
     pts_cube = setup.cube.points
@@ -433,6 +573,7 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
                  cond=np.full(n, np.nan), depth=plan.depth.copy(),
                  depth_true=np.full((n, 8), np.nan), scale=np.ones(n))
     ctrl = TrackingController(setup, plan, log)
+    ctrl.prime(pre, line.ready(0.0)[0])
 
     def points_cam(pose: np.ndarray) -> np.ndarray:
         cam_from_cube = invert_pose(pose) @ setup.world_from_cube
@@ -441,8 +582,16 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
     def depth_true(j: int) -> np.ndarray:
         return points_cam(log.pose[j])[:, 2]
 
+    last_uv = [None]
+
     def expose(t: float) -> None:
-        line.push(t, plant.measure(parity))
+        uv = plant.measure(parity)
+        # None: the field was lost; bitwise the same as the last: a frozen image (centroid
+        # noise makes real repeats impossible) — neither is a new measurement
+        if uv is not None and not (last_uv[0] is not None
+                                   and np.array_equal(uv, last_uv[0], equal_nan=True)):
+            line.push(t, uv, getattr(plant, "extra_delay_s", 0.0))
+            last_uv[0] = uv
         if keep_images:
             log.images.append(getattr(plant, "last_image", None))
 
@@ -477,6 +626,7 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
         k = n
     except StopRun as stop:
         log.status, log.stop_reason = "stopped", str(stop)
+        k = ramp_down(plant, log, k, c.stop_ramp_s, dt, off, expose if off else None)
     except KeyboardInterrupt:
         log.status, log.stop_reason = "interrupted", "interrupted by the user (Ctrl-C)"
     finally:

@@ -50,9 +50,15 @@ class RenderedPlant:
         """True camera pose (4, 4)."""
         return self.world.world_from_cam
 
-    def measure(self, parity: str) -> np.ndarray:
-        """Render field ``parity`` now and measure it: LED pixels (8, 2), NaN not found."""
-        img = self.world.render_field(parity)
+    def measure(self, parity: str, faults=None) -> np.ndarray:
+        """Render field ``parity`` now and measure it: LED pixels (8, 2), NaN not found.
+
+        ``faults`` (:class:`vsvision.plant.faults.FrameFaults`) go into the image: hidden LEDs
+        are not drawn, reflections are drawn as LED-sized spots, the noise is scaled."""
+        if faults is None:
+            img = self.world.render_field(parity)
+        else:
+            img = self._faulty_field(parity, faults)
         self.last_image = img
         res = self.pipeline.process(img, self._frame, source="rendered field", field=parity)
         self._frame += 1
@@ -62,17 +68,46 @@ class RenderedPlant:
         """Release PyBullet."""
         self.world.close()
 
+    def _faulty_field(self, parity: str, faults) -> np.ndarray:
+        from ..vision.synthetic import draw_spots
+
+        sensor = self.world.sensor
+        if faults.noise_factor != 1.0:
+            from dataclasses import replace
+
+            self.world.sensor = replace(sensor, read_noise=sensor.read_noise
+                                        * faults.noise_factor, noise_pool=False)
+        try:
+            img = self.world.render_field(parity, hidden=faults.hidden)
+        finally:
+            self.world.sensor = sensor
+        if len(faults.spurious):
+            spots = draw_spots(img.shape, faults.spurious, (3.0, 2.0), sensor.led_peak, 0.0,
+                               dtype=np.float32)
+            top = np.iinfo(img.dtype).max if img.dtype.kind == "u" else np.inf
+            img = np.clip(img.astype(np.float32) + spots, 0, top).astype(img.dtype)
+        return img
+
 
 def make_plant(setup: Setup, renderer: str, rng: np.random.Generator):
-    """The plant ``renderer`` (``pybullet`` or ``analytic``) of an experiment."""
+    """The plant ``renderer`` (``pybullet`` or ``analytic``) of an experiment, wrapped in
+    :class:`vsvision.plant.faults.FaultyPlant` when its ``[faults]`` inject any (their
+    generator is drawn from ``rng``)."""
     if renderer == "analytic":
-        return setup.make_analytic(rng)
-    if renderer != "pybullet":
+        plant = setup.make_analytic(rng)
+    elif renderer == "pybullet":
+        world = setup.make_world(rng)
+        pipeline = VisionPipeline(setup.camera, setup.cube, field=setup.cfg.timing.field,
+                                  face=setup.cfg.start.face)
+        plant = RenderedPlant(world, pipeline)
+    else:
         raise ConfigError(f"unknown renderer {renderer!r} (choose {' or '.join(RENDERERS)})")
-    world = setup.make_world(rng)
-    pipeline = VisionPipeline(setup.camera, setup.cube, field=setup.cfg.timing.field,
-                              face=setup.cfg.start.face)
-    return RenderedPlant(world, pipeline)
+    faults = setup.cfg.faults
+    if faults.active:
+        from ..plant.faults import FaultyPlant
+
+        plant = FaultyPlant(plant, faults, np.random.default_rng(rng.integers(2 ** 63)))
+    return plant
 
 
 __all__ = ["RENDERERS", "RenderedPlant", "make_plant"]

@@ -47,6 +47,7 @@ class AnalyticPlant:
         self.max_linear_m_s = float(max_linear_m_s)
         self.max_angular_rad_s = float(max_angular_rad_s)
         self.margin_px = float(margin_px)
+        self.gate_px = 8.0          # the labelling gate a reflection must fall in to be taken
         self._inv_limits = np.array([1 / self.max_linear_m_s] * 3
                                     + [1 / self.max_angular_rad_s] * 3)
         self.time_s = 0.0
@@ -82,12 +83,25 @@ class AnalyticPlant:
         self.time_s += dt
         return rep
 
-    def measure(self, parity: str) -> np.ndarray:
-        """Projected LEDs (8, 2) px with noise in field ``parity``'s grid; NaN out of view."""
+    def measure(self, parity: str, faults=None) -> np.ndarray:
+        """Projected LEDs (8, 2) px with noise in field ``parity``'s grid; NaN out of view.
+
+        ``faults`` (:class:`vsvision.plant.faults.FrameFaults`): hidden LEDs are NaN, the
+        noise is scaled, and a reflection within ``gate_px`` of an LED's image replaces it.
+        """
         cam = self.field_cams[parity]
         uv, vis = self.cube.image(self._cam_from_cube, cam, self.margin_px,
                                   cube_from_cam=self._cube_from_cam)
-        uv = uv + self.rng.standard_normal((len(uv), 2)) * self.noise_px
+        noise = self.rng.standard_normal((len(uv), 2)) * self.noise_px
+        if faults is not None:
+            noise = noise * faults.noise_factor
+            for p in faults.spurious:
+                d = np.linalg.norm(uv - p, axis=1)
+                i = int(np.nanargmin(d)) if np.isfinite(d).any() else -1
+                if i >= 0 and vis[i] and d[i] < self.gate_px:
+                    uv[i] = p
+            vis = vis & ~faults.hidden
+        uv = uv + noise
         uv[~vis] = np.nan
         return uv
 

@@ -263,8 +263,10 @@ class PyBulletWorld:
         return grey, z
 
     def render_field(self, parity: str = "even",
-                     world_from_cam: np.ndarray | None = None) -> np.ndarray:
-        """Render the field ``parity`` exposed at the camera's current pose (mid-exposure).
+                     world_from_cam: np.ndarray | None = None,
+                     hidden: np.ndarray | None = None) -> np.ndarray:
+        """Render the field ``parity`` exposed at the camera's current pose (mid-exposure);
+        LEDs where ``hidden`` (8,) bool is True are not drawn (a fault: off or occluded).
 
         Returns
         -------
@@ -278,6 +280,8 @@ class PyBulletWorld:
         # LEDs whose sides are both turned away (beyond ~93°) are behind the cube: not drawn.
         draw = (pts[:, 2] > 0.05) & (self.cube.facing_cos(invert_pose(cam_from_cube)) > -0.05) & \
             cam.in_image(uv, -10.0)
+        if hidden is not None:
+            draw &= ~np.asarray(hidden, bool)
         s = self.sensor.motion_blur_samples
         if s > 1:
             taus = (np.arange(s) + 0.5) / s * self.sensor.exposure_s - self.sensor.exposure_s / 2

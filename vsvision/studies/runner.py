@@ -22,7 +22,8 @@ import numpy as np
 from ..errors import ConfigError, InputError
 from ..io import write_csv_atomic
 
-METRIC_COLUMNS = ("status", "vx_mae", "vy_mae", "vz_mae", "wx_mae", "wy_mae", "wz_mae",
+METRIC_COLUMNS = ("status", "stop_reason", "vx_mae", "vy_mae", "vz_mae", "wx_mae", "wy_mae",
+                  "wz_mae",
                   "image_rms_px", "image_rms_true_px", "position_rms_mm", "position_max_mm",
                   "path_max_mm", "lag_mm", "saturated_steps", "growth", "depth_error_pct",
                   "wall_s")
@@ -67,6 +68,7 @@ def _row(spec: RunSpec, log) -> dict:
     m = run_metrics(log)
     v = m["velocity_mae"]
     return {"id": spec.id, **spec.params, "seed": spec.seed, "status": m["status"],
+            "stop_reason": m["stop_reason"][:200],
             **{f"{k}_mae": v[k] for k in ("vx", "vy", "vz", "wx", "wy", "wz")},
             "image_rms_px": m["image_rms_px"], "image_rms_true_px": m["image_rms_true_px"],
             "position_rms_mm": m.get("position_error_mm", {}).get("rms", math.nan),
@@ -79,7 +81,23 @@ def _row(spec: RunSpec, log) -> dict:
 
 def run_one(spec: RunSpec) -> dict:
     """Run ``spec`` and return its row: ``id``, the params, ``seed``, then
-    :data:`METRIC_COLUMNS` (velocity MAEs in mm/s and deg/s)."""
+    :data:`METRIC_COLUMNS` (velocity MAEs in mm/s and deg/s). A run that fails is a row too:
+    status ``error`` (a :class:`~vsvision.errors.VsvisionError`, e.g. a bad setting) or
+    ``crashed`` (anything else — a bug), so that a study records it and goes on."""
+    from ..errors import VsvisionError
+
+    try:
+        return _run_one(spec)
+    except VsvisionError as exc:
+        status, why = "error", str(exc)
+    except Exception as exc:
+        status, why = "crashed", f"{type(exc).__name__}: {exc}"
+    return {"id": spec.id, **spec.params, "seed": spec.seed, "status": status,
+            "stop_reason": why.splitlines()[0][:200],
+            **{c: math.nan for c in METRIC_COLUMNS if c != "status"}}
+
+
+def _run_one(spec: RunSpec) -> dict:
     from ..experiment.config import load_experiment
     from ..experiment.loop import run_loop
     from ..experiment.plants import make_plant

@@ -281,6 +281,16 @@ class LedLabeller:
                 hit = blob_of >= 0
                 ids[left[blob_of[hit]]] = np.flatnonzero(hit)
                 self.uv[np.flatnonzero(hit)] = uv[left[blob_of[hit]]]
+        if int((ids >= 0).sum()) < 4 and len(cand) >= 4 and self.has_prior:
+            # too few tracked to fit a pose: re-acquire from the geometry if that labels more
+            fresh = np.full(len(uv), -1, dtype=int)
+            fresh[cand] = self._robust_cold_start(uv[cand], self.cold_start_tol_px)
+            agree = all(fresh[i] == ids[i] for i in np.flatnonzero(ids >= 0))
+            if (fresh >= 0).sum() >= 4 and agree:
+                ids = fresh
+                self.uv = np.full((8, 2), np.nan)
+                self.uv[ids[ids >= 0]] = uv[ids >= 0]
+                model = self._model()
         self._predict(prev, model)
         return ids
 
@@ -304,9 +314,18 @@ class LedLabeller:
                     continue
                 err = np.linalg.norm(self.cam.project(transform_points(
                     pose, self.cube.points[ids[lab]])) - uv[lab], axis=1)
-                if err.max() <= max_err_px:
+                if err.max() <= max_err_px and self._plausible(pose, ids[lab]):
                     return ids
         return np.full(k, -1, dtype=int)
+
+    def _plausible(self, cam_from_cube: np.ndarray, ids: np.ndarray) -> bool:
+        """A cold-start pose must see the LEDs it labels (on sides facing the camera) and be
+        upright (the camera's y axis within 60° of the cube's): four coplanar points also fit
+        a mirrored, upside-down labelling."""
+        if not self.cube.visible(cam_from_cube)[ids].all():
+            return False
+        down = invert_pose(cam_from_cube)[:3, 1]          # camera y in the cube frame
+        return bool(down[1] > 0.5)
 
     def _model(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Projections (8, 2) and predicted visibility (8,) from a pose fitted to the labelled
