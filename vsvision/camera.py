@@ -95,7 +95,7 @@ class CameraIntrinsics:
     def pixels_to_normalized(self, uv: np.ndarray) -> np.ndarray:
         """Pixels ``(..., 2)`` → normalised coordinates ``(x/z, y/z)`` ``(..., 2)``."""
         uv = np.asarray(uv, dtype=float)
-        if uv.ndim >= 2 and uv.shape[-1] == 2:          # (..., N, 2): one pass over N·2
+        if uv.ndim >= 3 and uv.shape[-1] == 2:          # batches (..., N, 2): one pass over N·2
             k = uv.shape[-2]
             flat = uv.reshape(*uv.shape[:-2], 2 * k)
             return ((flat - np.tile(self._c, k)) / np.tile(self._f, k)).reshape(uv.shape)
@@ -104,7 +104,7 @@ class CameraIntrinsics:
     def normalized_to_pixels(self, xy: np.ndarray) -> np.ndarray:
         """Normalised coordinates ``(..., 2)`` → pixels ``(..., 2)``."""
         xy = np.asarray(xy, dtype=float)
-        if xy.ndim >= 2 and xy.shape[-1] == 2:          # (..., N, 2): one pass over N·2
+        if xy.ndim >= 3 and xy.shape[-1] == 2:          # batches (..., N, 2): one pass over N·2
             k = xy.shape[-2]
             flat = xy.reshape(*xy.shape[:-2], 2 * k)
             return (flat * np.tile(self._f, k) + np.tile(self._c, k)).reshape(xy.shape)

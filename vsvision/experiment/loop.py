@@ -336,9 +336,13 @@ class TrackingController:
         for this step (NaN), so that one bad centroid cannot jolt the command."""
         e = s_used - self.plan.ref.s[k]
         ok = np.isfinite(e[:, 0]) & (self.plan.weights[k] > 0)
-        if ok.sum() < 3:
+        eo = e[ok]
+        if len(eo) < 3:
             return s_used
-        med = np.median(e[ok], axis=0)
+        spread = eo.max(axis=0) - eo.min(axis=0)
+        if spread[0] * spread[0] + spread[1] * spread[1] <= self.c.outlier_px ** 2:
+            return s_used                       # every error within the gate of the others
+        med = np.median(eo, axis=0)
         bad = ok & (np.linalg.norm(e - med, axis=1) > self.c.outlier_px)
         if not bad.any():
             return s_used
@@ -369,6 +373,8 @@ class TrackingController:
         if t_e != self._seen_t:
             self._last_uv[seen], self._last_t[seen] = uv_m[seen], t_e
             self._seen_t = t_e
+        if seen.all():
+            return uv_m
         lost = ~seen & (t_e - self._last_t <= self.c.coast_s + 1e-9) & \
             np.isfinite(self._last_t)
         if not lost.any():
@@ -588,10 +594,11 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
         uv = plant.measure(parity)
         # None: the field was lost; bitwise the same as the last: a frozen image (centroid
         # noise makes real repeats impossible) — neither is a new measurement
-        if uv is not None and not (last_uv[0] is not None
-                                   and np.array_equal(uv, last_uv[0], equal_nan=True)):
-            line.push(t, uv, getattr(plant, "extra_delay_s", 0.0))
-            last_uv[0] = uv
+        if uv is not None:
+            key = uv.tobytes()
+            if key != last_uv[0]:
+                line.push(t, uv, getattr(plant, "extra_delay_s", 0.0))
+                last_uv[0] = key
         if keep_images:
             log.images.append(getattr(plant, "last_image", None))
 
