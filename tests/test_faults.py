@@ -47,9 +47,11 @@ def test_tracking_kept_with_dropout(renderer):
         "steady_max_dT"]
 
 
-def test_tracking_kept_with_dropout_and_reflections():
+@pytest.mark.parametrize("renderer", ["analytic", "pybullet"])
+def test_tracking_kept_with_dropout_and_reflections(renderer):
+    """The issue's target: 20 % dropout and two reflections per field, tracking kept."""
     for seed in range(3):
-        _, m, plant = run(seed=seed, dropout=0.2, spurious=2.0)
+        _, m, plant = run(renderer, seed=seed, dropout=0.2, spurious=2.0)
         assert m["status"] == "completed" and plant.counts["spurious"] > 300
         assert m["position_error_mm"]["max"] < 25.0
 

@@ -302,6 +302,7 @@ class LedLabeller:
 
         k = len(uv)
         for drop in range(0, min(2, k - 4) + 1):
+            best, best_err = None, np.inf
             for gone in combinations(range(k), drop):
                 keep = np.setdiff1d(np.arange(k), gone)
                 ids = np.full(k, -1, dtype=int)
@@ -313,9 +314,13 @@ class LedLabeller:
                 if pose is None:
                     continue
                 err = np.linalg.norm(self.cam.project(transform_points(
-                    pose, self.cube.points[ids[lab]])) - uv[lab], axis=1)
-                if err.max() <= max_err_px and self._plausible(pose, ids[lab]):
-                    return ids
+                    pose, self.cube.points[ids[lab]])) - uv[lab], axis=1).max()
+                # of the labellings that fit, the best-fitting one (a reflection may fit a
+                # wrong labelling within the tolerance, never as well as the LEDs themselves)
+                if err <= max_err_px and err < best_err and self._plausible(pose, ids[lab]):
+                    best, best_err = ids, err
+            if best is not None:
+                return best
         return np.full(k, -1, dtype=int)
 
     def _plausible(self, cam_from_cube: np.ndarray, ids: np.ndarray) -> bool:
