@@ -187,3 +187,23 @@ def test_pose_based_depth(renderer):
     assert pose["depth_error_pct"] < 0.5 and ref["depth_error_pct"] < 0.5
     assert const["depth_error_pct"] > 5.0
     assert pose["path_deviation_mm"]["max"] < 3.0
+
+
+@pytest.mark.parametrize("overrides", [{}, ALIGNED, {**PERFECT, **ALIGNED},
+                                       {"faults.dropout": 0.2, "faults.spurious": 2.0}])
+def test_nominal_path_gives_the_same_commands(monkeypatch, overrides):
+    """The loop's fast path for steps where nothing is off the plan gives bitwise the same
+    commands as the general path."""
+    import vsvision.experiment.loop as loop
+
+    fast, _ = run("cube_edge", seed=2, **overrides)
+    original = loop.TrackingController.__init__
+
+    def general_only(self, *a, **k):
+        original(self, *a, **k)
+        self._fast = False
+
+    monkeypatch.setattr(loop.TrackingController, "__init__", general_only)
+    general, _ = run("cube_edge", seed=2, **overrides)
+    np.testing.assert_array_equal(fast.T, general.T)
+    np.testing.assert_array_equal(fast.weights, general.weights)

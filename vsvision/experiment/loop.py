@@ -260,6 +260,26 @@ class TrackingController:
                    if self.c.latency_compensation == "kalman" else None)
         self._kf_t = -np.inf
         self._pose_t, self._pose_z, self._pose = None, None, None
+        # the nominal path (see _nominal): what it needs, computed once per run
+        c = self.c
+        self._fast = (plan.pinv is not None and c.latency_compensation in ("none", "aligned")
+                      and c.depth not in ("truth", "pose") and not c.reanchor_entering
+                      and c.interaction_at == "reference")
+        self._aligned = c.latency_compensation == "aligned"
+        self._prev_planned = False
+        if self._fast:
+            w = plan.weights
+            self._times = plan.t.tolist()
+            self._lat_off = self.tm.latency_s - self.off
+            self._planned_idx = [np.flatnonzero(wk > 0) for wk in w]
+            self._few = ((w.sum(axis=1) < c.min_features) | ((w > 0).sum(axis=1) < 3)
+                         | (plan.rank < 6) | ~(plan.cond <= c.max_condition)).tolist()
+            prev = np.vstack([w[:1], w[:-1]])
+            self._rise_ok = (w <= prev + self.rise).all(axis=1).tolist()
+            self._changes = np.concatenate([[False], (w[1:] != w[:-1]).any(axis=1)]).tolist()
+            self._size = np.array([plan.cam.width - 1.0, plan.cam.height - 1.0])
+            self._hi = float(c.weights.border_ramp_px[1])
+            self._gate2 = float(c.outlier_px) ** 2
         self._last_uv = np.full((8, 2), np.nan)
         self._last_t = np.full(8, -np.inf)
         self._seen_t = None
@@ -414,6 +434,10 @@ class TrackingController:
         StopRun
             L̂ rank-deficient or worse conditioned than ``controller.max_condition``.
         """
+        if self._fast:
+            screw = self._nominal(k, t_e, uv_m)
+            if screw is not None:
+                return screw
         c, plan, log = self.c, self.plan, self.log
         mu = c.damping
         t_e, uv_m = self.freshen(k, t_e, uv_m, depth_true)
@@ -506,8 +530,50 @@ class TrackingController:
                 alt = tracking_law(pp_fb, e, self.ds[k], lam, ff, pp)
                 log.switch_jump[k] = float(np.linalg.norm(screw - alt))
         self.w_prev = w
+        self._prev_planned = bool((w == w_plan).all())
         used = w > 0
         log.s[k][used] = s_used[used]
+        return screw
+
+    def _nominal(self, k: int, t_e: float, uv_m: np.ndarray) -> np.ndarray | None:
+        """The command of step k when nothing is off the plan — a fresh field, every planned
+        LED measured, none near the border, no outlier, the weights those of the plan — from
+        the plan's L̂⁺: the same numbers as the general path, with a fraction of its work.
+        None when any condition fails (the general path then decides)."""
+        plan, log, c = self.plan, self.log, self.c
+        if self._times[k] - self._lat_off - t_e > 1e-9 or self._few[k]:
+            return None
+        if not (self._prev_planned or k == 0) or not self._rise_ok[k] or self._changes[k]:
+            return None
+        idx = self._planned_idx[k]
+        sub = uv_m[idx]
+        if np.isnan(sub).any():
+            return None
+        if t_e != self._seen_t:                       # the coasting memory, as coast() keeps it
+            seen = ~np.isnan(uv_m[:, 0])
+            self._last_uv[seen], self._last_t[seen] = uv_m[seen], t_e
+            self._seen_t = t_e
+        ref_k = plan.ref.s[k]
+        if self._aligned:
+            j = min(max(int(round((t_e - self.off) / self.dt)), 0), self.n - 1)
+            s_used = uv_m - (plan.ref_exposed.s[j] if t_e >= 0 else plan.ref.s[0]) + ref_k
+            sub = s_used[idx]
+        else:
+            s_used = uv_m
+        m = np.minimum(sub, self._size - sub)
+        if m.min() < self._hi:
+            return None
+        e_sub = sub - ref_k[idx]
+        spread = e_sub.max(axis=0) - e_sub.min(axis=0)
+        if spread[0] * spread[0] + spread[1] * spread[1] > self._gate2:
+            return None
+        e = (s_used - ref_k).reshape(16)
+        fb = tracking_law(plan.pinv_fb[k], e, self.ds[k], plan.gain_per_s, False)
+        screw = fb + plan.ff_screw[k] if c.feed_forward else fb
+        w = plan.weights[k]
+        log.T_fb[k], log.weights[k], log.cond[k] = fb, w, plan.cond[k]
+        log.s[k][idx] = s_used[idx]
+        self.w_prev, self._prev_planned, self.lost_since = w, True, None
         return screw
 
 
