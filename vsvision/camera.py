@@ -90,6 +90,11 @@ class CameraIntrinsics:
         -------
         (..., 2) array, px. Points with ``z <= 0`` give NaN.
         """
+        p = points_cam
+        if type(p) is np.ndarray and p.ndim == 2 and p.shape[1] == 3 and p.dtype == float:
+            z = p[:, 2:]                        # a few points: the same maths, fewer calls
+            if (z > 0).all():
+                return p[:, :2] / z * self._f + self._c
         return self.normalized_to_pixels(project_normalized(points_cam))
 
     def pixels_to_normalized(self, uv: np.ndarray) -> np.ndarray:

@@ -131,6 +131,21 @@ def _se3_exp_one(screw: np.ndarray, dt: float) -> np.ndarray:
                      [r[6], r[7], r[8], t[2]], [0.0, 0.0, 0.0, 1.0]])
 
 
+def se3_exp_pair(screw: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`se3_exp` of one screw (6,) held ``dt`` s and its inverse (``next_from_prev``),
+    both (4, 4), from one evaluation (the inverse of ``[R t]`` is ``[Rᵀ, -Rᵀt]``)."""
+    import math
+
+    r, t = _se3_entries(*(float(c) * dt for c in screw), math.sin, math.cos, math.sqrt)
+    fwd = np.array([[r[0], r[1], r[2], t[0]], [r[3], r[4], r[5], t[1]],
+                    [r[6], r[7], r[8], t[2]], [0.0, 0.0, 0.0, 1.0]])
+    it = (-(r[0] * t[0] + r[3] * t[1] + r[6] * t[2]), -(r[1] * t[0] + r[4] * t[1] + r[7] * t[2]),
+          -(r[2] * t[0] + r[5] * t[1] + r[8] * t[2]))
+    inv = np.array([[r[0], r[3], r[6], it[0]], [r[1], r[4], r[7], it[1]],
+                    [r[2], r[5], r[8], it[2]], [0.0, 0.0, 0.0, 1.0]])
+    return fwd, inv
+
+
 def _se3_exp_many(screw: np.ndarray, dt: np.ndarray) -> np.ndarray:
     """:func:`se3_exp` of (m, 6) screws, component by component on (m,) arrays."""
     sdt = screw * dt[..., None] if np.ndim(dt) else screw * float(dt)

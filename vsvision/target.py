@@ -8,6 +8,7 @@ X2 (upper left), X3 (lower right), X4 (lower left) is ids 0, 1, 2, 3; facing the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +33,7 @@ _SIGNS = np.array([
 _LED_FACES = np.stack([np.stack([np.zeros(8), np.zeros(8), _SIGNS[:, 2]], -1),
                        np.stack([_SIGNS[:, 0], np.zeros(8), np.zeros(8)], -1)], 1)
 _LED_FACES.setflags(write=False)
+_EDGE_SIGNS = [(int(sx), int(sz)) for sx, _, sz in _SIGNS]      # each LED's sides (±1)
 
 
 @dataclass(frozen=True)
@@ -110,8 +112,15 @@ class LedCube:
         cam = np.asarray(cube_from_cam, dtype=float)[..., :3, 3]
         half = self.edge_m / 2                              # each side's plane: n·p = half
         if cam.ndim == 1:
-            nc = _LED_FACES @ cam                           # n·cam, (8, 2)
-            r2 = float(cam @ cam)
+            # one pose: the four sides of the vertical edges (±x, ±z), on floats
+            x, y, z = cam.tolist()
+            r2h = x * x + y * y + z * z + half * half
+
+            def cos(nc: float) -> float:
+                return (nc - half) / math.sqrt(max(r2h - 2 * half * nc, 1e-24))
+
+            cx, cz = (0.0, cos(x), cos(-x)), (0.0, cos(z), cos(-z))   # [1]: +, [-1]: -
+            return np.array([max(cz[sz], cx[sx]) for sx, sz in _EDGE_SIGNS])
         else:
             nc = (cam @ _LED_FACES.reshape(16, 3).T).reshape(*cam.shape[:-1], 8, 2)
             r2 = (cam * cam).sum(axis=-1)[..., None, None]

@@ -138,13 +138,16 @@ def saturate(screw: np.ndarray, max_linear_m_s: float, max_angular_rad_s: float
     screw : (..., 6) the saturated screw.  scale : (...) factor applied (1: unchanged).
     """
     screw = np.asarray(screw, dtype=float)
-    a = np.abs(screw)
-    ratio = np.maximum(a[..., :3].max(axis=-1) / max_linear_m_s,
-                       a[..., 3:].max(axis=-1) / max_angular_rad_s)
-    if screw.ndim == 1:
+    if screw.ndim == 1:                         # one screw: on floats
+        vx, vy, vz, wx, wy, wz = screw.tolist()
+        ratio = max(max(abs(vx), abs(vy), abs(vz)) / max_linear_m_s,
+                    max(abs(wx), abs(wy), abs(wz)) / max_angular_rad_s)
         if ratio <= 1.0:
             return screw, np.float64(1.0)
         return screw / ratio, np.float64(1.0 / ratio)
+    a = np.abs(screw)
+    ratio = np.maximum(a[..., :3].max(axis=-1) / max_linear_m_s,
+                       a[..., 3:].max(axis=-1) / max_angular_rad_s)
     scale = 1.0 / np.maximum(ratio, 1.0)
     return screw * scale[..., None], scale
 

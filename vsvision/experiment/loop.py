@@ -279,10 +279,13 @@ class TrackingController:
             self._changes = np.concatenate([[False], (w[1:] != w[:-1]).any(axis=1)]).tolist()
             self._size = np.array([plan.cam.width - 1.0, plan.cam.height - 1.0])
             self._hi = float(c.weights.border_ramp_px[1])
+            marg = border_margin_px(plan.ref.s, plan.cam.width, plan.cam.height)
+            self._margin_ref = np.where(w > 0, marg, np.inf).min(axis=1).tolist()
             self._gate2 = float(c.outlier_px) ** 2
         self._last_uv = np.full((8, 2), np.nan)
         self._last_t = np.full(8, -np.inf)
         self._seen_t = None
+        self._pending: list[tuple[float, np.ndarray]] = []
         self.coasted = np.zeros(8, bool)
         self.lost_since: float | None = None
         self.rejected = 0
@@ -328,6 +331,7 @@ class TrackingController:
     def prime(self, fields: list[np.ndarray], t_s: float) -> None:
         """Learn the LEDs seen in the fields taken at rest before t = 0 (any of them is where
         the LED is at ``t_s``), so that an LED missing from the first field is coasted."""
+        self._flush_seen()
         for uv in fields:
             seen = np.isfinite(uv[:, 0])
             self._last_uv[seen], self._last_t[seen] = uv[seen], t_s
@@ -384,11 +388,19 @@ class TrackingController:
         self.rejected += int(bad.sum())
         return out
 
+    def _flush_seen(self) -> None:
+        """Fold the fields the nominal path saw into the coasting memory, in order."""
+        for t_e, uv in self._pending:
+            seen = np.isfinite(uv[:, 0])
+            self._last_uv[seen], self._last_t[seen] = uv[seen], t_e
+        self._pending.clear()
+
     def coast(self, t_e: float, uv_m: np.ndarray, depth_true) -> np.ndarray:
         """The measurement with briefly missing LEDs (seen within ``controller.coast_s``)
         filled by prediction: their last measured position moved by the screws commanded
         since (eq. 6, with the reference's depths), so that a dropout does not jolt the
         command."""
+        self._flush_seen()
         seen = np.isfinite(uv_m[:, 0])
         if t_e != self._seen_t:
             self._last_uv[seen], self._last_t[seen] = uv_m[seen], t_e
@@ -549,9 +561,8 @@ class TrackingController:
         sub = uv_m[idx]
         if np.isnan(sub).any():
             return None
-        if t_e != self._seen_t:                       # the coasting memory, as coast() keeps it
-            seen = ~np.isnan(uv_m[:, 0])
-            self._last_uv[seen], self._last_t[seen] = uv_m[seen], t_e
+        if t_e != self._seen_t:                       # the coasting memory, kept lazily
+            self._pending.append((t_e, uv_m))
             self._seen_t = t_e
         ref_k = plan.ref.s[k]
         if self._aligned:
@@ -560,15 +571,20 @@ class TrackingController:
             sub = s_used[idx]
         else:
             s_used = uv_m
-        m = np.minimum(sub, self._size - sub)
-        if m.min() < self._hi:
-            return None
-        e_sub = sub - ref_k[idx]
-        spread = e_sub.max(axis=0) - e_sub.min(axis=0)
-        if spread[0] * spread[0] + spread[1] * spread[1] > self._gate2:
-            return None
-        e = (s_used - ref_k).reshape(16)
-        fb = tracking_law(plan.pinv_fb[k], e, self.ds[k], plan.gain_per_s, False)
+        e8 = s_used - ref_k
+        e_sub = e8[idx]
+        emax = float(np.abs(e_sub).max())
+        # quick sufficient tests (s* is at least margin_ref from the border; errors within
+        # ±emax differ by at most 2·√2·emax), else the exact ones
+        if self._margin_ref[k] - emax < self._hi:
+            m = np.minimum(sub, self._size - sub)
+            if m.min() < self._hi:
+                return None
+        if 8.0 * emax * emax > self._gate2:
+            spread = e_sub.max(axis=0) - e_sub.min(axis=0)
+            if spread[0] * spread[0] + spread[1] * spread[1] > self._gate2:
+                return None
+        fb = tracking_law(plan.pinv_fb[k], e8.reshape(16), self.ds[k], plan.gain_per_s, False)
         screw = fb + plan.ff_screw[k] if c.feed_forward else fb
         w = plan.weights[k]
         log.T_fb[k], log.weights[k], log.cond[k] = fb, w, plan.cond[k]
@@ -675,8 +691,7 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
         times = plan.t.tolist()
         for k in range(n):
             tk = times[k]
-            pose_k = plant.world_from_cam.copy()
-            log.pose[k] = pose_k
+            log.pose[k] = plant.world_from_cam
             if off == 0:
                 expose(tk)
             t_e, uv_m = line.ready(tk)

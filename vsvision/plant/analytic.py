@@ -14,9 +14,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import CameraIntrinsics
-from ..geometry import invert_pose, se3_exp
+from ..geometry import invert_pose, se3_exp_pair
 from ..target import LedCube
 from . import StepReport
+
+#: The report of a step within the limits (shared; callers only read reports).
+_UNSATURATED = StepReport()
 
 
 class AnalyticPlant:
@@ -48,8 +51,9 @@ class AnalyticPlant:
         self.max_angular_rad_s = float(max_angular_rad_s)
         self.margin_px = float(margin_px)
         self.gate_px = 8.0          # the labelling gate a reflection must fall in to be taken
-        self._inv_limits = np.array([1 / self.max_linear_m_s] * 3
-                                    + [1 / self.max_angular_rad_s] * 3)
+        self._noise_block = np.zeros((0, 8, 2))
+        self._noise_i = 0
+        self._inv_limits = (1 / self.max_linear_m_s,) * 3 + (1 / self.max_angular_rad_s,) * 3
         self.time_s = 0.0
         self._cube_from_world = invert_pose(self.world_from_cube)
         self.reset(self.world_from_cube @ np.diag([1.0, 1.0, 1.0, 1.0]))
@@ -70,18 +74,33 @@ class AnalyticPlant:
     def step(self, screw: np.ndarray, dt: float) -> StepReport:
         """Hold the camera screw (6,) (m/s, rad/s, camera frame) for ``dt`` s."""
         screw = np.asarray(screw, dtype=float)
-        world = np.concatenate([self._pose[:3, :3] @ screw[:3], screw[3:]])
-        ratio = float(np.abs(world * self._inv_limits).max())
-        rep = StepReport()
+        vx, vy, vz, wx, wy, wz = screw.tolist()
+        r = self._pose[:3, :3].tolist()                 # the world-frame linear velocity
+        lin = max(abs(r[0][0] * vx + r[0][1] * vy + r[0][2] * vz),
+                  abs(r[1][0] * vx + r[1][1] * vy + r[1][2] * vz),
+                  abs(r[2][0] * vx + r[2][1] * vy + r[2][2] * vz))
+        ratio = max(lin * self._inv_limits[0], max(abs(wx), abs(wy), abs(wz))
+                    * self._inv_limits[3])
+        rep = _UNSATURATED
         if ratio > 1.0:
             screw = screw / ratio
-            rep.velocity_saturated, rep.scale = True, 1.0 / ratio
-        step = se3_exp(screw, dt)                    # prev_from_next
+            rep = StepReport(velocity_saturated=True, scale=1.0 / ratio)
+        step, back = se3_exp_pair(screw, dt)          # prev_from_next and its inverse
         self._pose = self._pose @ step
         self._cube_from_cam = self._cube_from_cam @ step
-        self._cam_from_cube = invert_pose(step) @ self._cam_from_cube
+        self._cam_from_cube = back @ self._cam_from_cube
         self.time_s += dt
         return rep
+
+    def _noise(self) -> np.ndarray:
+        """The next (8, 2) noise draw, px: drawn in blocks (the same stream as one draw per
+        call, so the batch path can reproduce it)."""
+        i = self._noise_i
+        if i >= len(self._noise_block):
+            self._noise_block = self.rng.standard_normal((64, 8, 2)) * self.noise_px
+            i = 0
+        self._noise_i = i + 1
+        return self._noise_block[i]
 
     def measure(self, parity: str, faults=None) -> np.ndarray:
         """Projected LEDs (8, 2) px with noise in field ``parity``'s grid; NaN out of view.
@@ -92,7 +111,7 @@ class AnalyticPlant:
         cam = self.field_cams[parity]
         uv, vis = self.cube.image(self._cam_from_cube, cam, self.margin_px,
                                   cube_from_cam=self._cube_from_cam)
-        noise = self.rng.standard_normal((len(uv), 2)) * self.noise_px
+        noise = self._noise()
         if faults is not None:
             noise = noise * faults.noise_factor
             for p in faults.spurious:

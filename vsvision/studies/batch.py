@@ -116,7 +116,7 @@ def run_batch(setup: Setup, seeds: np.ndarray, noise_px: np.ndarray,
     ref_s = plan.ref.s
     w_plan, ff = plan.weights, plan.ff_screw
     hi = c.weights.border_ramp_px[1]
-    inv_lim = plant._inv_limits
+    inv_lim = np.array(plant._inv_limits)
     world_from_cube = setup.world_from_cube
     cube_from_world = invert_pose(world_from_cube)
     cube_from_cam = np.broadcast_to(cube_from_world @ setup.world_from_cam0, (r, 4, 4)).copy()
