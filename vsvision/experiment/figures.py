@@ -20,7 +20,7 @@ LABELS = ("vx (mm/s)", "vy (mm/s)", "vz (mm/s)", "ωx (deg/s)", "ωy (deg/s)", "
 
 def _save(fig, path: Path) -> None:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
+    fig.savefig(buf, format="png", dpi=90, pil_kwargs={"compress_level": 1})
     write_bytes_atomic(path, buf.getvalue())
 
 
@@ -70,7 +70,7 @@ def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int]
     axes[2, 0].set_xlabel("t (s)")
     axes[2, 1].set_xlabel("t (s)")
     fig.suptitle(f"{title}: camera velocity screw (camera frame)")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.92, bottom=0.08, hspace=0.25, wspace=0.25)
     paths.append(out / "velocities.png")
     _save(fig, paths[-1])
     plt.close(fig)
@@ -100,7 +100,7 @@ def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int]
     axes[1, 0].set_xlabel("t (s)")
     axes[1, 1].set_xlabel("t (s)")
     fig.suptitle(f"{title}: X1 (upper right) and X4 (lower left) over time")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.9, bottom=0.1, hspace=0.2, wspace=0.2)
     paths.append(out / "x1_x4.png")
     _save(fig, paths[-1])
     plt.close(fig)
