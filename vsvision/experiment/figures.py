@@ -80,6 +80,10 @@ def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int]
     p, pr = log.pose[:, :3, 3] * 100, log.pose_ref[:, :3, 3] * 100
     ax.plot(*pr.T, "k--", lw=1, label="desired")
     ax.plot(*p.T, lw=1, label="camera")
+    both = np.concatenate([p, pr])
+    mid, half = both.mean(axis=0), max(float(np.ptp(both, axis=0).max()) / 2, 1.0)
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid, strict=True):
+        setter(c - half, c + half)                          # equal scales: the true shape
     ax.set_xlabel("x (cm)")
     ax.set_ylabel("y (cm)")
     ax.set_zlabel("z (cm)")

@@ -166,7 +166,13 @@ def run_report(cfg: ExperimentConfig, m: dict, renderer: str, seed: int,
         f"- camera position error (time-aligned): RMS {_fmt(pe.get('rms'))} mm, max "
         f"{_fmt(pe.get('max'))} mm; along-track lag mean {_fmt(lag.get('mean'))} mm "
         f"(negative: ahead of the reference)",
+        f"- path deviation (to the nearest point of the desired path): RMS "
+        f"{_fmt(m.get('path_deviation_mm', {}).get('rms'))} mm, max "
+        f"{_fmt(m.get('path_deviation_mm', {}).get('max'))} mm",
         f"- orientation error: RMS {_fmt(oe.get('rms'), 3)}°, max {_fmt(oe.get('max'), 3)}°",
+        "- velocity error against the desired screw held over each step (what a sampled command "
+        "can follow): " + ", ".join(f"{k} {_fmt(m.get('velocity_mae_held', {}).get(k), 3)}"
+                                    for k in ("vx", "vy", "vz", "wx", "wy", "wz")),
         f"- feature-set switches: {sw['switch_steps']} steps with changing weights; largest "
         f"command change due to a weight change alone {_fmt(sw['switch_max_dT'], 5)}, largest "
         f"step change of the feedback on steady stretches {_fmt(sw['steady_max_dT'], 5)} "
