@@ -110,3 +110,11 @@ def test_random_settings_are_valid_or_one_line_errors(overrides):
     except ConfigError as exc:
         msg = str(exc)
         assert ("\n" not in msg and "helix.toml" in msg) or msg.startswith("--set")
+
+
+def test_a_folder_named_like_an_experiment_does_not_hide_it(tmp_path, monkeypatch):
+    (tmp_path / "helix").mkdir()                 # e.g. the output folder of an earlier run
+    monkeypatch.chdir(tmp_path)
+    assert experiment_path("helix").name == "helix.toml"
+    with pytest.raises(ConfigError, match="not found"):
+        experiment_path("./helix")

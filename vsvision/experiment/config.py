@@ -324,10 +324,11 @@ def experiment_path(name_or_path: str) -> Path:
     from ..resources import resource_dir
 
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        if not p.is_file():
-            raise ConfigError(f"{p}: experiment file not found")
+    if p.is_file():
         return p
+    if p.suffix == ".toml" or "/" in name_or_path or "\\" in name_or_path:
+        raise ConfigError(f"{p}: experiment file not found")
+    # a bare name is an embedded experiment (even if a folder of that name is here)
     cand = resource_dir("sim") / f"{name_or_path}.toml"
     if cand.is_file():
         return cand
