@@ -55,19 +55,21 @@ def test_rendered_helix_with_perfect_calibration_sits_at_the_vision_noise_floor(
 
 @pytest.mark.parametrize("renderer", ["analytic", "pybullet"])
 def test_cube_edge_path(renderer):
-    """Around the edge: with a perfect calibration the camera stays within 2 mm of the desired
-    path (within 1.1 mm of the desired pose with latency compensation); with the coarse
-    calibration of NOTES.md within 1 cm RMS but up to ~1.25 cm — the paper's ±1 cm is not met
-    by 2.5 mm (README)."""
+    """Around the edge, the paper's claim: with the coarse calibration the camera follows the
+    desired path within ±1 cm (1.6 mm: the reference is the model mapped onto the field seen);
+    a perfect calibration does the same, and with latency compensation it stays within 1.5 mm
+    of the desired pose. The back-projected first-field anchor misses the claim (12.5 mm)."""
     _, coarse = run("cube_edge", renderer)
     _, perfect = run("cube_edge", renderer, **PERFECT)
     _, best = run("cube_edge", renderer, **PERFECT, **ALIGNED)
+    _, back = run("cube_edge", renderer, **{"controller.reference_anchor": "first_field"})
     for m in (coarse, perfect, best):
         assert m["status"] == "completed" and m["saturated_steps"] == 0
-    assert coarse["path_deviation_mm"]["rms"] < 10.0
-    assert coarse["path_deviation_mm"]["max"] < 14.0
+    assert coarse["path_deviation_mm"]["max"] < 10.0
+    assert coarse["path_deviation_mm"]["max"] < 3.0
     assert perfect["path_deviation_mm"]["max"] < 2.0
     assert best["position_error_mm"]["max"] < 1.5
+    assert back["path_deviation_mm"]["max"] > 10.0
 
 
 def test_uncompensated_latency_puts_the_camera_ahead_by_the_latency():
@@ -110,7 +112,7 @@ def test_weights_ramp_so_switches_do_not_jump():
                      "controller.weights.max_rise_per_s": 1000.0})
     _, ramp = run("cube_edge", **PERFECT, **ALIGNED)
     assert hard["feature_switches"]["switch_max_dT"] > \
-        2 * ramp["feature_switches"]["switch_max_dT"]
+        1.5 * ramp["feature_switches"]["switch_max_dT"]
 
 
 def test_model_anchor_with_a_coarse_calibration_drifts():

@@ -167,7 +167,9 @@ class ControllerSection(Strict):
     for a command held over the step) or ``instant`` (ds*/dt at t_k, eq. 4 read literally: a
     lag of half a step). ``reference_anchor``: s*(t) projects the cube ``model`` at the
     nominal start pose, or the ``first_field`` measured at rest, back-projected at the model
-    depths (so that e(0) = 0 and the reference is what this camera can see);
+    depths (so that e(0) = 0), or the model mapped by the per-axis ``image_affine`` that takes
+    the model's image to the first field (a calibration error is exactly such a map, so the
+    reference is what this camera sees along the desired path);
     ``reanchor_entering``: a feature entering the set keeps only the error that the pose error
     seen by the features already used explains, the rest becomes its reference offset (its
     model reference is inconsistent with this camera by as much). ``interaction_at``: L̂ at
@@ -198,7 +200,7 @@ class ControllerSection(Strict):
     gain_per_sample: float | None = Field(default=None, ge=0, le=2)
     feed_forward: bool = True
     feed_forward_hold: Literal["step", "instant"] = "step"
-    reference_anchor: Literal["model", "first_field"] = "first_field"
+    reference_anchor: Literal["model", "first_field", "image_affine"] = "image_affine"
     reanchor_entering: bool = False
     interaction_at: Literal["reference", "current", "mean"] = "reference"
     depth: Literal["reference", "truth", "constant", "biased", "pose"] = "reference"

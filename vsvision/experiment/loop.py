@@ -164,6 +164,40 @@ def anchored_points(setup: Setup, first_uv: np.ndarray) -> np.ndarray:
     return pts
 
 
+def image_affine(model_uv: np.ndarray, seen_uv: np.ndarray, cam: CameraIntrinsics
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The per-axis map ``u ↦ c + g·(u - c) + h`` (c the believed principal point) that takes
+    the model's LED images (8, 2) px at the start pose to those seen there (8, 2) px, least
+    squares over the LEDs seen by both.
+
+    A calibration error is exactly such a map: the true image in the believed camera's
+    normalised coordinates is ``(fx/f̂x)·x + (u0 - û0)/f̂x`` (and likewise in y), so the
+    model's reference mapped by it is what this camera sees along the desired path.
+
+    Returns
+    -------
+    gain : (2,) per axis.  shift : (2,) px.
+    """
+    ok = np.isfinite(model_uv).all(axis=1) & np.isfinite(seen_uv).all(axis=1)
+    if ok.sum() < 2:
+        return np.ones(2), np.zeros(2)
+    gain, shift = np.ones(2), np.zeros(2)
+    for a in (0, 1):
+        m = model_uv[ok, a] - cam._c[a]
+        if np.ptp(m) < 1.0:                       # the LEDs do not spread on this axis
+            shift[a] = float(np.mean(seen_uv[ok, a] - model_uv[ok, a]))
+            continue
+        design = np.stack([m, np.ones_like(m)], axis=1)
+        target = seen_uv[ok, a] - cam._c[a]
+        (g, h), *_ = np.linalg.lstsq(design, target, rcond=None)
+        resid = np.abs(design @ (g, h) - target)
+        keep = resid <= max(2.0, 3 * float(np.median(resid)))   # a reflection taken for an LED
+        if keep.sum() >= 2 and not keep.all():
+            (g, h), *_ = np.linalg.lstsq(design[keep], target[keep], rcond=None)
+        gain[a], shift[a] = g, h
+    return gain, shift
+
+
 def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
     """Reference, weights and (when possible) L̂⁺ along the whole run; ``first_uv`` (8, 2) px,
     the first field, anchors the reference when ``controller.reference_anchor`` is
@@ -185,6 +219,15 @@ def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
     ref = feature_reference(setup.motion, t, cam, setup.cube, cam0_from_cube, anchor)
     ref_e = ref if off == 0 else feature_reference(setup.motion, t + off, cam, setup.cube,
                                                    cam0_from_cube, anchor)
+    if c.reference_anchor == "image_affine":
+        if first_uv is None:
+            raise ValueError("make_plan: reference_anchor = 'image_affine' needs first_uv")
+        gain, shift = image_affine(ref.s[0], np.asarray(first_uv, dtype=float), cam)
+        for r in {id(ref): ref, id(ref_e): ref_e}.values():
+            r.s = (r.s - cam._c) * gain + cam._c + shift
+            lpx = interaction_matrix_px(r.s, r.depth, cam)
+            r.ds = np.einsum("nij,nj->ni", lpx, r.screw).reshape(r.s.shape)
+            r.visible = r.visible & cam.in_image(r.s)
     # The constant screw that takes the desired pose from t_k to t_k+1 exactly (the command
     # is held over the step): fed forward as the image rate L(s*, Z*)·T_k ("step").
     nxt = setup.motion.start_from_cam(np.array([n * dt]))
@@ -643,11 +686,12 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
     for j, uv0 in zip(range(-n_pre, 0), pre, strict=True):
         line.push(j * dt + off, uv0)          # at rest, the delivery delay does not matter
     # the camera is at rest: each LED's image is its position in any pre-roll field
-    at_rest = np.full((8, 2), np.nan)
-    for uv0 in pre:
-        seen = np.isfinite(uv0[:, 0])
-        at_rest[seen] = uv0[seen]
-    if plan is None or c.reference_anchor == "first_field":
+    import warnings
+
+    with warnings.catch_warnings():              # an LED never seen: NaN, no warning
+        warnings.simplefilter("ignore", RuntimeWarning)
+        at_rest = np.nanmedian(np.stack(pre), axis=0)    # robust to one bad field
+    if plan is None or c.reference_anchor in ("first_field", "image_affine"):
         plan = make_plan(setup, at_rest)
     n = len(plan.t)
     ref = plan.ref

@@ -44,13 +44,21 @@ VARIANTS = (
     Variant("helix_aligned_no_feed_forward", "helix",
             {"controller.latency_compensation": "aligned", "controller.feed_forward": False},
             "latency compensated, feed-forward off"),
+    Variant("helix_first_field_aligned", "helix",
+            {"controller.reference_anchor": "first_field",
+             "controller.latency_compensation": "aligned"},
+            "latency compensated, s* from the first field back-projected (not an image map)"),
     Variant("helix_model_anchor", "helix", {"controller.reference_anchor": "model"},
-            "s* from the cube model at the nominal pose instead of the first field"),
+            "s* from the cube model at the nominal pose, not mapped onto the field seen"),
     Variant("cube_edge", "cube_edge", {},
             "the paper's path around the edge: λ = 0.1 per sample, coarse calibration", True),
     Variant("cube_edge_gain_per_s", "cube_edge", {"controller.gain_per_sample": None,
                                                   "controller.gain_per_s": 0.1},
             "the same with λ = 0.1 read per second", True),
+    Variant("cube_edge_first_field", "cube_edge", {"controller.reference_anchor": "first_field"},
+            "s* from the first field back-projected at the model depths (not an image map)"),
+    Variant("cube_edge_model_anchor", "cube_edge", {"controller.reference_anchor": "model"},
+            "s* from the cube model at the nominal pose"),
     Variant("cube_edge_perfect", "cube_edge", {"controller.intrinsics": "camera.toml"},
             "perfect calibration"),
     Variant("cube_edge_perfect_aligned", "cube_edge",
@@ -108,10 +116,12 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
         "- L̂ is taken along s*(t) with the reference's depths (the paper's choice); the "
         "feed-forward is the image rate of the constant screw that reaches the next desired "
         "pose in one step (exact for a command held over the step).",
-        "- s*(t) starts from the field measured at rest (`reference_anchor = first_field`): "
-        "with a mis-calibrated camera the image of the cube model can never be matched, and "
-        "the residual drives the camera along the weakly observed vx/ωy and vy/ωx directions "
-        "(see `helix_model_anchor`).",
+        "- s*(t) is the cube model's image mapped by the per-axis affine that takes it onto "
+        "the field seen at rest (`reference_anchor = image_affine`): a calibration error is "
+        "exactly such a map, so the reference is what this camera sees along the desired "
+        "path. The raw model image can never be matched by a mis-calibrated camera; its "
+        "residual drives the camera along the weakly observed vx/ωy and vy/ωx directions "
+        "(see the `_model_anchor` and `_first_field` variants).",
         "- The path around the edge needs 0.42 m/s (π/5 rad/s at 67.5 cm): the experiment "
         "raises the robot's 0.2 m/s limit to 0.5 m/s (see `cube_edge_0.2m_s`).", "",
     ]
