@@ -176,7 +176,7 @@ def anisotropy_summary(rows: list[dict], out: Path, quick: bool) -> str:
               "field's sub-sampling) does not hold for centroid noise in this model: noise "
               "maps across axes, and v noise drives Vx. The paper's Vy > Vx needs another "
               "cause; in `vsvision reproduce` it appears with the coarse calibration and the "
-              "latency compensated (Vy/Vx 1.33), not from noise.",
+              "latency compensated and the first-field reference (Vy/Vx 1.33), not from noise.",
               "- The linear prediction matches the simulated noise-driven errors to ~10 %; "
               "the remainder is the deterministic tracking error (lead, calibration).", ""]
 
