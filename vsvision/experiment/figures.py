@@ -111,4 +111,85 @@ def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int]
     return paths
 
 
-__all__ = ["FIGURES", "write_figures"]
+
+
+_LOG_FIELDS = ("t", "s", "s_ref", "T", "T_ref", "pose", "pose_ref")
+
+
+def _figure_child(conn) -> None:
+    """The figure process: import matplotlib now (while the parent runs the loop), then draw
+    what the parent sends."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot
+    except Exception:
+        pass
+    try:
+        job = conn.recv()
+    except EOFError:
+        return
+    if job is None:
+        return
+    from types import SimpleNamespace
+
+    try:
+        arrays, out, title, size = job
+        paths = write_figures(SimpleNamespace(**arrays), out, title, size)
+        conn.send(("ok", [str(p) for p in paths]))
+    except Exception as exc:
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+class FigureWorker:
+    """Draws a run's figures in a forked process that imports matplotlib while the loop runs
+    (a second core; ~1 s of a short run). Where ``fork`` is unavailable, or the child fails,
+    :meth:`draw` draws in this process: the same figures either way."""
+
+    def __init__(self) -> None:
+        import multiprocessing as mp
+
+        self._proc = self._conn = None
+        if "fork" in mp.get_all_start_methods():
+            ctx = mp.get_context("fork")
+            self._conn, child = ctx.Pipe()
+            self._proc = ctx.Process(target=_figure_child, args=(child,), daemon=True)
+            self._proc.start()
+            child.close()
+
+    def draw(self, log, out_dir: str | Path, title: str, size_px: tuple[int, int],
+             timeout_s: float = 120.0) -> list[Path]:
+        """The figures of :data:`FIGURES` for ``log``, written into ``out_dir``."""
+        if self._proc is not None:
+            try:
+                arrays = {k: getattr(log, k) for k in _LOG_FIELDS}
+                self._conn.send((arrays, Path(out_dir), title, size_px))
+                if self._conn.poll(timeout_s):
+                    status, value = self._conn.recv()
+                    if status == "ok":
+                        return [Path(p) for p in value]
+            except (OSError, EOFError, BrokenPipeError):
+                pass
+            finally:
+                self.close()
+        return write_figures(log, out_dir, title, size_px)
+
+    def close(self) -> None:
+        """Stop the figure process (if it is still waiting)."""
+        if self._proc is not None:
+            try:
+                if self._proc.is_alive():
+                    try:
+                        self._conn.send(None)
+                    except (OSError, BrokenPipeError):
+                        pass
+                    self._proc.join(timeout=2.0)
+                if self._proc.is_alive():
+                    self._proc.terminate()
+            finally:
+                self._conn.close()
+                self._proc = None
+
+
+__all__ = ["FIGURES", "FigureWorker", "write_figures"]

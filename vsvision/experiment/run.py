@@ -22,7 +22,7 @@ import numpy as np
 from .. import __version__
 from ..io import save_npz_atomic, write_text_atomic, write_toml_atomic
 from .config import ExperimentConfig, load_experiment
-from .figures import FIGURES, write_figures
+from .figures import FIGURES, FigureWorker, write_figures
 from .loop import RunLog, make_plan, run_loop
 from .metrics import run_metrics
 from .setup import build_setup
@@ -89,21 +89,26 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
     plan = make_plan(setup) if cfg.controller.reference_anchor == "model" else None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plant = make_plant(setup, renderer, np.random.default_rng(seed))
+    worker = FigureWorker() if figures else None     # imports matplotlib during the loop
     try:
-        log = run_loop(setup, plant, plan, progress=progress, keep_images=video)
+        plant = make_plant(setup, renderer, np.random.default_rng(seed))
+        try:
+            log = run_loop(setup, plant, plan, progress=progress, keep_images=video)
+        finally:
+            close = getattr(plant, "close", None)
+            if close is not None:
+                close()
+        files = write_outputs(setup, log, out, renderer, seed, video, figures, worker)
     finally:
-        close = getattr(plant, "close", None)
-        if close is not None:
-            close()
-    files = write_outputs(setup, log, out, renderer, seed, video, figures)
+        if worker is not None:
+            worker.close()
     metrics = json.loads((out / "metrics.json").read_text())
     metrics["command_s"] = time.perf_counter() - t_start
     return RunResult(log, metrics, out, files, cfg)
 
 
 def write_outputs(setup, log: RunLog, out: Path, renderer: str, seed: int, video: bool,
-                  figures: bool = True) -> list[Path]:
+                  figures: bool = True, worker: FigureWorker | None = None) -> list[Path]:
     """Write log, config, metrics, figures, report (and video) of a run into ``out``."""
     cfg = setup.cfg
     files = [out / "log.npz", out / "config.toml", out / "metrics.json"]
@@ -114,7 +119,9 @@ def write_outputs(setup, log: RunLog, out: Path, renderer: str, seed: int, video
     write_text_atomic(files[2], json.dumps(_finite(metrics), indent=2) + "\n")
     cam = setup.camera
     if figures and log.n > 1:
-        files += write_figures(log, out, cfg.name, (cam.width, cam.height))
+        size = (cam.width, cam.height)
+        files += worker.draw(log, out, cfg.name, size) if worker is not None else \
+            write_figures(log, out, cfg.name, size)
     if video and log.n:
         from .video import write_video
 
