@@ -315,6 +315,7 @@ class TrackingController:
             self._times = plan.t.tolist()
             self._lat_off = self.tm.latency_s - self.off
             self._planned_idx = [np.flatnonzero(wk > 0) for wk in w]
+            self._unplanned = list(w <= 0)
             self._few = ((w.sum(axis=1) < c.min_features) | ((w > 0).sum(axis=1) < 3)
                          | (plan.rank < 6) | ~(plan.cond <= c.max_condition)).tolist()
             prev = np.vstack([w[:1], w[:-1]])
@@ -601,25 +602,21 @@ class TrackingController:
         if not (self._prev_planned or k == 0) or not self._rise_ok[k] or self._changes[k]:
             return None
         idx = self._planned_idx[k]
-        sub = uv_m[idx]
-        if np.isnan(sub).any():
-            return None
-        if t_e != self._seen_t:                       # the coasting memory, kept lazily
-            self._pending.append((t_e, uv_m))
-            self._seen_t = t_e
         ref_k = plan.ref.s[k]
         if self._aligned:
             j = min(max(int(round((t_e - self.off) / self.dt)), 0), self.n - 1)
             s_used = uv_m - (plan.ref_exposed.s[j] if t_e >= 0 else plan.ref.s[0]) + ref_k
-            sub = s_used[idx]
         else:
             s_used = uv_m
         e8 = s_used - ref_k
         e_sub = e8[idx]
         emax = float(np.abs(e_sub).max())
+        if not emax < 1e12:                           # NaN: a planned LED not measured
+            return None
         # quick sufficient tests (s* is at least margin_ref from the border; errors within
         # ±emax differ by at most 2·√2·emax), else the exact ones
         if self._margin_ref[k] - emax < self._hi:
+            sub = s_used[idx]
             m = np.minimum(sub, self._size - sub)
             if m.min() < self._hi:
                 return None
@@ -627,7 +624,12 @@ class TrackingController:
             spread = e_sub.max(axis=0) - e_sub.min(axis=0)
             if spread[0] * spread[0] + spread[1] * spread[1] > self._gate2:
                 return None
-        fb = tracking_law(plan.pinv_fb[k], e8.reshape(16), self.ds[k], plan.gain_per_s, False)
+        if t_e != self._seen_t:                       # the coasting memory, kept lazily
+            self._pending.append((t_e, uv_m))
+            self._seen_t = t_e
+        # tracking_law's operations, the unplanned rows (zero columns of L̂⁺) set to zero
+        e8[self._unplanned[k]] = 0.0
+        fb = -plan.gain_per_s * (plan.pinv_fb[k] @ e8.reshape(16, 1))[:, 0]
         screw = fb + plan.ff_screw[k] if c.feed_forward else fb
         w = plan.weights[k]
         log.T_fb[k], log.weights[k], log.cond[k] = fb, w, plan.cond[k]
