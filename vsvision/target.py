@@ -159,6 +159,10 @@ class LedCube:
         """
         pc = self.points_in_camera(cam_from_cube)
         uv = cam.project(pc)
+        if pc.ndim == 2 and cube_from_cam is not None:      # one pose: the same tests, inline
+            ok = (uv >= -0.5 + margin_px) & (uv <= cam._hi - margin_px)
+            return uv, (pc[:, 2] > 0) & (self.facing_cos(cube_from_cam) > 0.0) \
+                & ok[:, 0] & ok[:, 1]
         vis = self.visible(cam_from_cube, cube_from_cam=cube_from_cam, points_cam=pc)
         return uv, vis & cam.in_image(uv, margin_px)
 
