@@ -75,21 +75,9 @@ def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
     lead = np.broadcast_shapes(screw.shape[:-1], dt.shape)
     if screw.ndim == 2 and dt.ndim <= 1 and screw.shape[:-1] == lead:
         return _se3_exp_many(screw, dt)
-    v = (screw[..., :3] * dt[..., None]).reshape(-1, 3)
-    w = (screw[..., 3:] * dt[..., None]).reshape(-1, 3)
-    t2 = (w * w).sum(axis=1)
-    a, b, c = _series(np.sqrt(t2))
-    # K = [w]x and K² = w wᵀ - |w|² I as (m, 9) rows (row-major 3×3), one pass each
-    k = skew(w).reshape(-1, 9)
-    k2 = (w[:, :, None] * w[:, None, :]).reshape(-1, 9)
-    k2[:, ::4] -= t2[:, None]
-    eye = np.eye(3).reshape(9)
-    rot = eye + a[:, None] * k + b[:, None] * k2
-    jac = (eye + b[:, None] * k + c[:, None] * k2).reshape(-1, 3, 3)
-    out = np.zeros((len(w), 4, 4))
-    out[:, :3, :3] = rot.reshape(-1, 3, 3)
-    out[:, :3, 3] = np.einsum("rij,rj->ri", jac, v)
-    out[:, 3, 3] = 1.0
+    # any other shapes: broadcast, flatten, the same component-wise formulas
+    flat = np.broadcast_to(screw, (*lead, 6)).reshape(-1, 6)
+    out = _se3_exp_many(flat, np.broadcast_to(dt, lead).reshape(-1))
     return out.reshape(*lead, 4, 4)
 
 

@@ -342,7 +342,7 @@ class TrackingController:
         comp = c.latency_compensation
         if comp == "none":
             return uv_m
-        j_e = min(max(int(round((t_e - self.off) / dt)), 0), self.n - 1)
+        j_e = self._step_of(t_e)
         if comp == "aligned":
             # the measurement against s* at its own exposure: e = s(t_e) - s*(t_e)
             ref_e = plan.ref_exposed.s[j_e] if t_e >= 0 else plan.ref.s[0]
@@ -372,6 +372,10 @@ class TrackingController:
         self._pose_z = None if pose is None else self.setup.cube.points_in_camera(pose)[:, 2]
         return self._pose_z
 
+    def _step_of(self, t_e: float) -> int:
+        """The step (0 … n-1) whose field was exposed at ``t_e`` s (clamped)."""
+        return min(max(int(round((t_e - self.off) / self.dt)), 0), self.n - 1)
+
     def prime(self, fields: list[np.ndarray], t_s: float) -> None:
         """Learn the LEDs seen in the fields taken at rest before t = 0 (any of them is where
         the LED is at ``t_s``), so that an LED missing from the first field is coasted."""
@@ -391,7 +395,7 @@ class TrackingController:
             return t_e, uv_m
         if age > self.c.coast_s + 1e-9:
             return t_want, np.full_like(uv_m, np.nan)
-        j = min(max(int(round((t_e - self.off) / self.dt)), 0), self.n - 1)
+        j = self._step_of(t_e)
         z = self.plan.depth[j] if self.c.depth != "truth" else depth_true(j)
         screws, durs = _commands_since(t_e, t_want, self.plan.t, self.log.T, k, self.dt)
         moved = predict_from_commands(uv_m, z, self.plan.cam, screws, durs) if screws \
@@ -456,7 +460,7 @@ class TrackingController:
         if not lost.any():
             return uv_m
         out = uv_m.copy()
-        j = min(max(int(round((t_e - self.off) / self.dt)), 0), self.n - 1)
+        j = self._step_of(t_e)
         z = self.plan.depth[j] if self.c.depth != "truth" else depth_true(j)
         for t_last in np.unique(self._last_t[lost]):
             ids = lost & (self._last_t == t_last)
@@ -604,7 +608,7 @@ class TrackingController:
         idx = self._planned_idx[k]
         ref_k = plan.ref.s[k]
         if self._aligned:
-            j = min(max(int(round((t_e - self.off) / self.dt)), 0), self.n - 1)
+            j = self._step_of(t_e)
             s_used = uv_m - (plan.ref_exposed.s[j] if t_e >= 0 else plan.ref.s[0]) + ref_k
         else:
             s_used = uv_m
@@ -638,8 +642,7 @@ class TrackingController:
         return screw
 
 
-def ramp_down(plant, log: RunLog, k: int, ramp_s: float, dt: float, off: float,
-              expose=None) -> int:
+def ramp_down(plant, log: RunLog, k: int, ramp_s: float, dt: float) -> int:
     """After a safe stop at step ``k``: the last applied screw ramped linearly to zero over
     ``ramp_s`` (logged as steps k, k+1, …, within the log's length); returns the steps kept."""
     last = log.T[k - 1].copy() if k > 0 else np.zeros(6)
@@ -760,7 +763,7 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
         k = n
     except StopRun as stop:
         log.status, log.stop_reason = "stopped", str(stop)
-        k = ramp_down(plant, log, k, c.stop_ramp_s, dt, off, expose if off else None)
+        k = ramp_down(plant, log, k, c.stop_ramp_s, dt)
     except KeyboardInterrupt:
         log.status, log.stop_reason = "interrupted", "interrupted by the user (Ctrl-C)"
     finally:
