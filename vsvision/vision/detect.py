@@ -1,22 +1,22 @@
 """LED blob detection over a whole field and sub-pixel centroids in windows.
 
-Detection: threshold (fixed, or automatic from the field's background and peak), external contours
-(OpenCV), rejection of regions too small, too large or too elongated, flagging of merged blobs
+Detection: threshold (fixed, or automatic from the field's background and peak), 8-connected
+regions, rejection of regions too small, too large or too elongated, flagging of merged blobs
 (two LEDs touching) and of blobs at the border or saturated. Centroids: intensity-weighted over a
-window around each region, after subtracting the window's own background (the median of its
-outermost ring of pixels) — one vectorised computation over all windows, shared with the window
-tracker (:mod:`.track`).
+window around each region, after subtracting the window's own background (the mean of its
+outermost ring of pixels), shared with the window tracker (:mod:`.track`). The pixel work is done
+by compiled kernels (:mod:`._kernels`), one call per field.
 """
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
 from ..errors import InputError
+from . import _kernels as _k
 
 cv2.setNumThreads(1)  # OpenCV's threading slows these small images down
 
@@ -127,107 +127,50 @@ def saturation_level(image: np.ndarray, params: DetectorParams) -> float:
 
 def auto_threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | None, float]:
     """The detection threshold (grey levels; ``None`` when the field has no contrast) and the
-    field's noise standard deviation (grey levels), both from a sparse sample of the field."""
-    _, vmax, _, _ = cv2.minMaxLoc(image)
-    sub = image[::8, ::16].ravel()
-    n = sub.size
-    part = np.partition(sub, n // 2)
-    bg = float(part[n // 2])
-    # Noise from neighbouring-pixel differences: blind to flat regions such as the cube's faces.
-    rows = image[4::16, :256].astype(np.int32 if image.dtype != np.float32 else np.float32)
-    d = np.abs(rows[:, 1:] - rows[:, :-1]).ravel()
-    sigma = float(np.partition(d, d.size // 2)[d.size // 2]) / (0.6745 * np.sqrt(2.0))
+    field's noise standard deviation (grey levels), both from a sparse sample of the field.
+
+    Threshold ``background + auto_fraction·(max - background)``, the background the median of
+    ``image[::8, ::16]``; noise from the median absolute difference of neighbouring pixels
+    over every 16th row (blind to flat regions such as the cube's faces)."""
+    image = check_image(image)
+    t, sigma, _ = _threshold(image, params)
+    return t, sigma
+
+
+def _threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | None, float,
+                                                                    np.ndarray]:
+    """:func:`auto_threshold` of a checked image, with the per-row maxima ``(H,)``."""
+    if image.dtype == np.uint8:
+        rowmax, vmax, bg, mad = _k.field_stats_u8(image)
+    else:
+        rowmax = image.max(axis=1)
+        vmax = float(rowmax.max())
+        sub = image[::8, ::16].ravel()
+        bg = float(np.partition(sub, sub.size // 2)[sub.size // 2])
+        rows = image[4::16, :256].astype(np.float64)
+        d = np.abs(rows[:, 1:] - rows[:, :-1]).ravel()
+        mad = float(np.partition(d, d.size // 2)[d.size // 2]) if d.size else 0.0
+    sigma = mad / (0.6745 * np.sqrt(2.0))
     if vmax - bg < params.min_contrast:
-        return None, sigma
+        return None, sigma, rowmax
     if params.threshold is not None:
-        return float(params.threshold), sigma
-    return bg + params.auto_fraction * (vmax - bg), sigma
-
-
-@functools.lru_cache(maxsize=64)
-def _window_basis(wh: int, ww: int, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flat pixel offsets ``(P,)`` of a window in an image of row ``stride``, the mask of its
-    outer ring ``(P,)`` and the moment basis ``(P, 6)`` = ``1, u, v, u², v², uv`` (window px)."""
-    v, u = np.mgrid[:wh, :ww]
-    offsets = (v * stride + u).ravel()
-    ring = ((v == 0) | (v == wh - 1) | (u == 0) | (u == ww - 1)).ravel()
-    u = u.ravel().astype(np.float32)
-    v = v.ravel().astype(np.float32)
-    basis = np.stack([np.ones_like(u), u, v, u * u, v * v, u * v], 1)
-    return offsets, ring, basis
-
-
-@functools.lru_cache(maxsize=64)
-def _ring_path(wh: int, ww: int) -> tuple[np.ndarray, ...]:
-    """Rows and columns of a window's outer ring, in order around it (clockwise); the index of
-    each ring pixel's successor; the window's row and column grids."""
-    ys = [0] * ww + list(range(1, wh)) + [wh - 1] * (ww - 1) + list(range(wh - 2, 0, -1))
-    xs = list(range(ww)) + [ww - 1] * (wh - 1) + list(range(ww - 2, -1, -1)) + [0] * (wh - 2)
-    n = len(ys)
-    vv, uu = np.mgrid[:wh, :ww]
-    return np.array(ys), np.array(xs), (np.arange(n) + 1) % n, vv, uu
-
-
-def _quantile_sorted(x: np.ndarray, q: float) -> float:
-    """Linear-interpolated quantile ``q`` (0..1) of an already sorted 1-D array."""
-    pos = q * (len(x) - 1)
-    i = int(pos)
-    j = min(i + 1, len(x) - 1)
-    return float(x[i] + (pos - i) * (x[j] - x[i]))
-
-
-def _step_weights(win: np.ndarray, level: float, peak: float) -> np.ndarray:
-    """Centroid weights of a spot lying over a straight step of the background.
-
-    The step's line is found where the ring crosses from its low to its high level (two
-    crossings); each pixel's background is the level of its side. A spot pixel covering a
-    fraction ``c`` of the pixel over a background ``b`` reads ``b + c·(peak - b)``, so ``c`` is
-    recovered on either side, and the weights are ``c`` over the spot's support (pixels above
-    the high level, grown by one pixel). Without exactly two crossings, the weights are the
-    excess over the high level.
-    """
-    wh, ww = win.shape
-    ys, xs, nxt_all, vv, uu = _ring_path(wh, ww)
-    r = win[ys, xs]
-    rs = np.sort(r)
-    lo_v, hi_v = _quantile_sorted(rs, 0.1), _quantile_sorted(rs, 0.9)
-    high = r > 0.5 * (lo_v + hi_v)
-    core = win > hi_v + level
-    grown = core.copy()
-    grown[1:] |= core[:-1]
-    grown[:-1] |= core[1:]
-    g2 = grown.copy()
-    g2[:, 1:] |= grown[:, :-1]
-    g2[:, :-1] |= grown[:, 1:]
-    trans = np.flatnonzero(high != high[nxt_all])
-    n_high = int(high.sum())
-    if len(trans) != 2 or n_high in (0, len(r)):
-        return np.maximum(win - (hi_v + level), 0.0)
-    nxt = nxt_all[trans]
-    px = 0.5 * (xs[trans] + xs[nxt])
-    py = 0.5 * (ys[trans] + ys[nxt])
-    side = (px[1] - px[0]) * (vv - py[0]) - (py[1] - py[0]) * (uu - px[0])
-    ring_side = side[ys, xs]
-    hi_pos = 2 * int(np.count_nonzero(ring_side[high] > 0)) > n_high   # the high side's sign
-    r_sum, hi_sum = float(r.sum()), float(r[high].sum())
-    lo_level, hi_level = (r_sum - hi_sum) / (len(r) - n_high), hi_sum / n_high
-    bgimg = np.where((side > 0) == hi_pos, hi_level, lo_level)
-    cov = np.clip((win - bgimg) / np.maximum(peak - bgimg, 1e-6), 0.0, 1.0)
-    return (cov * g2).astype(np.float32)
+        return float(params.threshold), sigma, rowmax
+    return bg + params.auto_fraction * (vmax - bg), sigma, rowmax
 
 
 def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int],
                     threshold: float | None = None, noise_sigma: float = 0.0,
                     moments: bool = False) -> tuple[np.ndarray, ...]:
-    """Background-subtracted intensity centroids in equal-sized windows, vectorised.
+    """Background-subtracted intensity centroids in equal-sized windows.
 
     The background of each window is the mean of its outermost ring of pixels; the centroid
     weights are the pixels' excess over it, kept only where that excess is above
     ``max(4·noise_sigma, 1.5 % of the window's contrast)``, so that background noise far from
     the spot adds nothing (a tight support without the bias of a high threshold). A window
-    whose ring is not flat (an LED on a step of the background, such as the cube's silhouette)
-    weighs the excess over the ring's brightest pixel instead. All windows are reduced together
-    by matrix products.
+    whose ring is not flat (its standard deviation above ``2·noise_sigma + 1``: an LED on a
+    step of the background, such as the cube's silhouette) finds the step's line where the ring
+    crosses between its low and high levels, takes each pixel's background from its side, and
+    weighs the spot's coverage fraction over its support.
 
     Parameters
     ----------
@@ -246,45 +189,19 @@ def measure_windows(image: np.ndarray, origins: np.ndarray, size: tuple[int, int
     contrast : (K,) peak minus the window's background, grey levels.
     cov : (K, 3) weighted second moments ``(σuu, σvv, σuv)``, px²; only with ``moments``.
     """
+    image = check_image(image)
     wh, ww = size
-    offsets, ring, basis = _window_basis(wh, ww, image.shape[1])
-    start = origins[:, 1] * image.shape[1] + origins[:, 0]
-    win = np.take(image.reshape(-1), start[:, None] + offsets).astype(np.float32)   # (K, P)
-    # Background. Where the window's outer ring is flat (its spread no more than the noise
-    # explains), the ring's mean is subtracted and pixels above the support level weigh their
-    # excess. Where it is not (an LED on the cube's silhouette: a step under the spot), the
-    # weights are the excess over the ring's brightest level plus the support level, so that
-    # neither side of the step weighs in.
-    rv = win[:, ring]
-    bg = rv.mean(axis=1)
-    flat = rv.std(axis=1) <= 2.0 * noise_sigma + 1.0
-    peak = win.max(axis=1)
-    contrast = peak - bg
-    lev = (bg + 0.5 * contrast) if threshold is None else np.float32(threshold)
-    area = (win > np.reshape(lev, (-1, 1))).astype(np.float32) @ basis[:, 0]
-    level = np.maximum(0.015 * contrast, 4.0 * noise_sigma)
-    steps = [(i, _step_weights(win[i].reshape(wh, ww), float(level[i]), float(peak[i])))
-             for i in np.flatnonzero(~flat)]
-    win -= bg[:, None]
-    win *= win > level[:, None]
-    for i, weights in steps:
-        win[i] = weights.ravel()
-    mom = win @ (basis if moments else basis[:, :3])                      # (K, 3 or 6)
-    sw = mom[:, 0]
-    inv = 1.0 / np.maximum(sw, 1e-30)
-    inv[sw <= 0] = np.nan
-    cu = mom[:, 1] * inv
-    cv = mom[:, 2] * inv
-    uv = np.empty((len(origins), 2))
-    uv[:, 0] = origins[:, 0] + cu
-    uv[:, 1] = origins[:, 1] + cv
-    if not moments:
-        return uv, area, peak, contrast
-    cov = mom[:, 3:] * inv[:, None]
-    cov[:, 0] -= cu * cu
-    cov[:, 1] -= cv * cv
-    cov[:, 2] -= cu * cv
-    return uv, area, peak, contrast, cov
+    origins = np.asarray(origins, dtype=np.int64).reshape(-1, 2)
+    h, w = image.shape
+    if wh < 3 or ww < 3 or wh > h or ww > w:
+        raise ValueError(f"window size {size} must be at least 3×3 and fit the image {h}×{w}")
+    if len(origins) and ((origins < 0).any() or (origins[:, 0] > w - ww).any()
+                         or (origins[:, 1] > h - wh).any()):
+        raise ValueError("every window must lie inside the image")
+    m = _k.measure_windows(image, origins, wh, ww,
+                           np.nan if threshold is None else float(threshold), float(noise_sigma))
+    out = (m[:, :2].copy(), m[:, 2].copy(), m[:, 3].copy(), m[:, 4].copy())
+    return out + (m[:, 5:].copy(),) if moments else out
 
 
 def window_origins(centers: np.ndarray, size: tuple[int, int],
@@ -309,6 +226,14 @@ def elongation(cov: np.ndarray) -> np.ndarray:
 def detect(image: np.ndarray, params: DetectorParams | None = None) -> Blobs:
     """Find LED blobs over a whole image.
 
+    The threshold (:func:`auto_threshold`) splits the image into 8-connected regions; regions
+    whose bounding box is smaller than ``min_area_px`` or wider or taller than
+    ``max_window_px`` are dropped; each remaining region is measured in a window of one common
+    size (the largest box plus ``margin_px`` on each side, :func:`measure_windows`). A region
+    more elongated than ``max_elongation`` (or, among 3 or more, larger than
+    ``merge_area_factor`` times the median area) is a merged pair when its area allows two
+    LEDs; regions outside the area limits or beyond twice the elongation are rejected.
+
     Parameters
     ----------
     image : (H, W) grey array (uint8, uint16 or float32).
@@ -322,46 +247,14 @@ def detect(image: np.ndarray, params: DetectorParams | None = None) -> Blobs:
     """
     params = params or _DEFAULT
     image = check_image(image)
-    t, sigma = auto_threshold(image, params)
+    t, sigma, rowmax = _threshold(image, params)
     if t is None:
         return Blobs()
-    if image.dtype == np.uint8:
-        mask = cv2.threshold(image, t, 255, cv2.THRESH_BINARY)[1]
-    else:
-        mask = cv2.compare(image, t, cv2.CMP_GT)
-    contours = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
-    # Per-region bookkeeping on a handful of boxes is cheaper in plain Python than in numpy.
-    maxw, mina = params.max_window_px, params.min_area_px
-    boxes = [b for b in map(cv2.boundingRect, contours)
-             if b[2] * b[3] >= mina and b[2] <= maxw and b[3] <= maxw]
-    if not boxes:
-        return Blobs()
-    h, w = image.shape
-    m2 = 2 * params.margin_px
-    wh = min(max(b[3] for b in boxes) + m2, maxw, h)
-    ww = min(max(b[2] for b in boxes) + m2, maxw, w)
-    ox, oy, edge = [], [], []
-    for x, y, bw, bh in boxes:
-        x0 = x + (bw - ww) // 2
-        y0 = y + (bh - wh) // 2
-        cx, cy = min(max(x0, 0), w - ww), min(max(y0, 0), h - wh)
-        ox.append(cx)
-        oy.append(cy)
-        edge.append(cx != x0 or cy != y0 or x == 0 or y == 0 or x + bw >= w or y + bh >= h)
-    origins = np.array([ox, oy]).T
-    uv, area, peak, _, cov = measure_windows(image, origins, (wh, ww), t, sigma, moments=True)
-    elong = elongation(cov)
-    n = len(boxes)
-    lo, hi = params.min_area_px, params.max_area_px
-    big = area > params.merge_area_factor * np.sort(area)[n // 2] if n >= 3 else False
-    merged = ((elong > params.max_elongation) | big) & (area <= 2 * hi) & (area >= 2 * lo)
-    ok = (area >= lo) & (((area <= hi) & (elong <= 2 * params.max_elongation)) | merged)
-    ok &= uv[:, 0] == uv[:, 0]
-    quality = np.where(merged, MERGED, np.where(edge, BORDER, np.where(
-        peak >= saturation_level(image, params), SATURATED, OK))).astype(np.int8)
-    order = np.lexsort((uv[:, 0], uv[:, 1]))
-    order = order[ok[order]]
-    return Blobs(uv[order], area[order], peak[order], quality[order])
+    uv, area, peak, quality = _k.detect_kernel(
+        image, rowmax, t, sigma, params.min_area_px, params.max_area_px, params.max_elongation,
+        params.merge_area_factor, params.margin_px, params.max_window_px,
+        saturation_level(image, params))
+    return Blobs(uv, area, peak, quality)
 
 
 _DEFAULT = DetectorParams()

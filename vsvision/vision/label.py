@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from ..camera import CameraIntrinsics
 from ..errors import ConfigError
 from ..geometry import invert_pose, make_pose, transform_points
 from ..target import FACES, LedCube
+from . import _kernels as _k
 
 
 def face_order(uv: np.ndarray) -> np.ndarray:
@@ -125,7 +125,9 @@ def cold_start(uv: np.ndarray, face: str, cube: LedCube, cam: CameraIntrinsics) 
 
 
 def assign(predicted: np.ndarray, uv: np.ndarray, gate_px: float) -> np.ndarray:
-    """One-to-one nearest assignment of blobs to predicted LED positions (Hungarian).
+    """One-to-one nearest assignment of blobs to predicted LED positions: the assignment of
+    least total squared distance among those that pair the most predictions with blobs within
+    the gate (the Hungarian method on gated squared distances, compiled).
 
     Parameters
     ----------
@@ -137,20 +139,9 @@ def assign(predicted: np.ndarray, uv: np.ndarray, gate_px: float) -> np.ndarray:
     -------
     (M,) index of the blob assigned to each prediction, -1 where none is within the gate.
     """
-    predicted = np.asarray(predicted, dtype=float)
-    uv = np.asarray(uv, dtype=float)
-    out = np.full(len(predicted), -1, dtype=int)
-    rows = np.flatnonzero(np.isfinite(predicted).all(axis=1))
-    cols = np.flatnonzero(np.isfinite(uv).all(axis=1))
-    if not len(rows) or not len(cols):
-        return out
-    d2 = ((predicted[rows, None, :] - uv[None, cols, :]) ** 2).sum(axis=2)
-    big = 1e12
-    cost = np.where(d2 <= gate_px**2, d2, big)
-    r, c = linear_sum_assignment(cost)
-    ok = cost[r, c] < big
-    out[rows[r[ok]]] = cols[c[ok]]
-    return out
+    predicted = np.ascontiguousarray(predicted, dtype=float).reshape(-1, 2)
+    uv = np.ascontiguousarray(uv, dtype=float).reshape(-1, 2)
+    return _k.assign(predicted, uv, float(gate_px))
 
 
 def solve_pose(ids: np.ndarray, uv: np.ndarray, cube: LedCube, cam: CameraIntrinsics,
@@ -254,25 +245,24 @@ class LedLabeller:
         -------
         (K,) LED ids, -1 for spurious or unusable blobs.
         """
-        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+        uv = np.ascontiguousarray(uv, dtype=float).reshape(-1, 2)
         usable = np.ones(len(uv), bool) if usable is None else np.asarray(usable, bool)
-        ids = np.full(len(uv), -1, dtype=int)
-        cand = np.flatnonzero(usable)
-        if self.has_prior:
-            blob_of = assign(self.predicted, uv[cand], self.gate_px)
-            hit = blob_of >= 0
-            ids[cand[blob_of[hit]]] = np.flatnonzero(hit)
-        else:
-            ids[cand] = self._robust_cold_start(uv[cand], self.cold_start_tol_px)
         prev = self.uv
-        self.uv = np.full((8, 2), np.nan)
-        lab = ids >= 0
-        self.uv[ids[lab]] = uv[lab]
-        left = cand[ids[cand] < 0]
-        lost = self._expected & ~np.isfinite(self.uv[:, 0])
+        has_prior = self.has_prior
+        if has_prior:
+            ids, self.uv, n_left, lost = _k.label_tracked(self.predicted, uv, usable,
+                                                          self.gate_px, self._expected)
+        else:
+            ids = np.full(len(uv), -1, dtype=np.int64)
+            ids[usable] = self._robust_cold_start(uv[usable], self.cold_start_tol_px)
+            self.uv = np.full((8, 2), np.nan)
+            self.uv[ids[ids >= 0]] = uv[ids >= 0]
+            n_left, lost = int(np.count_nonzero(usable & (ids < 0))), False
+        cand = np.flatnonzero(usable)
         model = None
-        if len(left) or lost.any() or not self.has_prior:
+        if n_left or lost or not has_prior:
             model = self._model()
+            left = cand[ids[cand] < 0]
             if model is not None and len(left):
                 proj, vis = model
                 free = vis & ~np.isfinite(self.uv[:, 0])
@@ -281,7 +271,7 @@ class LedLabeller:
                 hit = blob_of >= 0
                 ids[left[blob_of[hit]]] = np.flatnonzero(hit)
                 self.uv[np.flatnonzero(hit)] = uv[left[blob_of[hit]]]
-        if int((ids >= 0).sum()) < 4 and len(cand) >= 4 and self.has_prior:
+        if has_prior and len(cand) >= 4 and int(np.count_nonzero(ids >= 0)) < 4:
             # too few tracked to fit a pose: re-acquire from the geometry if that labels more
             fresh = np.full(len(uv), -1, dtype=int)
             fresh[cand] = self._robust_cold_start(uv[cand], self.cold_start_tol_px)
@@ -351,21 +341,15 @@ class LedLabeller:
         """Predicted positions for the next frame: labelled LEDs move on at their image
         velocity; LEDs just lost coast on for ``coast_frames``; with a fresh pose, the LEDs it
         shows in view (about to appear) are added."""
-        seen = np.isfinite(self.uv[:, 0])
-        moved = np.isfinite(prev[:, 0]) & seen
-        self._vel[moved] = self.uv[moved] - prev[moved]
-        self._vel[~seen & ~np.isfinite(self.predicted[:, 0])] = 0.0
-        self._age = np.where(seen, 0, self._age + 1)
-        pred = np.where(seen[:, None], self.uv + self._vel, np.nan)
-        coast = ~seen & (self._age <= self.coast_frames) & np.isfinite(self.predicted[:, 0])
-        pred[coast] = self.predicted[coast] + self._vel[coast]
+        pred, coast = _k.predict_next(self.uv, prev, self.predicted, self._vel, self._age,
+                                      self.coast_frames)
         if model is not None:
             proj, vis = model
-            add = vis & ~seen
+            add = vis & ~np.isfinite(self.uv[:, 0])
             pred[add] = proj[add]
             self._expected = self._expected_model
         else:
-            self._expected = seen | coast
+            self._expected = np.isfinite(self.uv[:, 0]) | coast
         self.predicted = pred
 
     def _solve_pose(self, ids: np.ndarray, uv: np.ndarray) -> np.ndarray | None:

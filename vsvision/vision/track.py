@@ -12,19 +12,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _kernels as _k
 from .detect import (
     BORDER,
     MISSING,
-    OK,
-    SATURATED,
     Blobs,
     DetectorParams,
     auto_threshold,
     check_image,
     detect,
-    measure_windows,
     saturation_level,
-    window_origins,
 )
 from .label import assign
 
@@ -63,34 +60,30 @@ def track_windows(image: np.ndarray, predicted: np.ndarray,
     Returns
     -------
     Blobs of length M, in the order of ``predicted``; lost LEDs have NaN ``uv`` and quality
-    ``MISSING``.
+    ``MISSING``; windows shifted to stay inside the image ``BORDER``; saturated peaks
+    ``SATURATED``.
+
+    Notes
+    -----
+    Each window (:func:`.detect.measure_windows`, no threshold) is centred on the rounded
+    prediction; a centroid more than ``max_offset_px`` from the window's centre is measured
+    again in a window centred on it. An LED is lost when its prediction is NaN, its window's
+    contrast is below ``min_contrast``, or its centroid stays more than ``max_offset_px + 1.5``
+    px off centre.
     """
     params = params or _DEFAULT
-    predicted = np.asarray(predicted, dtype=float)
-    m = len(predicted)
-    if m == 0:
+    image = check_image(image)
+    predicted = np.asarray(predicted, dtype=float).reshape(-1, 2)
+    if len(predicted) == 0:
         return Blobs()
-    size = params.window_px
-    valid = np.isfinite(predicted).all(axis=1)
-    pred = np.where(valid[:, None], predicted, 0.0)
-    origins, shifted = window_origins(pred, size, image.shape)
-    uv, area, peak, contrast = measure_windows(image, origins, size, None, noise_sigma)
-    centre = origins + [(size[1] - 1) / 2, (size[0] - 1) / 2]
-    off = np.abs(uv - centre).max(axis=1)
-    redo = valid & (off > params.max_offset_px) & (contrast >= params.min_contrast)
-    if redo.any():
-        o2, s2 = window_origins(uv[redo], size, image.shape)
-        r = measure_windows(image, o2, size, None, noise_sigma)
-        uv[redo], area[redo], peak[redo], contrast[redo] = r
-        shifted[redo] = s2
-        centre[redo] = o2 + [(size[1] - 1) / 2, (size[0] - 1) / 2]
-        off = np.abs(uv - centre).max(axis=1)
-    lost = ~valid | ~(contrast >= params.min_contrast) | (off > params.max_offset_px + 1.5)
-    quality = np.full(m, OK, dtype=np.int8)
-    quality[peak >= saturation_level(image, _DET)] = SATURATED
-    quality[shifted] = BORDER
-    quality[lost] = MISSING
-    uv[lost] = np.nan
+    wh, ww = params.window_px
+    h, w = image.shape
+    if wh < 3 or ww < 3 or wh > h or ww > w:
+        raise ValueError(f"window_px {params.window_px} must be at least 3×3 and fit the image "
+                         f"{h}×{w}")
+    uv, area, peak, quality = _k.track_kernel(
+        image, predicted, wh, ww, float(noise_sigma), float(params.min_contrast),
+        float(params.max_offset_px), saturation_level(image, _DET))
     return Blobs(uv, area, peak, quality)
 
 

@@ -1,0 +1,117 @@
+"""The compiled vision kernels against independent computations: OpenCV's connected
+components, SciPy's assignment, numpy's order statistics and moment formulas."""
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy.optimize import linear_sum_assignment
+
+from vsvision.vision import _kernels as k
+from vsvision.vision.detect import DetectorParams, auto_threshold, measure_windows
+from vsvision.vision.label import assign
+
+
+def _cv_boxes(mask: np.ndarray) -> list[tuple[int, ...]]:
+    n, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    return sorted(tuple(int(v) for v in stats[i, :4]) for i in range(1, n))
+
+
+@given(arrays(np.uint8, st.tuples(st.integers(1, 40), st.integers(1, 90)),
+              elements=st.sampled_from([0, 0, 0, 0, 10, 200, 255])),
+       st.sampled_from([0.0, 5.0, 100.0, 254.5]))
+def test_regions_are_opencvs_8_connected_components(img, t):
+    """Runs crossing 32-pixel blocks, regions touching the border, single pixels, diagonal
+    links: the same bounding boxes as cv2.connectedComponentsWithStats."""
+    rowmax = img.max(axis=1)
+    got = sorted(tuple(int(v) for v in b) for b in k.find_regions(img, t, rowmax))
+    assert got == _cv_boxes(img > t)
+
+
+def test_regions_on_a_wide_image_with_long_runs():
+    img = np.zeros((5, 200), np.uint8)
+    img[1, 30:170] = 90          # one run over five 32-pixel blocks
+    img[2, 170] = 90             # diagonal neighbour of its end
+    img[3, 64] = 90              # a lone pixel at a block start
+    got = sorted(tuple(int(v) for v in b) for b in k.find_regions(img, 50.0, img.max(axis=1)))
+    assert got == _cv_boxes(img > 50) == [(30, 1, 141, 2), (64, 3, 1, 1)]
+
+
+@given(st.integers(0, 9), st.integers(0, 12), st.integers(0, 2 ** 32 - 1),
+       st.floats(0.5, 40.0))
+def test_assignment_is_scipys_optimum(m, n, seed, gate):
+    """Same number of pairs within the gate and the same total squared distance as SciPy's
+    linear_sum_assignment on the gated costs; NaN rows and columns never assigned."""
+    rng = np.random.default_rng(seed)
+    pred, uv = rng.random((m, 2)) * 40, rng.random((n, 2)) * 40
+    if m:
+        pred[rng.integers(m)] = np.nan
+    if n > 1:
+        uv[rng.integers(n)] = np.nan
+    got = assign(pred, uv, gate)
+    assert got.shape == (m,)
+    pairs = [(i, j) for i, j in enumerate(got) if j >= 0]
+    assert len({j for _, j in pairs}) == len(pairs)
+    d2 = ((pred[:, None] - uv[None]) ** 2).sum(axis=2)
+    assert all(d2[i, j] <= gate ** 2 for i, j in pairs)
+    big = 1e12
+    cost = np.where(np.isfinite(d2) & (d2 <= gate ** 2), d2, big)
+    if m and n:
+        r, c = linear_sum_assignment(cost)
+        ok = cost[r, c] < big
+        assert len(pairs) == int(ok.sum())
+        assert sum(d2[i, j] for i, j in pairs) == pytest.approx(cost[r, c][ok].sum(), abs=1e-9)
+    else:
+        assert not pairs
+
+
+@given(arrays(np.uint8, st.tuples(st.integers(9, 60), st.integers(17, 300))))
+def test_field_statistics_are_numpys_order_statistics(img):
+    sub = img[::8, ::16].ravel()
+    rows = img[4::16, :256].astype(np.int64)
+    d = np.abs(np.diff(rows, axis=1)).ravel()
+    rowmax, vmax, bg, mad = k.field_stats_u8(img)
+    assert np.array_equal(rowmax, img.max(axis=1)) and vmax == img.max()
+    assert bg == np.partition(sub, sub.size // 2)[sub.size // 2]
+    assert mad == (np.partition(d, d.size // 2)[d.size // 2] if d.size else 0.0)
+    # the other image types take numpy's path: same statistics
+    for dt in (np.uint16, np.float32):
+        assert auto_threshold(img.astype(dt), DetectorParams(min_contrast=0)) == \
+            pytest.approx(auto_threshold(img, DetectorParams(min_contrast=0)))
+
+
+def test_window_moments_are_the_weighted_mean_and_covariance(rng):
+    """A flat window: weights are the excess over the ring's mean above the support level."""
+    img = rng.normal(20, 1.0, (40, 50)).clip(0, 255).astype(np.float32)
+    img[15:22, 18:27] += rng.uniform(30, 90, (7, 9)).astype(np.float32)
+    uv, area, peak, contrast, cov = measure_windows(img, np.array([[14, 12]]), (13, 17),
+                                                    None, 1.0, moments=True)
+    win = img[12:25, 14:31].astype(float)
+    ring = np.concatenate([win[0], win[-1], win[1:-1, 0], win[1:-1, -1]])
+    w = win - ring.mean()
+    level = max(0.015 * (win.max() - ring.mean()), 4.0)
+    w[w <= level] = 0
+    v, u = np.mgrid[:13, :17]
+    cu, cv = (w * u).sum() / w.sum(), (w * v).sum() / w.sum()
+    assert uv[0] == pytest.approx([14 + cu, 12 + cv], abs=1e-9)
+    assert cov[0] == pytest.approx([(w * (u - cu) ** 2).sum() / w.sum(),
+                                    (w * (v - cv) ** 2).sum() / w.sum(),
+                                    (w * (u - cu) * (v - cv)).sum() / w.sum()], abs=1e-9)
+    assert peak[0] == win.max() and contrast[0] == pytest.approx(win.max() - ring.mean())
+    assert area[0] == np.count_nonzero(win > ring.mean() + 0.5 * contrast[0])
+
+
+def test_windows_must_lie_inside_the_image():
+    img = np.zeros((20, 30), np.uint8)
+    with pytest.raises(ValueError, match="inside the image"):
+        measure_windows(img, np.array([[25, 0]]), (5, 7))
+    with pytest.raises(ValueError, match="at least 3"):
+        measure_windows(img, np.array([[0, 0]]), (2, 7))
+
+
+def test_a_window_without_signal_is_nan():
+    uv, area, peak, contrast = measure_windows(np.full((20, 30), 7, np.uint8),
+                                               np.array([[3, 4]]), (9, 11))
+    assert np.isnan(uv).all() and area[0] == 0 and contrast[0] == 0 and peak[0] == 7
