@@ -147,3 +147,25 @@ def test_leds_partly_hidden_at_grazing_views(world, setup):
                 errs.append(d.min())
     assert len(errs) >= 8
     assert np.mean(errs) < 0.15 and np.max(errs) < 0.5
+
+
+def test_full_render_over_the_cube_region_equals_a_whole_field_render(world, setup):
+    """The full-fidelity mode renders only the cube's bounding box (the scene holds nothing
+    else): pixel for pixel the render of the whole field, at poses around the start and with
+    the cube partly out of the field."""
+    rng = np.random.default_rng(5)
+    whole = lambda cam, cam_from_cube: (0, 0, cam.width, cam.height)  # noqa: E731
+    poses = list(poses_around_start(setup, rng, 6))
+    poses.append(setup.world_from_cam0 @ se3_exp(np.array([0.25, 0.1, 0, 0, 0, 0]), 1.0))
+    for pose in poses:
+        for parity in ("even", "odd"):
+            roi = world._cube_region(world.field_cams[parity],
+                                     invert_pose(pose) @ world.world_from_cube)
+            a = world.render_field(parity, pose)
+            world._cube_region, keep = whole, world._cube_region
+            try:
+                b = world.render_field(parity, pose)
+            finally:
+                world._cube_region = keep
+            assert np.array_equal(a, b)
+            assert roi is None or roi[2] * roi[3] < 512 * 256

@@ -23,23 +23,29 @@ from ..errors import ConfigError
 from ..geometry import invert_pose, make_pose, move_points
 from ..target import LedCube
 from . import StepReport
+from . import _kernels as _k
 from .kinematics import Chain, gantry_ik
 from .sensor import NoiseSource, SensorModel, composite_leds, finish
 
 NEAR_M, FAR_M = 0.05, 5.0
-#: Half-size of the regions of interest of the fast mode, px (covers a detection window).
-ROI_HALF_PX = 16
+#: Regions of interest of the fast mode: half-size beyond each LED image's semi-axes, px (a
+#: detection window's margin and background ring), and the least half-size ``(u, v)``, px (the
+#: tracker's 15×11 window around a prediction up to 3 px off).
+ROI_PAD_PX = 5
+ROI_MIN_HALF_PX = (10, 8)
 
 
-def projection_matrix(cam: CameraIntrinsics, near: float = NEAR_M, far: float = FAR_M) -> list:
+def projection_matrix(cam: CameraIntrinsics, near: float = NEAR_M, far: float = FAR_M,
+                      roi: tuple[int, int, int, int] | None = None) -> list:
     """OpenGL projection (column-major 16 floats) that makes TinyRenderer's pixels follow the
-    pinhole model with integer pixel centres (``../shared/notes/pybullet-facts.md``)."""
-    w, h = cam.width, cam.height
+    pinhole model with integer pixel centres (``../shared/notes/pybullet-facts.md``); with
+    ``roi = (x0, y0, w, h)`` (px), that of the region alone (principal point shifted)."""
+    x0, y0, w, h = roi if roi is not None else (0, 0, cam.width, cam.height)
     p = np.zeros((4, 4))
     p[0, 0] = 2 * cam.fx / w
-    p[0, 2] = 1 - 2 * cam.u0 / w
+    p[0, 2] = 1 - 2 * (cam.u0 - x0) / w
     p[1, 1] = 2 * cam.fy / h
-    p[1, 2] = 2 * (cam.v0 + 1) / h - 1
+    p[1, 2] = 2 * (cam.v0 - y0 + 1) / h - 1
     p[2, 2] = -(far + near) / (far - near)
     p[2, 3] = -2 * far * near / (far - near)
     p[3, 2] = -1.0
@@ -243,24 +249,41 @@ class PyBulletWorld:
         cam_from_cube = invert_pose(pose) @ self.world_from_cube
         return self.cube.image(cam_from_cube, cam)
 
-    def _scene(self, cam: CameraIntrinsics, pose: np.ndarray,
-               roi: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Rendered grey scene and depth (m) of the full field, or of ``roi`` = x0, y0, w, h."""
-        if roi is not None:
-            x0, y0, w, h = roi
-            from dataclasses import replace
-
-            cam = replace(cam, u0=cam.u0 - x0, v0=cam.v0 - y0, width=int(w), height=int(h))
-        _, _, rgb, depth, _ = pb.getCameraImage(
-            cam.width, cam.height, view_matrix(pose), projection_matrix(cam),
+    def _render_region(self, cam: CameraIntrinsics, view: list, roi: tuple[int, int, int, int],
+                       grey: np.ndarray, depth: np.ndarray) -> None:
+        """Render the region ``roi`` = x0, y0, w, h (px) of the field of ``cam`` seen through the
+        OpenGL ``view`` matrix into ``grey`` (grey levels) and ``depth`` (m), (H, W) float32
+        (a region renders pixel-identically to the same crop of a full render)."""
+        x0, y0, w, h = roi
+        _, _, rgb, buf, _ = pb.getCameraImage(
+            w, h, view, projection_matrix(cam, roi=roi),
             renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0,
             lightAmbientCoeff=1.0, lightDiffuseCoeff=0.0, lightSpecularCoeff=0.0,
             physicsClientId=self.cid)
-        rgb = np.asarray(rgb, dtype=np.uint8).reshape(cam.height, cam.width, 4)
-        grey = (255.0 - rgb[:, :, 0]).astype(np.float32)
-        d = np.asarray(depth, dtype=np.float32).reshape(cam.height, cam.width)
-        z = FAR_M * NEAR_M / (FAR_M - (FAR_M - NEAR_M) * d)
-        return grey, z
+        rgba = np.asarray(rgb, dtype=np.uint8).reshape(h, w, 4)
+        buf = np.asarray(buf, dtype=np.float32).reshape(h, w)
+        _k.paste_scene(rgba, buf, grey, depth, x0, y0, NEAR_M, FAR_M)
+
+    def _cube_region(self, cam: CameraIntrinsics,
+                     cam_from_cube: np.ndarray) -> tuple[int, int, int, int] | None:
+        """The field region ``(x0, y0, w, h)`` holding the cube's image (the bounding box of its
+        projected corners, 2 px wider; the scene holds nothing else: the robot has no visual
+        shapes); the whole field when a corner is near or behind the camera; None when the cube
+        is out of the field."""
+        half = self.cube.edge_m / 2
+        corners = np.array([[x, y, z] for x in (-half, half) for y in (-half, half)
+                            for z in (-half, half)])
+        pts = corners @ cam_from_cube[:3, :3].T + cam_from_cube[:3, 3]
+        if (pts[:, 2] <= 2 * NEAR_M).any():
+            return 0, 0, cam.width, cam.height
+        uv = cam.project(pts)
+        x0, y0 = np.floor(uv.min(axis=0)).astype(int) - 2
+        x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + 3
+        x0, y0 = max(x0, 0), max(y0, 0)
+        x1, y1 = min(x1, cam.width), min(y1, cam.height)
+        if x1 <= x0 or y1 <= y0:
+            return None
+        return int(x0), int(y0), int(x1 - x0), int(y1 - y0)
 
     def render_field(self, parity: str = "even",
                      world_from_cam: np.ndarray | None = None,
@@ -288,23 +311,30 @@ class PyBulletWorld:
             centres = np.stack([move_points(pts[draw], self._last_screw, tau) for tau in taus])
         else:
             centres = pts[draw][None]
-        if not self.fast:
-            grey, z = self._scene(cam, pose)
-            composite_leds(grey, cam, centres, self.cube.led_radius_m, self.sensor, z)
-            return finish(grey, self.sensor, self.noise)
-        # Regions of interest: the scene is rendered only around the LEDs drawn (a black
-        # field elsewhere); the LEDs are then composited as in a full render.
         img = np.zeros(cam.shape, np.float32)
         depth = np.full(cam.shape, FAR_M, np.float32)
-        half = ROI_HALF_PX
-        for c in np.rint(uv[draw]).astype(int):
-            x0, y0 = max(c[0] - half, 0), max(c[1] - half, 0)
-            x1, y1 = min(c[0] + half + 1, cam.width), min(c[1] + half + 1, cam.height)
-            if x1 <= x0 or y1 <= y0:
-                continue
-            grey, z = self._scene(cam, pose, (x0, y0, x1 - x0, y1 - y0))
-            img[y0:y1, x0:x1] = grey
-            depth[y0:y1, x0:x1] = z
+        view = view_matrix(pose)
+        if not self.fast:
+            # Full fidelity: every pixel of the scene, rendered over the cube's image only.
+            roi = self._cube_region(cam, cam_from_cube)
+            if roi is not None:
+                self._render_region(cam, view, roi, img, depth)
+        else:
+            # Regions of interest: the scene is rendered only around the LEDs drawn (a black
+            # field elsewhere); the LEDs are then composited as in a full render.
+            z = pts[draw, 2]
+            r = self.cube.led_radius_m
+            hu = max(int(np.ceil(cam.fx * r / z.min())) + ROI_PAD_PX, ROI_MIN_HALF_PX[0]) \
+                if len(z) else 0
+            hv = max(int(np.ceil(cam.fy * r / z.min())) + ROI_PAD_PX, ROI_MIN_HALF_PX[1]) \
+                if len(z) else 0
+            for c in np.rint(uv[draw]).astype(int):
+                x0, y0 = max(c[0] - hu, 0), max(c[1] - hv, 0)
+                x1, y1 = min(c[0] + hu + 1, cam.width), min(c[1] + hv + 1, cam.height)
+                if x1 <= x0 or y1 <= y0:
+                    continue
+                self._render_region(cam, view, (int(x0), int(y0), int(x1 - x0), int(y1 - y0)),
+                                    img, depth)
         composite_leds(img, cam, centres, self.cube.led_radius_m, self.sensor, depth)
         return finish(img, self.sensor, self.noise)
 

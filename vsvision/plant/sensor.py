@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera import CameraIntrinsics
+from . import _kernels as _k
 
 
 @dataclass(frozen=True)
@@ -79,14 +80,10 @@ def led_coverage(uv: np.ndarray, radii: np.ndarray, origins: np.ndarray, wh: int
     uv : (M, 2) ellipse centres, px.  radii : (M, 2) semi-axes, px.
     origins : (M, 2) top-left pixel of each window.  supersample : sub-samples per pixel side.
     """
-    n = supersample
-    offs = (np.arange(n) + 0.5) / n - 0.5
-    su = (np.arange(ww)[:, None] + offs).ravel()                   # (ww·n,)
-    sv = (np.arange(wh)[:, None] + offs).ravel()                   # (wh·n,)
-    du = (origins[:, 0, None] + su[None, :] - uv[:, 0, None]) / radii[:, 0, None]
-    dv = (origins[:, 1, None] + sv[None, :] - uv[:, 1, None]) / radii[:, 1, None]
-    inside = (du[:, None, :] ** 2 + dv[:, :, None] ** 2) <= 1.0     # (M, wh·n, ww·n)
-    return inside.reshape(len(uv), wh, n, ww, n).mean(axis=(2, 4), dtype=np.float32)
+    return _k.led_coverage(np.ascontiguousarray(uv, dtype=float),
+                           np.ascontiguousarray(radii, dtype=float),
+                           np.ascontiguousarray(origins, dtype=np.int64), int(wh), int(ww),
+                           int(supersample))
 
 
 def composite_leds(image: np.ndarray, cam: CameraIntrinsics, centres_cam: np.ndarray,
@@ -112,33 +109,42 @@ def composite_leds(image: np.ndarray, cam: CameraIntrinsics, centres_cam: np.nda
         return
     # One window per LED, centred on its mid-exposure image and wide enough for the blur and
     # for the LED's motion over the exposure.
-    uv_all = cam.project(centres_cam)                                    # (S, M, 2)
-    travel = np.abs(uv_all - uv_all[s // 2]).max() if s > 1 else 0.0
+    if s > 1:
+        uv_all = cam.project(centres_cam)                                # (S, M, 2)
+        travel = np.abs(uv_all - uv_all[s // 2]).max()
+    else:
+        travel = 0.0
     pad = 2 + int(np.ceil(3 * max(sensor.blur_sigma_px, 0.0))) + int(np.ceil(travel))
     h, w = image.shape
     x0i, y0i = image_origin
-    org0, _, _, wh0, ww0 = led_windows(cam, centres_cam[s // 2], radius_m, pad)
-    cov = np.zeros((m, wh0, ww0), np.float32)
-    for k in range(s):
-        _, uv, radii, _, _ = led_windows(cam, centres_cam[k], radius_m, pad)
-        cov += led_coverage(uv, radii, org0, wh0, ww0, sensor.supersample)
-    cov /= s
+    org0, uv0, radii0, wh0, ww0 = led_windows(cam, centres_cam[s // 2], radius_m, pad)
+    if s == 1:
+        cov = led_coverage(uv0, radii0, org0, wh0, ww0, sensor.supersample)
+    else:
+        cov = np.zeros((m, wh0, ww0), np.float32)
+        for k in range(s):
+            _, uv, radii, _, _ = led_windows(cam, centres_cam[k], radius_m, pad)
+            cov += led_coverage(uv, radii, org0, wh0, ww0, sensor.supersample)
+        cov /= s
     z_front = centres_cam[s // 2, :, 2] - radius_m
-    for i in range(m):
-        x0, y0 = org0[i, 0] - x0i, org0[i, 1] - y0i
-        xa, ya, xb, yb = max(x0, 0), max(y0, 0), min(x0 + ww0, w), min(y0 + wh0, h)
-        if xa >= xb or ya >= yb:
-            continue
-        c = cov[i, ya - y0: yb - y0, xa - x0: xb - x0]
-        if depth_m is not None:
-            c = c * (depth_m[ya:yb, xa:xb] >= z_front[i])
-        if sensor.blur_sigma_px > 0:
-            import cv2
+    # Occlusion by the scene, then "over" compositing (the LED is in front of the scene); an
+    # optical blur applies to each LED's occluded coverage, clipped to the image, before that.
+    blur = sensor.blur_sigma_px > 0
+    depth = _NONE if depth_m is None else depth_m
+    _k.composite(image, cov, org0, depth, depth_m is not None, z_front, x0i, y0i,
+                 sensor.led_peak, not blur)
+    if blur:
+        import cv2
 
-            c = cv2.GaussianBlur(c, (0, 0), sensor.blur_sigma_px)
-        # The LED is in front of the scene: it covers it ("over" compositing).
-        region = image[ya:yb, xa:xb]
-        region += c * (sensor.led_peak - region)
+        for i in range(m):
+            x0, y0 = org0[i, 0] - x0i, org0[i, 1] - y0i
+            xa, ya, xb, yb = max(x0, 0), max(y0, 0), min(x0 + ww0, w), min(y0 + wh0, h)
+            if xa >= xb or ya >= yb:
+                continue
+            c = cv2.GaussianBlur(cov[i, ya - y0: yb - y0, xa - x0: xb - x0], (0, 0),
+                                 sensor.blur_sigma_px)
+            region = image[ya:yb, xa:xb]
+            region += c * (sensor.led_peak - region)
     if sensor.bloom_fraction > 0 and sensor.led_peak > sensor.saturation:
         _bloom(image, cam, centres_cam[s // 2], sensor, image_origin)
 
@@ -177,20 +183,30 @@ class NoiseSource:
 
     def normal(self) -> np.ndarray:
         """A standard-normal field (H, W), float32 (a view when pooled: do not modify)."""
+        src, y, x = self.normal_window()
         h, w = self.shape
+        return src[y:y + h, x:x + w]
+
+    def normal_window(self) -> tuple[np.ndarray, int, int]:
+        """The draw of :meth:`normal` as a C-contiguous array and the ``(y, x)`` offset of the
+        field's window in it (the pool, or a fresh (H, W) draw at ``(0, 0)``)."""
         if self._pool is None:
-            return self.rng.standard_normal(self.shape, dtype=np.float32)
-        y, x = self.rng.integers(0, h + 1), self.rng.integers(0, w + 1)
-        return self._pool[y:y + h, x:x + w]
+            return self.rng.standard_normal(self.shape, dtype=np.float32), 0, 0
+        h, w = self.shape
+        return self._pool, int(self.rng.integers(0, h + 1)), int(self.rng.integers(0, w + 1))
 
 
 def finish(image: np.ndarray, sensor: SensorModel, noise: NoiseSource | None) -> np.ndarray:
     """Noise, saturation and quantisation: float32 scene → uint8 or uint16 image."""
-    img = image
-    if noise is not None and sensor.read_noise > 0:
-        img = img + sensor.read_noise * noise.normal()
-    if noise is not None and sensor.shot_gain > 0:
-        img = img + np.sqrt(np.maximum(image, 0.0) / sensor.shot_gain) * noise.normal()
     dtype = np.uint16 if sensor.bit_depth == 16 else np.uint8
-    out = np.clip(img, 0.0, sensor.saturation)
-    return np.rint(out, out=out).astype(dtype)
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    read = noise is not None and sensor.read_noise > 0
+    shot = noise is not None and sensor.shot_gain > 0
+    n1, y1, x1 = noise.normal_window() if read else (_NONE, 0, 0)
+    n2, y2, x2 = noise.normal_window() if shot else (_NONE, 0, 0)
+    return _k.finish(image, sensor.read_noise if read else 0.0, n1, y1, x1,
+                     sensor.shot_gain if shot else 0.0, n2, y2, x2, sensor.saturation,
+                     np.empty(image.shape, dtype))
+
+
+_NONE = np.zeros((1, 1), np.float32)

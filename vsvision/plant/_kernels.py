@@ -1,0 +1,121 @@
+"""Compiled kernels of the sensor model (numba; no PyBullet here): the rendered scene pasted
+into a field, LED coverage by supersampling, and noise, saturation and quantisation in one pass.
+
+Each does, in float32 where the numpy formulation it replaces did, exactly that formulation's
+arithmetic (the results are bit-identical); see :mod:`.sensor` for the definitions.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+_JIT = {"cache": True, "nogil": True}
+
+
+@nb.njit(**_JIT)
+def paste_scene(rgba, depth_buf, grey, depth_m, x0, y0, near_m, far_m):
+    """Write a rendered region into a field: grey ``255 - red`` (the scene is drawn inverted
+    on TinyRenderer's white clear colour) and camera-frame depth in m from the OpenGL depth
+    buffer, at ``(x0, y0)`` of ``grey`` and ``depth_m`` (H, W) float32."""
+    h, w = depth_buf.shape
+    a = np.float32(far_m * near_m)
+    b = np.float32(far_m - near_m)
+    f = np.float32(far_m)
+    for y in range(h):
+        for x in range(w):
+            grey[y0 + y, x0 + x] = np.float32(255.0) - np.float32(rgba[y, x, 0])
+            depth_m[y0 + y, x0 + x] = a / (f - b * depth_buf[y, x])
+
+
+@nb.njit(**_JIT)
+def led_coverage(uv, radii, origins, wh, ww, supersample):
+    """Fraction of each window pixel covered by each LED's ellipse, ``(M, wh, ww)`` float32:
+    ``n × n`` sub-samples per pixel (``n = supersample``) at offsets ``(i + 0.5)/n - 0.5``."""
+    m = uv.shape[0]
+    n = supersample
+    out = np.zeros((m, wh, ww), np.float32)
+    offs = (np.arange(n) + 0.5) / n - 0.5
+    nn = np.float32(n * n)
+    for k in range(m):
+        for y in range(wh):
+            for sy in range(n):
+                dv = (origins[k, 1] + (y + offs[sy]) - uv[k, 1]) / radii[k, 1]
+                dv2 = dv * dv
+                if dv2 > 1.0:
+                    continue
+                for x in range(ww):
+                    c = 0
+                    for sx in range(n):
+                        du = (origins[k, 0] + (x + offs[sx]) - uv[k, 0]) / radii[k, 0]
+                        if du * du + dv2 <= 1.0:
+                            c += 1
+                    out[k, y, x] += np.float32(c)
+        for y in range(wh):
+            for x in range(ww):
+                out[k, y, x] /= nn
+    return out
+
+
+@nb.njit(**_JIT)
+def finish(image, read_noise, noise_read, y1, x1, shot_gain, noise_shot, y2, x2, saturation,
+           out):
+    """Noise, saturation and quantisation into ``out`` (H, W) uint8 or uint16:
+    ``rint(clip(image + read_noise·n₁ + √(max(image, 0)/shot_gain)·n₂, 0, saturation))``, in
+    float32, with ``n₁`` the window of ``noise_read`` at ``(y1, x1)`` and ``n₂`` that of
+    ``noise_shot`` at ``(y2, x2)``; a zero ``read_noise`` or ``shot_gain`` leaves its term
+    out. Row by row, one simple loop per operation (each vectorises)."""
+    h, w = image.shape
+    rn = np.float32(read_noise)
+    sg = np.float32(shot_gain)
+    sat = np.float32(saturation)
+    zero = np.float32(0.0)
+    tmp = np.empty(w, np.float32)
+    for y in range(h):
+        a = image[y]
+        o = out[y]
+        for x in range(w):
+            tmp[x] = a[x]
+        if read_noise > 0:
+            n1 = noise_read[y1 + y]
+            for x in range(w):
+                tmp[x] = tmp[x] + rn * n1[x1 + x]
+        if shot_gain > 0:
+            n2 = noise_shot[y2 + y]
+            for x in range(w):
+                v0 = a[x]
+                tmp[x] = tmp[x] + np.sqrt((v0 if v0 > zero else zero) / sg) * n2[x2 + x]
+        for x in range(w):
+            v = tmp[x]
+            v = zero if v < zero else v
+            tmp[x] = sat if v > sat else v
+        for x in range(w):
+            tmp[x] = np.rint(tmp[x])
+        for x in range(w):
+            o[x] = np.int32(tmp[x])
+    return out
+
+
+@nb.njit(**_JIT)
+def composite(image, cov, origins, depth_m, use_depth, z_front, x0i, y0i, led_peak, blend):
+    """LED coverage windows ``cov`` (M, wh, ww) at ``origins`` (M, 2) over ``image`` (H, W)
+    float32 whose pixel (0, 0) is field pixel ``(x0i, y0i)``: each window is clipped to the
+    image, hidden where the scene's ``depth_m`` (H, W) is nearer than the LED's front
+    ``z_front`` (M,) (if ``use_depth``), then either blended over the image ("over":
+    ``image += c·(led_peak - image)``, if ``blend``) or left masked in ``cov``."""
+    h, w = image.shape
+    m, wh, ww = cov.shape
+    pk = np.float32(led_peak)
+    for i in range(m):
+        x0, y0 = origins[i, 0] - x0i, origins[i, 1] - y0i
+        xa, ya = max(x0, 0), max(y0, 0)
+        xb, yb = min(x0 + ww, w), min(y0 + wh, h)
+        for y in range(ya, yb):
+            for x in range(xa, xb):
+                c = cov[i, y - y0, x - x0]
+                if use_depth and not depth_m[y, x] >= z_front[i]:
+                    c = np.float32(0.0)
+                if blend:
+                    image[y, x] = image[y, x] + c * (pk - image[y, x])
+                else:
+                    cov[i, y - y0, x - x0] = c
