@@ -69,84 +69,23 @@ def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
     screw = np.asarray(screw, dtype=float)
     if screw.shape[-1] != 6:
         raise ValueError(f"screw must have shape (..., 6), got {screw.shape}")
+    from . import _jit
+
     if screw.ndim == 1 and np.ndim(dt) == 0:
-        return _se3_exp_one(screw, float(dt))
+        return _jit.se3_exp_pair(np.ascontiguousarray(screw), float(dt))[0]
     dt = np.asarray(dt, dtype=float)
     lead = np.broadcast_shapes(screw.shape[:-1], dt.shape)
-    if screw.ndim == 2 and dt.ndim <= 1 and screw.shape[:-1] == lead:
-        return _se3_exp_many(screw, dt)
-    # any other shapes: broadcast, flatten, the same component-wise formulas
-    flat = np.broadcast_to(screw, (*lead, 6)).reshape(-1, 6)
-    out = _se3_exp_many(flat, np.broadcast_to(dt, lead).reshape(-1))
+    flat = np.ascontiguousarray(np.broadcast_to(screw, (*lead, 6)).reshape(-1, 6))
+    out = _jit.se3_exp_many(flat, np.ascontiguousarray(np.broadcast_to(dt, lead).reshape(-1)))
     return out.reshape(*lead, 4, 4)
-
-
-def _se3_entries(vx, vy, vz, wx, wy, wz, sin, cos, sqrt):
-    """The 12 entries of ``se3_exp`` (rotation rows, then translation) from the screw
-    components already multiplied by dt: ``R = I + A·K + B·K²``, ``t = (I + B·K + C·K²)·v``
-    with K = [w]x, K² = w wᵀ - |w|² I. Works on floats (``math``) and on arrays (``numpy``);
-    terms near θ = 0 use their series."""
-    t2 = wx * wx + wy * wy + wz * wz
-    theta = sqrt(t2)
-    if isinstance(theta, float):
-        if theta < 1e-4:
-            a, b, c = 1 - t2 / 6, 0.5 - t2 / 24, 1 / 6 - t2 / 120
-        else:
-            sn = sin(theta)
-            a, b, c = sn / theta, (1 - cos(theta)) / t2, (theta - sn) / (t2 * theta)
-    else:
-        a, b, c = _series(theta)
-    xy, xz, yz = wx * wy, wx * wz, wy * wz
-    d0, d1, d2 = wx * wx - t2, wy * wy - t2, wz * wz - t2
-    r = (1 + b * d0, b * xy - a * wz, b * xz + a * wy,
-         b * xy + a * wz, 1 + b * d1, b * yz - a * wx,
-         b * xz - a * wy, b * yz + a * wx, 1 + b * d2)
-    j = (1 + c * d0, c * xy - b * wz, c * xz + b * wy,
-         c * xy + b * wz, 1 + c * d1, c * yz - b * wx,
-         c * xz - b * wy, c * yz + b * wx, 1 + c * d2)
-    t = (j[0] * vx + j[1] * vy + j[2] * vz, j[3] * vx + j[4] * vy + j[5] * vz,
-         j[6] * vx + j[7] * vy + j[8] * vz)
-    return r, t
-
-
-def _se3_exp_one(screw: np.ndarray, dt: float) -> np.ndarray:
-    """:func:`se3_exp` of one screw (6,) and one ``dt``, on Python floats (the closed loop
-    calls it once per step; array overhead would dominate)."""
-    import math
-
-    r, t = _se3_entries(*(float(c) * dt for c in screw), math.sin, math.cos, math.sqrt)
-    return np.array([[r[0], r[1], r[2], t[0]], [r[3], r[4], r[5], t[1]],
-                     [r[6], r[7], r[8], t[2]], [0.0, 0.0, 0.0, 1.0]])
 
 
 def se3_exp_pair(screw: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """:func:`se3_exp` of one screw (6,) held ``dt`` s and its inverse (``next_from_prev``),
     both (4, 4), from one evaluation (the inverse of ``[R t]`` is ``[Rᵀ, -Rᵀt]``)."""
-    import math
+    from . import _jit
 
-    r, t = _se3_entries(*(float(c) * dt for c in screw), math.sin, math.cos, math.sqrt)
-    fwd = np.array([[r[0], r[1], r[2], t[0]], [r[3], r[4], r[5], t[1]],
-                    [r[6], r[7], r[8], t[2]], [0.0, 0.0, 0.0, 1.0]])
-    it = (-(r[0] * t[0] + r[3] * t[1] + r[6] * t[2]), -(r[1] * t[0] + r[4] * t[1] + r[7] * t[2]),
-          -(r[2] * t[0] + r[5] * t[1] + r[8] * t[2]))
-    inv = np.array([[r[0], r[3], r[6], it[0]], [r[1], r[4], r[7], it[1]],
-                    [r[2], r[5], r[8], it[2]], [0.0, 0.0, 0.0, 1.0]])
-    return fwd, inv
-
-
-def _se3_exp_many(screw: np.ndarray, dt: np.ndarray) -> np.ndarray:
-    """:func:`se3_exp` of (m, 6) screws, component by component on (m,) arrays."""
-    sdt = screw * dt[..., None] if np.ndim(dt) else screw * float(dt)
-    cols = [np.ascontiguousarray(sdt[:, i]) for i in range(6)]
-    r, t = _se3_entries(*cols, np.sin, np.cos, np.sqrt)
-    out = np.empty((len(screw), 4, 4))
-    flat = out.reshape(len(screw), 16)
-    for i, col in enumerate((0, 1, 2, 4, 5, 6, 8, 9, 10)):
-        flat[:, col] = r[i]
-    flat[:, 3], flat[:, 7], flat[:, 11] = t
-    flat[:, 12:15] = 0.0
-    flat[:, 15] = 1.0
-    return out
+    return _jit.se3_exp_pair(np.ascontiguousarray(screw, dtype=float), float(dt))
 
 
 def se3_log(prev_from_next: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:

@@ -34,6 +34,7 @@ _LED_FACES = np.stack([np.stack([np.zeros(8), np.zeros(8), _SIGNS[:, 2]], -1),
                        np.stack([_SIGNS[:, 0], np.zeros(8), np.zeros(8)], -1)], 1)
 _LED_FACES.setflags(write=False)
 _EDGE_SIGNS = [(int(sx), int(sz)) for sx, _, sz in _SIGNS]      # each LED's sides (±1)
+_EDGE_SIGNS_ARR = np.array(_EDGE_SIGNS, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -157,12 +158,17 @@ class LedCube:
         cam_from_cube : (..., 4, 4) pose(s) of the cube in the camera frame.
         cam : CameraIntrinsics of the image.
         """
+        if cube_from_cam is not None and np.ndim(cam_from_cube) == 2:
+            from ._jit import led_image_one  # one pose: the same tests, compiled
+
+            lo = -0.5 + margin_px
+            return led_image_one(np.ascontiguousarray(cam_from_cube, dtype=float),
+                                 np.ascontiguousarray(cube_from_cam, dtype=float), self.points,
+                                 _EDGE_SIGNS_ARR, self.edge_m / 2, cam.fx, cam.fy, cam.u0,
+                                 cam.v0, lo, cam.width - 0.5 - margin_px,
+                                 cam.height - 0.5 - margin_px)
         pc = self.points_in_camera(cam_from_cube)
         uv = cam.project(pc)
-        if pc.ndim == 2 and cube_from_cam is not None:      # one pose: the same tests, inline
-            ok = (uv >= -0.5 + margin_px) & (uv <= cam._hi - margin_px)
-            return uv, (pc[:, 2] > 0) & (self.facing_cos(cube_from_cam) > 0.0) \
-                & ok[:, 0] & ok[:, 1]
         vis = self.visible(cam_from_cube, cube_from_cam=cube_from_cam, points_cam=pc)
         return uv, vis & cam.in_image(uv, margin_px)
 

@@ -24,21 +24,19 @@ def _save(fig, path: Path) -> None:
     write_bytes_atomic(path, buf.getvalue())
 
 
-def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int]) -> list[Path]:
-    """Write the figures of :data:`FIGURES` for a :class:`~vsvision.experiment.loop.RunLog`.
-
-    ``size_px``: (width, height) of the field, px, for the image plot's axes.
-    """
+def _plt():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out_dir)
-    paths = []
-    t = log.t
-    colours = plt.get_cmap("tab10")(np.arange(8))
+    return plt
 
+
+def _fig_image(log, path: Path, title: str, size_px: tuple[int, int]) -> None:
+    """Fig. 4: features used (solid) and s* (dashed) in the image, px."""
+    plt = _plt()
+    colours = plt.get_cmap("tab10")(np.arange(8))
     fig, ax = plt.subplots(figsize=(7, 4))
     for i in range(8):
         ref = log.s_ref[:, i]
@@ -55,10 +53,14 @@ def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int]
     ax.set_ylabel("v (px)")
     ax.set_title(f"{title}: features used (solid) and s* (dashed)")
     ax.legend(fontsize=6, ncol=4, loc="lower center")
-    paths.append(out / "image_trajectories.png")
-    _save(fig, paths[-1])
+    _save(fig, path)
     plt.close(fig)
 
+
+def _fig_velocities(log, path: Path, title: str, size_px: tuple[int, int]) -> None:
+    """Fig. 5: applied vs desired camera screw over time, camera frame."""
+    plt = _plt()
+    t = log.t
     fig, axes = plt.subplots(3, 2, figsize=(9, 6), sharex=True)
     scale = np.array([1e3] * 3 + [180 / np.pi] * 3)
     for j in range(6):
@@ -71,10 +73,13 @@ def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int]
     axes[2, 1].set_xlabel("t (s)")
     fig.suptitle(f"{title}: camera velocity screw (camera frame)")
     fig.subplots_adjust(left=0.08, right=0.98, top=0.92, bottom=0.08, hspace=0.25, wspace=0.25)
-    paths.append(out / "velocities.png")
-    _save(fig, paths[-1])
+    _save(fig, path)
     plt.close(fig)
 
+
+def _fig_path(log, path: Path, title: str, size_px: tuple[int, int]) -> None:
+    """Fig. 7: the camera's path vs the desired one, world frame, cm, equal scales."""
+    plt = _plt()
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
     p, pr = log.pose[:, :3, 3] * 100, log.pose_ref[:, :3, 3] * 100
@@ -89,10 +94,14 @@ def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int]
     ax.set_zlabel("z (cm)")
     ax.legend(fontsize=7)
     ax.set_title(f"{title}: camera path (world frame)")
-    paths.append(out / "path_3d.png")
-    _save(fig, paths[-1])
+    _save(fig, path)
     plt.close(fig)
 
+
+def _fig_x1_x4(log, path: Path, title: str, size_px: tuple[int, int]) -> None:
+    """Fig. 8: X1 vs X1* and X4 vs X4* over time, px."""
+    plt = _plt()
+    t = log.t
     fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True)
     for col, led in enumerate((0, 3)):
         for row, (name, c) in enumerate((("u", 0), ("v", 1))):
@@ -105,25 +114,48 @@ def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int]
     axes[1, 1].set_xlabel("t (s)")
     fig.suptitle(f"{title}: X1 (upper right) and X4 (lower left) over time")
     fig.subplots_adjust(left=0.08, right=0.98, top=0.9, bottom=0.1, hspace=0.2, wspace=0.2)
-    paths.append(out / "x1_x4.png")
-    _save(fig, paths[-1])
+    _save(fig, path)
     plt.close(fig)
+
+
+_DRAW = {"image_trajectories.png": _fig_image, "velocities.png": _fig_velocities,
+         "path_3d.png": _fig_path, "x1_x4.png": _fig_x1_x4}
+
+
+def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int],
+                  names: list[str] | None = None) -> list[Path]:
+    """Write the figures of :data:`FIGURES` (or those ``names``) for a
+    :class:`~vsvision.experiment.loop.RunLog`, in :data:`FIGURES` order.
+
+    ``size_px``: (width, height) of the field, px, for the image plot's axes.
+    """
+    out = Path(out_dir)
+    paths = []
+    for name in FIGURES:
+        if names is None or name in names:
+            _DRAW[name](log, out / name, title, size_px)
+            paths.append(out / name)
     return paths
-
-
 
 
 _LOG_FIELDS = ("t", "s", "s_ref", "T", "T_ref", "pose", "pose_ref")
 
 
+#: How the figure process shares the work with a process it forks once matplotlib is
+#: imported (the figures' drawing times are about equal in pairs).
+_SPLIT = (("image_trajectories.png", "x1_x4.png"), ("velocities.png", "path_3d.png"))
+
+
 def _figure_child(conn) -> None:
     """The figure process: import matplotlib now (while the parent runs the loop), then draw
-    what the parent sends."""
+    what the parent sends — half the figures itself, half in a process it forks then (which
+    inherits the imported matplotlib: the two halves use both cores)."""
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot
+        from mpl_toolkits.mplot3d import Axes3D  # noqa: F401
     except Exception:
         pass
     try:
@@ -132,12 +164,25 @@ def _figure_child(conn) -> None:
         return
     if job is None:
         return
+    import os
     from types import SimpleNamespace
 
     try:
         arrays, out, title, size = job
-        paths = write_figures(SimpleNamespace(**arrays), out, title, size)
-        conn.send(("ok", [str(p) for p in paths]))
+        log = SimpleNamespace(**arrays)
+        pid = os.fork() if hasattr(os, "fork") else -1
+        if pid == 0:                                   # the helper: its half, then exit
+            code = 1
+            try:
+                write_figures(log, out, title, size, list(_SPLIT[1]))
+                code = 0
+            finally:
+                os._exit(code)
+        write_figures(log, out, title, size, list(_SPLIT[0]))
+        ok = pid > 0 and os.waitpid(pid, 0)[1] == 0
+        if not ok:
+            write_figures(log, out, title, size, list(_SPLIT[1]))
+        conn.send(("ok", [str(Path(out) / name) for name in FIGURES]))
     except Exception as exc:
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
 

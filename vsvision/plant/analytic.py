@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import CameraIntrinsics
-from ..geometry import invert_pose, se3_exp_pair
+from ..geometry import invert_pose
 from ..target import LedCube
 from . import StepReport
 
@@ -60,7 +60,7 @@ class AnalyticPlant:
 
     def reset(self, world_from_cam: np.ndarray) -> None:
         """Place the camera at ``world_from_cam`` (4, 4); time restarts at 0."""
-        self._pose = np.array(world_from_cam, dtype=float)
+        self._pose = np.array(world_from_cam, dtype=float)     # updated in place by step()
         # kept alongside the pose so that a measurement needs no inversion
         self._cube_from_cam = self._cube_from_world @ self._pose
         self._cam_from_cube = invert_pose(self._cube_from_cam)
@@ -68,29 +68,18 @@ class AnalyticPlant:
 
     @property
     def world_from_cam(self) -> np.ndarray:
-        """True camera pose (4, 4)."""
-        return self._pose
+        """True camera pose (4, 4) (a copy: the plant updates its own in place)."""
+        return self._pose.copy()
 
     def step(self, screw: np.ndarray, dt: float) -> StepReport:
         """Hold the camera screw (6,) (m/s, rad/s, camera frame) for ``dt`` s."""
-        screw = np.asarray(screw, dtype=float)
-        vx, vy, vz, wx, wy, wz = screw.tolist()
-        r = self._pose[:3, :3].tolist()                 # the world-frame linear velocity
-        lin = max(abs(r[0][0] * vx + r[0][1] * vy + r[0][2] * vz),
-                  abs(r[1][0] * vx + r[1][1] * vy + r[1][2] * vz),
-                  abs(r[2][0] * vx + r[2][1] * vy + r[2][2] * vz))
-        ratio = max(lin * self._inv_limits[0], max(abs(wx), abs(wy), abs(wz))
-                    * self._inv_limits[3])
-        rep = _UNSATURATED
-        if ratio > 1.0:
-            screw = screw / ratio
-            rep = StepReport(velocity_saturated=True, scale=1.0 / ratio)
-        step, back = se3_exp_pair(screw, dt)          # prev_from_next and its inverse
-        self._pose = self._pose @ step
-        self._cube_from_cam = self._cube_from_cam @ step
-        self._cam_from_cube = back @ self._cam_from_cube
+        from .. import _jit
+
+        scale = _jit.analytic_step(self._pose, self._cube_from_cam, self._cam_from_cube,
+                                   np.ascontiguousarray(screw, dtype=float), float(dt),
+                                   self._inv_limits[0], self._inv_limits[3])
         self.time_s += dt
-        return rep
+        return _UNSATURATED if scale == 1.0 else StepReport(velocity_saturated=True, scale=scale)
 
     def _noise(self) -> np.ndarray:
         """The next (8, 2) noise draw, px: drawn in blocks (the same stream as one draw per
@@ -120,9 +109,7 @@ class AnalyticPlant:
                 if i >= 0 and vis[i] and d[i] < self.gate_px:
                     uv[i] = p
             vis = vis & ~faults.hidden
-        uv = uv + noise
-        uv[~vis] = np.nan
-        return uv
+        return np.where(vis[:, None], uv + noise, np.nan)
 
 
 __all__ = ["AnalyticPlant"]
