@@ -29,10 +29,11 @@ def test_se3_pair_is_the_matrix_exponential_and_its_inverse(screw, dt):
 
 
 @given(arrays(float, (5, 6), elements=finite), arrays(float, 5, elements=st.floats(0, 1)))
-def test_se3_many_is_one_at_a_time(screws, dts):
-    many = _jit.se3_exp_many(screws, dts)
-    assert np.array_equal(many, np.stack([_jit.se3_exp_pair(s, d)[0]
-                                          for s, d in zip(screws, dts, strict=True)]))
+def test_se3_of_arrays_is_the_compiled_one_at_a_time(screws, dts):
+    """One source of the entries (geometry.se3_entries): numpy on arrays, numba per screw."""
+    many = se3_exp(screws, dts)
+    one = np.stack([_jit.se3_exp_pair(s, d)[0] for s, d in zip(screws, dts, strict=True)])
+    assert many == pytest.approx(one, abs=1e-12)
 
 
 @given(arrays(float, 6, elements=finite), st.floats(0.01, 2.0), st.floats(0.01, 2.0))

@@ -13,14 +13,19 @@ import math
 import numba as nb
 import numpy as np
 
+from .geometry import se3_entries
+
 _JIT = {"cache": True, "nogil": True}
+
+
+_entries = nb.njit(**_JIT)(se3_entries)
 
 
 @nb.njit(**_JIT)
 def _se3_into(vx, vy, vz, wx, wy, wz, fwd, inv):
     """``prev_from_next = exp([v, w])`` (the twist already multiplied by dt) into ``fwd`` and
-    its inverse into ``inv``, both (4, 4): ``R = I + A·K + B·K²``, ``t = (I + B·K + C·K²)·v``
-    with K = [w]x, K² = w wᵀ - |w|² I (the series of A, B, C below θ = 1e-4)."""
+    its inverse into ``inv``, both (4, 4) (:func:`vsvision.geometry.se3_entries`; the series
+    of A, B, C below θ = 1e-4)."""
     t2 = wx * wx + wy * wy + wz * wz
     theta = math.sqrt(t2)
     if theta < 1e-4:
@@ -28,17 +33,7 @@ def _se3_into(vx, vy, vz, wx, wy, wz, fwd, inv):
     else:
         sn = math.sin(theta)
         a, b, c = sn / theta, (1 - math.cos(theta)) / t2, (theta - sn) / (t2 * theta)
-    xy, xz, yz = wx * wy, wx * wz, wy * wz
-    d0, d1, d2 = wx * wx - t2, wy * wy - t2, wz * wz - t2
-    r0, r1, r2 = 1 + b * d0, b * xy - a * wz, b * xz + a * wy
-    r3, r4, r5 = b * xy + a * wz, 1 + b * d1, b * yz - a * wx
-    r6, r7, r8 = b * xz - a * wy, b * yz + a * wx, 1 + b * d2
-    j0, j1, j2 = 1 + c * d0, c * xy - b * wz, c * xz + b * wy
-    j3, j4, j5 = c * xy + b * wz, 1 + c * d1, c * yz - b * wx
-    j6, j7, j8 = c * xz - b * wy, c * yz + b * wx, 1 + c * d2
-    tx = j0 * vx + j1 * vy + j2 * vz
-    ty = j3 * vx + j4 * vy + j5 * vz
-    tz = j6 * vx + j7 * vy + j8 * vz
+    r0, r1, r2, r3, r4, r5, r6, r7, r8, tx, ty, tz = _entries(vx, vy, vz, wx, wy, wz, a, b, c)
     fwd[0, 0], fwd[0, 1], fwd[0, 2], fwd[0, 3] = r0, r1, r2, tx
     fwd[1, 0], fwd[1, 1], fwd[1, 2], fwd[1, 3] = r3, r4, r5, ty
     fwd[2, 0], fwd[2, 1], fwd[2, 2], fwd[2, 3] = r6, r7, r8, tz
@@ -50,19 +45,6 @@ def _se3_into(vx, vy, vz, wx, wy, wz, fwd, inv):
     inv[1, 3] = -(r1 * tx + r4 * ty + r7 * tz)
     inv[2, 3] = -(r2 * tx + r5 * ty + r8 * tz)
     inv[3, 0], inv[3, 1], inv[3, 2], inv[3, 3] = 0.0, 0.0, 0.0, 1.0
-
-
-@nb.njit(**_JIT)
-def se3_exp_many(screw, dt):
-    """``se3_exp`` of screws (m, 6) held dt (m,) s → (m, 4, 4) ``prev_from_next``."""
-    m = screw.shape[0]
-    out = np.empty((m, 4, 4))
-    inv = np.empty((4, 4))
-    for i in range(m):
-        h = dt[i]
-        _se3_into(screw[i, 0] * h, screw[i, 1] * h, screw[i, 2] * h, screw[i, 3] * h,
-                  screw[i, 4] * h, screw[i, 5] * h, out[i], inv)
-    return out
 
 
 @nb.njit(**_JIT)

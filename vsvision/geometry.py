@@ -69,15 +69,41 @@ def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
     screw = np.asarray(screw, dtype=float)
     if screw.shape[-1] != 6:
         raise ValueError(f"screw must have shape (..., 6), got {screw.shape}")
-    from . import _jit
-
     if screw.ndim == 1 and np.ndim(dt) == 0:
+        from . import _jit  # one screw: the compiled kernel
+
         return _jit.se3_exp_pair(np.ascontiguousarray(screw), float(dt))[0]
+    # arrays: the same entries, component-wise on (m,) arrays
     dt = np.asarray(dt, dtype=float)
     lead = np.broadcast_shapes(screw.shape[:-1], dt.shape)
-    flat = np.ascontiguousarray(np.broadcast_to(screw, (*lead, 6)).reshape(-1, 6))
-    out = _jit.se3_exp_many(flat, np.ascontiguousarray(np.broadcast_to(dt, lead).reshape(-1)))
+    flat = np.broadcast_to(screw, (*lead, 6)).reshape(-1, 6) \
+        * np.broadcast_to(dt, lead).reshape(-1, 1)
+    w = [np.ascontiguousarray(flat[:, i]) for i in range(3, 6)]
+    a, b, c = _series(np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]))
+    e = se3_entries(*(np.ascontiguousarray(flat[:, i]) for i in range(3)), *w, a, b, c)
+    out = np.empty((len(flat), 16))
+    for i, col in enumerate((0, 1, 2, 4, 5, 6, 8, 9, 10, 3, 7, 11)):
+        out[:, col] = e[i]
+    out[:, 12:15] = 0.0
+    out[:, 15] = 1.0
     return out.reshape(*lead, 4, 4)
+
+
+def se3_entries(vx, vy, vz, wx, wy, wz, a, b, c):
+    """The 12 entries of ``se3_exp`` (rotation rows, then translation) from the twist already
+    multiplied by dt and ``A = sin θ/θ``, ``B = (1 - cos θ)/θ²``, ``C = (θ - sin θ)/θ³``:
+    ``R = I + A·K + B·K²``, ``t = (I + B·K + C·K²)·v`` with K = [w]x, K² = w wᵀ - |w|² I.
+    Arithmetic only: on floats, arrays, and compiled by numba (``vsvision._jit``)."""
+    t2 = wx * wx + wy * wy + wz * wz
+    xy, xz, yz = wx * wy, wx * wz, wy * wz
+    d0, d1, d2 = wx * wx - t2, wy * wy - t2, wz * wz - t2
+    j0, j1, j2 = 1 + c * d0, c * xy - b * wz, c * xz + b * wy
+    j3, j4, j5 = c * xy + b * wz, 1 + c * d1, c * yz - b * wx
+    j6, j7, j8 = c * xz - b * wy, c * yz + b * wx, 1 + c * d2
+    return (1 + b * d0, b * xy - a * wz, b * xz + a * wy,
+            b * xy + a * wz, 1 + b * d1, b * yz - a * wx,
+            b * xz - a * wy, b * yz + a * wx, 1 + b * d2,
+            j0 * vx + j1 * vy + j2 * vz, j3 * vx + j4 * vy + j5 * vz, j6 * vx + j7 * vy + j8 * vz)
 
 
 def se3_exp_pair(screw: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -38,7 +38,6 @@ from ..errors import ConfigError
 from ..geometry import invert_pose, se3_log
 from ..plant.latency import DelayLine
 from ..reference.features import feature_reference
-from ..vision.label import solve_pose
 from .setup import Setup
 
 
@@ -366,6 +365,8 @@ class TrackingController:
         if self._pose_t == t_e:
             return self._pose_z
         ok = np.isfinite(uv_m).all(axis=1)
+        from ..vision.label import solve_pose
+
         pose = solve_pose(np.flatnonzero(ok), uv_m[ok], self.setup.cube, self.plan.cam,
                           refine=True, guess=self._pose) if ok.sum() >= 4 else None
         self._pose_t, self._pose = t_e, pose
