@@ -58,14 +58,16 @@ def field_stats_u8(image):
         for x in range(0, w, 16):
             hs[image[y, x]] += 1
             ns += 1
-    hd = np.zeros(256, np.int64)
+    # four interleaved histograms: consecutive increments do not wait on each other
+    h4 = np.zeros((4, 256), np.int64)
     nd = 0
     cw = min(w, 256)
     for y in range(4, h, 16):
         row = image[y]
         for x in range(cw - 1):
-            hd[abs(np.int64(row[x + 1]) - np.int64(row[x]))] += 1
-            nd += 1
+            h4[x & 3, abs(np.int64(row[x + 1]) - np.int64(row[x]))] += 1
+        nd += cw - 1
+    hd = h4[0] + h4[1] + h4[2] + h4[3]
     med = _kth_hist(hd, nd // 2) if nd else 0.0
     return rowmax, np.float64(rowmax.max()), _kth_hist(hs, ns // 2), med
 
@@ -254,26 +256,30 @@ def _step_weights(win, level, peak):
 
 
 @nb.njit(**_JIT)
-def measure_window(image, x0, y0, wh, ww, threshold, noise_sigma, out, k):
+def measure_window(image, x0, y0, wh, ww, threshold, noise_sigma, out, k, win):
     """Background-subtracted intensity centroid of one window (see
     :func:`vsvision.vision.detect.measure_windows`); writes row ``k`` of ``out`` (K, 8):
-    ``u, v, area, peak, contrast, σuu, σvv, σuv``."""
-    win = np.empty((wh, ww))
-    s = 0.0
-    s2 = 0.0
-    nring = 0
+    ``u, v, area, peak, contrast, σuu, σvv, σuv``. ``win``: scratch, at least (wh, ww)."""
     peak = -np.inf
     for y in range(wh):
         row = image[y0 + y]
+        wrow = win[y]
         for x in range(ww):
             p = np.float64(row[x0 + x])
-            win[y, x] = p
-            if p > peak:
-                peak = p
-            if y == 0 or y == wh - 1 or x == 0 or x == ww - 1:
-                s += p
-                s2 += p * p
-                nring += 1
+            wrow[x] = p
+            peak = p if p > peak else peak
+    # the outer ring: top and bottom rows, then the columns between them
+    s = 0.0
+    s2 = 0.0
+    for x in range(ww):
+        a, b = win[0, x], win[wh - 1, x]
+        s += a + b
+        s2 += a * a + b * b
+    for y in range(1, wh - 1):
+        a, b = win[y, 0], win[y, ww - 1]
+        s += a + b
+        s2 += a * a + b * b
+    nring = 2 * (wh + ww) - 4
     bg = s / nring
     var = max(s2 / nring - bg * bg, 0.0)
     flat = np.sqrt(var) <= 2.0 * noise_sigma + 1.0
@@ -281,29 +287,39 @@ def measure_window(image, x0, y0, wh, ww, threshold, noise_sigma, out, k):
     lev = bg + 0.5 * contrast if np.isnan(threshold) else threshold
     level = max(0.015 * contrast, 4.0 * noise_sigma)
     area = 0
-    for y in range(wh):
-        for x in range(ww):
-            if win[y, x] > lev:
-                area += 1
-    if not flat:
-        wts = _step_weights(win, level, peak)
     m0 = m1 = m2 = m3 = m4 = m5 = 0.0
-    for y in range(wh):
-        for x in range(ww):
-            if flat:
-                wgt = win[y, x] - bg
-                if not wgt > level:
-                    continue
-            else:
+    if flat:
+        # weights: the excess over the ring's mean, where it is above the support level
+        for y in range(wh):
+            wrow = win[y]
+            for x in range(ww):
+                p = wrow[x]
+                if p > lev:
+                    area += 1
+                if p - bg > level:
+                    wgt = p - bg
+                    m0 += wgt
+                    m1 += wgt * x
+                    m2 += wgt * y
+                    m3 += wgt * x * x
+                    m4 += wgt * y * y
+                    m5 += wgt * x * y
+    else:
+        for y in range(wh):
+            for x in range(ww):
+                if win[y, x] > lev:
+                    area += 1
+        wts = _step_weights(win[:wh, :ww], level, peak)
+        for y in range(wh):
+            for x in range(ww):
                 wgt = wts[y, x]
-                if wgt == 0.0:
-                    continue
-            m0 += wgt
-            m1 += wgt * x
-            m2 += wgt * y
-            m3 += wgt * x * x
-            m4 += wgt * y * y
-            m5 += wgt * x * y
+                if wgt != 0.0:
+                    m0 += wgt
+                    m1 += wgt * x
+                    m2 += wgt * y
+                    m3 += wgt * x * x
+                    m4 += wgt * y * y
+                    m5 += wgt * x * y
     if m0 > 0:
         cu, cv = m1 / m0, m2 / m0
         out[k, 0] = x0 + cu
@@ -324,9 +340,10 @@ def measure_windows(image, origins, wh, ww, threshold, noise_sigma):
     """:func:`measure_window` over ``origins`` (K, 2) → (K, 8)."""
     k = origins.shape[0]
     out = np.empty((k, 8))
+    win = np.empty((wh, ww))
     for i in range(k):
         measure_window(image, origins[i, 0], origins[i, 1], wh, ww, threshold, noise_sigma,
-                       out, i)
+                       out, i, win)
     return out
 
 
@@ -411,6 +428,7 @@ def track_kernel(image, predicted, wh, ww, noise_sigma, min_contrast, max_offset
     uv = np.empty((mm, 2))
     quality = np.full(mm, _OK, np.int8)
     cx, cy = (ww - 1) / 2, (wh - 1) / 2
+    win = np.empty((wh, ww))
     for i in range(mm):
         pu, pv = predicted[i, 0], predicted[i, 1]
         valid = np.isfinite(pu) and np.isfinite(pv)
@@ -421,7 +439,7 @@ def track_kernel(image, predicted, wh, ww, noise_sigma, min_contrast, max_offset
         for attempt in range(2):
             wx, wy = np.int64(np.rint(pu - cx)), np.int64(np.rint(pv - cy))
             ox, oy = min(max(wx, 0), w - ww), min(max(wy, 0), h - wh)
-            measure_window(image, ox, oy, wh, ww, np.nan, noise_sigma, out, i)
+            measure_window(image, ox, oy, wh, ww, np.nan, noise_sigma, out, i, win)
             shifted = ox != wx or oy != wy
             du, dv = abs(out[i, 0] - (ox + cx)), abs(out[i, 1] - (oy + cy))
             off = np.nan if np.isnan(du) or np.isnan(dv) else max(du, dv)

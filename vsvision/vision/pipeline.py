@@ -118,11 +118,13 @@ def usable_blobs(blobs: Blobs, predicted: np.ndarray, gate_px: float) -> np.ndar
 def result_rows(res: FieldResult) -> list[tuple]:
     """CSV rows (see :data:`CSV_COLUMNS`) of one image's result: blobs, then missing LEDs."""
     b = res.blobs
-    rows = [(res.frame, res.field, i.item(), f"{u:.4f}", f"{v:.4f}", f"{a:g}", f"{p:g}",
-             QUALITY_NAMES[q]) for i, (u, v), a, p, q in zip(res.ids, b.uv, b.area, b.peak,
-                                                             b.quality, strict=True)]
-    rows += [(res.frame, res.field, i.item(), "", "", "", "", QUALITY_NAMES[MISSING])
-             for i in res.missing]
+    # Python numbers format several times faster than numpy scalars
+    rows = [(res.frame, res.field, i, f"{u:.4f}", f"{v:.4f}", f"{a:g}", f"{p:g}",
+             QUALITY_NAMES[q]) for i, (u, v), a, p, q in zip(
+                 res.ids.tolist(), b.uv.tolist(), b.area.tolist(), b.peak.tolist(),
+                 b.quality.tolist(), strict=True)]
+    rows += [(res.frame, res.field, i, "", "", "", "", QUALITY_NAMES[MISSING])
+             for i in res.missing.tolist()]
     return rows
 
 
