@@ -85,7 +85,9 @@ def _read_video(path: Path) -> Iterator[tuple[str, np.ndarray]]:
 
 def _read_stack(path: Path) -> Iterator[tuple[str, np.ndarray]]:
     try:
-        arr = np.load(path, allow_pickle=False)
+        # .npy: memory-mapped, so a long recording is read field by field, never all at once
+        arr = np.load(path, allow_pickle=False,
+                      mmap_mode="r" if path.suffix.lower() == ".npy" else None)
     except (OSError, ValueError, EOFError) as exc:
         raise InputError(f"{path}: not a readable numpy file: {exc}") from None
     if isinstance(arr, np.lib.npyio.NpzFile):
