@@ -169,3 +169,25 @@ def test_full_render_over_the_cube_region_equals_a_whole_field_render(world, set
                 world._cube_region = keep
             assert np.array_equal(a, b)
             assert roi is None or roi[2] * roi[3] < 512 * 256
+
+
+def test_full_render_split_with_the_helper_process_is_pixel_identical(setup):
+    """A full-fidelity field rendered half by a forked helper equals the field rendered by
+    one process; a helper that dies is replaced by rendering alone, with the same pixels."""
+    a = setup.make_world(np.random.default_rng(3), parallel=True)
+    b = setup.make_world(np.random.default_rng(3), parallel=False)
+    a.fast = b.fast = False
+    try:
+        rng = np.random.default_rng(8)
+        for pose in poses_around_start(setup, rng, 4):
+            for parity in ("even", "odd"):
+                assert np.array_equal(a.render_field(parity, pose), b.render_field(parity, pose))
+        assert a._helper is not None and a.parallel
+        a._helper._proc.kill()
+        a._helper._proc.join()
+        pose = setup.world_from_cam0
+        assert np.array_equal(a.render_field("even", pose), b.render_field("even", pose))
+        assert not a.parallel and a._helper is None
+    finally:
+        a.close()
+        b.close()

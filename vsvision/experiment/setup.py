@@ -47,8 +47,9 @@ class Setup:
         t = self.cfg.timing
         return int(round(t.duration_s / t.frame_period_s)) + 1
 
-    def make_world(self, rng: np.random.Generator):
-        """The PyBullet world at the start pose (imports pybullet)."""
+    def make_world(self, rng: np.random.Generator, parallel: bool | None = None):
+        """The PyBullet world at the start pose (imports pybullet); ``parallel``: see
+        :class:`vsvision.plant.pybullet_world.PyBulletWorld`."""
         from ..plant.pybullet_world import PyBulletWorld
         from ..plant.sensor import SensorModel
 
@@ -59,7 +60,7 @@ class Setup:
         world = PyBulletWorld(self.urdf, self.effector_from_cam, self.cube, self.world_from_cube,
                               self.camera, sensor, rng, sub, fast=s.fast,
                               max_prismatic_m_s=r.max_prismatic_m_s,
-                              max_revolute_rad_s=r.max_revolute_rad_s)
+                              max_revolute_rad_s=r.max_revolute_rad_s, parallel=parallel)
         try:
             world.reset(self.world_from_cam0)
         except ConfigError as exc:

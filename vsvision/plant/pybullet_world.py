@@ -25,6 +25,7 @@ from ..target import LedCube
 from . import StepReport
 from . import _kernels as _k
 from .kinematics import Chain, gantry_ik
+from .render_helper import _render
 from .sensor import NoiseSource, SensorModel, composite_leds, finish
 
 NEAR_M, FAR_M = 0.05, 5.0
@@ -33,6 +34,8 @@ NEAR_M, FAR_M = 0.05, 5.0
 #: tracker's 15×11 window around a prediction up to 3 px off).
 ROI_PAD_PX = 5
 ROI_MIN_HALF_PX = (10, 8)
+#: Regions of at least this many pixels are split with the render helper (when parallel).
+PARALLEL_MIN_PX = 12000
 
 
 def projection_matrix(cam: CameraIntrinsics, near: float = NEAR_M, far: float = FAR_M,
@@ -90,13 +93,20 @@ class PyBulletWorld:
     fast : render the scene only in regions of interest around the LEDs in view.
     max_prismatic_m_s, max_revolute_rad_s : joint velocity limits replacing the URDF's
         (None: the URDF's).
+    parallel : a full-fidelity field is split between this process and a forked helper
+        (:mod:`.render_helper`; pixel-identical); ``None``: when two or more cores are usable.
     """
 
     def __init__(self, urdf: Path, effector_from_cam: np.ndarray, cube: LedCube,
                  world_from_cube: np.ndarray, field_cam: CameraIntrinsics, sensor: SensorModel,
                  rng: np.random.Generator, substep_s: float = 0.005, fast: bool = False,
                  max_prismatic_m_s: float | None = None,
-                 max_revolute_rad_s: float | None = None) -> None:
+                 max_revolute_rad_s: float | None = None, parallel: bool | None = None) -> None:
+        import os
+
+        self.parallel = len(os.sched_getaffinity(0)) >= 2 if parallel is None and \
+            hasattr(os, "sched_getaffinity") else bool(parallel)
+        self._helper = None
         self.cube, self.world_from_cube = cube, np.asarray(world_from_cube, dtype=float)
         self.cube_from_world = invert_pose(self.world_from_cube)
         self.field_cams = {"even": field_cam, "odd": field_cam.other_field("even")}
@@ -148,7 +158,8 @@ class PyBulletWorld:
 
     # ---- state ----------------------------------------------------------------------------
     def close(self) -> None:
-        """Disconnect from PyBullet."""
+        """Stop the render helper and disconnect from PyBullet."""
+        self._close_helper()
         if self.cid is not None and pb.isConnected(self.cid):
             pb.disconnect(self.cid)
         self.cid = None
@@ -255,14 +266,47 @@ class PyBulletWorld:
         OpenGL ``view`` matrix into ``grey`` (grey levels) and ``depth`` (m), (H, W) float32
         (a region renders pixel-identically to the same crop of a full render)."""
         x0, y0, w, h = roi
-        _, _, rgb, buf, _ = pb.getCameraImage(
-            w, h, view, projection_matrix(cam, roi=roi),
-            renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0,
-            lightAmbientCoeff=1.0, lightDiffuseCoeff=0.0, lightSpecularCoeff=0.0,
-            physicsClientId=self.cid)
-        rgba = np.asarray(rgb, dtype=np.uint8).reshape(h, w, 4)
-        buf = np.asarray(buf, dtype=np.float32).reshape(h, w)
+        rgba, buf = _render(self.cid, view, projection_matrix(cam, roi=roi), w, h)
         _k.paste_scene(rgba, buf, grey, depth, x0, y0, NEAR_M, FAR_M)
+
+    def _render_split(self, cam: CameraIntrinsics, view: list, roi: tuple[int, int, int, int],
+                      grey: np.ndarray, depth: np.ndarray) -> None:
+        """:meth:`_render_region`, the region's lower half rendered by the helper process
+        meanwhile (large regions, when :attr:`parallel`); alone if the helper fails."""
+        x0, y0, w, h = roi
+        helper = self._get_helper() if w * h >= PARALLEL_MIN_PX and h >= 32 else None
+        if helper is None:
+            self._render_region(cam, view, roi, grey, depth)
+            return
+        top, bottom = (x0, y0, w, h // 2), (x0, y0 + h // 2, w, h - h // 2)
+        try:
+            helper.submit(view, projection_matrix(cam, roi=bottom), bottom[2], bottom[3])
+            self._render_region(cam, view, top, grey, depth)
+            rgba, buf = helper.collect()
+            _k.paste_scene(rgba, buf, grey, depth, bottom[0], bottom[1], NEAR_M, FAR_M)
+            del rgba, buf                          # views into the shared memory
+        except RuntimeError:
+            self._close_helper()
+            self.parallel = False
+            self._render_region(cam, view, roi, grey, depth)
+
+    def _get_helper(self):
+        if not self.parallel:
+            return None
+        if self._helper is None:
+            from .render_helper import RegionHelper
+
+            try:
+                h, w = self.field_cams["even"].shape
+                self._helper = RegionHelper(self.cid, h * w)
+            except Exception:       # no fork, no shared memory, or a daemonic process
+                self.parallel = False
+        return self._helper
+
+    def _close_helper(self) -> None:
+        if getattr(self, "_helper", None) is not None:
+            self._helper.close()
+            self._helper = None
 
     def _cube_region(self, cam: CameraIntrinsics,
                      cam_from_cube: np.ndarray) -> tuple[int, int, int, int] | None:
@@ -318,7 +362,7 @@ class PyBulletWorld:
             # Full fidelity: every pixel of the scene, rendered over the cube's image only.
             roi = self._cube_region(cam, cam_from_cube)
             if roi is not None:
-                self._render_region(cam, view, roi, img, depth)
+                self._render_split(cam, view, roi, img, depth)
         else:
             # Regions of interest: the scene is rendered only around the LEDs drawn (a black
             # field elsewhere); the LEDs are then composited as in a full render.
