@@ -30,7 +30,8 @@ def test_import_is_light():
 def test_only_the_plant_imports_pybullet():
     users = {p.relative_to(PKG).as_posix() for p in PKG.rglob("*.py")
              if any(m.split(".")[0] == "pybullet" for m in imported_modules(p))}
-    assert users == {"plant/pybullet_world.py"}
+    # the PyBullet world and its render helper, both in the plant subpackage
+    assert users == {"plant/pybullet_world.py", "plant/render_helper.py"}
 
 
 def test_core_never_imports_experiment_cli_or_plotting():
