@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import write_bytes_atomic
+from ..io import stop_child, write_bytes_atomic
 
 FIGURES = {
     "image_trajectories.png": "measured and reference feature trajectories in the image (Fig. 4)",
@@ -224,16 +224,8 @@ class FigureWorker:
         """Stop the figure process (if it is still waiting)."""
         if self._proc is not None:
             try:
-                if self._proc.is_alive():
-                    try:
-                        self._conn.send(None)
-                    except (OSError, BrokenPipeError):
-                        pass
-                    self._proc.join(timeout=2.0)
-                if self._proc.is_alive():
-                    self._proc.terminate()
+                stop_child(self._proc, self._conn)
             finally:
-                self._conn.close()
                 self._proc = None
 
 

@@ -16,6 +16,8 @@ from multiprocessing import shared_memory
 import numpy as np
 import pybullet as pb
 
+from ..io import stop_child
+
 
 def _render(cid: int, view: list, proj: list, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
     """RGBA (h, w, 4) uint8 and OpenGL depth buffer (h, w) float32 of one region."""
@@ -102,14 +104,7 @@ class RegionHelper:
         """Stop the helper and free the shared memory."""
         if self._proc is None:
             return
-        try:
-            self._conn.send(None)
-        except (OSError, BrokenPipeError):
-            pass
-        self._proc.join(timeout=2.0)
-        if self._proc.is_alive():
-            self._proc.terminate()
-        self._conn.close()
+        stop_child(self._proc, self._conn)
         self._shm.close()
         try:
             self._shm.unlink()

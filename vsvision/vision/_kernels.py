@@ -256,10 +256,10 @@ def _step_weights(win, level, peak):
 
 
 @nb.njit(**_JIT)
-def measure_window(image, x0, y0, wh, ww, threshold, noise_sigma, out, k, win):
+def measure_window(image, x0, y0, wh, ww, threshold, noise_sigma, out, k, win, scratch):
     """Background-subtracted intensity centroid of one window (see
     :func:`vsvision.vision.detect.measure_windows`); writes row ``k`` of ``out`` (K, 8):
-    ``u, v, area, peak, contrast, σuu, σvv, σuv``. ``win``: scratch, at least (wh, ww)."""
+    ``u, v, area, peak, contrast, σuu, σvv, σuv``. ``win``, ``scratch``: (wh, ww) buffers."""
     peak = -np.inf
     for y in range(wh):
         row = image[y0 + y]
@@ -287,39 +287,35 @@ def measure_window(image, x0, y0, wh, ww, threshold, noise_sigma, out, k, win):
     lev = bg + 0.5 * contrast if np.isnan(threshold) else threshold
     level = max(0.015 * contrast, 4.0 * noise_sigma)
     area = 0
-    m0 = m1 = m2 = m3 = m4 = m5 = 0.0
     if flat:
         # weights: the excess over the ring's mean, where it is above the support level
+        wts = scratch
         for y in range(wh):
-            wrow = win[y]
+            wrow, trow = win[y], wts[y]
             for x in range(ww):
                 p = wrow[x]
                 if p > lev:
                     area += 1
-                if p - bg > level:
-                    wgt = p - bg
-                    m0 += wgt
-                    m1 += wgt * x
-                    m2 += wgt * y
-                    m3 += wgt * x * x
-                    m4 += wgt * y * y
-                    m5 += wgt * x * y
+                d = p - bg
+                trow[x] = d if d > level else 0.0
     else:
         for y in range(wh):
             for x in range(ww):
                 if win[y, x] > lev:
                     area += 1
-        wts = _step_weights(win[:wh, :ww], level, peak)
-        for y in range(wh):
-            for x in range(ww):
-                wgt = wts[y, x]
-                if wgt != 0.0:
-                    m0 += wgt
-                    m1 += wgt * x
-                    m2 += wgt * y
-                    m3 += wgt * x * x
-                    m4 += wgt * y * y
-                    m5 += wgt * x * y
+        wts = _step_weights(win, level, peak)
+    m0 = m1 = m2 = m3 = m4 = m5 = 0.0
+    for y in range(wh):
+        trow = wts[y]
+        for x in range(ww):
+            wgt = trow[x]
+            if wgt != 0.0:
+                m0 += wgt
+                m1 += wgt * x
+                m2 += wgt * y
+                m3 += wgt * x * x
+                m4 += wgt * y * y
+                m5 += wgt * x * y
     if m0 > 0:
         cu, cv = m1 / m0, m2 / m0
         out[k, 0] = x0 + cu
@@ -341,9 +337,10 @@ def measure_windows(image, origins, wh, ww, threshold, noise_sigma):
     k = origins.shape[0]
     out = np.empty((k, 8))
     win = np.empty((wh, ww))
+    scratch = np.empty((wh, ww))
     for i in range(k):
         measure_window(image, origins[i, 0], origins[i, 1], wh, ww, threshold, noise_sigma,
-                       out, i, win)
+                       out, i, win, scratch)
     return out
 
 
@@ -429,6 +426,7 @@ def track_kernel(image, predicted, wh, ww, noise_sigma, min_contrast, max_offset
     quality = np.full(mm, _OK, np.int8)
     cx, cy = (ww - 1) / 2, (wh - 1) / 2
     win = np.empty((wh, ww))
+    scratch = np.empty((wh, ww))
     for i in range(mm):
         pu, pv = predicted[i, 0], predicted[i, 1]
         valid = np.isfinite(pu) and np.isfinite(pv)
@@ -439,7 +437,7 @@ def track_kernel(image, predicted, wh, ww, noise_sigma, min_contrast, max_offset
         for attempt in range(2):
             wx, wy = np.int64(np.rint(pu - cx)), np.int64(np.rint(pv - cy))
             ox, oy = min(max(wx, 0), w - ww), min(max(wy, 0), h - wh)
-            measure_window(image, ox, oy, wh, ww, np.nan, noise_sigma, out, i, win)
+            measure_window(image, ox, oy, wh, ww, np.nan, noise_sigma, out, i, win, scratch)
             shifted = ox != wx or oy != wy
             du, dv = abs(out[i, 0] - (ox + cx)), abs(out[i, 1] - (oy + cy))
             off = np.nan if np.isnan(du) or np.isnan(dv) else max(du, dv)
