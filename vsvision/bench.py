@@ -52,6 +52,15 @@ def _vision(repeat: int) -> Iterator[tuple[str, float]]:
         lab.update(b.uv)
 
     yield "detect + label from prediction (Hungarian) 4 LEDs", median_time(detect_label, repeat)
+    lab8 = LedLabeller(cam, cube)
+    pred8 = centers + 0.3
+
+    def detect_label8() -> None:
+        b = detect(img)
+        lab8.predicted = pred8          # the 8 spots' predicted positions, every frame
+        lab8.update(b.uv)
+
+    yield "detect + label from prediction (Hungarian) 8 LEDs", median_time(detect_label8, repeat)
 
     def detect_cold() -> None:
         b = detect(view)
