@@ -47,7 +47,7 @@ def test_bad_input_is_one_line_exit_2(tmp_path):
 def test_bench_runs(capsys):
     assert main(["bench", "--repeat", "2"]) == 0
     out = capsys.readouterr().out
-    assert "window tracking of 8 LEDs" in out and out.count(" us") == 5
+    assert "window tracking of 8 LEDs" in out and out.count(" us") == 6
 
 
 def test_run_analytic(tmp_path):
