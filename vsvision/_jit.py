@@ -66,6 +66,13 @@ def _matmul_into(a, b, out):
 
 
 @nb.njit(**_JIT)
+def _copy4(src, dst):
+    for i in range(4):
+        for j in range(4):
+            dst[i, j] = src[i, j]
+
+
+@nb.njit(**_JIT)
 def analytic_step(pose, cube_from_cam, cam_from_cube, screw, dt, inv_linear, inv_angular):
     """One step of the analytic plant (see :meth:`vsvision.plant.analytic.AnalyticPlant.step`):
     the screw (6,) scaled down to the robot's limits (world-frame linear components and
@@ -87,11 +94,11 @@ def analytic_step(pose, cube_from_cam, cam_from_cube, screw, dt, inv_linear, inv
     tmp = np.empty((4, 4))
     _se3_into(vx * dt, vy * dt, vz * dt, wx * dt, wy * dt, wz * dt, fwd, inv)
     _matmul_into(pose, fwd, tmp)
-    pose[:] = tmp
+    _copy4(tmp, pose)
     _matmul_into(cube_from_cam, fwd, tmp)
-    cube_from_cam[:] = tmp
+    _copy4(tmp, cube_from_cam)
     _matmul_into(inv, cam_from_cube, tmp)
-    cam_from_cube[:] = tmp
+    _copy4(tmp, cam_from_cube)
     return scale
 
 

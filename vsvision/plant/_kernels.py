@@ -35,7 +35,9 @@ def led_coverage(uv, radii, origins, wh, ww, supersample):
     m = uv.shape[0]
     n = supersample
     out = np.zeros((m, wh, ww), np.float32)
-    offs = (np.arange(n) + 0.5) / n - 0.5
+    offs = np.empty(n)
+    for i in range(n):
+        offs[i] = (i + 0.5) / n - 0.5
     nn = np.float32(n * n)
     for k in range(m):
         for y in range(wh):

@@ -67,9 +67,14 @@ def field_stats_u8(image):
         for x in range(cw - 1):
             h4[x & 3, abs(np.int64(row[x + 1]) - np.int64(row[x]))] += 1
         nd += cw - 1
-    hd = h4[0] + h4[1] + h4[2] + h4[3]
+    hd = np.empty(256, np.int64)
+    for i in range(256):
+        hd[i] = h4[0, i] + h4[1, i] + h4[2, i] + h4[3, i]
     med = _kth_hist(hd, nd // 2) if nd else 0.0
-    return rowmax, np.float64(rowmax.max()), _kth_hist(hs, ns // 2), med
+    vmax = np.float64(rowmax[0])
+    for y in range(1, h):
+        vmax = max(vmax, np.float64(rowmax[y]))
+    return rowmax, vmax, _kth_hist(hs, ns // 2), med
 
 
 @nb.njit(**_JIT)
@@ -132,7 +137,9 @@ def find_regions(image, t, rowmax):
                 x += 1
         prev_a, prev_b, prev_y = a, n, y
     # One box per root, in order of first pixel (row-major).
-    box_of = np.full(n, -1, np.int64)
+    box_of = np.empty(n, np.int64)
+    for i in range(n):
+        box_of[i] = -1
     boxes = np.empty((n, 4), np.int64)
     k = 0
     for i in range(n):
@@ -146,9 +153,10 @@ def find_regions(image, t, rowmax):
             boxes[b, 0] = min(boxes[b, 0], rx0[i])
             boxes[b, 2] = max(boxes[b, 2], rx1[i])
             boxes[b, 3] = max(boxes[b, 3], ry[i])
-    out = boxes[:k].copy()
-    out[:, 2] = out[:, 2] - out[:, 0] + 1
-    out[:, 3] = out[:, 3] - out[:, 1] + 1
+    out = np.empty((k, 4), np.int64)
+    for i in range(k):
+        out[i, 0], out[i, 1] = boxes[i, 0], boxes[i, 1]
+        out[i, 2], out[i, 3] = boxes[i, 2] - boxes[i, 0] + 1, boxes[i, 3] - boxes[i, 1] + 1
     return out
 
 
@@ -183,6 +191,19 @@ def _quantile_sorted(x, q):
 
 
 @nb.njit(**_JIT)
+def _sort(a):
+    """Sort the 1-D array ``a`` in place (insertion sort: a window's ring, or a handful of
+    areas; compiles far faster than ``np.sort``)."""
+    for i in range(1, len(a)):
+        v = a[i]
+        j = i
+        while j > 0 and a[j - 1] > v:
+            a[j] = a[j - 1]
+            j -= 1
+        a[j] = v
+
+
+@nb.njit(**_JIT)
 def _step_weights(win, level, peak):
     """Centroid weights ``(wh, ww)`` of a spot lying over a straight step of the background.
 
@@ -199,7 +220,8 @@ def _step_weights(win, level, peak):
     r = np.empty(n)
     for i in range(n):
         r[i] = win[ys[i], xs[i]]
-    rs = np.sort(r)
+    rs = r.copy()
+    _sort(rs)
     lo_v, hi_v = _quantile_sorted(rs, 0.1), _quantile_sorted(rs, 0.9)
     mid = 0.5 * (lo_v + hi_v)
     out = np.zeros((wh, ww))
@@ -227,11 +249,10 @@ def _step_weights(win, level, peak):
         return out
     # Support: pixels above the high level, grown to their 3×3 neighbourhood.
     cut = hi_v + level
-    core = win > cut
     g2 = np.zeros((wh, ww), np.bool_)
     for y in range(wh):
         for x in range(ww):
-            if core[y, x]:
+            if win[y, x] > cut:
                 for yy in range(max(y - 1, 0), min(y + 2, wh)):
                     for xx in range(max(x - 1, 0), min(x + 2, ww)):
                         g2[yy, xx] = True
@@ -359,16 +380,17 @@ def detect_kernel(image, rowmax, t, sigma, min_area, max_area, max_el, merge_fac
     classification and the order by ``v`` then ``u``. Returns ``uv (K, 2), area, peak,
     quality``."""
     h, w = image.shape
-    boxes = find_regions(image, t, rowmax)
-    keep = np.zeros(len(boxes), np.bool_)
+    found = find_regions(image, t, rowmax)
+    boxes = np.empty_like(found)
+    n = 0
     bh_max, bw_max = 0, 0
-    for i in range(len(boxes)):
-        bw, bh = boxes[i, 2], boxes[i, 3]
+    for i in range(len(found)):
+        bw, bh = found[i, 2], found[i, 3]
         if bw * bh >= min_area and bw <= maxw and bh <= maxw:
-            keep[i] = True
+            for j in range(4):
+                boxes[n, j] = found[i, j]
+            n += 1
             bw_max, bh_max = max(bw_max, bw), max(bh_max, bh)
-    boxes = boxes[keep]
-    n = len(boxes)
     if n == 0:
         return np.empty((0, 2)), np.empty(0), np.empty(0), np.empty(0, np.int8)
     wh = min(bh_max + 2 * margin, maxw, h)
@@ -383,8 +405,12 @@ def detect_kernel(image, rowmax, t, sigma, min_area, max_area, max_el, merge_fac
         origins[i, 0], origins[i, 1] = cx, cy
         edge[i] = cx != x0 or cy != y0 or x == 0 or y == 0 or x + bw >= w or y + bh >= h
     m = measure_windows(image, origins, wh, ww, t, sigma)
-    area = m[:, 2]
-    med = np.sort(area)[n // 2]
+    area = np.empty(n)
+    for i in range(n):
+        area[i] = m[i, 2]
+    sorted_area = area.copy()
+    _sort(sorted_area)
+    med = sorted_area[n // 2]
     ok = np.zeros(n, np.bool_)
     quality = np.empty(n, np.int8)
     for i in range(n):
@@ -401,7 +427,13 @@ def detect_kernel(image, rowmax, t, sigma, min_area, max_area, max_el, merge_fac
             quality[i] = _SATURATED
         else:
             quality[i] = _OK
-    idx = np.flatnonzero(ok)
+    idx = np.empty(n, np.int64)
+    nk = 0
+    for i in range(n):
+        if ok[i]:
+            idx[nk] = i
+            nk += 1
+    idx = idx[:nk]
     # Order by v, then u (insertion sort: a handful of blobs).
     for a in range(1, len(idx)):
         j = a
@@ -411,7 +443,14 @@ def detect_kernel(image, rowmax, t, sigma, min_area, max_area, max_el, merge_fac
             idx[j] = idx[j - 1]
             j -= 1
         idx[j] = cur
-    return m[idx, :2].copy(), area[idx].copy(), m[idx, 3].copy(), quality[idx].copy()
+    uv = np.empty((nk, 2))
+    area_k, peak_k = np.empty(nk), np.empty(nk)
+    quality_k = np.empty(nk, np.int8)
+    for a in range(nk):
+        i = idx[a]
+        uv[a, 0], uv[a, 1] = m[i, 0], m[i, 1]
+        area_k[a], peak_k[a], quality_k[a] = area[i], m[i, 3], quality[i]
+    return uv, area_k, peak_k, quality_k
 
 
 @nb.njit(**_JIT)
@@ -423,7 +462,7 @@ def track_kernel(image, predicted, wh, ww, noise_sigma, min_contrast, max_offset
     mm = predicted.shape[0]
     out = np.empty((mm, 8))
     uv = np.empty((mm, 2))
-    quality = np.full(mm, _OK, np.int8)
+    quality = np.empty(mm, np.int8)
     cx, cy = (ww - 1) / 2, (wh - 1) / 2
     win = np.empty((wh, ww))
     scratch = np.empty((wh, ww))
@@ -446,6 +485,7 @@ def track_kernel(image, predicted, wh, ww, noise_sigma, min_contrast, max_offset
             else:
                 break
         lost = not valid or not out[i, 4] >= min_contrast or off > max_offset + 1.5
+        quality[i] = _OK
         if out[i, 3] >= sat:
             quality[i] = _SATURATED
         if shifted:
@@ -455,7 +495,10 @@ def track_kernel(image, predicted, wh, ww, noise_sigma, min_contrast, max_offset
             uv[i, 0] = uv[i, 1] = np.nan
         else:
             uv[i, 0], uv[i, 1] = out[i, 0], out[i, 1]
-    return uv, out[:, 2].copy(), out[:, 3].copy(), quality
+    area, peak = np.empty(mm), np.empty(mm)
+    for i in range(mm):
+        area[i], peak[i] = out[i, 2], out[i, 3]
+    return uv, area, peak, quality
 
 
 @nb.njit(**_JIT)
@@ -470,8 +513,10 @@ def _hungarian(cost):
     for i in range(1, n + 1):
         p[0] = i
         j0 = 0
-        minv = np.full(m + 1, np.inf)
+        minv = np.empty(m + 1)
         used = np.zeros(m + 1, np.bool_)
+        for j in range(m + 1):
+            minv[j] = np.inf
         while True:
             used[j0] = True
             i0 = p[j0]
@@ -499,7 +544,9 @@ def _hungarian(cost):
             j1 = way[j0]
             p[j0] = p[j1]
             j0 = j1
-    col_of = np.full(n, -1, np.int64)
+    col_of = np.empty(n, np.int64)
+    for i in range(n):
+        col_of[i] = -1
     for j in range(1, m + 1):
         if p[j] != 0:
             col_of[p[j] - 1] = j - 1
@@ -510,10 +557,19 @@ def _hungarian(cost):
 def assign(predicted, uv, gate_px):
     """One-to-one gated nearest assignment (see :func:`vsvision.vision.label.assign`):
     the blob index ``(M,)`` of each prediction, -1 where none within ``gate_px``."""
-    out = np.full(predicted.shape[0], -1, np.int64)
-    rows = np.flatnonzero(np.isfinite(predicted[:, 0]) & np.isfinite(predicted[:, 1]))
-    cols = np.flatnonzero(np.isfinite(uv[:, 0]) & np.isfinite(uv[:, 1]))
-    n, m = len(rows), len(cols)
+    out = np.empty(predicted.shape[0], np.int64)
+    rows = np.empty(predicted.shape[0], np.int64)
+    cols = np.empty(uv.shape[0], np.int64)
+    n = m = 0
+    for i in range(predicted.shape[0]):
+        out[i] = -1
+        if np.isfinite(predicted[i, 0]) and np.isfinite(predicted[i, 1]):
+            rows[n] = i
+            n += 1
+    for j in range(uv.shape[0]):
+        if np.isfinite(uv[j, 0]) and np.isfinite(uv[j, 1]):
+            cols[m] = j
+            m += 1
     if n == 0 or m == 0:
         return out
     big = 1e12
@@ -551,10 +607,22 @@ def label_tracked(predicted, uv, usable, gate_px, expected):
     LED id ``(K,)`` of each blob (-1: none), the labelled positions ``(8, 2)`` (NaN: not
     seen), the number of usable blobs left unlabelled and whether an expected LED is missing."""
     k = uv.shape[0]
-    ids = np.full(k, -1, np.int64)
-    cand = np.flatnonzero(usable)
-    blob_of = assign(predicted, uv[cand], gate_px)
-    led_uv = np.full((predicted.shape[0], 2), np.nan)
+    ids = np.empty(k, np.int64)
+    cand = np.empty(k, np.int64)
+    nc = 0
+    for b in range(k):
+        ids[b] = -1
+        if usable[b]:
+            cand[nc] = b
+            nc += 1
+    cand = cand[:nc]
+    sub = np.empty((nc, 2))
+    for a in range(nc):
+        sub[a, 0], sub[a, 1] = uv[cand[a], 0], uv[cand[a], 1]
+    blob_of = assign(predicted, sub, gate_px)
+    led_uv = np.empty((predicted.shape[0], 2))
+    for led in range(predicted.shape[0]):
+        led_uv[led, 0] = led_uv[led, 1] = np.nan
     for led in range(len(blob_of)):
         b = blob_of[led]
         if b >= 0:
@@ -578,9 +646,10 @@ def predict_next(led_uv, prev, predicted, vel, age, coast_frames):
     updates the image velocities ``vel`` (8, 2) and the frames since each LED was seen ``age``
     (8,) in place."""
     n = led_uv.shape[0]
-    pred = np.full((n, 2), np.nan)
+    pred = np.empty((n, 2))
     coast = np.zeros(n, np.bool_)
     for i in range(n):
+        pred[i, 0] = pred[i, 1] = np.nan
         seen = not np.isnan(led_uv[i, 0])
         had = not np.isnan(predicted[i, 0])
         if seen and not np.isnan(prev[i, 0]):
