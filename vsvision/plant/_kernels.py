@@ -73,28 +73,29 @@ def finish(image, read_noise, noise_read, y1, x1, shot_gain, noise_shot, y2, x2,
     sat = np.float32(saturation)
     zero = np.float32(0.0)
     tmp = np.empty(w, np.float32)
+    read, shot = read_noise > 0, shot_gain > 0
     for y in range(h):
         a = image[y]
         o = out[y]
-        for x in range(w):
-            tmp[x] = a[x]
-        if read_noise > 0:
-            n1 = noise_read[y1 + y]
+        n1 = noise_read[y1 + y, x1:x1 + w] if read else noise_read[0]
+        n2 = noise_shot[y2 + y, x2:x2 + w] if shot else noise_shot[0]
+        if read and not shot:                     # the usual case: one fused loop
             for x in range(w):
-                tmp[x] = tmp[x] + rn * n1[x1 + x]
-        if shot_gain > 0:
-            n2 = noise_shot[y2 + y]
+                v = a[x] + rn * n1[x]
+                v = zero if v < zero else v
+                tmp[x] = sat if v > sat else v
+        else:
             for x in range(w):
                 v0 = a[x]
-                tmp[x] = tmp[x] + np.sqrt((v0 if v0 > zero else zero) / sg) * n2[x2 + x]
+                v = v0
+                if read:
+                    v = v + rn * n1[x]
+                if shot:
+                    v = v + np.sqrt((v0 if v0 > zero else zero) / sg) * n2[x]
+                v = zero if v < zero else v
+                tmp[x] = sat if v > sat else v
         for x in range(w):
-            v = tmp[x]
-            v = zero if v < zero else v
-            tmp[x] = sat if v > sat else v
-        for x in range(w):
-            tmp[x] = np.rint(tmp[x])
-        for x in range(w):
-            o[x] = np.int32(tmp[x])
+            o[x] = np.int32(np.rint(tmp[x]))
     return out
 
 
