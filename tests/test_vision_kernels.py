@@ -115,3 +115,10 @@ def test_a_window_without_signal_is_nan():
     uv, area, peak, contrast = measure_windows(np.full((20, 30), 7, np.uint8),
                                                np.array([[3, 4]]), (9, 11))
     assert np.isnan(uv).all() and area[0] == 0 and contrast[0] == 0 and peak[0] == 7
+
+
+def test_kernel_quality_codes_are_the_pipelines():
+    from vsvision.vision import detect as d
+
+    assert (k._OK, k._MERGED, k._BORDER, k._SATURATED, k._MISSING) == \
+        (d.OK, d.MERGED, d.BORDER, d.SATURATED, d.MISSING)
