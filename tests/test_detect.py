@@ -108,6 +108,12 @@ def test_bad_images():
         detect(np.zeros((4, 4, 3), np.uint8))
     with pytest.raises(InputError):
         detect(np.zeros((4, 4), np.int32))
+    bad = np.zeros((40, 50), np.float32)
+    bad[3, 4] = np.nan
+    with pytest.raises(InputError, match="NaN"):
+        detect(bad)
+    with pytest.raises(InputError, match="empty"):
+        detect(np.zeros((0, 5), np.float64))
 
 
 def test_fixed_threshold_and_windows(rng):

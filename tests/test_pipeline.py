@@ -119,3 +119,12 @@ def test_extract_on_random_images_never_crashes(tmp_path, img, n_spots):
     assert tuple(rows[0]) == CSV_COLUMNS
     for r in rows[1:]:
         assert len(r) == len(CSV_COLUMNS) and int(r[0]) >= 0
+
+
+def test_extract_names_the_field_with_nan_pixels(tmp_path, cam, cube):
+    stack = np.zeros((3, 256, 512), np.float32)
+    stack[1, 5, 5] = np.nan
+    np.save(tmp_path / "s.npy", stack)
+    with pytest.raises(InputError, match=r"s\.npy#1: image has NaN"):
+        extract([tmp_path / "s.npy"], tmp_path / "o.csv", cam, cube, progress=False)
+    assert (tmp_path / "o.csv").read_text().startswith("frame,field")

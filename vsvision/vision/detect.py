@@ -102,16 +102,21 @@ class Blobs:
 
 
 def check_image(image: np.ndarray) -> np.ndarray:
-    """A 2-D grey image of a supported type (uint8, uint16, float32), else :class:`InputError`."""
+    """A 2-D grey image of a supported type (uint8, uint16, float32; float64 is converted),
+    else :class:`InputError` (also for an empty image or a float image with NaN or infinite
+    pixels)."""
     if not isinstance(image, np.ndarray) or image.ndim != 2:
         raise InputError(f"image must be a 2-D grey array, got "
                          f"{getattr(image, 'shape', type(image).__name__)}")
     if image.dtype not in (np.uint8, np.uint16, np.float32):
-        if image.dtype == np.float64:
-            return image.astype(np.float32)
-        raise InputError(f"image type {image.dtype} not supported (uint8, uint16 or float32)")
+        if image.dtype != np.float64:
+            raise InputError(f"image type {image.dtype} not supported (uint8, uint16 or "
+                             f"float32)")
+        image = image.astype(np.float32)
     if image.size == 0:
         raise InputError("image is empty")
+    if image.dtype == np.float32 and not np.isfinite(image).all():
+        raise InputError("image has NaN or infinite pixels")
     return np.ascontiguousarray(image)
 
 

@@ -94,7 +94,10 @@ class VisionPipeline:
             lab = self._labellers[name] = LedLabeller(cam, self.cube, self.face, self.gate_px,
                                                       cold_start_tol_px=self.cold_start_tol_px)
         expected = lab.expected()
-        blobs = detect(img, self.detector)
+        try:
+            blobs = detect(img, self.detector)
+        except InputError as exc:
+            raise InputError(f"{source}: {exc}") from None
         ids = lab.update(blobs.uv, usable_blobs(blobs, lab.predicted, self.gate_px))
         found = np.zeros(8, bool)
         found[ids[ids >= 0]] = True
