@@ -44,15 +44,13 @@ def projection_matrix(cam: CameraIntrinsics, near: float = NEAR_M, far: float = 
     pinhole model with integer pixel centres (``../shared/notes/pybullet-facts.md``); with
     ``roi = (x0, y0, w, h)`` (px), that of the region alone (principal point shifted)."""
     x0, y0, w, h = roi if roi is not None else (0, 0, cam.width, cam.height)
-    p = np.zeros((4, 4))
-    p[0, 0] = 2 * cam.fx / w
-    p[0, 2] = 1 - 2 * (cam.u0 - x0) / w
-    p[1, 1] = 2 * cam.fy / h
-    p[1, 2] = 2 * (cam.v0 - y0 + 1) / h - 1
-    p[2, 2] = -(far + near) / (far - near)
-    p[2, 3] = -2 * far * near / (far - near)
-    p[3, 2] = -1.0
-    return p.T.ravel().tolist()
+    # rows [2Fx/w, 0, P02, 0], [0, 2Fy/h, P12, 0], then the near/far rows; column-major
+    p02 = 1 - 2 * (cam.u0 - x0) / w
+    p12 = 2 * (cam.v0 - y0 + 1) / h - 1
+    p22 = -(far + near) / (far - near)
+    p23 = -2 * far * near / (far - near)
+    return [2 * cam.fx / w, 0.0, 0.0, 0.0, 0.0, 2 * cam.fy / h, 0.0, 0.0,
+            p02, p12, p22, -1.0, 0.0, 0.0, p23, 0.0]
 
 
 def view_matrix(world_from_cam: np.ndarray) -> list:
@@ -341,11 +339,12 @@ class PyBulletWorld:
         """
         cam = self.field_cams[parity]
         pose = self.world_from_cam if world_from_cam is None else world_from_cam
-        cam_from_cube = invert_pose(pose) @ self.world_from_cube
+        cube_from_cam = self.cube_from_world @ pose
+        cam_from_cube = invert_pose(cube_from_cam)
         pts = self.cube.points_in_camera(cam_from_cube)
         uv = cam.project(pts)
         # LEDs whose sides are both turned away (beyond ~93°) are behind the cube: not drawn.
-        draw = (pts[:, 2] > 0.05) & (self.cube.facing_cos(invert_pose(cam_from_cube)) > -0.05) & \
+        draw = (pts[:, 2] > 0.05) & (self.cube.facing_cos(cube_from_cam) > -0.05) & \
             cam.in_image(uv, -10.0)
         if hidden is not None:
             draw &= ~np.asarray(hidden, bool)
@@ -372,13 +371,12 @@ class PyBulletWorld:
                 if len(z) else 0
             hv = max(int(np.ceil(cam.fy * r / z.min())) + ROI_PAD_PX, ROI_MIN_HALF_PX[1]) \
                 if len(z) else 0
-            for c in np.rint(uv[draw]).astype(int):
-                x0, y0 = max(c[0] - hu, 0), max(c[1] - hv, 0)
-                x1, y1 = min(c[0] + hu + 1, cam.width), min(c[1] + hv + 1, cam.height)
+            for cu, cv in np.rint(uv[draw]).astype(int).tolist():
+                x0, y0 = max(cu - hu, 0), max(cv - hv, 0)
+                x1, y1 = min(cu + hu + 1, cam.width), min(cv + hv + 1, cam.height)
                 if x1 <= x0 or y1 <= y0:
                     continue
-                self._render_region(cam, view, (int(x0), int(y0), int(x1 - x0), int(y1 - y0)),
-                                    img, depth)
+                self._render_region(cam, view, (x0, y0, x1 - x0, y1 - y0), img, depth)
         composite_leds(img, cam, centres, self.cube.led_radius_m, self.sensor, depth)
         return finish(img, self.sensor, self.noise)
 
