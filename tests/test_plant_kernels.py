@@ -97,3 +97,31 @@ def test_finish_of_a_field_is_seeded(pool):
     a = finish(scene, s, NoiseSource(scene.shape, np.random.default_rng(9), pool))
     b = finish(scene, s, NoiseSource(scene.shape, np.random.default_rng(9), pool))
     assert np.array_equal(a, b) and 3.0 < a.std() < 6.0
+
+
+@given(st.integers(1, 8), st.integers(0, 2 ** 32 - 1), st.integers(0, 6))
+def test_led_layout_is_the_numpy_formula(m, seed, pad):
+    from vsvision.camera import CameraIntrinsics
+    from vsvision.plant.sensor import led_windows
+
+    cam = CameraIntrinsics(495.0, 330.0, 256.0, 128.0, 512, 256)
+    rng = np.random.default_rng(seed)
+    c = np.column_stack([rng.uniform(-0.3, 0.3, (m, 2)), rng.uniform(0.2, 1.5, m)])
+    org, uv, radii, wh, ww = led_windows(cam, c, 0.004, pad)
+    z = c[:, 2]
+    ref_uv = c[:, :2] / c[:, 2:] * cam._f + cam._c
+    ref_radii = np.stack([cam.fx * 0.004 / z, cam.fy * 0.004 / z], -1)
+    half = np.ceil(ref_radii.max(axis=0)).astype(int) + pad
+    assert np.array_equal(uv, ref_uv) and np.array_equal(radii, ref_radii)
+    assert np.array_equal(org, np.rint(ref_uv).astype(int) - half)
+    assert (ww, wh) == (2 * half[0] + 1, 2 * half[1] + 1)
+
+
+def test_led_layout_rejects_leds_behind_the_camera():
+    from vsvision.camera import CameraIntrinsics
+    from vsvision.plant.sensor import led_windows
+
+    cam = CameraIntrinsics(495.0, 330.0, 256.0, 128.0, 512, 256)
+    with pytest.raises(ValueError, match="in front of the camera"):
+        led_windows(cam, np.array([[0.0, 0.0, -0.5]]), 0.004)
+    assert led_windows(cam, np.empty((0, 3)), 0.004)[3:] == (0, 0)

@@ -122,3 +122,29 @@ def composite(image, cov, origins, depth_m, use_depth, z_front, x0i, y0i, led_pe
                     image[y, x] = image[y, x] + c * (pk - image[y, x])
                 else:
                     cov[i, y - y0, x - x0] = c
+
+
+@nb.njit(**_JIT)
+def led_layout(centres, fx, fy, u0, v0, radius_m, pad_px):
+    """Window layout of LED images (see :func:`vsvision.plant.sensor.led_windows`): centres
+    (M, 3) in front of the camera, m → origins (M, 2), uv (M, 2) and semi-axes (M, 2) in px,
+    and the common window height and width."""
+    m = centres.shape[0]
+    uv = np.empty((m, 2))
+    radii = np.empty((m, 2))
+    ru = rv = 0.0
+    for i in range(m):
+        x, y, z = centres[i, 0], centres[i, 1], centres[i, 2]
+        uv[i, 0] = x / z * fx + u0
+        uv[i, 1] = y / z * fy + v0
+        radii[i, 0] = fx * radius_m / z
+        radii[i, 1] = fy * radius_m / z
+        ru = radii[i, 0] if i == 0 or radii[i, 0] > ru else ru
+        rv = radii[i, 1] if i == 0 or radii[i, 1] > rv else rv
+    hu = int(np.ceil(ru)) + pad_px
+    hv = int(np.ceil(rv)) + pad_px
+    origins = np.empty((m, 2), np.int64)
+    for i in range(m):
+        origins[i, 0] = int(np.rint(uv[i, 0])) - hu
+        origins[i, 1] = int(np.rint(uv[i, 1])) - hv
+    return origins, uv, radii, 2 * hv + 1, 2 * hu + 1

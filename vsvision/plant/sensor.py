@@ -61,13 +61,15 @@ class SensorModel:
 def led_windows(cam: CameraIntrinsics, centres_cam: np.ndarray, radius_m: float,
                 pad_px: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
     """Window layout for LED images: origins ``(M, 2)``, uv ``(M, 2)``, radii ``(M, 2)`` (px) and
-    the common window height and width."""
-    uv = cam.project(centres_cam)
-    z = centres_cam[:, 2]
-    radii = np.stack([cam.fx * radius_m / z, cam.fy * radius_m / z], -1)
-    half = np.ceil(radii.max(axis=0)).astype(int) + pad_px
-    ww, wh = 2 * half[0] + 1, 2 * half[1] + 1
-    origins = np.rint(uv).astype(int) - half
+    the common window height and width (semi-axes ``fx·r/z``, ``fy·r/z``; windows of half-size
+    the largest semi-axis rounded up plus ``pad_px``, centred on the rounded image)."""
+    c = np.ascontiguousarray(centres_cam, dtype=float).reshape(-1, 3)
+    if len(c) == 0:
+        return np.empty((0, 2), int), np.empty((0, 2)), np.empty((0, 2)), 0, 0
+    if not (c[:, 2] > 0).all():
+        raise ValueError("led_windows: every LED centre must be in front of the camera (z > 0)")
+    origins, uv, radii, wh, ww = _k.led_layout(c, cam.fx, cam.fy, cam.u0, cam.v0,
+                                               float(radius_m), int(pad_px))
     return origins, uv, radii, int(wh), int(ww)
 
 
