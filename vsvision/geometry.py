@@ -89,7 +89,11 @@ def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
     return out.reshape(*lead, 4, 4)
 
 
-def se3_entries(vx, vy, vz, wx, wy, wz, a, b, c):
+Scalar = float | np.ndarray
+
+
+def se3_entries(vx: Scalar, vy: Scalar, vz: Scalar, wx: Scalar, wy: Scalar, wz: Scalar,
+                a: Scalar, b: Scalar, c: Scalar) -> tuple:
     """The 12 entries of ``se3_exp`` (rotation rows, then translation) from the twist already
     multiplied by dt and ``A = sin θ/θ``, ``B = (1 - cos θ)/θ²``, ``C = (θ - sin θ)/θ³``:
     ``R = I + A·K + B·K²``, ``t = (I + B·K + C·K²)·v`` with K = [w]x, K² = w wᵀ - |w|² I.
