@@ -1,5 +1,6 @@
 """Compiled kernels of the sensor model (numba; no PyBullet here): the rendered scene pasted
-into a field, LED coverage by supersampling, and noise, saturation and quantisation in one pass.
+into a field, the LED windows' layout, LED coverage by supersampling, occlusion and "over"
+compositing, and noise, saturation and quantisation in one pass.
 
 Each does, in float32 where the numpy formulation it replaces did, exactly that formulation's
 arithmetic (the results are bit-identical); see :mod:`.sensor` for the definitions.
