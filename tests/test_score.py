@@ -44,3 +44,16 @@ def test_score_bad_files(tmp_path):
     (tmp_path / "t.csv").write_text(TRUTH.replace("10.0,1\n0,even,0.0,1", "x,1\n0,even,0.0,1"))
     with pytest.raises(InputError, match="bad value 'x'"):
         score_files(tmp_path / "e.csv", tmp_path / "t.csv")
+
+
+def test_score_counts_only_the_fields_extracted(tmp_path):
+    """An extraction of the even fields is scored against the even fields; an empty one
+    against every field (all missed)."""
+    odd = "".join(line.replace(",even,", ",odd,") + "\n" for line in TRUTH.splitlines()[1:])
+    (tmp_path / "t.csv").write_text(TRUTH + odd)
+    (tmp_path / "e.csv").write_text(EXTRACTED)
+    sc = score_files(tmp_path / "e.csv", tmp_path / "t.csv")
+    assert (sc.n_truth, sc.missed, sc.spurious) == (4, 1, 1)
+    (tmp_path / "none.csv").write_text(EXTRACTED.splitlines()[0] + "\n")
+    sc = score_files(tmp_path / "none.csv", tmp_path / "t.csv")
+    assert (sc.n_truth, sc.missed, sc.n_matched) == (8, 8, 0)

@@ -80,6 +80,10 @@ def score_files(extracted: str | os.PathLike, truth: str | os.PathLike,
                 match_px: float = 3.0) -> Score:
     """Score an extraction CSV against a truth CSV.
 
+    Only the fields the extraction measured count: an extraction of the even fields alone
+    (``extract --field even``) is scored against the even fields of the truth; a frame or field
+    of those parities it has no row for counts its LEDs missed.
+
     Parameters
     ----------
     extracted, truth : CSV paths.
@@ -90,9 +94,10 @@ def score_files(extracted: str | os.PathLike, truth: str | os.PathLike,
     ep, tp = Path(extracted), Path(truth)
     ext = _read(ep, CSV_COLUMNS)
     tru = _read(tp, TRUTH_COLUMNS)
+    parities = {r["field"] for r in ext} or {r["field"] for r in tru}
     truth_by: dict[tuple, list[tuple[int, float, float]]] = {}
     for r in tru:
-        if _num(r, "visible", tp, int):
+        if r["field"] in parities and _num(r, "visible", tp, int):
             key = (_num(r, "frame", tp, int), r["field"])
             truth_by.setdefault(key, []).append((_num(r, "led_id", tp, int),
                                                  _num(r, "u_px", tp), _num(r, "v_px", tp)))
