@@ -153,7 +153,6 @@ def run_batch(setup: Setup, seeds: np.ndarray, noise_px: np.ndarray,
 
     for i in range(n_pre):
         measure(i)
-    se3_exp(np.zeros((1, 6)), np.zeros(1))        # loads the compiled kernel before the timer
     wall0 = time.perf_counter()
     size = np.array([cam.width - 1.0, cam.height - 1.0])
     for k in range(n):
