@@ -252,7 +252,13 @@ def detect(image: np.ndarray, params: DetectorParams | None = None) -> Blobs:
     """
     params = params or _DEFAULT
     image = check_image(image)
-    t, sigma, rowmax = _threshold(image, params)
+    return _detect(image, params, _threshold(image, params))
+
+
+def _detect(image: np.ndarray, params: DetectorParams,
+            stats: tuple[float | None, float, np.ndarray]) -> Blobs:
+    """:func:`detect` of a checked image whose :func:`_threshold` is ``stats``."""
+    t, sigma, rowmax = stats
     if t is None:
         return Blobs()
     uv, area, peak, quality = _k.detect_kernel(

@@ -18,9 +18,9 @@ from .detect import (
     MISSING,
     Blobs,
     DetectorParams,
-    auto_threshold,
+    _detect,
+    _threshold,
     check_image,
-    detect,
     saturation_level,
 )
 from .label import assign
@@ -71,9 +71,13 @@ def track_windows(image: np.ndarray, predicted: np.ndarray,
     contrast is below ``min_contrast``, or its centroid stays more than ``max_offset_px + 1.5``
     px off centre.
     """
-    params = params or _DEFAULT
-    image = check_image(image)
-    predicted = np.asarray(predicted, dtype=float).reshape(-1, 2)
+    return _track_windows(check_image(image), np.asarray(predicted, dtype=float).reshape(-1, 2),
+                          params or _DEFAULT, noise_sigma)
+
+
+def _track_windows(image: np.ndarray, predicted: np.ndarray, params: TrackerParams,
+                   noise_sigma: float) -> Blobs:
+    """:func:`track_windows` of a checked image and (M, 2) float predictions."""
     if len(predicted) == 0:
         return Blobs()
     wh, ww = params.window_px
@@ -104,15 +108,15 @@ def track(image: np.ndarray, predicted: np.ndarray, params: TrackerParams | None
     Blobs of length M in the order of ``predicted``.
     """
     image = check_image(image)
-    _, sigma = auto_threshold(image, detector or DetectorParams())
-    out = track_windows(image, predicted, params, sigma)
-    lost = out.quality == MISSING
-    has_pred = np.isfinite(np.asarray(predicted, dtype=float)).all(axis=1)
-    need = lost & has_pred
+    detector = detector or _DET
+    predicted = np.asarray(predicted, dtype=float).reshape(-1, 2)
+    stats = _threshold(image, detector)           # shared by the windows and the fallback
+    out = _track_windows(image, predicted, params or _DEFAULT, stats[1])
+    need = (out.quality == MISSING) & np.isfinite(predicted).all(axis=1)
     if need.any():
-        found = detect(image, detector)
+        found = _detect(image, detector, stats)
         if len(found):
-            blob_of = assign(np.asarray(predicted, dtype=float)[need], found.uv, gate_px)
+            blob_of = assign(predicted[need], found.uv, gate_px)
             close = blob_of >= 0
             idx = np.flatnonzero(need)[close]
             src = blob_of[close]
