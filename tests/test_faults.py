@@ -8,9 +8,8 @@ import pytest
 
 from vsvision.errors import ConfigError
 from vsvision.experiment.config import load_experiment
-from vsvision.experiment.loop import run_loop
 from vsvision.experiment.metrics import run_metrics
-from vsvision.experiment.plants import make_plant
+from vsvision.experiment.plants import make_plant, run_on_plant
 from vsvision.experiment.setup import build_setup
 from vsvision.plant.faults import FaultyPlant, FrameFaults
 
@@ -19,11 +18,7 @@ def run(renderer="analytic", seed=0, **faults):
     ov = {f"faults.{k}": v for k, v in faults.items()}
     cfg, path = load_experiment("helix", ov)
     setup = build_setup(cfg, path)
-    plant = make_plant(setup, renderer, np.random.default_rng(seed))
-    try:
-        log = run_loop(setup, plant, progress=False)
-    finally:
-        getattr(plant, "close", lambda: None)()
+    log, plant = run_on_plant(setup, renderer, seed)
     return log, run_metrics(log), plant
 
 

@@ -6,7 +6,7 @@ import pytest
 from vsvision.experiment.config import load_experiment
 from vsvision.experiment.loop import make_plan, run_loop
 from vsvision.experiment.metrics import run_metrics
-from vsvision.experiment.plants import make_plant
+from vsvision.experiment.plants import make_plant, run_on_plant
 from vsvision.experiment.setup import build_setup
 
 PERFECT = {"controller.intrinsics": "camera.toml"}
@@ -17,11 +17,7 @@ def run(exp, renderer="analytic", seed=0, **overrides):
     ov = {k.replace("__", "."): v for k, v in overrides.items()}
     cfg, path = load_experiment(exp, ov)
     setup = build_setup(cfg, path)
-    plant = make_plant(setup, renderer, np.random.default_rng(seed))
-    try:
-        log = run_loop(setup, plant, progress=False)
-    finally:
-        getattr(plant, "close", lambda: None)()
+    log, _ = run_on_plant(setup, renderer, seed)
     return log, run_metrics(log)
 
 

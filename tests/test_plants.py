@@ -29,3 +29,25 @@ def test_rendered_plant_measures_the_leds_it_renders():
         np.testing.assert_allclose(plant.measure("even")[vis], uv[vis], atol=0.1)
     finally:
         plant.close()
+
+
+def test_run_on_plant_closes_the_world_also_when_the_loop_fails(monkeypatch):
+    import pytest
+
+    from vsvision.experiment import loop, plants
+
+    cfg, path = load_experiment("helix", {"timing.duration_s": 0.4})
+    setup = build_setup(cfg, path)
+    log, plant = plants.run_on_plant(setup, "pybullet", 0)
+    assert log.n == 11 and plant.world.cid is None
+    made = []
+    real_make = plants.make_plant
+    monkeypatch.setattr(plants, "make_plant", lambda *a: made.append(real_make(*a)) or made[-1])
+
+    def interrupted(setup, plant, *a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(loop, "run_loop", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        plants.run_on_plant(setup, "pybullet", 0)
+    assert made and made[0].world.cid is None

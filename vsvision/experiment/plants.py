@@ -110,4 +110,20 @@ def make_plant(setup: Setup, renderer: str, rng: np.random.Generator):
     return plant
 
 
-__all__ = ["RENDERERS", "RenderedPlant", "make_plant"]
+def run_on_plant(setup: Setup, renderer: str, seed: int, plan=None, progress: bool = False,
+                 keep_images: bool = False):
+    """Make the plant ``renderer`` of ``setup`` seeded by ``seed`` (:func:`make_plant`), run
+    the closed loop on it (:func:`vsvision.experiment.loop.run_loop`, ``plan`` as there) and
+    close it, also when the loop fails; returns the :class:`~vsvision.experiment.loop.RunLog`
+    and the (closed) plant."""
+    from .loop import run_loop
+
+    plant = make_plant(setup, renderer, np.random.default_rng(seed))
+    try:
+        log = run_loop(setup, plant, plan, progress=progress, keep_images=keep_images)
+    finally:
+        getattr(plant, "close", lambda: None)()
+    return log, plant
+
+
+__all__ = ["RENDERERS", "RenderedPlant", "make_plant", "run_on_plant"]

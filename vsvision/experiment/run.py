@@ -17,13 +17,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from .. import __version__
 from ..io import save_npz_atomic, write_text_atomic, write_toml_atomic
 from .config import ExperimentConfig, load_experiment
 from .figures import FIGURES, FigureWorker, write_figures
-from .loop import RunLog, make_plan, run_loop
+from .loop import RunLog, make_plan
 from .metrics import run_metrics
 from .setup import build_setup
 
@@ -74,7 +72,7 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
         The experiment file, a setting or an override is invalid (nothing is written).
     """
     from ..errors import ConfigError
-    from .plants import make_plant
+    from .plants import run_on_plant
 
     t_start = time.perf_counter()
     cfg, path = load_experiment(experiment, overrides)
@@ -91,13 +89,7 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
     out.mkdir(parents=True, exist_ok=True)
     worker = FigureWorker() if figures else None     # imports matplotlib during the loop
     try:
-        plant = make_plant(setup, renderer, np.random.default_rng(seed))
-        try:
-            log = run_loop(setup, plant, plan, progress=progress, keep_images=video)
-        finally:
-            close = getattr(plant, "close", None)
-            if close is not None:
-                close()
+        log, _ = run_on_plant(setup, renderer, seed, plan, progress, keep_images=video)
         files = write_outputs(setup, log, out, renderer, seed, video, figures, worker)
     finally:
         if worker is not None:

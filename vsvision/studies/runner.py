@@ -99,17 +99,11 @@ def run_one(spec: RunSpec) -> dict:
 
 def _run_one(spec: RunSpec) -> dict:
     from ..experiment.config import load_experiment
-    from ..experiment.loop import run_loop
-    from ..experiment.plants import make_plant
+    from ..experiment.plants import run_on_plant
     from ..experiment.setup import build_setup
 
     cfg, path = load_experiment(spec.experiment, dict(spec.overrides))
-    setup = build_setup(cfg, path)
-    plant = make_plant(setup, spec.renderer, np.random.default_rng(spec.seed))
-    try:
-        log = run_loop(setup, plant, progress=False)
-    finally:
-        getattr(plant, "close", lambda: None)()
+    log, _ = run_on_plant(build_setup(cfg, path), spec.renderer, spec.seed)
     return _row(spec, log)
 
 
