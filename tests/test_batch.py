@@ -39,6 +39,31 @@ def test_batch_equals_the_serial_loop(comp):
         assert m["image_rms_true_px"] == pytest.approx(row["image_rms_true_px"], abs=1e-9)
 
 
+def test_batch_equals_the_serial_loop_with_measurement_noise(tmp_path):
+    """The [measurement] noise (its own child generator) is drawn as the serial wrapper draws
+    it, on top of the analytic plant's own noise."""
+    ov = {**MODEL, "controller.latency_compensation": "aligned", "analytic.noise_px": [0.02, 0.0],
+          "measurement.noise_px": [0.0, 0.1], "timing.duration_s": 3.0}
+    setup = _setup(**{k: v for k, v in ov.items() if k.startswith("timing")},
+                   **{"controller.latency_compensation": "aligned"})
+    res = run_batch(setup, np.array([5, 6]), np.array([[0.02, 0.0]] * 2),
+                    measurement_px=np.array([[0.0, 0.1]] * 2))
+    logs = run_logs(res, setup)
+    for i, seed in enumerate((5, 6)):
+        row = run_one(RunSpec("x", "helix", ov, seed))
+        m = run_metrics(logs[i])
+        for k in ("vx", "vy", "wy"):
+            assert m["velocity_mae"][k] == pytest.approx(row[f"{k}_mae"], abs=1e-9)
+    # the batch executor of a study passes each run's measurement noise
+    specs = [RunSpec(f"m{i}", "helix", {**ov, "measurement.noise_px": [0.0, 0.1 * i]}, 1)
+             for i in range(2)]
+    rows = run_study(specs, tmp_path / "b", "batch", progress=False)
+    ref = run_study(specs, tmp_path / "s", "serial", progress=False)
+    assert rows[0]["vx_mae"] < rows[1]["vx_mae"]
+    for a, b in zip(rows, ref, strict=True):
+        assert a["vx_mae"] == pytest.approx(b["vx_mae"], abs=1e-9)
+
+
 def test_per_run_gain_and_noise():
     setup = _setup(**{"timing.duration_s": 2.0})
     res = run_batch(setup, np.array([0, 0, 0]), np.array([[0.0, 0.0], [0.2, 0.2], [0.2, 0.2]]),
@@ -72,3 +97,6 @@ def test_unsupported_settings():
         check_supported(_setup(**{"controller.latency_compensation": "kalman"}))
     with pytest.raises(ConfigError, match="whole number of samples"):
         check_supported(_setup(**{"timing.latency_s": 0.05}))
+    # the batch path injects no faults: a faulty run must go the serial way
+    with pytest.raises(ConfigError, match="faults"):
+        check_supported(_setup(**{"faults.dropout": 0.2}))

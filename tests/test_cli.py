@@ -71,3 +71,45 @@ def test_run_safe_stop_exit_3(tmp_path):
             "--set", "motion={type='constant', screw=[0.1, 0.0, 0.0, 0.0, 0.0, 0.0]}")
     assert r.returncode == 3, r.stderr
     assert "safe stop" in r.stderr and (tmp_path / "log.npz").exists()
+
+
+def test_study_resume_with_other_settings_needs_force(tmp_path):
+    out = str(tmp_path / "s")
+    r = run("study", "calibration", "--quick", "--out", out, "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    r = run("study", "calibration", "--out", out, "--workers", "1")      # not --quick now
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "--force" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_diverging_run_is_reported_and_exits_3(tmp_path):
+    """An 0.3 s latency with the paper's gain is past the stability limit: not 'completed'."""
+    out = tmp_path / "d"
+    r = run("run", "helix", "--renderer", "analytic", "--out", str(out),
+            "--set", "timing.latency_s=0.3")
+    assert r.returncode == 3 and "helix: diverged" in r.stdout
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and "diverged" in err[0] and "oscillates" in err[0]
+    import json
+
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "diverged" and m["steps"] == 251        # ran to the end
+    assert {"log.npz", "config.toml", "report.md"} <= {p.name for p in out.iterdir()}
+    r = run("run", "helix", "--renderer", "analytic", "--out", str(tmp_path / "e"),
+            "--set", "timing.latency_s=0.3", "--set", "controller.stop_on_divergence=true")
+    m = json.loads((tmp_path / "e" / "metrics.json").read_text())
+    assert r.returncode == 3 and m["status"] == "diverged" and m["steps"] < 251
+
+
+def test_render_writes_full_fidelity_fields_by_default(tmp_path):
+    """The experiments' sensor.fast serves the loop; a rendered test set is the whole field."""
+    import cv2
+
+    for flag, name in (([], "full"), (["--fast"], "fast")):
+        r = run("render", "helix", "--out", str(tmp_path / name), "--frames", "1",
+                "--set", "sensor.read_noise=0.0", *flag)
+        assert r.returncode == 0, r.stderr
+    full = cv2.imread(str(tmp_path / "full" / "f000000_even.png"), cv2.IMREAD_UNCHANGED)
+    fast = cv2.imread(str(tmp_path / "fast" / "f000000_even.png"), cv2.IMREAD_UNCHANGED)
+    face = full > 20                                     # the grey cube face, LEDs included
+    assert face.mean() > 0.1 and (fast > 20).mean() < 0.5 * face.mean()

@@ -71,3 +71,34 @@ def test_step_changes():
     sc = step_changes(fb, jump, w)
     assert sc["switch_steps"] == 1 and sc["switch_max_dT"] == pytest.approx(0.002)
     assert sc["steady_max_dT"] == pytest.approx(0.01)
+
+
+def test_divergence_tells_an_unstable_loop_from_a_stable_one():
+    """Oscillation past the stability limit, growth and the image-error bound are divergence;
+    a large smooth lag, white noise and a transient are not."""
+    from vsvision.experiment.metrics import divergence
+
+    rng = np.random.default_rng(0)
+    n = 250
+    t = np.arange(n) * 0.04
+    ref = np.zeros((n, 4, 2))
+    one = np.ones(n)
+
+    def s(e):
+        return ref + e[:, None, None] * np.array([[1.0, 0.5]] * 4)
+
+    lag = 20 * np.sin(2.5 * t)                          # big but smooth: a lag, not unstable
+    assert divergence(t, s(lag), ref, one, 2, 50.0) == ""
+    noise = ref + rng.normal(0, 0.5, (n, 4, 2))         # white noise
+    assert divergence(t, noise, ref, one, 2, 50.0) == ""
+    blip = np.full(n, 2.0)
+    blip[200:205] = 30.0                                # a transient near the end
+    assert divergence(t, s(blip), ref, one, 2, 50.0) == ""
+    osc = 2.0 + 4 * np.sin(2 * np.pi * t / (0.04 * 12))  # a limit cycle of a 2-step delay
+    assert "oscillates" in divergence(t, s(osc), ref, one, 2, 50.0)
+    grow = 2.0 * np.exp(t / 3)
+    assert "growing" in divergence(t, s(grow), ref, one, 2, None)
+    assert "max_image_error_px = 50" in divergence(t, s(grow), ref, one, 2, 50.0)
+    fast = 2.0 + 3 * (-1.0) ** np.arange(n)             # a 2-step oscillation at saturation
+    sat = np.where(np.arange(n) % 3 == 0, 0.5, 1.0)
+    assert "saturated" in divergence(t, s(fast), ref, sat, 1, 50.0)

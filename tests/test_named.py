@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import numpy as np
+
 from vsvision.studies.named import STUDIES, run_named, unstable
 from vsvision.studies.runner import read_results
 
@@ -19,6 +21,40 @@ def test_anisotropy_quick(tmp_path):
     u_only, v_only = by[("noise", 0.1, 0.0)], by[("noise", 0.0, 0.1)]
     # which noise drives which component: v noise drives vx, u noise drives vy
     assert v_only["vx_mae"] > 3 * u_only["vx_mae"] and u_only["vy_mae"] > 3 * v_only["vy_mae"]
+
+
+def test_anisotropy_sweeps_what_acts_on_the_rendered_plant(tmp_path):
+    """The swept noise acts on the rendered plant too (it is added after the pipeline): the
+    σu-only and σv-only rows differ as on the analytic plant, and the summary names the plant
+    the rows ran on."""
+    run_named("anisotropy", tmp_path, quick=True, renderer="pybullet", progress=False)
+    rows = read_results(tmp_path / "results.csv")
+    assert {r["renderer"] for r in rows} == {"pybullet"}
+    by = {(r["group"], r["sigma_u_px"], r["sigma_v_px"]): r for r in rows}
+    u_only, v_only = by[("noise", 0.1, 0.0)], by[("noise", 0.0, 0.1)]
+    assert v_only["vx_mae"] > 3 * u_only["vx_mae"] and u_only["vy_mae"] > 3 * v_only["vy_mae"]
+    text = (tmp_path / "summary.md").read_text()
+    assert "rendered plant" in text and "analytic plant" not in text
+    assert "u noise drives **vy** and v noise drives **vx**" in text
+
+
+def test_anisotropy_reading_follows_the_rows():
+    """Each sentence is decided by the numbers: reversed numbers, reversed reading."""
+    from vsvision.studies.named import anisotropy_findings
+
+    def key(su, sv, group="noise", ratio=1.5):
+        return (group, su, sv, ratio, "field", "25x15", "0.2/sample")
+
+    z = np.zeros(6)
+    direct = [(key(0.0, 0.0), [1, 1, 0, 0, 0, 0], z),
+              (key(0.1, 0.0), [9, 2, 0, 0, 0, 0], z), (key(0.0, 0.1), [2, 9, 0, 0, 0, 0], z),
+              (key(0.1, 0.1), [5, 9, 0, 0, 0, 0], z)]
+    text = "\n".join(anisotropy_findings(direct))
+    assert "u noise drives vx and v noise drives vy" in text and "drives **vx**" not in text
+    assert "**larger Vy** error, as the paper reports" in text
+    flat = [(key(0.1, 0.0), [3, 3, 0, 0, 0, 0], z), (key(0.0, 0.1), [3, 3, 0, 0, 0, 0], z)]
+    assert "no clear axis pattern" in "\n".join(anisotropy_findings(flat))
+    assert "lack" in anisotropy_findings(direct[:2])[0]
 
 
 def test_latency_quick(tmp_path):

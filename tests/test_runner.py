@@ -35,6 +35,48 @@ def test_resume_runs_only_what_is_missing(tmp_path, monkeypatch):
     assert seen == ["r2"] and len(rows) == 3
 
 
+def test_resume_refuses_rows_made_with_other_settings(tmp_path):
+    """A resume matches runs by their settings, not their id alone: another renderer, a
+    changed setting or a changed file named by a setting is refused, unless forced."""
+    specs = _specs(2)
+    first = run_study(specs, tmp_path, "serial", progress=False)
+    assert all(len(r["fingerprint"]) == 16 for r in first)
+    again = run_study(specs, tmp_path, "serial", progress=False)          # same: reused
+    assert [(r["fingerprint"], r["wall_s"]) for r in again] == \
+        [(r["fingerprint"], pytest.approx(r["wall_s"], rel=1e-5)) for r in first]
+    changed = [RunSpec(s.id, s.experiment, {**s.overrides, "timing.duration_s": 2.0}, s.seed,
+                       s.renderer, s.params) for s in specs]
+    with pytest.raises(ConfigError, match="other settings.*--force"):
+        run_study(changed, tmp_path, "serial", progress=False)
+    other = [RunSpec(s.id, s.experiment, s.overrides, s.seed, "pybullet", s.params)
+             for s in specs]
+    with pytest.raises(ConfigError, match="other settings"):
+        run_study(other, tmp_path, "serial", progress=False)
+    with pytest.raises(ConfigError, match="does not have"):       # rows of other runs
+        run_study(specs[:1], tmp_path, "serial", progress=False)
+    rows = run_study(changed, tmp_path, "serial", progress=False, force=True)
+    assert [r["vx_mae"] for r in rows] != [r["vx_mae"] for r in first]
+    assert [r["fingerprint"] for r in run_study(changed, tmp_path, "serial", progress=False)] \
+        == [r["fingerprint"] for r in rows]
+
+
+def test_a_changed_file_changes_the_fingerprint(tmp_path):
+    from vsvision.camera import default_camera, save_camera
+    from vsvision.studies.runner import fingerprint
+
+    cam = tmp_path / "cam.toml"
+    save_camera(default_camera(), cam)
+    spec = RunSpec("c", "helix", {"controller.intrinsics": str(cam)}, 0)
+    a = fingerprint(spec)
+    moved = tmp_path / "sub" / "cam.toml"
+    moved.parent.mkdir()
+    moved.write_bytes(cam.read_bytes())
+    assert fingerprint(RunSpec("c", "helix", {"controller.intrinsics": str(moved)}, 0)) == a
+    save_camera(default_camera().perturbed(dfx_rel=0.01), cam)
+    assert fingerprint(spec) != a
+    assert fingerprint(RunSpec("c", "helix", {"bogus": 1}, 0)) != a     # an error row's
+
+
 def test_interrupted_study_keeps_finished_runs(tmp_path, monkeypatch):
     import vsvision.studies.runner as runner
 

@@ -56,7 +56,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     from .experiment.render import render_sequence
     from .experiment.setup import build_setup
 
-    cfg, path = load_experiment(args.experiment, parse_sets(args.set))
+    sets = parse_sets(args.set)
+    # a test set is rendered at full fidelity unless asked otherwise (the experiments' own
+    # sensor.fast serves the closed loop, whose pipeline looks only around the LEDs)
+    sets.setdefault("sensor.fast", bool(args.fast))
+    cfg, path = load_experiment(args.experiment, sets)
     n = render_sequence(build_setup(cfg, path), args.out, args.frames, args.interlaced,
                         args.seed)
     print(f"{n} frames -> {args.out}")
@@ -82,6 +86,9 @@ def _run_status(metrics: dict) -> int:
 
     if metrics["status"] == "stopped":
         print(f"vsvision: safe stop: {metrics['stop_reason']}", file=sys.stderr)
+        return EXIT_SAFE_STOP
+    if metrics["status"] == "diverged":
+        print(f"vsvision: diverged: {metrics['stop_reason']}", file=sys.stderr)
         return EXIT_SAFE_STOP
     if metrics["status"] == "interrupted":
         print("vsvision: interrupted (outputs written for the steps done)", file=sys.stderr)
@@ -167,7 +174,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
     path = run_named(args.name, args.out, args.quick, executor, args.workers, args.dask,
-                     args.renderer)
+                     args.renderer, force=args.force)
     print(f"{args.name} -> {path}")
     return EXIT_OK
 
@@ -208,6 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--interlaced", action="store_true",
                    help="write interlaced 512x512 frames instead of separate fields")
     r.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    r.add_argument("--fast", action="store_true",
+                   help="render the scene only around the LEDs, as the closed loop does "
+                        "(default: whole fields at full fidelity)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a setting, e.g. --set sensor.read_noise=2.0 (repeatable)")
     r.set_defaults(func=cmd_render)
@@ -269,6 +279,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                "in this process)")
     y.add_argument("--dask", metavar="ADDRESS", help="run on this dask.distributed scheduler")
     y.add_argument("--renderer", default="analytic", choices=["analytic", "pybullet"])
+    y.add_argument("--force", action="store_true",
+                   help="rerun the finished runs in OUT that were made with other settings "
+                        "(another renderer, --quick, changed files) instead of refusing them")
     y.set_defaults(func=cmd_study)
 
     s = sub.add_parser("score", help="judge an extraction CSV against rendered ground truth")

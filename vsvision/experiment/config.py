@@ -189,6 +189,10 @@ class ControllerSection(Strict):
     than ``outlier_px`` from the others' median error is dropped for the step.
     ``damping``: μ of a damped least-squares L̂⁺ for the error term (px per unit screw; the
     weak directions of four coplanar LEDs have singular values ~10-20), 0: none.
+    ``max_image_error_px``: a run whose image error (RMS over the features used) exceeds it at
+    any step has diverged (None: no bound); a run also counts as diverged when its error grows
+    or oscillates (:func:`vsvision.experiment.metrics.divergence`). ``stop_on_divergence``:
+    stop it then (the velocity ramped to zero, exit 3), instead of running to the end.
     ``latency_compensation``: ``none`` (the paper), ``aligned`` (compare the measurement with
     s* at its own exposure time), ``kalman`` (a filterpy filter per LED, constant velocity,
     ``kalman_accel_px_s2``, ``kalman_meas_px``) or ``commanded`` (measured points moved by the
@@ -215,6 +219,8 @@ class ControllerSection(Strict):
     coast_s: float = Field(default=0.2, ge=0, le=10)
     outlier_px: float = Field(default=6.0, gt=0)
     damping: float = Field(default=0.0, ge=0)
+    max_image_error_px: float | None = Field(default=50.0, gt=0)
+    stop_on_divergence: bool = False
     latency_compensation: Literal["none", "aligned", "kalman", "commanded"] = "none"
     kalman_accel_px_s2: float = Field(default=200.0, gt=0)
     kalman_meas_px: float = Field(default=0.05, gt=0)
@@ -239,6 +245,26 @@ class AnalyticSection(Strict):
 
     noise_px: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.007, 0.007]
     margin_px: float = Field(default=2.0, ge=0, le=100)
+
+
+class MeasurementSection(Strict):
+    """Centroid noise added to every measured point after the measurement (the vision
+    pipeline's output on the rendered plant, the projection on the analytic one), the same on
+    both plants: ``noise_px`` = (σu, σv), px per coordinate, independent Gaussian, drawn from
+    a generator of its own (a child of the run's seed)."""
+
+    noise_px: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.0, 0.0]
+
+    @model_validator(mode="after")
+    def _check(self) -> MeasurementSection:
+        if min(self.noise_px) < 0 or max(self.noise_px) > 100:
+            raise ValueError(f"noise_px {self.noise_px}: each value in [0, 100] px")
+        return self
+
+    @property
+    def active(self) -> bool:
+        """Whether any noise is added."""
+        return any(v > 0 for v in self.noise_px)
 
 
 class FaultsSection(Strict):
@@ -302,6 +328,7 @@ class ExperimentConfig(Strict):
     motion: Motion
     controller: ControllerSection | None = None
     analytic: AnalyticSection = AnalyticSection()
+    measurement: MeasurementSection = MeasurementSection()
     faults: FaultsSection = FaultsSection()
     run: RunInfo | None = None
 

@@ -62,7 +62,9 @@ class RunLog:
     weights : (n, 8).  cond : (n,) condition number of the weighted L̂.
     depth : (n, 8) the depths Ẑ in L̂, m.  depth_true : (n, 8) the true depths at t_k, m.
     scale : (n,) saturation factor (controller and plant; 1: none).
-    status : ``completed``, ``stopped`` or ``interrupted``.  stop_reason : why not completed.
+    status : ``completed``, ``stopped`` (a safe stop), ``diverged`` (the loop diverged:
+        :func:`vsvision.experiment.metrics.divergence`) or ``interrupted``.  stop_reason :
+        why not completed.
     wall_s : seconds the loop took.
     """
 
@@ -112,6 +114,16 @@ ARRAY_FIELDS = ("t", "s", "s_meas", "t_meas", "s_ref", "s_true", "T", "T_ref", "
 
 class StopRun(Exception):
     """Raised inside the loop to stop it safely; carries the reason."""
+
+
+class DivergedRun(StopRun):
+    """Raised inside the loop when it has diverged and ``controller.stop_on_divergence``."""
+
+
+def latency_steps(timing) -> int:
+    """The measurement's delay in whole steps (at least), from exposure to use."""
+    off = timing.field_offset_s if timing.field == "odd" else 0.0
+    return int(math.ceil((timing.latency_s + off) / timing.frame_period_s - 1e-9))
 
 
 def field_camera(cam_even: CameraIntrinsics, parity: str) -> CameraIntrinsics:
@@ -734,6 +746,11 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
         if keep_images:
             log.images.append(getattr(plant, "last_image", None))
 
+    from .metrics import divergence, image_error_px
+
+    d_steps = latency_steps(tm)
+    watch = c.stop_on_divergence
+    window = max(100, 16 * (d_steps + 1))           # the trailing steps checked when watching
     wall0 = time.perf_counter()
     k = 0
     bar = tqdm(total=n, unit="step", disable=None if progress else True, leave=False)
@@ -761,10 +778,24 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
             bar.update()
             if any(r.position_limited for r in reps):
                 raise StopRun(f"a joint reached its position limit at t = {tk:.2f} s")
+            if watch:
+                lim = c.max_image_error_px
+                if lim is not None and image_error_px(log.s[k:k + 1], log.s_ref[k:k + 1])[0] \
+                        > lim:
+                    raise DivergedRun(divergence(log.t[:k + 1], log.s[:k + 1],
+                                                 log.s_ref[:k + 1], log.scale[:k + 1],
+                                                 d_steps, lim))
+                if (k + 1) % 25 == 0 and k + 1 >= window:
+                    j = k + 1 - window
+                    why = divergence(log.t[j:k + 1], log.s[j:k + 1], log.s_ref[j:k + 1],
+                                     log.scale[j:k + 1], d_steps, lim)
+                    if why:
+                        raise DivergedRun(f"{why} (stopped at t = {tk:.2f} s)")
         k = n
     except StopRun as stop:
-        log.status, log.stop_reason = "stopped", str(stop)
-        k = ramp_down(plant, log, k, c.stop_ramp_s, dt)
+        log.status = "diverged" if isinstance(stop, DivergedRun) else "stopped"
+        log.stop_reason = str(stop)
+        k = ramp_down(plant, log, k + (log.status == "diverged"), c.stop_ramp_s, dt)
     except KeyboardInterrupt:
         log.status, log.stop_reason = "interrupted", "interrupted by the user (Ctrl-C)"
     finally:
@@ -775,7 +806,13 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
         uv, vis = setup.cube.image(cam_from_cube, cam_true)
         log.s_true[:k] = np.where(vis[..., None], uv, np.nan)
         log.depth_true[:k] = setup.cube.points_in_camera(cam_from_cube)[..., 2]
-    return log if k == n else log.truncated(k)
+    out = log if k == n else log.truncated(k)
+    if out.status == "completed":
+        why = divergence(out.t, out.s, out.s_ref, out.scale, d_steps, c.max_image_error_px)
+        if why:
+            out.status, out.stop_reason = "diverged", why
+    return out
 
 
-__all__ = ["Plan", "RunLog", "TrackingController", "field_camera", "make_plan", "run_loop"]
+__all__ = ["DivergedRun", "Plan", "RunLog", "TrackingController", "field_camera",
+           "latency_steps", "make_plan", "run_loop"]

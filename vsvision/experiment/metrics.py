@@ -109,6 +109,96 @@ def depth_error_pct(depth: np.ndarray, depth_true: np.ndarray, weights: np.ndarr
     return float(np.sqrt(np.mean(rel ** 2)) * 100)
 
 
+#: Divergence tests (:func:`divergence`): an error median growing by more than this factor from
+#: the second to the last quarter of a run, or oscillating about its trend by more than
+#: ``OSCILLATION_PX`` (and 3× the white-noise level), or a command saturated on more than
+#: ``SATURATED_FRACTION`` of the steps while the error swings step to step by more than
+#: ``OSCILLATION_PX``.
+GROWTH_FACTOR = 1.5
+OSCILLATION_PX = 1.0
+SATURATED_FRACTION = 0.1
+
+
+def image_error_px(s: np.ndarray, s_ref: np.ndarray) -> np.ndarray:
+    """Per step, ``√mean(du² + dv²)`` over the features present in ``s`` (n, N, 2) px; NaN
+    where none is; (n,)."""
+    d2 = ((np.asarray(s) - np.asarray(s_ref)) ** 2).sum(axis=-1)
+    ok = np.isfinite(d2)
+    cnt = ok.sum(axis=1)
+    tot = np.where(ok, d2, 0.0).sum(axis=1)
+    return np.where(cnt > 0, np.sqrt(tot / np.maximum(cnt, 1)), np.nan)
+
+
+def _rms(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x ** 2))) if len(x) else float("nan")
+
+
+def divergence(t: np.ndarray, s: np.ndarray, s_ref: np.ndarray, scale: np.ndarray,
+               latency_steps: int, max_image_error_px: float | None) -> str:
+    """Why a run's loop diverged, or ``""`` if it did not.
+
+    Parameters
+    ----------
+    t : (n,) s.  s, s_ref : (n, N, 2) px, the features used (NaN: unused) and their reference.
+    scale : (n,) the saturation factor of each step's command (1: none).
+    latency_steps : the measurement's delay in steps (sets the oscillation's time scale).
+    max_image_error_px : a bound on any step's image error (None: no bound).
+
+    Tests, in order: the bound; the error's median growing (by :data:`GROWTH_FACTOR` from the
+    second quarter to the last eighth, above :data:`OSCILLATION_PX`, and by 5 % or more from
+    each eighth of the second half to the next); over the run's second half, the error
+    oscillating about its moving average over ``2(d+1)+1`` steps (the period of a delayed
+    loop past its limit is 2(d+1)–4(d+1) steps) by more than :data:`OSCILLATION_PX` and three
+    times the white-noise level ``RMS(Δ²e)/√6``; or the command saturated on more than
+    :data:`SATURATED_FRACTION` of the steps with a step-to-step swing (``RMS Δ²e``) above
+    :data:`OSCILLATION_PX`.
+    """
+    n = len(t)
+    if n < 8:
+        return ""
+    err = image_error_px(s, s_ref)
+    if max_image_error_px is not None and np.nanmax(np.append(err, 0.0)) > max_image_error_px:
+        k = int(np.nanargmax(err > max_image_error_px))
+        return (f"image error {err[k]:.1f} px > controller.max_image_error_px = "
+                f"{max_image_error_px:g} px at t = {t[k]:.2f} s")
+    if n >= 32:
+        # medians per eighth of the run: a transient (a reflection taken for an LED) is no
+        # growth, and neither is a later phase of the reference with a larger steady error —
+        # growth must go on through each of the last four eighths
+        med = np.array([np.nanmedian(x) if np.isfinite(x).any() else np.nan
+                        for x in np.array_split(err, 8)])
+        early, late = float(np.nanmedian(err[n // 4:n // 2])), float(med[-1])
+        rising = bool(np.all(med[5:] > 1.05 * med[4:-1]))
+        if late > OSCILLATION_PX and late > GROWTH_FACTOR * early and rising:
+            return (f"image error growing: median {late:.2f} px in the last eighth of the "
+                    f"run against {early:.2f} px in the second quarter, rising through the "
+                    f"second half")
+    e = (np.asarray(s) - np.asarray(s_ref)).reshape(n, -1)[n // 2:]
+    w = 2 * (max(int(latency_steps), 0) + 1) + 1
+    if len(e) >= 2 * w:
+        kern = np.ones(w) / w
+        res, dd = [], []
+        for col in e.T:
+            ok = np.isfinite(col)
+            if ok.mean() <= 0.5:
+                continue
+            x = np.where(ok, col, col[ok].mean())
+            res.append(x[w // 2:w // 2 + len(x) - w + 1] - np.convolve(x, kern, mode="valid"))
+            dd.append(np.diff(x, 2))
+        if res:
+            r, swing = _rms(np.concatenate(res)), _rms(np.concatenate(dd))
+            if r > OSCILLATION_PX and r > 3 * swing / np.sqrt(6):
+                return (f"the image error oscillates by {r:.2f} px RMS about its trend from "
+                        f"t = {t[n // 2]:.2f} s to {t[-1]:.2f} s (a loop past its stability "
+                        f"limit)")
+            sat = float(np.mean(np.asarray(scale) < 1 - 1e-12))
+            if sat > SATURATED_FRACTION and swing * np.sqrt(2) > OSCILLATION_PX:
+                return (f"the command saturated on {sat * 100:.0f} % of the steps with the "
+                        f"image error swinging by {swing * np.sqrt(2):.2f} px step to step")
+    return ""
+
+
 def run_metrics(log, sim_s: float | None = None) -> dict:
     """Every metric of ``metrics.json`` from a :class:`~vsvision.experiment.loop.RunLog`."""
     out = {"status": log.status, "stop_reason": log.stop_reason,
@@ -130,4 +220,5 @@ def run_metrics(log, sim_s: float | None = None) -> dict:
     return out
 
 
-__all__ = ["image_rms_px", "path_errors", "run_metrics", "step_changes", "velocity_mae"]
+__all__ = ["divergence", "image_error_px", "image_rms_px", "path_errors", "run_metrics",
+           "step_changes", "velocity_mae"]

@@ -92,7 +92,9 @@ class RenderedPlant:
 def make_plant(setup: Setup, renderer: str, rng: np.random.Generator):
     """The plant ``renderer`` (``pybullet`` or ``analytic``) of an experiment, wrapped in
     :class:`vsvision.plant.faults.FaultyPlant` when its ``[faults]`` inject any (their
-    generator is drawn from ``rng``)."""
+    generator is drawn from ``rng``), then in
+    :class:`vsvision.plant.measurement.MeasurementNoise` when ``[measurement]`` adds noise
+    (its generator: :func:`vsvision.plant.measurement.measurement_rng`)."""
     if renderer == "analytic":
         plant = setup.make_analytic(rng)
     elif renderer == "pybullet":
@@ -107,6 +109,11 @@ def make_plant(setup: Setup, renderer: str, rng: np.random.Generator):
         from ..plant.faults import FaultyPlant
 
         plant = FaultyPlant(plant, faults, np.random.default_rng(rng.integers(2 ** 63)))
+    meas = setup.cfg.measurement
+    if meas.active:
+        from ..plant.measurement import MeasurementNoise, measurement_rng
+
+        plant = MeasurementNoise(plant, meas.noise_px, measurement_rng(rng))
     return plant
 
 

@@ -34,12 +34,14 @@ class FaultyPlant:
     Attributes
     ----------
     extra_delay_s : the delivery delay drawn for the last field, s.
+    frozen : the last field delivered was a frozen repeat of an earlier one.
     counts : how many of each fault were injected.
     """
 
     def __init__(self, plant, settings, rng: np.random.Generator) -> None:
         self.plant, self.f, self.rng = plant, settings, rng
         self.extra_delay_s = 0.0
+        self.frozen = False
         self._frozen: np.ndarray | None = None
         self.counts = {"hidden": 0, "spurious": 0, "dropped": 0, "frozen": 0}
 
@@ -72,6 +74,7 @@ class FaultyPlant:
     def measure(self, parity: str) -> np.ndarray | None:
         """The field's LED pixels (8, 2) with the faults drawn for it, or None if it is lost."""
         f, rng, t = self.f, self.rng, self.plant.time_s
+        self.frozen = False
         self.extra_delay_s = float(rng.uniform(0.0, f.jitter_s)) if f.jitter_s > 0 else 0.0
         if f.drop_frames > 0 and rng.random() < f.drop_frames:
             self.counts["dropped"] += 1
@@ -79,6 +82,7 @@ class FaultyPlant:
         if self._in(f.freeze, t):
             if self._frozen is not None:
                 self.counts["frozen"] += 1
+                self.frozen = True
                 return self._frozen.copy()
         hidden = rng.random(8) < f.dropout if f.dropout > 0 else np.zeros(8, bool)
         for led, t0, t1 in f.occlusion:

@@ -13,9 +13,9 @@ run here gives the same result as :func:`vsvision.studies.runner.run_one` of the
 Supported (else :class:`~vsvision.errors.ConfigError`): the analytic plant, the even field, a
 latency that is a whole number of samples, ``latency_compensation`` ``none`` or ``aligned``,
 ``reference_anchor = "model"``, ``interaction_at = "reference"``, ``depth`` from the reference
-(``reference``, ``biased``, ``constant``), no damping, no re-anchoring. A run whose measured
-features differ from the plan's (an LED lost, or near the border) is flagged ``exact = False``:
-its steps used the planned L̂⁺ all the same.
+(``reference``, ``biased``, ``constant``), no damping, no re-anchoring, no ``[faults]``. A run
+whose measured features differ from the plan's (an LED lost, or near the border) is flagged
+``exact = False``: its steps used the planned L̂⁺ all the same.
 """
 
 from __future__ import annotations
@@ -77,18 +77,25 @@ def check_supported(setup: Setup) -> None:
             bad.append(f"controller.{key} = {getattr(c, key)!r}")
     if c.damping or c.reanchor_entering:
         bad.append("controller.damping / reanchor_entering")
+    if setup.cfg.faults.active:
+        bad.append("[faults] (fault injection)")
+    if c.stop_on_divergence:
+        bad.append("controller.stop_on_divergence")
     if bad:
         raise ConfigError(f"{setup.path}: the batch path does not support {bad[0]}")
 
 
 def run_batch(setup: Setup, seeds: np.ndarray, noise_px: np.ndarray,
-              gain_per_s: np.ndarray | None = None) -> BatchResult:
+              gain_per_s: np.ndarray | None = None,
+              measurement_px: np.ndarray | None = None) -> BatchResult:
     """Step ``R`` analytic runs of ``setup`` at once.
 
     Parameters
     ----------
-    seeds : (R,) int, one generator per run.  noise_px : (R, 2) σu, σv per run, px.
-    gain_per_s : (R,) λ per run (default: the experiment's).
+    seeds : (R,) int, one generator per run.  noise_px : (R, 2) σu, σv per run, px (the
+    analytic plant's ``analytic.noise_px``).  gain_per_s : (R,) λ per run (default: the
+    experiment's).  measurement_px : (R, 2) the ``measurement.noise_px`` added after the
+    measurement, per run (default: the experiment's).
     """
     check_supported(setup)
     cfg = setup.cfg
@@ -113,6 +120,16 @@ def run_batch(setup: Setup, seeds: np.ndarray, noise_px: np.ndarray,
     # each run's noise, in the order the serial plant draws it (pre-roll, then one per step)
     noise = np.stack([np.random.default_rng(int(sd)).standard_normal((n_pre + n, 8, 2))
                       for sd in seeds]) * sig[:, None, None, :]
+    # the [measurement] noise, from each run's child generator (as make_plant wraps the plant)
+    sig_m = np.broadcast_to(np.asarray(cfg.measurement.noise_px if measurement_px is None
+                                       else measurement_px, dtype=float), (r, 2))
+    meas_noise = None
+    if (sig_m > 0).any():
+        from ..plant.measurement import measurement_rng, noise_stream
+
+        meas_noise = np.stack([noise_stream(measurement_rng(np.random.default_rng(int(sd))),
+                                            n_pre + n, 8, sm) for sd, sm in zip(seeds, sig_m,
+                                                                               strict=True)])
     ref_s = plan.ref.s
     w_plan, ff = plan.weights, plan.ff_screw
     hi = c.weights.border_ramp_px[1]
@@ -149,6 +166,8 @@ def run_batch(setup: Setup, seeds: np.ndarray, noise_px: np.ndarray,
                                    cube_from_cam=cube_from_cam)
         uv += noise[:, i]
         uv[~vis] = np.nan
+        if meas_noise is not None:
+            uv += meas_noise[:, i]
         ring[i] = uv
 
     for i in range(n_pre):
@@ -217,9 +236,12 @@ def run_batch(setup: Setup, seeds: np.ndarray, noise_px: np.ndarray,
 def run_logs(res: BatchResult, setup: Setup) -> list:
     """One :class:`~vsvision.experiment.loop.RunLog` per run of a batch (the same arrays the
     serial loop logs), e.g. for :func:`vsvision.experiment.metrics.run_metrics`."""
-    from ..experiment.loop import RunLog
+    from ..experiment.loop import RunLog, latency_steps
+    from ..experiment.metrics import divergence
 
     plan = res.plan
+    d_steps = latency_steps(setup.cfg.timing)
+    lim = setup.cfg.controller.max_image_error_px
     cam_true = field_camera(setup.camera, "even")
     cam_from_cube = invert_pose(res.pose) @ setup.world_from_cube           # (R, n, 4, 4)
     uv, vis = setup.cube.image(cam_from_cube, cam_true)
@@ -235,6 +257,9 @@ def run_logs(res: BatchResult, setup: Setup) -> list:
                            pose_ref=res.pose_ref.copy(), weights=res.weights.copy(),
                            cond=plan.cond.copy(), depth=plan.depth.copy(),
                            depth_true=depth_true[i], scale=res.scale[i], wall_s=res.wall_s))
+        why = divergence(plan.t, res.s[i], res.s_ref, res.scale[i], d_steps, lim)
+        if why:
+            logs[-1].status, logs[-1].stop_reason = "diverged", why
     return logs
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -84,19 +85,23 @@ def _camera_file(assets: Path, name: str, fx: float, fy: float, u0: float, v0: f
 
 
 def anisotropy_specs(out: Path, quick: bool, renderer: str) -> list[RunSpec]:
-    """Pixel noise σu, σv apart; focal factor; field vs frame; LED layout; gain and unit."""
+    """Centroid noise σu, σv apart (``measurement.noise_px``, added after the measurement on
+    either plant); focal factor; field vs frame; LED layout; gain and unit."""
     assets = out / "assets"
     assets.mkdir(parents=True, exist_ok=True)
     specs: list[RunSpec] = []
-    noise = [(0.1, 0.0), (0.0, 0.1), (0.1, 0.1)] if quick else \
+    noise = [(0.0, 0.0), (0.1, 0.0), (0.0, 0.1), (0.1, 0.1)] if quick else \
         [(0.0, 0.0), (0.1, 0.0), (0.0, 0.1), (0.1, 0.1), (0.2, 0.1), (0.1, 0.2), (0.2, 0.2)]
-    base = {**CLEAN, "timing.duration_s": 4.0 if quick else 10.0}
+    # the analytic plant's own noise off: the swept noise is all there is (the rendered
+    # plant keeps its pipeline's, ~0.007 px)
+    base = {**CLEAN, "timing.duration_s": 4.0 if quick else 10.0, "analytic.noise_px": [0, 0]}
 
     def add(tag: str, params: dict, ov: dict, su: float, sv: float) -> None:
         for seed in _seeds(quick, 4):
-            o = {**base, **ov, "analytic.noise_px": [su, sv]}
+            o = {**base, **ov, "measurement.noise_px": [su, sv]}
             specs.append(RunSpec(f"{tag}_s{seed}", "helix", o, seed, renderer,
-                                 {"group": tag.split("-")[0], "sigma_u_px": su, "sigma_v_px": sv,
+                                 {"group": tag.split("-")[0], "renderer": renderer,
+                                  "sigma_u_px": su, "sigma_v_px": sv,
                                   "focal_ratio": params.get("focal_ratio", 1.5),
                                   "image": params.get("image", "field"),
                                   "layout": params.get("layout", "25x15"),
@@ -112,8 +117,9 @@ def anisotropy_specs(out: Path, quick: bool, renderer: str) -> list[RunSpec]:
     add("image-frame", {"image": "frame", "focal_ratio": 0.75},
         {"camera.intrinsics": frame, "controller.intrinsics": frame}, 0.1, 0.1)
     cube = assets / "cube_square.toml"
-    cube.write_text("# the LEDs on a square: 25 x 24 cm faces instead of the paper's 25 x 15\n"
-                    "edge_m = 0.25\nled_y_m = 0.12\nled_offset_m = 0.003\nled_radius_m = 0.004\n")
+    write_text_atomic(cube, "# the LEDs on a square: 25 x 24 cm faces instead of the paper's "
+                      "25 x 15\nedge_m = 0.25\nled_y_m = 0.12\nled_offset_m = 0.003\n"
+                      "led_radius_m = 0.004\n")
     add("layout-square", {"layout": "25x24"}, {"world.cube": str(cube.resolve())}, 0.1, 0.1)
     for g, ov in (("0.1/sample", {"controller.gain_per_sample": 0.1}),
                   ("0.4/sample", {"controller.gain_per_sample": 0.4}),
@@ -125,12 +131,14 @@ def anisotropy_specs(out: Path, quick: bool, renderer: str) -> list[RunSpec]:
 
 
 def _prediction(spec_over: dict, sigma: tuple[float, float]) -> np.ndarray:
-    """Predicted velocity MAEs (mm/s, deg/s) of a run's settings from pixel noise alone."""
+    """Predicted velocity MAEs (mm/s, deg/s) of a run's settings from centroid noise
+    ``sigma`` (σu, σv) px alone."""
     from ..experiment.config import load_experiment
     from ..experiment.loop import make_plan
     from ..experiment.setup import build_setup
 
-    ov = {k: v for k, v in spec_over.items() if not k.startswith("analytic.")}
+    ov = {k: v for k, v in spec_over.items()
+          if not k.startswith(("analytic.", "measurement."))}
     cfg, path = load_experiment("helix", ov)
     plan = make_plan(build_setup(cfg, path))
     d = int(round(cfg.timing.latency_s / cfg.timing.frame_period_s))
@@ -139,15 +147,92 @@ def _prediction(spec_over: dict, sigma: tuple[float, float]) -> np.ndarray:
     return p * np.array([1e3] * 3 + [180 / np.pi] * 3)
 
 
+def _plant_words(rows: list[dict]) -> str:
+    """How the rows' plant measured: from their ``renderer`` column."""
+    kinds = sorted({str(r.get("renderer", "analytic")) for r in rows})
+    words = {"analytic": "analytic plant (projected LEDs, no noise of its own)",
+             "pybullet": "rendered plant (PyBullet fields through the vision pipeline, whose "
+                         "own centroid noise adds to the swept one)"}
+    return " and ".join(words.get(k, k) for k in kinds) or "no runs"
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if b and math.isfinite(a) and math.isfinite(b) else float("nan")
+
+
+def anisotropy_findings(table: list[tuple[tuple, list[float], np.ndarray]]) -> list[str]:
+    """The summary's reading, each sentence decided by a comparison of the rows ``table``
+    ((key, simulated MAEs, predicted MAEs) per group): what the rows show, or that they do not
+    show it."""
+    noise = {(float(k[1]), float(k[2])): (np.array(s), p) for k, s, p in table
+             if k[0] == "noise"}
+    out = []
+    floor = noise.get((0.0, 0.0), (np.zeros(6), None))[0]
+    u, v = noise.get((0.1, 0.0)), noise.get((0.0, 0.1))
+    if u is None or v is None:
+        return ["- The rows lack the σu-only or σv-only runs: no reading of which noise drives "
+                "which component."]
+    us, vs = u[0] - floor, v[0] - floor           # noise-driven part, above the floor
+    line = (f"- Noise on u alone (0.1 px) gives vx {_f(u[0][0])}, vy {_f(u[0][1])} mm/s; on v "
+            f"alone vx {_f(v[0][0])}, vy {_f(v[0][1])} mm/s (noise-free floor vx "
+            f"{_f(floor[0])}, vy {_f(floor[1])}). ")
+    cross = us[1] > 2 * us[0] and vs[0] > 2 * vs[1]
+    direct = us[0] > 2 * us[1] and vs[1] > 2 * vs[0]
+    if cross:
+        line += ("Above the floor, u noise drives **vy** and v noise drives **vx** (each at "
+                 "least twice the other component): noise maps across axes.")
+    elif direct:
+        line += "Above the floor, u noise drives vx and v noise drives vy."
+    else:
+        line += ("Above the floor the rows show no clear axis pattern (neither component is "
+                 "twice the other for both noises).")
+    out.append(line)
+    both = noise.get((0.1, 0.1))
+    if both is not None:
+        r = _ratio(both[0][1], both[0][0])
+        paper = ("so equal pixel noise in a field gives a **larger Vy** error, as the paper "
+                 "reports (its Vy/Vx 1.31)" if r > 1.1 else
+                 "so equal pixel noise in a field does **not** give the paper's larger Vy "
+                 "error (its Vy/Vx 1.31): its explanation by the focal factor and the field's "
+                 "sub-sampling does not hold for centroid noise here" if r < 0.9 else
+                 "so equal pixel noise gives Vy ≈ Vx: the paper's Vy/Vx 1.31 is not explained "
+                 "by centroid noise here")
+        out.append(f"- σu = σv = 0.1 px in a field (Fx/Fy 1.5): vy/vx = {_f(r)}, {paper}.")
+    focal = sorted((float(k[3]), _ratio(s[1], s[0])) for k, s, _ in table
+                   if k[0] in ("focal", "image"))
+    if len(focal) >= 2:
+        ratios = [q for _, q in focal]
+        trend = ("falls" if all(b < a for a, b in pairwise(ratios)) else
+                 "rises" if all(b > a for a, b in pairwise(ratios)) else
+                 "does not change monotonically")
+        out.append("- vy/vx against the focal factor Fx/Fy (" + ", ".join(
+            f"{fr:g}: {_f(q)}" for fr, q in focal) + f"): it {trend} as Fx/Fy grows"
+            + (" — a pixel of v noise is Fx/Fy times larger in normalised units, and v noise "
+               "drives vx." if trend == "falls" and cross else "."))
+    dev = []
+    for _, s, p in table:
+        s, p = np.asarray(s), np.asarray(p)
+        big = np.isfinite(p) & (p > 2 * np.maximum(floor, 1e-9))   # noise dominates the floor
+        dev += list(np.abs(s[big] - p[big]) / p[big])
+    if dev:
+        med, worst = float(np.median(dev)), float(np.max(dev))
+        out.append(f"- The linear prediction against the simulation, where the noise dominates "
+                   f"the floor ({len(dev)} values): median deviation {med * 100:.0f} %, largest "
+                   f"{worst * 100:.0f} %" + (" — it explains the noise-driven errors." if med
+                                               < 0.15 else " — it does not explain them well."))
+    return out
+
+
 def anisotropy_summary(rows: list[dict], out: Path, quick: bool) -> str:
     specs = {s.id: s for s in anisotropy_specs(out, quick, "analytic")}
     groups = _group(rows, ("group", "sigma_u_px", "sigma_v_px", "focal_ratio", "image",
                            "layout", "gain"))
     lines = ["# Study: anisotropy — which noise drives which velocity component", "",
-             "Helix, analytic plant, perfect calibration, latency compensated (so that the "
-             "errors come from the swept noise); mean over seeds; beside each, the linear "
-             "prediction √(2/π)·λ·√(Σ_j (L̂⁺)_ij² σ_j² · Σh²) through L̂⁺ and the delayed loop "
-             "(`vsvision.studies.predict`).", "",
+             f"Helix, {_plant_words(rows)}, perfect calibration, latency compensated (so that "
+             "the errors come from the swept centroid noise, `measurement.noise_px`, added "
+             "after the measurement); mean over seeds; beside each, the linear prediction "
+             "√(2/π)·λ·√(Σ_j (L̂⁺)_ij² σ_j² · Σh²) of the swept noise through L̂⁺ and the "
+             "delayed loop (`vsvision.studies.predict`).", "",
              "| group | σu | σv (px) | Fx/Fy | image | layout | gain | vx | vy | vz (mm/s) | "
              "ωx | ωy | ωz (deg/s) | vy/vx |", "|---|" + "---|" * 13]
     table = []
@@ -161,24 +246,9 @@ def anisotropy_summary(rows: list[dict], out: Path, quick: bool) -> str:
         ratio = sim[1] / sim[0] if sim[0] else float("nan")
         lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {key[4]} | {key[5]} | "
                      f"{key[6]} | {cells} | {_f(ratio)} |")
-    lines += ["", "Simulated (predicted). Reading:", ""]
+    lines += ["", "Simulated (predicted). Reading (each sentence checked on the rows above):",
+              "", *anisotropy_findings(table), ""]
     noise = {(float(k[1]), float(k[2])): (s, p) for k, s, p in table if k[0] == "noise"}
-    if (0.1, 0.0) in noise and (0.0, 0.1) in noise:
-        u, v = noise[(0.1, 0.0)][0], noise[(0.0, 0.1)][0]
-        lines += [f"- Noise on u alone (0.1 px) gives vx {_f(u[0])}, vy {_f(u[1])} mm/s; on v "
-                  f"alone vx {_f(v[0])}, vy {_f(v[1])} mm/s. Independent noise on each LED "
-                  "excites the weakly observed modes (vx with ωy, vy with ωx, singular values "
-                  "~10-20 against ~1800): u noise in the x·y pattern of ωx drives vy, v noise "
-                  "drives vx. The focal factor (fy = fx/1.5) makes a pixel of v noise 1.5× "
-                  "larger in normalised units, so equal pixel noise gives a larger **vx** error."
-                  ]
-    lines += ["- The paper's explanation (a larger Vy error from the focal factor and the "
-              "field's sub-sampling) does not hold for centroid noise in this model: noise "
-              "maps across axes, and v noise drives Vx. The paper's Vy > Vx needs another "
-              "cause; in `vsvision reproduce` it appears with the coarse calibration and the "
-              "latency compensated and the first-field reference (Vy/Vx 1.33), not from noise.",
-              "- The linear prediction matches the simulated noise-driven errors to ~10 %; "
-              "the remainder is the deterministic tracking error (lead, calibration).", ""]
 
     def draw(plt):
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
@@ -434,8 +504,9 @@ STUDIES = {
 
 def run_named(name: str, out_dir: str | Path, quick: bool = False, executor: str = "batch",
               workers: int | None = None, dask_address: str | None = None,
-              renderer: str = "analytic", progress: bool = True) -> Path:
-    """Run study ``name`` into ``out_dir``; returns the summary's path."""
+              renderer: str = "analytic", progress: bool = True, force: bool = False) -> Path:
+    """Run study ``name`` into ``out_dir``; returns the summary's path. ``force``: rerun the
+    rows of ``results.csv`` made with other settings instead of refusing them."""
     from ..errors import ConfigError
     from .runner import run_study
 
@@ -445,7 +516,7 @@ def run_named(name: str, out_dir: str | Path, quick: bool = False, executor: str
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     specs = study.specs(out, quick, renderer)
-    rows = run_study(specs, out, executor, workers, dask_address, progress)
+    rows = run_study(specs, out, executor, workers, dask_address, progress, force=force)
     path = out / "summary.md"
     write_text_atomic(path, study.summarize(rows, out, quick))
     return path

@@ -28,6 +28,8 @@ METRIC_COLUMNS = ("status", "stop_reason", "vx_mae", "vy_mae", "vz_mae", "wx_mae
                   "path_max_mm", "lag_mm", "saturated_steps", "growth", "depth_error_pct",
                   "wall_s")
 EXECUTORS = ("serial", "processes", "dask", "batch")
+#: Settings the batch executor varies per run within one group of runs.
+PER_RUN_NOISE = ("analytic.noise_px", "measurement.noise_px")
 
 
 @dataclass(frozen=True)
@@ -107,6 +109,46 @@ def _run_one(spec: RunSpec) -> dict:
     return _row(spec, log)
 
 
+#: The settings that name files: a fingerprint hashes the file's content, not its path.
+FILE_KEYS = (("world", "cube", "sim"), ("robot", "urdf", "sim"),
+             ("camera", "intrinsics", "calibration"), ("camera", "hand_eye", "calibration"),
+             ("controller", "intrinsics", "calibration"))
+
+
+def fingerprint(spec: RunSpec) -> str:
+    """A hash (16 hex digits) of everything a run's row depends on: its resolved, validated
+    settings (the files they name by content), renderer, seed and the package version.
+    A setting that does not validate is hashed as its error (the row is an ``error`` row)."""
+    import hashlib
+    import json
+
+    from .. import __version__
+    from ..errors import VsvisionError
+    from ..experiment.config import load_experiment, resolve
+
+    try:
+        cfg, path = load_experiment(spec.experiment, dict(spec.overrides))
+        data = cfg.model_dump(mode="json", exclude={"run"})
+        for section, key, embedded in FILE_KEYS:
+            sec = data.get(section)
+            if isinstance(sec, dict) and isinstance(sec.get(key), str):
+                try:
+                    f = resolve(sec[key], path.parent, embedded)
+                    sec[key] = hashlib.sha256(f.read_bytes()).hexdigest()
+                except (VsvisionError, OSError) as exc:
+                    sec[key] = f"unreadable: {exc}"
+    except VsvisionError as exc:
+        data = {"error": str(exc), "experiment": spec.experiment,
+                "overrides": repr(sorted(spec.overrides.items()))}
+    blob = json.dumps({"settings": data, "renderer": spec.renderer, "seed": int(spec.seed),
+                       "version": __version__}, sort_keys=True, default=repr)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+#: Columns read back as text (a fingerprint of digits is not a number).
+TEXT_COLUMNS = ("fingerprint",)
+
+
 def read_results(path: Path) -> list[dict]:
     """The rows of an existing ``results.csv`` (numbers parsed), or [] if there is none."""
     if not path.is_file():
@@ -118,7 +160,7 @@ def read_results(path: Path) -> list[dict]:
         raise InputError(f"{path}: cannot read the study's results: {exc}") from None
     if rows and "id" not in rows[0]:
         raise InputError(f"{path}: not a study's results.csv (no 'id' column)")
-    return [{k: _parse(v) for k, v in r.items()} for r in rows]
+    return [{k: v if k in TEXT_COLUMNS else _parse(v) for k, v in r.items()} for r in rows]
 
 
 def _parse(v: str):
@@ -155,18 +197,22 @@ def _iter_batched(specs: list[RunSpec], workers: int | None) -> Iterable[dict]:
             rest.append(s)
             continue
         key = repr(sorted((k, repr(v)) for k, v in s.overrides.items()
-                          if k != "analytic.noise_px") + [("_exp", s.experiment)])
+                          if k not in PER_RUN_NOISE) + [("_exp", s.experiment)])
         groups.setdefault(key, []).append(s)
     for group in groups.values():
-        ov = {k: v for k, v in group[0].overrides.items() if k != "analytic.noise_px"}
-        cfg, path = load_experiment(group[0].experiment, ov)
-        setup = build_setup(cfg, path)
+        ov = {k: v for k, v in group[0].overrides.items() if k not in PER_RUN_NOISE}
         try:
+            cfg, path = load_experiment(group[0].experiment, ov)
+            setup = build_setup(cfg, path)
             check_supported(setup)
-            noise = [s.overrides.get("analytic.noise_px", cfg.analytic.noise_px) for s in group]
-            res = run_batch(setup, np.array([s.seed for s in group]), np.array(noise, float))
+            # each run's noise settings, validated as its own file would be
+            own = [load_experiment(s.experiment, dict(s.overrides))[0] for s in group]
+            res = run_batch(setup, np.array([s.seed for s in group]),
+                            np.array([c.analytic.noise_px for c in own], float),
+                            measurement_px=np.array([c.measurement.noise_px for c in own],
+                                                    float))
         except ConfigError:
-            rest.extend(group)
+            rest.extend(group)      # run one by one: a bad setting becomes an 'error' row
             continue
         logs = run_logs(res, setup)
         for s, log, exact in zip(group, logs, res.exact, strict=True):
@@ -223,11 +269,16 @@ def _iter_results(specs: list[RunSpec], executor: str, workers: int | None,
 
 def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "processes",
               workers: int | None = None, dask_address: str | None = None,
-              progress: bool = True, on_row: Callable[[dict], None] | None = None) -> list[dict]:
+              progress: bool = True, on_row: Callable[[dict], None] | None = None,
+              force: bool = False) -> list[dict]:
     """Run every spec not yet in ``out_dir/results.csv``; returns all rows in spec order.
 
     ``results.csv`` is rewritten (atomically) after each finished run, so a study stopped at
-    any moment resumes from its finished runs.
+    any moment resumes from its finished runs. Each row carries the :func:`fingerprint` of
+    its run; a resume reuses only rows whose fingerprint matches their spec's. Rows made with
+    other settings (another renderer, ``--quick``, changed files or package version) or of
+    runs this study does not have are refused (:class:`~vsvision.errors.ConfigError`) unless
+    ``force``, which reruns them (and drops the rows of runs not in ``specs``).
     """
     from tqdm import tqdm
 
@@ -237,12 +288,21 @@ def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "proces
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "results.csv"
+    prints = {s.id: fingerprint(s) for s in specs}
     known = {str(r["id"]): r for r in read_results(path)}
+    stale = [i for i, r in known.items() if str(r.get("fingerprint", "")) != prints.get(i)]
+    if stale and not force:
+        what = ("made with other settings" if any(i in prints for i in stale) else
+                "of runs this study does not have")
+        raise ConfigError(f"{path}: {len(stale)} of its {len(known)} rows were {what} (e.g. "
+                          f"'{stale[0]}'): rerun them with --force, or write to another --out")
+    for i in stale:
+        del known[i]
     todo = [s for s in specs if s.id not in known]
     param_cols: list[str] = []
     for s in specs:
         param_cols += [k for k in s.params if k not in param_cols]
-    columns = ["id", *param_cols, "seed", *METRIC_COLUMNS]
+    columns = ["id", *param_cols, "seed", *METRIC_COLUMNS, "fingerprint"]
     done = dict(known)
     order = {s.id: i for i, s in enumerate(specs)}
 
@@ -253,6 +313,7 @@ def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "proces
                disable=None if progress else True, leave=False)
     try:
         for row in _iter_results(todo, executor, workers, dask_address):
+            row["fingerprint"] = prints[str(row["id"])]
             done[str(row["id"])] = row
             write_results(path, rows_sorted(), columns)
             if on_row is not None:
@@ -260,10 +321,10 @@ def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "proces
             bar.update()
     finally:
         bar.close()
-        if done:
+        if done or stale:
             write_results(path, rows_sorted(), columns)
     return rows_sorted()
 
 
-__all__ = ["EXECUTORS", "METRIC_COLUMNS", "RunSpec", "growth", "read_results", "run_one",
-           "run_study", "write_results"]
+__all__ = ["EXECUTORS", "METRIC_COLUMNS", "RunSpec", "fingerprint", "growth", "read_results",
+           "run_one", "run_study", "write_results"]
