@@ -93,3 +93,41 @@ def test_faults_quick(tmp_path):
     both = [r for r in rows if r["fault"] == "dropout+spurious"]
     assert both and all(r["status"] == "completed" for r in both)
     assert "fault matrix" in (tmp_path / "summary.md").read_text()
+
+
+def _lat_rows(lag_none, kalman):
+    rows = []
+    for lat, lag, k in zip((0.04, 0.08), lag_none, kalman, strict=True):
+        for comp, rms, lg in (("none", 1.0, lag), ("aligned", 0.03, 0.0), ("kalman", k, 0.0)):
+            rows.append({"kind": "compensation", "latency_s": lat, "compensation": comp,
+                         "image_rms_px": rms, "lag_mm": lg, "status": "completed"})
+    return rows
+
+
+def test_latency_reading_follows_the_rows():
+    from vsvision.studies.named import _group, latency_findings
+
+    def text(rows):
+        comp = _group(rows, ("latency_s", "compensation"))
+        return "\n".join(latency_findings(comp, rows))
+
+    good = text(_lat_rows((-2.7, -5.6), (0.2, 0.5)))
+    assert "runs **ahead**" in good and "degrades as the latency grows" in good
+    bad = text(_lat_rows((2.7, -5.6), (0.5, 0.2)))
+    assert "do not show the camera running ahead" in bad and "does not degrade" in bad
+
+
+def test_calibration_reading_follows_the_rows():
+    from vsvision.studies.named import calibration_findings
+
+    def row(par, err, pos, status="completed"):
+        return {"parameter": par, "error": err, "position_rms_mm": pos, "status": status,
+                "growth": 1.0, "saturated_steps": 0}
+
+    rows = [row("none", 0, 0.1), row("fx_pct", 5, 1.9), row("fx_pct", 10, 3.6),
+            row("depth_pct", 100, 8.0), row("depth_pct", 250, 16.0, "diverged")]
+    text = "\n".join(calibration_findings(rows))
+    assert "0.35 mm per % of fx" in text and "the prediction falls between them" in text
+    rows[-2] = row("depth_pct", 100, 8.0, "diverged")          # unstable earlier than predicted
+    text = "\n".join(calibration_findings(rows))
+    assert "the prediction does not fall between them" in text

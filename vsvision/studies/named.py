@@ -147,10 +147,10 @@ def _prediction(spec_over: dict, sigma: tuple[float, float]) -> np.ndarray:
     return p * np.array([1e3] * 3 + [180 / np.pi] * 3)
 
 
-def _plant_words(rows: list[dict]) -> str:
+def _plant_words(rows: list[dict], own_noise: str = "its `analytic.noise_px`") -> str:
     """How the rows' plant measured: from their ``renderer`` column."""
     kinds = sorted({str(r.get("renderer", "analytic")) for r in rows})
-    words = {"analytic": "analytic plant (projected LEDs, no noise of its own)",
+    words = {"analytic": f"analytic plant (projected LEDs with {own_noise})",
              "pybullet": "rendered plant (PyBullet fields through the vision pipeline, whose "
                          "own centroid noise adds to the swept one)"}
     return " and ".join(words.get(k, k) for k in kinds) or "no runs"
@@ -228,7 +228,8 @@ def anisotropy_summary(rows: list[dict], out: Path, quick: bool) -> str:
     groups = _group(rows, ("group", "sigma_u_px", "sigma_v_px", "focal_ratio", "image",
                            "layout", "gain"))
     lines = ["# Study: anisotropy — which noise drives which velocity component", "",
-             f"Helix, {_plant_words(rows)}, perfect calibration, latency compensated (so that "
+             f"Helix, {_plant_words(rows, 'no noise of their own')}, perfect calibration, "
+             "latency compensated (so that "
              "the errors come from the swept centroid noise, `measurement.noise_px`, added "
              "after the measurement); mean over seeds; beside each, the linear prediction "
              "√(2/π)·λ·√(Σ_j (L̂⁺)_ij² σ_j² · Σh²) of the swept noise through L̂⁺ and the "
@@ -284,7 +285,8 @@ def latency_specs(out: Path, quick: bool, renderer: str) -> list[RunSpec]:
                 specs.append(RunSpec(f"comp-{lat}-{comp}-s{seed}", "helix",
                                      {**base, "timing.latency_s": lat,
                                       "controller.latency_compensation": comp}, seed, renderer,
-                                     {"kind": "compensation", "latency_s": lat,
+                                     {"kind": "compensation", "renderer": renderer,
+                                      "latency_s": lat,
                                       "compensation": comp, "gain_per_sample": 0.2}))
         gains = (0.3, 0.5, 0.7, 0.9) if quick else tuple(np.round(np.arange(0.1, 1.45, 0.1), 2))
         for g in gains:
@@ -292,7 +294,8 @@ def latency_specs(out: Path, quick: bool, renderer: str) -> list[RunSpec]:
                                  {**base, "timing.latency_s": lat, "controller.feed_forward": False,
                                   "controller.gain_per_sample": float(g),
                                   "controller.max_condition": 1e9, "controller.min_features": 0.0},
-                                 0, renderer, {"kind": "stability", "latency_s": lat,
+                                 0, renderer, {"kind": "stability", "renderer": renderer,
+                                               "latency_s": lat,
                                                "compensation": "none",
                                                "gain_per_sample": float(g)}))
     return specs
@@ -306,9 +309,79 @@ def unstable(row: dict) -> bool:
     return row.get("status") != "completed" or (isinstance(g, float) and g > 1.3) or sat > 10
 
 
+def _helix_speed_m_s() -> float:
+    """The helix's mean desired camera speed, m/s (its screw's linear part)."""
+    from ..experiment.config import load_experiment
+    from ..experiment.setup import build_setup
+
+    cfg, path = load_experiment("helix")
+    setup = build_setup(cfg, path)
+    t = np.linspace(0.0, cfg.timing.duration_s, 101)
+    return float(np.linalg.norm(setup.motion.screw_at(t)[:, :3], axis=1).mean())
+
+
+def latency_findings(comp: dict[tuple, list[dict]], rows: list[dict]) -> list[str]:
+    """The latency study's reading, each sentence checked on the rows (``comp``: the
+    compensation runs grouped by (latency, compensation))."""
+    out = []
+    lats = sorted({float(k[0]) for k in comp if float(k[0]) > 0})
+    if not lats:
+        return ["- The rows hold no run with a latency: no reading."]
+    v = _helix_speed_m_s()
+    none = {lat: _mean(comp.get((lat, "none"), []), "lag_mm") for lat in lats}
+    ahead = all(x < 0 for x in none.values() if math.isfinite(x))
+    ratio = [none[lat] / (-v * lat * 1e3) for lat in lats if math.isfinite(none[lat])]
+    out.append("- Without compensation, along-track lag " + ", ".join(
+        f"{lat * 1e3:.0f} ms: {_f(none[lat])} mm" for lat in lats) + f" against −v·δ "
+        f"(v = {v * 1e3:.1f} mm/s, the mean desired speed): " + (
+            f"the camera runs **ahead** by {min(ratio) * 100:.0f}–{max(ratio) * 100:.0f} % "
+            "of v·δ (with feed-forward the loop settles where the delayed image matches "
+            "s*(t))." if ahead and ratio else "the rows do not show the camera running ahead "
+            "at every latency."))
+    best = {}
+    for lat in lats:
+        cands = [(c, _mean(rs, "image_rms_px")) for (la, c), rs in comp.items()
+                 if float(la) == lat]
+        best[lat] = min(cands, key=lambda x: x[1] if math.isfinite(x[1]) else math.inf)
+    out.append("- Best compensation per latency (image RMS): " + ", ".join(
+        f"{lat * 1e3:.0f} ms: `{c}` ({_f(val, 3)} px)" for lat, (c, val) in best.items()) + ".")
+    kal = [_mean(comp.get((lat, "kalman"), []), "image_rms_px") for lat in lats]
+    ali = [_mean(comp.get((lat, "aligned"), []), "image_rms_px") for lat in lats]
+    if all(math.isfinite(x) for x in kal + ali):
+        grows = all(b > a for a, b in pairwise(kal))
+        worse = kal[-1] > 2 * ali[-1]
+        out.append("- The constant-velocity Kalman filter: image RMS " + ", ".join(
+            f"{_f(x, 3)}" for x in kal) + " px at " + ", ".join(f"{lat * 1e3:.0f}"
+                                                                 for lat in lats) + " ms — " +
+            ("it degrades as the latency grows and ends worse than `aligned` (it predicts "
+             "the image motion the loop itself causes, which feeds back)." if grows and worse
+             else "it does not degrade steadily with the latency here."))
+    n_div = sum(r.get("status") == "diverged" for r in rows)
+    out.append(f"- {n_div} of the {len(rows)} runs diverged (status `diverged`): the gain "
+               "sweep runs past the stability limit on purpose.")
+    return out
+
+
+def stability_finding(meas: dict[float, tuple[float, float]], rows: list[dict]) -> str:
+    """Measured against predicted gain limits, from the rows."""
+    pairs = [(lat, p, m) for lat, (p, m) in sorted(meas.items())
+             if math.isfinite(m) and math.isfinite(p) and p < 2]
+    if not pairs:
+        return "No latency has a measured limit in the swept gains: no comparison."
+    step = min((b - a for a, b in pairwise(sorted({float(r["gain_per_sample"]) for r in rows
+                                                   if r.get("kind") == "stability"}))),
+               default=0.1)
+    above = all(m >= p for _, p, m in pairs)
+    close = all(m - p <= step + 1e-9 for _, p, m in pairs)
+    return (f"At every latency with a measured limit ({len(pairs)}), the first unstable swept "
+            f"gain is {'at or above' if above else 'not always above'} the predicted limit"
+            + (f" and within one gain step ({step:g}) of it: the prediction holds."
+               if above and close else ": the prediction does not match the sweep."))
+
+
 def latency_summary(rows: list[dict], out: Path, quick: bool) -> str:
     lines = ["# Study: latency — compensation and the stability limit", "",
-             "Helix, analytic plant, perfect calibration, centroid noise 0.02 px.", "",
+             f"Helix, {_plant_words(rows, 'centroid noise 0.02 px')}, perfect calibration.", "",
              "| latency (ms) | compensation | image RMS (px) | vx | vy (mm/s) | along-track "
              "lag (mm) |", "|---|---|---|---|---|---|"]
     comp = _group([r for r in rows if r.get("kind") == "compensation"],
@@ -317,17 +390,7 @@ def latency_summary(rows: list[dict], out: Path, quick: bool) -> str:
         lines.append(f"| {float(lat) * 1e3:.0f} | {c} | {_f(_mean(rs, 'image_rms_px'), 3)} | "
                      f"{_f(_mean(rs, 'vx_mae'))} | {_f(_mean(rs, 'vy_mae'))} | "
                      f"{_f(_mean(rs, 'lag_mm'))} |")
-    best = {}
-    for (lat, c), rs in comp.items():
-        val = _mean(rs, "image_rms_px")
-        if float(lat) > 0 and (lat not in best or val < best[lat][1]):
-            best[lat] = (c, val)
-    lines += ["", "Without compensation the camera runs ahead by the latency (negative lag ≈ "
-              "−v·δ). Best compensation per latency: " + ", ".join(
-                  f"{float(lat) * 1e3:.0f} ms: `{c}` ({_f(v, 3)} px)"
-                  for lat, (c, v) in sorted(best.items())) + ". The constant-velocity Kalman "
-              "filter predicts the image motion the loop itself causes, which feeds back: it "
-              "degrades as the latency grows.", "",
+    lines += ["", *latency_findings(comp, rows), "",
               "| latency (ms) | predicted limit (per sample) | first unstable gain measured |",
               "|---|---|---|"]
     stab = _group([r for r in rows if r.get("kind") == "stability"], ("latency_s",))
@@ -339,8 +402,9 @@ def latency_summary(rows: list[dict], out: Path, quick: bool) -> str:
         lines.append(f"| {float(lat) * 1e3:.0f} | {stability_limit(d):.3f} | "
                      f"{_f(meas[float(lat)][1])} |")
     lines += ["", "The limit is that of z^(d+1) − z^d + g (a discrete integrator with a "
-              "d-sample delay); the measured one is the smallest swept gain whose error grows.",
-              ""]
+              "d-sample delay); the measured one is the smallest swept gain whose run is "
+              "unstable (status not completed, its error growing by 1.3× or saturating on 10 "
+              "steps).", "", stability_finding(meas, rows), ""]
 
     def draw(plt):
         fig, ax = plt.subplots(figsize=(5, 3.5))
@@ -373,7 +437,7 @@ def calibration_specs(out: Path, quick: bool, renderer: str) -> list[RunSpec]:
               "depth_pct": (-50, 100, 250) if quick else (-50, -25, 25, 50, 100, 150, 200, 250,
                                                           300)}
     specs.append(RunSpec("none-0", "helix", {**base, "controller.intrinsics": "camera.toml"}, 0,
-                         renderer, {"parameter": "none", "error": 0}))
+                         renderer, {"parameter": "none", "renderer": renderer, "error": 0}))
     for par, values in sweeps.items():
         for v in values:
             ov = dict(base)
@@ -391,14 +455,58 @@ def calibration_specs(out: Path, quick: bool, renderer: str) -> list[RunSpec]:
                 save_camera(cam, p, provenance={"study": "calibration", par: v})
                 ov["controller.intrinsics"] = str(p.resolve())
             specs.append(RunSpec(f"{par}-{v}", "helix", ov, 0, renderer,
-                                 {"parameter": par, "error": v}))
+                                 {"parameter": par, "renderer": renderer, "error": v}))
     return specs
+
+
+def calibration_findings(rows: list[dict]) -> list[str]:
+    """The calibration study's reading from its rows: the position error per unit of each
+    parameter's error (least squares through the error-free run), and where the depth bias
+    destabilises the loop against the prediction."""
+    by = _group(rows, ("parameter",))
+    base = [float(r["position_rms_mm"]) for r in by.get(("none",), [])]
+    b0 = base[0] if base and math.isfinite(base[0]) else 0.0
+    units = {"fx_pct": "mm per % of fx", "fy_pct": "mm per % of fy", "u0_px": "mm per px of u0",
+             "v0_px": "mm per px of v0"}
+    out = []
+    slopes = []
+    for par, unit in units.items():
+        rs = [r for r in by.get((par,), []) if not unstable(r)
+              and math.isfinite(float(r["position_rms_mm"]))]
+        if len(rs) >= 2:
+            x = np.abs([float(r["error"]) for r in rs])
+            y = np.array([float(r["position_rms_mm"]) for r in rs]) - b0
+            slope = float(x @ y / (x @ x))
+            resid = float(np.sqrt(np.mean((y - slope * x) ** 2)))
+            slopes.append(f"{slope:.2f} {unit} (residual {resid:.2f} mm)")
+    if slopes:
+        out.append("- Position error RMS grows with each error about linearly (least squares "
+                   "through the error-free run, stable runs): " + "; ".join(slopes) + ".")
+    depth = sorted(by.get(("depth_pct",), []), key=lambda r: float(r["error"]))
+    bad = [float(r["error"]) for r in depth if unstable(r) and float(r["error"]) > 0]
+    pred = (stability_limit(2) / 0.2 - 1) * 100
+    if depth:
+        if bad:
+            ok = [float(r["error"]) for r in depth if not unstable(r) and float(r["error"]) > 0]
+            below = max([e for e in ok if e < bad[0]], default=float("nan"))
+            out.append(f"- Depth overestimated: stable up to +{_f(below, 0)} %, unstable from "
+                       f"+{bad[0]:.0f} % (predicted +{pred:.0f} %): "
+                       + ("the prediction falls between them." if below <= pred <= bad[0]
+                          else "the prediction does not fall between them."))
+        else:
+            out.append(f"- No swept depth bias made the loop unstable (predicted from "
+                       f"+{pred:.0f} %).")
+    others = [r for r in rows if r["parameter"] != "depth_pct" and unstable(r)]
+    out.append(f"- Intrinsics errors that made the loop unstable: {len(others)}"
+               + (": " + ", ".join(f"{r['parameter']} {r['error']}" for r in others)
+                  if others else " (all the swept ones stay stable)."))
+    return out
 
 
 def calibration_summary(rows: list[dict], out: Path, quick: bool) -> str:
     lines = ["# Study: calibration — where tracking degrades and where the loop goes unstable",
-             "", "Helix, analytic plant, λ = 0.2 per sample, latency compensated, s* anchored "
-             "on the first field; one error at a time.", "",
+             "", f"Helix, {_plant_words(rows)}, λ = 0.2 per sample, latency compensated, s* "
+             "anchored on the first field; one error at a time.", "",
              "| parameter | error | position error RMS / max (mm) | image RMS (px) | vx | vy "
              "(mm/s) | stable |", "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -409,7 +517,8 @@ def calibration_summary(rows: list[dict], out: Path, quick: bool) -> str:
     lines += ["", "An overestimated depth raises the loop's effective gain (L̂⁺ ∝ Ẑ): with "
               f"λ = 0.2 per sample and the 2-sample delay the limit {stability_limit(2):.3f} is "
               f"reached at Ẑ/Z ≈ {stability_limit(2) / 0.2:.1f}, i.e. a depth bias of about "
-              f"+{(stability_limit(2) / 0.2 - 1) * 100:.0f} %.", ""]
+              f"+{(stability_limit(2) / 0.2 - 1) * 100:.0f} %.", "",
+              *calibration_findings(rows), ""]
     by = _group(rows, ("parameter",))
 
     def draw(plt):
@@ -470,22 +579,25 @@ def faults_specs(out: Path, quick: bool, renderer: str) -> list[RunSpec]:
                 lv = "+".join(map(str, level)) if isinstance(level, tuple) else str(level)
                 specs.append(RunSpec(f"{fault}-{lv}-s{seed}", "helix",
                                      {**base, **_fault_overrides(fault, level)}, seed, renderer,
-                                     {"fault": fault, "level": lv}))
+                                     {"fault": fault, "renderer": renderer, "level": lv}))
     return specs
 
 
 def faults_summary(rows: list[dict], out: Path, quick: bool) -> str:
     lines = ["# Study: faults — the fault matrix", "",
-             "Helix (the paper's settings), each fault at a few levels, 3 seeds: how many runs "
+             f"Helix (the paper's settings), {_plant_words(rows)}, each fault at a few levels, "
+             "3 seeds: how many runs "
              "completed, stopped safely (exit 3, velocity ramped to zero, log kept) or crashed; "
              "the image error and velocity error of the completed ones.", "",
-             "| fault | level | completed | safe-stopped | crashed/error | image RMS (px) | "
-             "vx | vy (mm/s) | position max (mm) |", "|---|---|---|---|---|---|---|---|---|"]
+             "| fault | level | completed | safe-stopped | diverged | crashed/error | "
+             "image RMS (px) | vx | vy (mm/s) | position max (mm) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for (fault, level), rs in _group(rows, ("fault", "level")).items():
         done = [r for r in rs if r["status"] == "completed"]
         stop = sum(r["status"] == "stopped" for r in rs)
+        div = sum(r["status"] == "diverged" for r in rs)
         crash = sum(r["status"] in ("crashed", "error") for r in rs)
-        lines.append(f"| {fault} | {level} | {len(done)} | {stop} | {crash} | "
+        lines.append(f"| {fault} | {level} | {len(done)} | {stop} | {div} | {crash} | "
                      f"{_f(_mean(done, 'image_rms_px'), 3)} | {_f(_mean(done, 'vx_mae'))} | "
                      f"{_f(_mean(done, 'vy_mae'))} | {_f(_mean(done, 'position_max_mm'))} |")
     crashed = [r for r in rows if r["status"] in ("crashed", "error")]
