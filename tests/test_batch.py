@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from vsvision.errors import ConfigError
-from vsvision.experiment.config import load_experiment
-from vsvision.experiment.metrics import run_metrics
-from vsvision.experiment.setup import build_setup
+from vsvision.files.experiment import load_experiment
+from vsvision.servo.metrics import run_metrics
+from vsvision.servo.setup import build_setup
 from vsvision.studies.batch import (
     batch_metrics,
     check_supported,

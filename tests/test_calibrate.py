@@ -7,9 +7,9 @@ import sys
 import numpy as np
 import pytest
 
+from vsvision.app.calibrate import calibrate, load_truth, read_poses, simulate_views
 from vsvision.camera import default_camera, load_camera
 from vsvision.errors import InputError
-from vsvision.experiment.calibrate import calibrate, load_truth, read_poses, simulate_views
 from vsvision.handeye import load_hand_eye
 
 

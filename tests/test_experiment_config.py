@@ -1,7 +1,7 @@
 import pytest
 
 from vsvision.errors import ConfigError
-from vsvision.experiment.config import experiment_path, load_experiment, resolve
+from vsvision.files.experiment import experiment_path, load_experiment, resolve
 
 
 def test_embedded_helix_is_the_paper_setup():
@@ -29,8 +29,8 @@ def test_overrides_and_paths(tmp_path):
 def test_cube_edge_path_around_the_edge():
     import numpy as np
 
-    from vsvision.experiment.setup import build_setup
     from vsvision.geometry import invert_pose
+    from vsvision.servo.setup import build_setup
 
     cfg, path = load_experiment("cube_edge")
     s = build_setup(cfg, path)
@@ -48,7 +48,7 @@ def test_cube_edge_velocity_limits(limit, saturates):
     turning; the experiment's own 0.5 m/s limit lets it run unsaturated."""
     import numpy as np
 
-    from vsvision.experiment.setup import build_setup
+    from vsvision.servo.setup import build_setup
 
     cfg, path = load_experiment("cube_edge", {"robot.max_prismatic_m_s": limit} if limit
                                 else None)
@@ -72,7 +72,7 @@ def test_cube_edge_velocity_limits(limit, saturates):
 
 
 def test_bad_sequence(tmp_path):
-    from vsvision.experiment.setup import build_setup
+    from vsvision.servo.setup import build_setup
 
     p = tmp_path / "e.toml"
     p.write_text('[motion]\ntype = "sequence"\nblend_s = 3.0\n[[motion.segments]]\n'

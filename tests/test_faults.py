@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from vsvision.errors import ConfigError
-from vsvision.experiment.config import load_experiment
-from vsvision.experiment.metrics import run_metrics
-from vsvision.experiment.plants import make_plant, run_on_plant
-from vsvision.experiment.setup import build_setup
+from vsvision.files.experiment import load_experiment
 from vsvision.plant.faults import FaultyPlant, FrameFaults
+from vsvision.servo.metrics import run_metrics
+from vsvision.servo.plants import make_plant, run_on_plant
+from vsvision.servo.setup import build_setup
 
 
 def run(renderer="analytic", seed=0, **faults):

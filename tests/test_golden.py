@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vsvision.experiment.reproduce import reproduce
-from vsvision.experiment.run import run_experiment
+from vsvision.app.reproduce import reproduce
+from vsvision.app.run import run_experiment
 
 GOLDEN = Path(__file__).resolve().parent.parent / "data" / "golden"
 REGEN = os.environ.get("VSVISION_REGEN_GOLDEN") == "1"

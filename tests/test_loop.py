@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from vsvision.experiment.config import load_experiment
-from vsvision.experiment.loop import make_plan, run_loop
-from vsvision.experiment.metrics import run_metrics
-from vsvision.experiment.plants import make_plant, run_on_plant
-from vsvision.experiment.setup import build_setup
+from vsvision.files.experiment import load_experiment
+from vsvision.servo.loop import run_loop
+from vsvision.servo.metrics import run_metrics
+from vsvision.servo.plan import make_plan
+from vsvision.servo.plants import make_plant, run_on_plant
+from vsvision.servo.setup import build_setup
 
 PERFECT = {"controller.intrinsics": "camera.toml"}
 ALIGNED = {"controller.latency_compensation": "aligned"}
@@ -192,7 +193,7 @@ def test_pose_based_depth(renderer):
 def test_nominal_path_gives_the_same_commands(monkeypatch, overrides):
     """The loop's fast path for steps where nothing is off the plan gives bitwise the same
     commands as the general path."""
-    import vsvision.experiment.loop as loop
+    import vsvision.servo.controller as loop
 
     fast, _ = run("cube_edge", seed=2, **overrides)
     original = loop.TrackingController.__init__

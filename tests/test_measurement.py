@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from vsvision.experiment.config import load_experiment
-from vsvision.experiment.plants import make_plant
-from vsvision.experiment.setup import build_setup
+from vsvision.files.experiment import load_experiment
 from vsvision.plant.faults import FaultyPlant
 from vsvision.plant.measurement import MeasurementNoise, measurement_rng, noise_stream
+from vsvision.servo.plants import make_plant
+from vsvision.servo.setup import build_setup
 
 
 def _setup(**ov):

@@ -8,14 +8,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from vsvision.experiment.metrics import (
+from vsvision.geometry import make_pose, so3_exp
+from vsvision.servo.metrics import (
     distance_to_path,
     image_rms_px,
     path_errors,
     step_changes,
     velocity_mae,
 )
-from vsvision.geometry import make_pose, so3_exp
 
 
 def test_velocity_mae_units():
@@ -76,7 +76,7 @@ def test_step_changes():
 def test_divergence_tells_an_unstable_loop_from_a_stable_one():
     """Oscillation past the stability limit, growth and the image-error bound are divergence;
     a large smooth lag, white noise and a transient are not."""
-    from vsvision.experiment.metrics import divergence
+    from vsvision.servo.metrics import divergence
 
     rng = np.random.default_rng(0)
     n = 250

@@ -34,10 +34,87 @@ def test_only_the_plant_imports_pybullet():
     assert users == {"plant/pybullet_world.py", "plant/render_helper.py"}
 
 
-def test_core_never_imports_experiment_cli_or_plotting():
+#: The layer map: a module may import from a lower layer or its own package, never from a
+#: higher layer or a sibling package of its own layer. ``vsvision/__init__.py`` is the public
+#: API (it gives every layer's names, lazily) and ``__main__`` runs the CLI.
+LAYERS = {
+    "core": 0,          # errors, io, config, resources, geometry, _se3, _jit, camera, target…
+    "files": 1,
+    "control": 2, "vision": 2,
+    "reference": 3, "plant": 3, "calib": 3,
+    "servo": 4,
+    "studies": 5,
+    "app": 6,
+    "cli": 7,
+    "api": 8, "__main__": 9,
+}
+#: Imports that break the map today, each with its reason; remove them one by one.
+KNOWN_VIOLATIONS: set[tuple[str, str]] = set()
+
+
+def _layer(module: str) -> tuple[str, int]:
+    """(package, rank) of ``vsvision.x.y``."""
+    parts = module.split(".")
+    if len(parts) == 1:
+        return "api", LAYERS["api"]
+    top = parts[1]
+    if top in LAYERS:
+        return top, LAYERS[top]
+    return "core", LAYERS["core"]
+
+
+def _targets(path: Path) -> set[str]:
+    """The vsvision modules ``path`` imports (relative imports resolved; ``from pkg import
+    mod`` is the module pkg.mod)."""
+    rel = path.relative_to(PKG.parent).with_suffix("")
+    mod = ".".join(rel.parts)
+    pkg = mod[: -len(".__init__")] if path.name == "__init__.py" else mod.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if not target.startswith("vsvision"):
+                continue
+            for a in node.names:
+                sub = PKG.parent.joinpath(*target.split("."), a.name)
+                out.add(f"{target}.{a.name}" if sub.with_suffix(".py").exists()
+                        or sub.is_dir() else target)
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names if a.name.startswith("vsvision"))
+    return out
+
+
+def layer_violations() -> set[tuple[str, str]]:
+    """Every (importing module, imported module) pair that breaks :data:`LAYERS`."""
+    bad = set()
+    for p in PKG.rglob("*.py"):
+        rel = ".".join(p.relative_to(PKG.parent).with_suffix("").parts)
+        src = rel.removesuffix(".__init__")
+        src_pkg, src_rank = _layer(src)
+        if src == "vsvision.__main__":
+            src_pkg, src_rank = "__main__", LAYERS["__main__"]
+        for t in _targets(p):
+            t_pkg, t_rank = _layer(t)
+            if t_pkg != src_pkg and t_rank >= src_rank:
+                bad.add((src, t))
+    return bad
+
+
+def test_the_layer_map_holds():
+    """core ← files ← {control, vision} ← {reference, plant, calib} ← servo ← studies ← app
+    ← cli; nothing imports upward or sideways (beyond the listed, shrinking exceptions)."""
+    assert layer_violations() == KNOWN_VIOLATIONS
+
+
+def test_core_never_imports_plotting_or_the_simulator():
     for sub in ("vision", "control", "reference"):
         for p in (PKG / sub).rglob("*.py"):
             mods = imported_modules(p)
-            bad = [m for m in mods if any(k in m for k in ("experiment", "studies", "cli",
-                                                           "matplotlib", "dask", "plant"))]
+            bad = [m for m in mods if any(k in m for k in ("servo", "studies", "app", "cli",
+                                                           "matplotlib", "dask", "pybullet",
+                                                           "plant"))]
             assert not bad, (p, bad)

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from vsvision.experiment.config import load_experiment
-from vsvision.experiment.plants import RenderedPlant, make_plant
-from vsvision.experiment.setup import build_setup
+from vsvision.files.experiment import load_experiment
+from vsvision.servo.plants import RenderedPlant, make_plant
+from vsvision.servo.setup import build_setup
 
 
 def test_rendered_plant_measures_the_leds_it_renders():
@@ -34,7 +34,7 @@ def test_rendered_plant_measures_the_leds_it_renders():
 def test_run_on_plant_closes_the_world_also_when_the_loop_fails(monkeypatch):
     import pytest
 
-    from vsvision.experiment import loop, plants
+    from vsvision.servo import loop, plants
 
     cfg, path = load_experiment("helix", {"timing.duration_s": 0.4})
     setup = build_setup(cfg, path)

@@ -33,9 +33,9 @@ def test_prediction_matches_simulation():
     sys.path.insert(0, str(Path(__file__).parent))
     from test_loop import ALIGNED, PERFECT, run
 
-    from vsvision.experiment.config import load_experiment
-    from vsvision.experiment.loop import make_plan
-    from vsvision.experiment.setup import build_setup
+    from vsvision.files.experiment import load_experiment
+    from vsvision.servo.plan import make_plan
+    from vsvision.servo.setup import build_setup
 
     ov = {**PERFECT, **ALIGNED, "controller.reference_anchor": "model"}
     sims = []

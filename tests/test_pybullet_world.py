@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from vsvision.errors import ConfigError
-from vsvision.experiment.config import load_experiment
-from vsvision.experiment.setup import build_setup
+from vsvision.files.experiment import load_experiment
 from vsvision.geometry import invert_pose, se3_exp
+from vsvision.servo.setup import build_setup
 from vsvision.vision.detect import detect
 
 

@@ -3,10 +3,10 @@ import csv
 import numpy as np
 import pytest
 
+from vsvision.app.render import POSE_COLUMNS, TRUTH_COLUMNS, render_sequence
 from vsvision.cli import main
-from vsvision.experiment.config import load_experiment
-from vsvision.experiment.render import POSE_COLUMNS, TRUTH_COLUMNS, render_sequence
-from vsvision.experiment.setup import build_setup
+from vsvision.files.experiment import load_experiment
+from vsvision.servo.setup import build_setup
 from vsvision.vision.pipeline import extract
 from vsvision.vision.readers import read_image
 from vsvision.vision.score import score_files

@@ -6,10 +6,10 @@ import multiprocessing as mp
 import numpy as np
 import pytest
 
-from vsvision.experiment.config import load_experiment
-from vsvision.experiment.setup import build_setup
+from vsvision.files.experiment import load_experiment
 from vsvision.plant.pybullet_world import projection_matrix, view_matrix
 from vsvision.plant.render_helper import RegionHelper, _render
+from vsvision.servo.setup import build_setup
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """``vsvision reproduce``: the paper's tables side by side with ours."""
 
-from vsvision.experiment.reproduce import VARIANTS, Variant, reproduce
+from vsvision.app.reproduce import VARIANTS, Variant, reproduce
 
 
 def test_reproduce_writes_tables_and_runs(tmp_path):

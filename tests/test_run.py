@@ -6,8 +6,8 @@ import tomllib
 import numpy as np
 import pytest
 
+from vsvision.app.run import run_experiment
 from vsvision.errors import ConfigError
-from vsvision.experiment.run import run_experiment
 
 LOG_KEYS = {"t", "s", "s_ref", "T", "T_ref", "pose", "pose_ref", "weights", "cond"}
 METRIC_KEYS = {"velocity_mae", "image_rms_px", "position_error_mm", "lag_mm",

@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from vsvision.experiment.config import load_experiment
-from vsvision.experiment.loop import run_loop
-from vsvision.experiment.plants import make_plant
-from vsvision.experiment.setup import build_setup
-from vsvision.experiment.video import video_frames, write_video
+from vsvision.app.video import video_frames, write_video
+from vsvision.files.experiment import load_experiment
+from vsvision.servo.loop import run_loop
+from vsvision.servo.plants import make_plant
+from vsvision.servo.setup import build_setup
 
 
 def test_video_frames_and_file(tmp_path):

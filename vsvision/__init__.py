@@ -5,11 +5,10 @@ pixel pipeline. ``import vsvision`` is light: heavy modules (OpenCV, PyBullet, m
 where they are used.
 """
 
+from ._version import __version__
 from .camera import CameraIntrinsics, load_camera
 from .control.interaction import interaction_matrix, interaction_matrix_px
 from .errors import ConfigError, InputError, SafeStop, VsvisionError
-
-__version__ = "0.1.0"
 
 __all__ = [
     "CameraIntrinsics",

@@ -13,7 +13,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .geometry import se3_entries
+from ._se3 import se3_entries
 
 _JIT = {"cache": True, "nogil": True}
 
@@ -24,7 +24,7 @@ _entries = nb.njit(**_JIT)(se3_entries)
 @nb.njit(**_JIT)
 def _se3_into(vx, vy, vz, wx, wy, wz, fwd, inv):
     """``prev_from_next = exp([v, w])`` (the twist already multiplied by dt) into ``fwd`` and
-    its inverse into ``inv``, both (4, 4) (:func:`vsvision.geometry.se3_entries`; the series
+    its inverse into ``inv``, both (4, 4) (:func:`vsvision._se3.se3_entries`; the series
     of A, B, C below θ = 1e-4)."""
     t2 = wx * wx + wy * wy + wz * wz
     theta = math.sqrt(t2)

@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import __version__
+from ._version import __version__
 from .errors import EXIT_INTERRUPTED, EXIT_OK, VsvisionError
 
 
@@ -52,9 +52,9 @@ def parse_sets(items: list[str] | None) -> dict:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from .experiment.config import load_experiment
-    from .experiment.render import render_sequence
-    from .experiment.setup import build_setup
+    from .app.render import render_sequence
+    from .files.experiment import load_experiment
+    from .servo.setup import build_setup
 
     sets = parse_sets(args.set)
     # a test set is rendered at full fidelity unless asked otherwise (the experiments' own
@@ -97,7 +97,7 @@ def _run_status(metrics: dict) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .experiment.run import run_experiment
+    from .app.run import run_experiment
 
     sets = parse_sets(args.set)
     for key, value in parse_sets(args.fault).items():
@@ -115,7 +115,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from .experiment.reproduce import reproduce
+    from .app.reproduce import reproduce
 
     report = reproduce(args.out, renderer=args.renderer, seed=args.seed)
     print(f"reproduction -> {report}")
@@ -137,7 +137,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                                 args.f_sd, args.c_sd)
         print(f"{len(paths)} perturbed camera files -> {args.out}")
         return EXIT_OK
-    from .experiment.calibrate import calibrate, load_truth, simulate_views
+    from .app.calibrate import calibrate, load_truth, simulate_views
 
     inputs, poses = list(args.images), args.poses
     if args.simulate is not None:
@@ -180,7 +180,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import run_benchmarks
+    from .app.bench import run_benchmarks
 
     for line in run_benchmarks(args.what, repeat=args.repeat):
         print(line)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._se3 import se3_entries
+
 
 def skew(v: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix ``[v]×`` of vectors ``(..., 3)`` → ``(..., 3, 3)``."""
@@ -87,27 +89,6 @@ def se3_exp(screw: np.ndarray, dt: float | np.ndarray = 1.0) -> np.ndarray:
     out[:, 12:15] = 0.0
     out[:, 15] = 1.0
     return out.reshape(*lead, 4, 4)
-
-
-Scalar = float | np.ndarray
-
-
-def se3_entries(vx: Scalar, vy: Scalar, vz: Scalar, wx: Scalar, wy: Scalar, wz: Scalar,
-                a: Scalar, b: Scalar, c: Scalar) -> tuple:
-    """The 12 entries of ``se3_exp`` (rotation rows, then translation) from the twist already
-    multiplied by dt and ``A = sin θ/θ``, ``B = (1 - cos θ)/θ²``, ``C = (θ - sin θ)/θ³``:
-    ``R = I + A·K + B·K²``, ``t = (I + B·K + C·K²)·v`` with K = [w]x, K² = w wᵀ - |w|² I.
-    Arithmetic only: on floats, arrays, and compiled by numba (``vsvision._jit``)."""
-    t2 = wx * wx + wy * wy + wz * wz
-    xy, xz, yz = wx * wy, wx * wz, wy * wz
-    d0, d1, d2 = wx * wx - t2, wy * wy - t2, wz * wz - t2
-    j0, j1, j2 = 1 + c * d0, c * xy - b * wz, c * xz + b * wy
-    j3, j4, j5 = c * xy + b * wz, 1 + c * d1, c * yz - b * wx
-    j6, j7, j8 = c * xz - b * wy, c * yz + b * wx, 1 + c * d2
-    return (1 + b * d0, b * xy - a * wz, b * xz + a * wy,
-            b * xy + a * wz, 1 + b * d1, b * yz - a * wx,
-            b * xz - a * wy, b * yz + a * wx, 1 + b * d2,
-            j0 * vx + j1 * vy + j2 * vz, j3 * vx + j4 * vy + j5 * vz, j6 * vx + j7 * vy + j8 * vz)
 
 
 def se3_exp_pair(screw: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

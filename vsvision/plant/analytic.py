@@ -55,6 +55,9 @@ class AnalyticPlant:
         self._noise_i = 0
         self._inv_limits = (1 / self.max_linear_m_s,) * 3 + (1 / self.max_angular_rad_s,) * 3
         self.time_s = 0.0
+        self.extra_delay_s = 0.0          # delivered on time
+        self.last_image = None            # no image: projected points
+        self.frozen = False
         self._cube_from_world = invert_pose(self.world_from_cube)
         self.reset(self.world_from_cube @ np.diag([1.0, 1.0, 1.0, 1.0]))
 
@@ -80,6 +83,13 @@ class AnalyticPlant:
                                    self._inv_limits[0], self._inv_limits[3])
         self.time_s += dt
         return _UNSATURATED if scale == 1.0 else StepReport(velocity_saturated=True, scale=scale)
+
+    def field_camera(self, parity: str) -> CameraIntrinsics:
+        """True intrinsics of field ``parity``."""
+        return self.field_cams[parity]
+
+    def close(self) -> None:
+        """Nothing to release."""
 
     def _noise(self) -> np.ndarray:
         """The next (8, 2) noise draw, px: drawn in blocks (the same stream as one draw per

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import PlantWrapper
+
 
 @dataclass
 class FrameFaults:
@@ -28,8 +30,9 @@ class FrameFaults:
     noise_factor: float = 1.0
 
 
-class FaultyPlant:
-    """A plant whose camera suffers the faults of ``settings`` (a ``FaultsSection``).
+class FaultyPlant(PlantWrapper):
+    """A plant whose camera suffers the faults of ``settings`` (a ``FaultsSection``); works
+    through the :class:`~vsvision.plant.Plant` members only.
 
     Attributes
     ----------
@@ -39,58 +42,51 @@ class FaultyPlant:
     """
 
     def __init__(self, plant, settings, rng: np.random.Generator) -> None:
-        self.plant, self.f, self.rng = plant, settings, rng
-        self.extra_delay_s = 0.0
-        self.frozen = False
+        super().__init__(plant)
+        self.f, self.rng = settings, rng
+        self._delay_s = 0.0
+        self._was_frozen = False
         self._frozen: np.ndarray | None = None
         self.counts = {"hidden": 0, "spurious": 0, "dropped": 0, "frozen": 0}
 
-    # the Plant members, passed through
     @property
-    def time_s(self) -> float:
-        return self.plant.time_s
+    def extra_delay_s(self) -> float:
+        """The delivery delay drawn for the last field, s."""
+        return self._delay_s
 
     @property
-    def world_from_cam(self) -> np.ndarray:
-        return self.plant.world_from_cam
+    def frozen(self) -> bool:
+        """The last field delivered was a frozen repeat."""
+        return self._was_frozen
 
     def reset(self, world_from_cam: np.ndarray) -> None:
+        """Place the camera (4, 4); no image is frozen."""
         self._frozen = None
         self.plant.reset(world_from_cam)
-
-    def step(self, screw: np.ndarray, dt: float):
-        return self.plant.step(screw, dt)
-
-    def close(self) -> None:
-        getattr(self.plant, "close", lambda: None)()
-
-    @property
-    def last_image(self):
-        return getattr(self.plant, "last_image", None)
 
     def _in(self, interval, t: float) -> bool:
         return interval is not None and interval[0] <= t < interval[1]
 
-    def measure(self, parity: str) -> np.ndarray | None:
-        """The field's LED pixels (8, 2) with the faults drawn for it, or None if it is lost."""
+    def measure(self, parity: str, faults: FrameFaults | None = None) -> np.ndarray | None:
+        """The field's points (N, 2) px with the faults drawn for it, or None if it is lost
+        (``faults`` from an outer wrapper are not combined: this wrapper draws its own)."""
         f, rng, t = self.f, self.rng, self.plant.time_s
-        self.frozen = False
-        self.extra_delay_s = float(rng.uniform(0.0, f.jitter_s)) if f.jitter_s > 0 else 0.0
+        self._was_frozen = False
+        self._delay_s = float(rng.uniform(0.0, f.jitter_s)) if f.jitter_s > 0 else 0.0
         if f.drop_frames > 0 and rng.random() < f.drop_frames:
             self.counts["dropped"] += 1
             return None
         if self._in(f.freeze, t):
             if self._frozen is not None:
                 self.counts["frozen"] += 1
-                self.frozen = True
+                self._was_frozen = True
                 return self._frozen.copy()
         hidden = rng.random(8) < f.dropout if f.dropout > 0 else np.zeros(8, bool)
         for led, t0, t1 in f.occlusion:
             if t0 <= t < t1:
                 hidden[int(led)] = True
         k = int(rng.poisson(f.spurious)) if f.spurious > 0 else 0
-        cam = self.plant.field_cams[parity] if hasattr(self.plant, "field_cams") else \
-            self.plant.world.field_cams[parity]
+        cam = self.plant.field_camera(parity)
         spur = rng.uniform((0, 0), (cam.width - 1, cam.height - 1), (k, 2))
         burst = f.noise_burst
         factor = burst[2] if burst is not None and burst[0] <= t < burst[1] else 1.0

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import PlantWrapper
+
 #: Noise is drawn in blocks of this many fields (one draw per field, the same stream).
 BLOCK = 64
 
@@ -29,12 +31,12 @@ def noise_stream(rng: np.random.Generator, n: int, n_points: int,
     return rng.standard_normal((n, n_points, 2)) * np.asarray(sigma_px, dtype=float)
 
 
-class MeasurementNoise:
+class MeasurementNoise(PlantWrapper):
     """A plant whose measurements (N, 2) px get Gaussian noise ``sigma_px`` = (σu, σv) px.
 
-    A field the wrapped plant reports as a frozen repeat of the previous one (its
-    ``frozen`` attribute, set by :class:`vsvision.plant.faults.FaultyPlant`) gets the same
-    noise as that one: the noise belongs to the image, so a repeated image stays a repeat.
+    A field the wrapped plant reports as a frozen repeat of the previous one
+    (:attr:`vsvision.plant.Plant.frozen`) gets the same noise as that one: the noise belongs
+    to the image, so a repeated image stays a repeat.
 
     Parameters
     ----------
@@ -43,7 +45,8 @@ class MeasurementNoise:
     """
 
     def __init__(self, plant, sigma_px, rng: np.random.Generator) -> None:
-        self.plant, self.rng = plant, rng
+        super().__init__(plant)
+        self.rng = rng
         self.sigma_px = np.asarray(sigma_px, dtype=float)
         if self.sigma_px.shape != (2,) or not (self.sigma_px >= 0).all():
             raise ValueError(f"sigma_px must be two values >= 0, got {sigma_px!r}")
@@ -51,24 +54,10 @@ class MeasurementNoise:
         self._i = 0
         self._last_out: np.ndarray | None = None
 
-    def __getattr__(self, name: str):
-        # every other member (time_s, close, last_image, extra_delay_s, field_cams, …) is the
-        # wrapped plant's
-        return getattr(self.plant, name)
-
-    @property
-    def world_from_cam(self) -> np.ndarray:
-        """True camera pose (4, 4)."""
-        return self.plant.world_from_cam
-
     def reset(self, world_from_cam: np.ndarray) -> None:
         """Place the camera (the noise stream goes on)."""
         self._last_out = None
         self.plant.reset(world_from_cam)
-
-    def step(self, screw: np.ndarray, dt: float):
-        """Apply the camera screw (6,) for ``dt`` s."""
-        return self.plant.step(screw, dt)
 
     def _draw(self, n_points: int) -> np.ndarray:
         if self._i >= len(self._block) or self._block.shape[1] != n_points:
@@ -77,14 +66,14 @@ class MeasurementNoise:
         self._i += 1
         return self._block[self._i - 1]
 
-    def measure(self, parity: str, *args, **kwargs) -> np.ndarray | None:
+    def measure(self, parity: str, faults=None) -> np.ndarray | None:
         """The wrapped plant's measurement (N, 2) px plus noise (NaN stays NaN); None if the
         field was lost."""
-        uv = self.plant.measure(parity, *args, **kwargs)
+        uv = self.plant.measure(parity, faults)
         if uv is None:
             return None
         noise = self._draw(len(uv))
-        if getattr(self.plant, "frozen", False) and self._last_out is not None:
+        if self.plant.frozen and self._last_out is not None:
             return self._last_out.copy()
         self._last_out = uv + noise
         return self._last_out.copy()

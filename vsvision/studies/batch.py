@@ -28,9 +28,9 @@ import numpy as np
 
 from ..control.law import saturate
 from ..errors import ConfigError
-from ..experiment.loop import field_camera, make_plan
-from ..experiment.setup import Setup
 from ..geometry import invert_pose, se3_exp
+from ..servo.plan import field_camera, make_plan
+from ..servo.setup import Setup
 
 
 @dataclass
@@ -234,10 +234,11 @@ def run_batch(setup: Setup, seeds: np.ndarray, noise_px: np.ndarray,
 
 
 def run_logs(res: BatchResult, setup: Setup) -> list:
-    """One :class:`~vsvision.experiment.loop.RunLog` per run of a batch (the same arrays the
-    serial loop logs), e.g. for :func:`vsvision.experiment.metrics.run_metrics`."""
-    from ..experiment.loop import RunLog, latency_steps
-    from ..experiment.metrics import divergence
+    """One :class:`~vsvision.servo.log.RunLog` per run of a batch (the same arrays the
+    serial loop logs), e.g. for :func:`vsvision.servo.metrics.run_metrics`."""
+    from ..servo.log import RunLog
+    from ..servo.metrics import divergence
+    from ..servo.plan import latency_steps
 
     plan = res.plan
     d_steps = latency_steps(setup.cfg.timing)
@@ -283,8 +284,8 @@ def _batch_chunk(args: tuple) -> tuple[dict, float]:
     """Worker of :func:`run_batch_parallel`: one chunk of runs, its metrics and stepping time
     (the experiment is re-read in the worker)."""
     experiment, overrides, seeds, noise, gains = args
-    from ..experiment.config import load_experiment
-    from ..experiment.setup import build_setup
+    from ..files.experiment import load_experiment
+    from ..servo.setup import build_setup
 
     cfg, path = load_experiment(experiment, overrides)
     res = run_batch(build_setup(cfg, path), seeds, noise, gains)
@@ -307,8 +308,8 @@ def run_batch_parallel(experiment: str, overrides: dict, seeds: np.ndarray,
     from concurrent.futures import ProcessPoolExecutor
 
     # what the workers import, imported once here: forked workers inherit it
-    from ..experiment.config import load_experiment
-    from ..experiment.setup import build_setup
+    from ..files.experiment import load_experiment
+    from ..servo.setup import build_setup
 
     cfg, path = load_experiment(experiment, overrides)
     build_setup(cfg, path)

@@ -133,9 +133,9 @@ def anisotropy_specs(out: Path, quick: bool, renderer: str) -> list[RunSpec]:
 def _prediction(spec_over: dict, sigma: tuple[float, float]) -> np.ndarray:
     """Predicted velocity MAEs (mm/s, deg/s) of a run's settings from centroid noise
     ``sigma`` (σu, σv) px alone."""
-    from ..experiment.config import load_experiment
-    from ..experiment.loop import make_plan
-    from ..experiment.setup import build_setup
+    from ..files.experiment import load_experiment
+    from ..servo.plan import make_plan
+    from ..servo.setup import build_setup
 
     ov = {k: v for k, v in spec_over.items()
           if not k.startswith(("analytic.", "measurement."))}
@@ -311,8 +311,8 @@ def unstable(row: dict) -> bool:
 
 def _helix_speed_m_s() -> float:
     """The helix's mean desired camera speed, m/s (its screw's linear part)."""
-    from ..experiment.config import load_experiment
-    from ..experiment.setup import build_setup
+    from ..files.experiment import load_experiment
+    from ..servo.setup import build_setup
 
     cfg, path = load_experiment("helix")
     setup = build_setup(cfg, path)

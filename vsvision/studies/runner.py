@@ -65,7 +65,7 @@ def growth(log) -> float:
 
 def _row(spec: RunSpec, log) -> dict:
     """The table row of a finished run."""
-    from ..experiment.metrics import run_metrics
+    from ..servo.metrics import run_metrics
 
     m = run_metrics(log)
     v = m["velocity_mae"]
@@ -100,9 +100,9 @@ def run_one(spec: RunSpec) -> dict:
 
 
 def _run_one(spec: RunSpec) -> dict:
-    from ..experiment.config import load_experiment
-    from ..experiment.plants import run_on_plant
-    from ..experiment.setup import build_setup
+    from ..files.experiment import load_experiment
+    from ..servo.plants import run_on_plant
+    from ..servo.setup import build_setup
 
     cfg, path = load_experiment(spec.experiment, dict(spec.overrides))
     log, _ = run_on_plant(build_setup(cfg, path), spec.renderer, spec.seed)
@@ -122,9 +122,9 @@ def fingerprint(spec: RunSpec) -> str:
     import hashlib
     import json
 
-    from .. import __version__
+    from .._version import __version__
     from ..errors import VsvisionError
-    from ..experiment.config import load_experiment, resolve
+    from ..files.experiment import load_experiment, resolve
 
     try:
         cfg, path = load_experiment(spec.experiment, dict(spec.overrides))
@@ -186,8 +186,8 @@ def _iter_batched(specs: list[RunSpec], workers: int | None) -> Iterable[dict]:
     """The ``batch`` executor: analytic runs that differ only by seed (and noise) are stepped
     together by :mod:`.batch`; runs it does not support, or whose features left the plan,
     run one by one (in processes)."""
-    from ..experiment.config import load_experiment
-    from ..experiment.setup import build_setup
+    from ..files.experiment import load_experiment
+    from ..servo.setup import build_setup
     from .batch import check_supported, run_batch, run_logs
 
     groups: dict[str, list[RunSpec]] = {}

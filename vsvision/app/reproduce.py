@@ -98,7 +98,7 @@ def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed:
 def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: str,
                         seed: int) -> str:
     """The reproduction's README.md."""
-    from .. import __version__
+    from .._version import __version__
 
     lines = [
         "# Reproduction of Berry, Martinet & Gallice, *Visual feedback in camera motion "

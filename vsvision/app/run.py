@@ -1,10 +1,10 @@
 """``vsvision run``: one closed-loop experiment and everything it writes.
 
-Output in the run's folder: ``log.npz`` (see :class:`~vsvision.experiment.loop.RunLog`; the
+Output in the run's folder: ``log.npz`` (see :class:`~vsvision.servo.log.RunLog`; the
 issue's keys ``t, s, s_ref, T, T_ref, pose, pose_ref, weights, cond`` plus ``s_meas, t_meas,
 s_true, scale``), ``config.toml`` (every setting used, with the package version, renderer and
 seed; it runs again as an experiment file), ``metrics.json``, the figures of
-:data:`~vsvision.experiment.figures.FIGURES`, ``report.md``, and with ``video`` a video. Every
+:data:`~vsvision.app.figures.FIGURES`, ``report.md``, and with ``video`` a video. Every
 file is written atomically; a run that stops (safe stop, Ctrl-C) still writes them all, for the
 steps done.
 """
@@ -17,13 +17,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import __version__
+from .._version import __version__
+from ..files.experiment import ExperimentConfig, load_experiment
 from ..io import save_npz_atomic, write_text_atomic, write_toml_atomic
-from .config import ExperimentConfig, load_experiment
+from ..servo.log import RunLog
+from ..servo.metrics import run_metrics
+from ..servo.plan import make_plan
+from ..servo.setup import build_setup
 from .figures import FIGURES, FigureWorker, write_figures
-from .loop import RunLog, make_plan
-from .metrics import run_metrics
-from .setup import build_setup
 
 
 @dataclass
@@ -72,7 +73,7 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
         The experiment file, a setting or an override is invalid (nothing is written).
     """
     from ..errors import ConfigError
-    from .plants import run_on_plant
+    from ..servo.plants import run_on_plant
 
     t_start = time.perf_counter()
     cfg, path = load_experiment(experiment, overrides)

@@ -27,21 +27,21 @@ def _vision(repeat: int) -> Iterator[tuple[str, float]]:
     import tempfile
     from pathlib import Path
 
-    from .camera import default_camera
-    from .target import load_cube
-    from .vision.detect import detect
-    from .vision.label import LedLabeller
-    from .vision.pipeline import extract
-    from .vision.synthetic import draw_spots, random_layout
-    from .vision.track import track_windows
+    from ..camera import default_camera
+    from ..target import load_cube
+    from ..vision.detect import detect
+    from ..vision.label import LedLabeller
+    from ..vision.pipeline import extract
+    from ..vision.synthetic import draw_spots, random_layout
+    from ..vision.track import track_windows
 
     rng = np.random.default_rng(0)
     centers = random_layout(rng, 8, (256, 512), 30)
     img = draw_spots((256, 512), centers, [(3.0, 2.0)] * 8, 220, 0, 2.0, rng)
     yield "detect 8 LEDs, whole 512x256 field", median_time(lambda: detect(img), repeat)
     cam, cube = default_camera(), load_cube()
-    from .geometry import invert_pose
-    from .vision.synthetic import render_cube_view
+    from ..geometry import invert_pose
+    from ..vision.synthetic import render_cube_view
 
     view, _, _ = render_cube_view(cam, cube, invert_pose(cube.nominal_view("front")), rng)
     lab = LedLabeller(cam, cube)
@@ -81,8 +81,8 @@ def _vision(repeat: int) -> Iterator[tuple[str, float]]:
 
 
 def _sim(repeat: int) -> Iterator[tuple[str, float]]:
-    from .experiment.config import load_experiment
-    from .experiment.setup import build_setup
+    from ..files.experiment import load_experiment
+    from ..servo.setup import build_setup
 
     cfg, path = load_experiment("helix")
     setup = build_setup(cfg, path)
@@ -110,10 +110,10 @@ def loop_speed(rounds: int = 5) -> Iterator[str]:
     without rendering, ViSP's ``computeControlLaw`` ~6.4 µs."""
     import tempfile
 
-    from .experiment.config import load_experiment
-    from .experiment.loop import run_loop
-    from .experiment.plants import make_plant
-    from .experiment.setup import build_setup
+    from ..files.experiment import load_experiment
+    from ..servo.loop import run_loop
+    from ..servo.plants import make_plant
+    from ..servo.setup import build_setup
 
     cfg, path = load_experiment("helix")
     setup = build_setup(cfg, path)
@@ -128,7 +128,7 @@ def loop_speed(rounds: int = 5) -> Iterator[str]:
                 total.append(time.perf_counter() - t0)
                 loop.append(log.wall_s)
         finally:
-            getattr(plant, "close", lambda: None)()
+            plant.close()
         lm, tm = float(np.median(loop)), float(np.median(total))
         yield (f"helix loop, {renderer:8s} {lm * 1e3:8.1f} ms = {sim_s / lm:6.0f}x real time "
                f"({lm / log.n * 1e6:.0f} us/step); with its plan {tm * 1e3:.1f} ms = "
@@ -152,7 +152,7 @@ def batch_speed(runs: int = 4000, workers: int | None = None) -> Iterator[str]:
     """Run-steps per second of the vectorised analytic path (:mod:`vsvision.studies.batch`)
     on the helix, its ``runs`` split over the machine's cores: stepping alone, and end to end
     (processes, plans, noise draws, metrics). Corke's toolbox: ~7·10³ IBVS steps per second."""
-    from .studies.batch import run_batch_parallel
+    from ..studies.batch import run_batch_parallel
 
     ov = {"controller.intrinsics": "camera.toml", "controller.reference_anchor": "model"}
     seeds = np.arange(runs)
@@ -165,8 +165,8 @@ def batch_speed(runs: int = 4000, workers: int | None = None) -> Iterator[str]:
 def centroid_accuracy(n_fields: int = 100, seed: int = 1) -> Iterator[str]:
     """Centroid error of whole-field detection on synthetic fields of 8 anti-aliased spots
     (peak 220 on black, Gaussian noise σ = 2 grey levels): RMS and max distance, px."""
-    from .vision.detect import detect
-    from .vision.synthetic import draw_spots, random_layout
+    from ..vision.detect import detect
+    from ..vision.synthetic import draw_spots, random_layout
 
     rng = np.random.default_rng(seed)
     for name, radii in (("discs r = 3 px", 3.0), ("field ellipses 3x2 px", (3.0, 2.0))):
@@ -185,7 +185,6 @@ def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
     """Run the named benchmarks; yield one formatted line each (median, µs)."""
     import cv2
 
-    from .vision import detect  # noqa: F401  (sets OpenCV to one thread)
 
     yield f"# median times; OpenCV threads {cv2.getNumThreads()}, numpy {np.__version__}"
     if what in ("vision", "all"):

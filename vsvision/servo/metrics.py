@@ -200,7 +200,7 @@ def divergence(t: np.ndarray, s: np.ndarray, s_ref: np.ndarray, scale: np.ndarra
 
 
 def run_metrics(log, sim_s: float | None = None) -> dict:
-    """Every metric of ``metrics.json`` from a :class:`~vsvision.experiment.loop.RunLog`."""
+    """Every metric of ``metrics.json`` from a :class:`~vsvision.servo.log.RunLog`."""
     out = {"status": log.status, "stop_reason": log.stop_reason,
            "steps": int(log.n),
            "velocity_mae": velocity_mae(log.T, log.T_ref),

@@ -191,7 +191,7 @@ class ControllerSection(Strict):
     weak directions of four coplanar LEDs have singular values ~10-20), 0: none.
     ``max_image_error_px``: a run whose image error (RMS over the features used) exceeds it at
     any step has diverged (None: no bound); a run also counts as diverged when its error grows
-    or oscillates (:func:`vsvision.experiment.metrics.divergence`). ``stop_on_divergence``:
+    or oscillates (:func:`vsvision.servo.metrics.divergence`). ``stop_on_divergence``:
     stop it then (the velocity ramped to zero, exit 3), instead of running to the end.
     ``latency_compensation``: ``none`` (the paper), ``aligned`` (compare the measurement with
     s* at its own exposure time), ``kalman`` (a filterpy filter per LED, constant velocity,

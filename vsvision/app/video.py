@@ -17,7 +17,7 @@ from ..vision.synthetic import draw_spots
 
 
 def video_frames(log, size_px: tuple[int, int], led_radius_px: float = 3.0):
-    """Yield BGR frames (2H, W, 3) uint8 of a :class:`~vsvision.experiment.loop.RunLog`: the
+    """Yield BGR frames (2H, W, 3) uint8 of a :class:`~vsvision.servo.log.RunLog`: the
     rendered field where the log kept it, else the true LED images drawn as spots."""
     w, h = size_px
     for k in range(log.n):

@@ -125,7 +125,7 @@ _DRAW = {"image_trajectories.png": _fig_image, "velocities.png": _fig_velocities
 def write_figures(log, out_dir: str | Path, title: str, size_px: tuple[int, int],
                   names: list[str] | None = None) -> list[Path]:
     """Write the figures of :data:`FIGURES` (or those ``names``) for a
-    :class:`~vsvision.experiment.loop.RunLog`, in :data:`FIGURES` order.
+    :class:`~vsvision.servo.log.RunLog`, in :data:`FIGURES` order.
 
     ``size_px``: (width, height) of the field, px, for the image plot's axes.
     """

@@ -28,6 +28,8 @@ class RenderedPlant:
     def __init__(self, world, pipeline: VisionPipeline) -> None:
         self.world, self.pipeline = world, pipeline
         self.last_image: np.ndarray | None = None
+        self.extra_delay_s = 0.0          # delivered on time
+        self.frozen = False
         self._frame = 0
 
     @property
@@ -63,6 +65,10 @@ class RenderedPlant:
         res = self.pipeline.process(img, self._frame, source="rendered field", field=parity)
         self._frame += 1
         return res.led_uv()
+
+    def field_camera(self, parity: str):
+        """True intrinsics of field ``parity``."""
+        return self.world.field_cams[parity]
 
     def close(self) -> None:
         """Release PyBullet."""
@@ -120,8 +126,8 @@ def make_plant(setup: Setup, renderer: str, rng: np.random.Generator):
 def run_on_plant(setup: Setup, renderer: str, seed: int, plan=None, progress: bool = False,
                  keep_images: bool = False):
     """Make the plant ``renderer`` of ``setup`` seeded by ``seed`` (:func:`make_plant`), run
-    the closed loop on it (:func:`vsvision.experiment.loop.run_loop`, ``plan`` as there) and
-    close it, also when the loop fails; returns the :class:`~vsvision.experiment.loop.RunLog`
+    the closed loop on it (:func:`vsvision.servo.loop.run_loop`, ``plan`` as there) and
+    close it, also when the loop fails; returns the :class:`~vsvision.servo.log.RunLog`
     and the (closed) plant."""
     from .loop import run_loop
 
@@ -129,7 +135,7 @@ def run_on_plant(setup: Setup, renderer: str, seed: int, plan=None, progress: bo
     try:
         log = run_loop(setup, plant, plan, progress=progress, keep_images=keep_images)
     finally:
-        getattr(plant, "close", lambda: None)()
+        plant.close()
     return log, plant
 
 

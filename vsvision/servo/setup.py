@@ -9,12 +9,12 @@ import numpy as np
 
 from ..camera import CameraIntrinsics, load_camera
 from ..errors import ConfigError
+from ..files.experiment import ExperimentConfig, resolve
 from ..geometry import invert_pose, make_pose
 from ..handeye import load_hand_eye
 from ..plant.kinematics import rpy_to_matrix
 from ..reference.screws import ConstantScrew, Helix, Sequence, rotation_about_axis
 from ..target import LedCube, load_cube
-from .config import ExperimentConfig, resolve
 
 
 @dataclass

@@ -203,8 +203,8 @@ def simulate_views(out_dir: str | os.PathLike, n_views: int, seed: int = 0,
     -------
     The true camera, the true ``effector_from_cam``, and the number of fields written.
     """
-    from .config import load_experiment
-    from .setup import build_setup
+    from ..files.experiment import load_experiment
+    from ..servo.setup import build_setup
 
     if n_views < 3:
         raise ConfigError(f"--simulate needs 3 or more views, got {n_views}")

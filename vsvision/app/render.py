@@ -19,8 +19,8 @@ import numpy as np
 from ..errors import InputError
 from ..geometry import pose_to_xyzquat
 from ..io import write_bytes_atomic, write_csv_atomic
+from ..servo.setup import Setup
 from ..vision.fields import interleave
-from .setup import Setup
 
 TRUTH_COLUMNS = ("frame", "field", "t_s", "led_id", "u_px", "v_px", "visible")
 POSE_COLUMNS = ("frame", "field", "t_s",

@@ -1,0 +1,1 @@
+"""File formats: the experiment file's schema (``experiment``)."""
