@@ -6,7 +6,7 @@
   World frame: z up.  At q = 0 the effector looks horizontally along world +y, upright:
   effector (and camera) x = world x (image right), y = world -z (image down), z = world +y.
   Joint limits: the AFMA6 family's published ones (ViSP's model); velocity limits 0.2 m/s and
-  0.7 rad/s per axis (ViSP's robot defaults, see ../shared/paper/NOTES.md).
+  0.7 rad/s per axis (ViSP's robot defaults; the AFMA6's own are not published).
   The camera joint's origin is replaced at load time by calibration/hand_eye.toml.
   Links carry no inertial offset, so each link's centre-of-mass frame is its URDF frame.
 -->

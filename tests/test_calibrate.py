@@ -1,5 +1,5 @@
 """``vsvision calibrate``: rendered views through the vision pipeline to intrinsics and
-hand-eye (the issue's target: from ≤ 20 views, fx, fy within 0.5 %, u0, v0 within 1 px)."""
+hand-eye (the target: from ≤ 20 views, fx, fy within 0.5 %, u0, v0 within 1 px)."""
 
 import subprocess
 import sys

@@ -23,7 +23,7 @@ def nearest_errors(found, truth):
 
 @pytest.mark.parametrize("radii", [3.0, (3.0, 2.0)], ids=["disc-r3", "field-ellipse-3x2"])
 def test_subpixel_accuracy_on_noisy_antialiased_spots(radii, rng):
-    """Issue #2's bound: all 8 found, none spurious, RMS <= 0.015 px, max <= 0.05 px."""
+    """The detection bound: all 8 found, none spurious, RMS <= 0.015 px, max <= 0.05 px."""
     errs = []
     for _ in range(40):
         truth = random_layout(rng, 8, SHAPE, 30)

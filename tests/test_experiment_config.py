@@ -44,7 +44,7 @@ def test_cube_edge_path_around_the_edge():
 @pytest.mark.parametrize(("limit", "saturates"), [(0.2, True), (None, False)])
 def test_cube_edge_velocity_limits(limit, saturates):
     """π/5 rad/s about an edge 67.5 cm away needs the camera to move at 0.42 m/s: with the
-    URDF's 0.2 m/s per axis (NOTES.md's default) the plant saturates, and says so, only while
+    URDF's 0.2 m/s per axis (the project's default) the plant saturates, and says so, only while
     turning; the experiment's own 0.5 m/s limit lets it run unsaturated."""
     import numpy as np
 

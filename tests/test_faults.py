@@ -1,4 +1,4 @@
-"""Fault injection and the loop's behaviour under faults (#7)."""
+"""Fault injection and the loop's behaviour under faults."""
 
 import subprocess
 import sys
@@ -44,7 +44,7 @@ def test_tracking_kept_with_dropout(renderer):
 
 @pytest.mark.parametrize("renderer", ["analytic", "pybullet"])
 def test_tracking_kept_with_dropout_and_reflections(renderer):
-    """The issue's target: 20 % dropout and two reflections per field, tracking kept — every
+    """The target: 20 % dropout and two reflections per field, tracking kept — every
     run completes, the error stays bounded (a reflection taken for an LED can cause a
     transient) and is back to the clean run's level at the end."""
     worst = []

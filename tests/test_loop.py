@@ -14,11 +14,11 @@ PERFECT = {"controller.intrinsics": "camera.toml"}
 ALIGNED = {"controller.latency_compensation": "aligned"}
 
 
-def run(exp, renderer="analytic", seed=0, **overrides):
+def run(exp, renderer="analytic", seed=0, fast_path=True, **overrides):
     ov = {k.replace("__", "."): v for k, v in overrides.items()}
     cfg, path = load_experiment(exp, ov)
     setup = build_setup(cfg, path)
-    log, _ = run_on_plant(setup, renderer, seed)
+    log, _ = run_on_plant(setup, renderer, seed, fast_path=fast_path)
     return log, run_metrics(log)
 
 
@@ -81,7 +81,7 @@ def test_uncompensated_latency_puts_the_camera_ahead_by_the_latency():
 
 
 def test_latency_makes_per_sample_gains_unstable():
-    """NOTES.md: with the two-sample delay a discrete integrator loop is stable only below a
+    """With the two-sample delay a discrete integrator loop is stable only below a
     per-sample gain of ~0.62 (the root of z³ - z² + g on the unit circle). At 0.5 the
     feedback-only helix runs unsaturated; at 0.75 the error oscillates up to the saturation
     (a limit cycle) and keeps growing."""
@@ -175,7 +175,7 @@ def test_plan_is_reusable_for_the_model_anchor():
 
 @pytest.mark.parametrize("renderer", ["analytic", "pybullet"])
 def test_pose_based_depth(renderer):
-    """depth = "pose" (#6): the cube's pose fitted to each measured field gives the depths of
+    """depth = "pose": the cube's pose fitted to each measured field gives the depths of
     L̂; with a perfect calibration they are within 0.5 % RMS of the truth (0.01 % typical, up
     to 1 % from the 80 ms staleness while accelerating) — as good as the reference's own
     depths on a path tracked this closely, and far better than a constant."""
@@ -190,19 +190,10 @@ def test_pose_based_depth(renderer):
 
 @pytest.mark.parametrize("overrides", [{}, ALIGNED, {**PERFECT, **ALIGNED},
                                        {"faults.dropout": 0.2, "faults.spurious": 2.0}])
-def test_nominal_path_gives_the_same_commands(monkeypatch, overrides):
+def test_nominal_path_gives_the_same_commands(overrides):
     """The loop's fast path for steps where nothing is off the plan gives bitwise the same
-    commands as the general path."""
-    import vsvision.servo.controller as loop
-
+    commands as the general path (selected by an explicit argument)."""
     fast, _ = run("cube_edge", seed=2, **overrides)
-    original = loop.TrackingController.__init__
-
-    def general_only(self, *a, **k):
-        original(self, *a, **k)
-        self._fast = False
-
-    monkeypatch.setattr(loop.TrackingController, "__init__", general_only)
-    general, _ = run("cube_edge", seed=2, **overrides)
+    general, _ = run("cube_edge", seed=2, fast_path=False, **overrides)
     np.testing.assert_array_equal(fast.T, general.T)
     np.testing.assert_array_equal(fast.weights, general.weights)

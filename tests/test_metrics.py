@@ -1,6 +1,7 @@
 """Metrics of a run."""
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -40,15 +41,15 @@ def test_path_errors_lag_sign_and_deviation():
     ref = _line()
     ahead = ref.copy()
     ahead[:, 0, 3] += 0.002                      # 2 mm ahead along the path
-    m = path_errors(ahead, ref)
+    m = path_errors(ahead, ref, 0.04)
     assert m["lag_mm"]["mean"] == pytest.approx(-2.0)
     assert m["position_error_mm"]["rms"] == pytest.approx(2.0)
     assert m["path_deviation_mm"]["max"] < 2.0 + 1e-9     # on the path (but at its end)
     side = ref.copy()
     side[:, 1, 3] += 0.003                       # 3 mm off the path
-    assert path_errors(side, ref)["path_deviation_mm"]["rms"] == pytest.approx(3.0)
+    assert path_errors(side, ref, 0.04)["path_deviation_mm"]["rms"] == pytest.approx(3.0)
     turned = ref @ make_pose(so3_exp(np.array([0, 0, np.radians(2.0)])), np.zeros(3))
-    assert path_errors(turned, ref)["orientation_error_deg"]["max"] == pytest.approx(2.0)
+    assert path_errors(turned, ref, 0.04)["orientation_error_deg"]["max"] == pytest.approx(2.0)
 
 
 @given(arrays(float, (5, 3), elements=st.floats(-1, 1)),
@@ -102,3 +103,20 @@ def test_divergence_tells_an_unstable_loop_from_a_stable_one():
     fast = 2.0 + 3 * (-1.0) ** np.arange(n)             # a 2-step oscillation at saturation
     sat = np.where(np.arange(n) % 3 == 0, 0.5, 1.0)
     assert "saturated" in divergence(t, s(fast), ref, sat, 1, 50.0)
+
+
+def test_the_lag_cut_off_follows_the_frame_period():
+    """Steps where the desired camera moves slower than 1 mm/s are left out of the lag, at
+    any frame period (the cut-off was fixed at 40 ms steps)."""
+    from vsvision.geometry import make_pose
+
+    def along(speed_m_s, dt, n=50):
+        return np.stack([make_pose(np.eye(3), [speed_m_s * dt * i, 0.0, 0.0])
+                         for i in range(n)])
+
+    for dt in (0.04, 0.1, 0.5):
+        slow, fast = along(0.5e-3, dt), along(2e-3, dt)
+        behind = fast.copy()
+        behind[:, 0, 3] -= 1e-3
+        assert math.isnan(path_errors(slow, slow, dt)["lag_mm"]["mean"])
+        assert path_errors(behind, fast, dt)["lag_mm"]["mean"] == pytest.approx(1.0)

@@ -13,7 +13,7 @@ from vsvision.studies.predict import (
 def test_stability_limits_of_the_delayed_integrator():
     assert stability_limit(0) == pytest.approx(2.0, abs=1e-3)
     assert stability_limit(1) == pytest.approx(1.0, abs=1e-3)
-    assert stability_limit(2) == pytest.approx(0.618, abs=2e-3)     # NOTES.md
+    assert stability_limit(2) == pytest.approx(0.618, abs=2e-3)     # two-sample delay
     assert stability_limit(3) == pytest.approx(0.445, abs=2e-3)
 
 

@@ -116,7 +116,7 @@ def rendered_errors(world, poses, fast=False):
 
 
 def test_rendered_centroids_match_the_analytic_projection(world, setup):
-    """Issue #3's bound, through the #2 pipeline: noise-free, mean bias <= 0.01 px and
+    """The simulator's bound, through the vision pipeline: noise-free, mean bias <= 0.01 px and
     RMS <= 0.03 px over random poses; the fast mode measures the same."""
     rng = np.random.default_rng(1)
     poses = list(poses_around_start(setup, rng, 40))

@@ -17,7 +17,7 @@ def test_helix_pose_integrates_its_screw():
     for t in (0.0, 0.3, 1.7, 4.2):
         v = body_velocity(h.start_from_cam, t, 1e-5)
         assert v == pytest.approx(h.screw_at(t)[0], abs=1e-7)
-    # the NOTES.md closed form: camera at (R(cos wt - 1), R sin wt, Vz t)
+    # the closed form: camera at (R(cos wt - 1), R sin wt, Vz t)
     p = h.start_from_cam(np.array([1.25]))[0][:3, 3]
     w = 4 * np.pi / 5
     assert p == pytest.approx([0.03 * (np.cos(w * 1.25) - 1), 0.03 * np.sin(w * 1.25), 0.025])

@@ -1,6 +1,6 @@
 """Pinhole camera intrinsics, projection (eq. 7) and interlaced-field geometry.
 
-Conventions (NOTES.md): camera frame x right, y down, z forward; pixel u right, v down; pixel
+Conventions (README, Conventions): camera frame x right, y down, z forward; pixel u right, v down; pixel
 centres at integer coordinates. ``u = u0 + fx·x/z``, ``v = v0 + fy·y/z``.
 
 An interlaced frame of height 2H has two fields of height H. The even field holds frame rows
@@ -96,6 +96,11 @@ class CameraIntrinsics:
             if (z > 0).all():
                 return p[:, :2] / z * self._f + self._c
         return self.normalized_to_pixels(project_normalized(points_cam))
+
+    @property
+    def principal_point(self) -> np.ndarray:
+        """(u0, v0) px, (2,)."""
+        return self._c.copy()
 
     def pixels_to_normalized(self, uv: np.ndarray) -> np.ndarray:
         """Pixels ``(..., 2)`` → normalised coordinates ``(x/z, y/z)`` ``(..., 2)``."""

@@ -1,7 +1,7 @@
 """``vsvision calibrate``: intrinsics and hand-eye from LED images taken at known robot poses,
 and ``--simulate`` views rendered by the PyBullet world to try it on.
 
-The images go through the #2 vision pipeline (detection, labelling, tracked from image to
+The images go through the vision pipeline (detection, labelling, tracked from image to
 image), the labelled LEDs of each image become a view (:mod:`vsvision.calib.intrinsics`), the
 robot poses of ``poses.csv`` (the format ``vsvision render`` writes) give the hand-eye
 transform (:mod:`vsvision.calib.handeye`).

@@ -108,7 +108,7 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
         "four main runs also their figures (the paper's Fig. 4, 5, 7, 8).", "",
         "## Settings used, and why", "",
         "- 25 Hz loop, the even field of 512×256 px, 80 ms vision latency (two samples), the "
-        "coarse calibration of NOTES.md (fx +3 %, fy −2 %, u0 +5 px, v0 −3 px) for the "
+        "coarse calibration (fx +3 %, fy −2 %, u0 +5 px, v0 −3 px) for the "
         "controller, as in the paper (\"a coarsely calibrated vision system has been used for "
         "all the experimentations\").",
         "- λ has no unit in the paper: the main runs read it per sample (0.2 and 0.1 per 40 ms "

@@ -1,7 +1,7 @@
 """``vsvision run``: one closed-loop experiment and everything it writes.
 
 Output in the run's folder: ``log.npz`` (see :class:`~vsvision.servo.log.RunLog`; the
-issue's keys ``t, s, s_ref, T, T_ref, pose, pose_ref, weights, cond`` plus ``s_meas, t_meas,
+keys ``t, s, s_ref, T, T_ref, pose, pose_ref, weights, cond`` plus ``s_meas, t_meas,
 s_true, scale``), ``config.toml`` (every setting used, with the package version, renderer and
 seed; it runs again as an experiment file), ``metrics.json``, the figures of
 :data:`~vsvision.app.figures.FIGURES`, ``report.md``, and with ``video`` a video. Every

@@ -1,1 +1,1 @@
-"""Control: the point interaction matrix and (from #4) the tracking law of eq. 4."""
+"""Control: the point interaction matrix the tracking law of eq. 4 and the latency predictors."""

@@ -1,7 +1,7 @@
 """The interaction matrix (image Jacobian) of image points, ``ds/dt = L·T`` (eq. 2).
 
 Rows for x then y of each point (x1, y1, x2, y2, …), columns (vx, vy, vz, ωx, ωy, ωz), with
-the camera screw ``T`` in the camera frame (NOTES.md conventions). Vectorised over points and
+the camera screw ``T`` in the camera frame (README, Conventions). Vectorised over points and
 over leading batch dimensions (runs).
 """
 

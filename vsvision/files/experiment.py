@@ -73,7 +73,7 @@ class SensorSection(Strict):
 
 
 class TimingSection(Strict):
-    """Timing (NOTES.md): ``frame_period_s`` (40 ms), ``field_offset_s`` between the fields of a
+    """Timing (README, Conventions): ``frame_period_s`` (40 ms), ``field_offset_s`` between the fields of a
     frame (20 ms), the ``field`` the vision uses, the vision ``latency_s`` (80 ms), and the
     experiment's ``duration_s``."""
 
@@ -162,7 +162,7 @@ class ControllerSection(Strict):
 
     ``intrinsics``: the calibration the controller believes (s*, L̂), e.g. ``coarse.toml``.
     Exactly one of ``gain_per_s`` (λ, 1/s) or ``gain_per_sample`` (λ·Δt) — the paper's λ has
-    no unit (NOTES.md). ``feed_forward``: the term L̂⁺ ds*/dt, with ``feed_forward_hold`` =
+    no unit at its 40 ms sampling). ``feed_forward``: the term L̂⁺ ds*/dt, with ``feed_forward_hold`` =
     ``step`` (the rate of the constant screw taking the desired pose from t_k to t_k+1, exact
     for a command held over the step) or ``instant`` (ds*/dt at t_k, eq. 4 read literally: a
     lag of half a step). ``reference_anchor``: s*(t) projects the cube ``model`` at the

@@ -4,7 +4,7 @@ uses both cores (TinyRenderer is single-threaded and holds the GIL).
 The helper is forked from the process that built the world: it inherits a copy of the PyBullet
 client, whose scene (the cube; the robot has no visual shapes) never changes, and renders the
 regions it is sent into shared memory. A region renders pixel-identically to the same crop of a
-larger render (``../shared/notes/pybullet-facts.md``), so a field split between the two
+larger render (measured), so a field split between the two
 processes is the field one process renders.
 """
 

@@ -33,7 +33,7 @@ class ConstantScrew:
 
 @dataclass(frozen=True)
 class Helix:
-    """The paper's circular helix (section 3.2, with NOTES.md's errata).
+    """The paper's circular helix (section 3.2, with the errata in the README's Conventions).
 
     ``V = (-ωR sin ωt, ωR cos ωt, Vz)``, ``Ω = 0``: a circle of radius ``radius_m`` in the image
     plane at angular frequency ``angular_frequency_rad_s`` (not a camera rotation), while moving
@@ -67,7 +67,7 @@ def rotation_about_axis(omega_rad_s: float, axis: np.ndarray, point_m: np.ndarra
     """Rotation at ``omega_rad_s`` about the axis ``axis`` (unit, camera frame) through the point
     ``point_m`` (camera frame, m), which stays fixed in the camera frame (eq. 11).
 
-    ``Ω = ω r`` and ``V = -ω r̃ d`` (NOTES.md erratum: the text's ``V = ω r̃ d`` has the sign
+    ``Ω = ω r`` and ``V = -ω r̃ d`` (erratum: the text's ``V = ω r̃ d`` has the sign
     wrong), so that ``0 = -V - Ω × d``.
     """
     r = np.asarray(axis, dtype=float)

@@ -50,9 +50,12 @@ class TrackingController:
     setup : the experiment.  plan : its measurement-independent part.
     log : the run's log (the commanded screws so far are read from it; the controller writes
         ``s``, ``s_ref``, ``weights``, ``cond``, ``T_fb``, ``switch_jump``).
+    fast_path : take the nominal path (:meth:`_nominal`) on steps where nothing is off the
+        plan — the same commands, bitwise, with a fraction of the work (tested); False: the
+        general path on every step.
     """
 
-    def __init__(self, setup: Setup, plan: Plan, log: RunLog) -> None:
+    def __init__(self, setup: Setup, plan: Plan, log: RunLog, fast_path: bool = True) -> None:
         cfg = setup.cfg
         self.setup, self.plan, self.log = setup, plan, log
         self.c, self.tm = cfg.controller, cfg.timing
@@ -70,8 +73,8 @@ class TrackingController:
         self._pose_t, self._pose_z, self._pose = None, None, None
         # the nominal path (see _nominal): what it needs, computed once per run
         c = self.c
-        self._fast = (plan.pinv is not None and c.latency_compensation in ("none", "aligned")
-                      and c.depth not in ("truth", "pose") and not c.reanchor_entering
+        self._fast = (fast_path and plan.pinv is not None
+                      and c.latency_compensation in ("none", "aligned") and c.depth not in ("truth", "pose") and not c.reanchor_entering
                       and c.interaction_at == "reference")
         self._aligned = c.latency_compensation == "aligned"
         self._prev_planned = False
@@ -124,7 +127,7 @@ class TrackingController:
 
     def pose_depth(self, t_e: float, uv_m: np.ndarray) -> np.ndarray | None:
         """Depths (8,) m of all LEDs from the cube's pose fitted to the measured LEDs exposed
-        at ``t_e`` (#6's depth source, ``depth = "pose"``) with the believed intrinsics — SQPnP
+        at ``t_e`` (the ``depth = "pose"`` source) with the believed intrinsics — SQPnP
         at first, then Levenberg–Marquardt from the previous pose so that the track stays on
         one of the two near-equal fits four coplanar LEDs allow; None when fewer than 4 LEDs
         are measured or the fit fails."""

@@ -1,7 +1,7 @@
 """The closed loop: reference, (delayed) measurements, latency compensation, the tracking law
 (eq. 4) and the plant, step by step; and its log.
 
-Timing (NOTES.md): step k starts at ``t_k = k·Δt``; the field used is exposed at ``t_k`` (even)
+Timing (README, Conventions): step k starts at ``t_k = k·Δt``; the field used is exposed at ``t_k`` (even)
 or ``t_k + field_offset_s`` (odd), timestamped at mid-exposure, and usable ``latency_s`` later
 (:class:`vsvision.plant.latency.DelayLine`); the command ``T_k`` is computed at ``t_k`` from the
 newest usable field and held over ``[t_k, t_k + Δt)``. Before t = 0 the camera rests at the start
@@ -56,7 +56,7 @@ def ramp_down(plant, log: RunLog, k: int, ramp_s: float, dt: float) -> int:
 
 
 def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = True,
-             keep_images: bool = False) -> RunLog:
+             keep_images: bool = False, fast_path: bool = True) -> RunLog:
     """Run the closed loop of ``setup`` on ``plant`` (a :class:`vsvision.plant.Plant`).
 
     A safe stop (L̂ rank-deficient or more ill-conditioned than ``controller.max_condition``,
@@ -105,7 +105,7 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
                  pose_ref=setup.world_from_cam0 @ ref.cam0_from_cam, weights=np.zeros((n, 8)),
                  cond=np.full(n, np.nan), depth=plan.depth.copy(),
                  depth_true=np.full((n, 8), np.nan), scale=np.ones(n))
-    ctrl = TrackingController(setup, plan, log)
+    ctrl = TrackingController(setup, plan, log, fast_path)
     ctrl.prime(pre, line.ready(0.0)[0])
 
     def points_cam(pose: np.ndarray) -> np.ndarray:

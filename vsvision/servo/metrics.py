@@ -41,12 +41,13 @@ def distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     return best
 
 
-def path_errors(pose: np.ndarray, pose_ref: np.ndarray) -> dict:
+def path_errors(pose: np.ndarray, pose_ref: np.ndarray, dt: float) -> dict:
     """Time-aligned camera position and orientation errors, and the along-track lag.
 
     Parameters
     ----------
     pose, pose_ref : (n, 4, 4) world-from-camera, true and desired.
+    dt : the steps' period, s.
 
     Returns
     -------
@@ -61,7 +62,7 @@ def path_errors(pose: np.ndarray, pose_ref: np.ndarray) -> dict:
     dist = np.linalg.norm(d, axis=1) * 1e3
     tangent = np.gradient(pr, axis=0) if len(pr) > 1 else np.zeros_like(pr)
     speed = np.linalg.norm(tangent, axis=1)
-    moving = speed > 1e-3 * 0.04
+    moving = speed > 1e-3 * dt                 # the desired camera faster than 1 mm/s
     lag = -(d[moving] * tangent[moving]).sum(1) / speed[moving] * 1e3
     ang = np.degrees(rotation_angle(invert_pose(pose_ref)[..., :3, :3] @ pose[..., :3, :3]))
 
@@ -199,6 +200,11 @@ def divergence(t: np.ndarray, s: np.ndarray, s_ref: np.ndarray, scale: np.ndarra
     return ""
 
 
+def _period(t: np.ndarray) -> float:
+    """The steps' period of a log's times (n,), s (1 for a single step)."""
+    return float(t[1] - t[0]) if len(t) > 1 else 1.0
+
+
 def run_metrics(log, sim_s: float | None = None) -> dict:
     """Every metric of ``metrics.json`` from a :class:`~vsvision.servo.log.RunLog`."""
     out = {"status": log.status, "stop_reason": log.stop_reason,
@@ -208,7 +214,7 @@ def run_metrics(log, sim_s: float | None = None) -> dict:
            "image_rms_px": image_rms_px(log.s, log.s_ref),
            "image_rms_true_px": image_rms_px(
                np.where(np.isfinite(log.s), log.s_true, np.nan), log.s_ref),
-           **(path_errors(log.pose, log.pose_ref) if log.n else {}),
+           **(path_errors(log.pose, log.pose_ref, _period(log.t)) if log.n else {}),
            "feature_switches": step_changes(log.T_fb, log.switch_jump, log.weights),
            "depth_error_pct": depth_error_pct(log.depth, log.depth_true, log.weights),
            "saturated_steps": int((log.scale < 1 - 1e-12).sum()),

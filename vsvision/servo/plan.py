@@ -6,7 +6,7 @@ condition (:func:`make_plan`); and the anchoring of s* on the first field."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -18,7 +18,7 @@ from ..control.law import (
     weighted_pinvs,
 )
 from ..geometry import invert_pose, se3_log
-from ..reference.features import feature_reference
+from ..reference.features import FeatureReference, feature_reference
 from .setup import Setup
 
 
@@ -96,12 +96,12 @@ def image_affine(model_uv: np.ndarray, seen_uv: np.ndarray, cam: CameraIntrinsic
         return np.ones(2), np.zeros(2)
     gain, shift = np.ones(2), np.zeros(2)
     for a in (0, 1):
-        m = model_uv[ok, a] - cam._c[a]
+        m = model_uv[ok, a] - cam.principal_point[a]
         if np.ptp(m) < 1.0:                       # the LEDs do not spread on this axis
             shift[a] = float(np.mean(seen_uv[ok, a] - model_uv[ok, a]))
             continue
         design = np.stack([m, np.ones_like(m)], axis=1)
-        target = seen_uv[ok, a] - cam._c[a]
+        target = seen_uv[ok, a] - cam.principal_point[a]
         (g, h), *_ = np.linalg.lstsq(design, target, rcond=None)
         resid = np.abs(design @ (g, h) - target)
         keep = resid <= max(2.0, 3 * float(np.median(resid)))   # a reflection taken for an LED
@@ -109,6 +109,18 @@ def image_affine(model_uv: np.ndarray, seen_uv: np.ndarray, cam: CameraIntrinsic
             (g, h), *_ = np.linalg.lstsq(design[keep], target[keep], rcond=None)
         gain[a], shift[a] = g, h
     return gain, shift
+
+
+def mapped_reference(ref: FeatureReference, gain: np.ndarray, shift: np.ndarray,
+                     cam: CameraIntrinsics) -> FeatureReference:
+    """A new reference: ``ref``'s features mapped by :func:`image_affine`'s ``gain`` (2,) and
+    ``shift`` (2,) px about the principal point, their rates ``L(s, Z)·T*`` recomputed and
+    their visibility limited to the image."""
+    c = cam.principal_point
+    s = (ref.s - c) * gain + c + shift
+    ds = np.einsum("nij,nj->ni", interaction_matrix_px(s, ref.depth, cam),
+                   ref.screw).reshape(s.shape)
+    return replace(ref, s=s, ds=ds, visible=ref.visible & cam.in_image(s))
 
 
 def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
@@ -136,11 +148,9 @@ def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
         if first_uv is None:
             raise ValueError("make_plan: reference_anchor = 'image_affine' needs first_uv")
         gain, shift = image_affine(ref.s[0], np.asarray(first_uv, dtype=float), cam)
-        for r in {id(ref): ref, id(ref_e): ref_e}.values():
-            r.s = (r.s - cam._c) * gain + cam._c + shift
-            lpx = interaction_matrix_px(r.s, r.depth, cam)
-            r.ds = np.einsum("nij,nj->ni", lpx, r.screw).reshape(r.s.shape)
-            r.visible = r.visible & cam.in_image(r.s)
+        mapped = mapped_reference(ref, gain, shift, cam)
+        ref_e = mapped if ref_e is ref else mapped_reference(ref_e, gain, shift, cam)
+        ref = mapped
     # The constant screw that takes the desired pose from t_k to t_k+1 exactly (the command
     # is held over the step): fed forward as the image rate L(s*, Z*)·T_k ("step").
     nxt = setup.motion.start_from_cam(np.array([n * dt]))
@@ -176,4 +186,4 @@ def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
 
 
 __all__ = ["Plan", "anchored_points", "field_camera", "image_affine", "latency_steps",
-           "make_plan"]
+           "make_plan", "mapped_reference"]

@@ -1,6 +1,6 @@
 """The two plants an experiment runs on (both implement :class:`vsvision.plant.Plant`).
 
-``pybullet``: the PyBullet world renders the field and the #2 vision pipeline measures it
+``pybullet``: the PyBullet world renders the field and the vision pipeline measures it
 (:class:`RenderedPlant`); ``analytic``: :class:`vsvision.plant.analytic.AnalyticPlant`.
 """
 
@@ -124,16 +124,18 @@ def make_plant(setup: Setup, renderer: str, rng: np.random.Generator):
 
 
 def run_on_plant(setup: Setup, renderer: str, seed: int, plan=None, progress: bool = False,
-                 keep_images: bool = False):
+                 keep_images: bool = False, fast_path: bool = True):
     """Make the plant ``renderer`` of ``setup`` seeded by ``seed`` (:func:`make_plant`), run
-    the closed loop on it (:func:`vsvision.servo.loop.run_loop`, ``plan`` as there) and
+    the closed loop on it (:func:`vsvision.servo.loop.run_loop`, ``plan`` and ``fast_path`` as
+    there) and
     close it, also when the loop fails; returns the :class:`~vsvision.servo.log.RunLog`
     and the (closed) plant."""
     from .loop import run_loop
 
     plant = make_plant(setup, renderer, np.random.default_rng(seed))
     try:
-        log = run_loop(setup, plant, plan, progress=progress, keep_images=keep_images)
+        log = run_loop(setup, plant, plan, progress=progress, keep_images=keep_images,
+                       fast_path=fast_path)
     finally:
         plant.close()
     return log, plant

@@ -1,4 +1,4 @@
-"""Interlaced frames and their fields, and field timestamps (NOTES.md timing conventions).
+"""Interlaced frames and their fields, and field timestamps (the timing conventions of the README).
 
 A frame of height 2H holds the even field (rows 0, 2, …) and the odd field (rows 1, 3, …). The
 even field of frame k is exposed at ``t_k = k·frame_period_s``, the odd one ``field_offset_s``
