@@ -1,6 +1,6 @@
 """Pinhole camera intrinsics, projection (eq. 7) and interlaced-field geometry.
 
-Conventions (README, Conventions): camera frame x right, y down, z forward; pixel u right, v down; pixel
+Conventions (README): camera frame x right, y down, z forward; pixel u right, v down; pixel
 centres at integer coordinates. ``u = u0 + fx·x/z``, ``v = v0 + fy·y/z``.
 
 An interlaced frame of height 2H has two fields of height H. The even field holds frame rows

@@ -73,9 +73,9 @@ class SensorSection(Strict):
 
 
 class TimingSection(Strict):
-    """Timing (README, Conventions): ``frame_period_s`` (40 ms), ``field_offset_s`` between the fields of a
-    frame (20 ms), the ``field`` the vision uses, the vision ``latency_s`` (80 ms), and the
-    experiment's ``duration_s``."""
+    """Timing (README, Conventions): ``frame_period_s`` (40 ms), ``field_offset_s`` between
+    the fields of a frame (20 ms), the ``field`` the vision uses, the vision ``latency_s``
+    (80 ms), and the experiment's ``duration_s``."""
 
     frame_period_s: float = Field(default=0.04, gt=0, le=1)
     field_offset_s: float = Field(default=0.02, ge=0, le=1)
@@ -161,11 +161,11 @@ class ControllerSection(Strict):
     """The tracking law (eq. 4).
 
     ``intrinsics``: the calibration the controller believes (s*, L̂), e.g. ``coarse.toml``.
-    Exactly one of ``gain_per_s`` (λ, 1/s) or ``gain_per_sample`` (λ·Δt) — the paper's λ has
-    no unit at its 40 ms sampling). ``feed_forward``: the term L̂⁺ ds*/dt, with ``feed_forward_hold`` =
-    ``step`` (the rate of the constant screw taking the desired pose from t_k to t_k+1, exact
-    for a command held over the step) or ``instant`` (ds*/dt at t_k, eq. 4 read literally: a
-    lag of half a step). ``reference_anchor``: s*(t) projects the cube ``model`` at the
+    Exactly one of ``gain_per_s`` (λ, 1/s) or ``gain_per_sample`` (λ·Δt) — the paper's λ has no unit
+    at its 40 ms sampling. ``feed_forward``: the term L̂⁺ ds*/dt, with ``feed_forward_hold`` =
+    ``step`` (the rate of the constant screw taking the desired pose from t_k to t_k+1, exact for a
+    command held over the step) or ``instant`` (ds*/dt at t_k, eq. 4 read literally: a lag of half a
+    step). ``reference_anchor``: s*(t) projects the cube ``model`` at the
     nominal start pose, or the ``first_field`` measured at rest, back-projected at the model
     depths (so that e(0) = 0), or the model mapped by the per-axis ``image_affine`` that takes
     the model's image to the first field (a calibration error is exactly such a map, so the

@@ -1,6 +1,6 @@
 """The vision latency line: measurements become usable ``latency_s`` after their exposure.
 
-Timing (README, Conventions): a field's timestamp is its mid-exposure; it is usable ``latency_s`` after it.
+Timing (README): a field's timestamp is its mid-exposure; it is usable ``latency_s`` after it.
 """
 
 from __future__ import annotations

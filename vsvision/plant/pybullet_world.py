@@ -41,8 +41,9 @@ PARALLEL_MIN_PX = 12000
 def projection_matrix(cam: CameraIntrinsics, near: float = NEAR_M, far: float = FAR_M,
                       roi: tuple[int, int, int, int] | None = None) -> list:
     """OpenGL projection (column-major 16 floats) that makes TinyRenderer's pixels follow the
-    pinhole model with integer pixel centres (measured: the offsets ``P02 = 1 - 2·u0/w``, ``P12 = 2·(v0 + 1)/h - 1``); with
-    ``roi = (x0, y0, w, h)`` (px), that of the region alone (principal point shifted)."""
+    pinhole model with integer pixel centres (measured: the offsets ``P02 = 1 - 2·u0/w``, ``P12 =
+    2·(v0 + 1)/h - 1``); with ``roi = (x0, y0, w, h)`` (px), that of the region alone (principal
+    point shifted)."""
     x0, y0, w, h = roi if roi is not None else (0, 0, cam.width, cam.height)
     # rows [2Fx/w, 0, P02, 0], [0, 2Fy/h, P12, 0], then the near/far rows; column-major
     p02 = 1 - 2 * (cam.u0 - x0) / w

@@ -17,13 +17,15 @@ from ..control.law import (
     weighted_pinvs,
 )
 from ..control.predict import KalmanPredictor, predict_from_commands
+from ..errors import SafeStop
 from .log import RunLog
 from .plan import Plan
 from .setup import Setup
 
 
-class StopRun(Exception):
-    """Raised inside the loop to stop it safely; carries the reason."""
+class StopRun(SafeStop):
+    """Raised by the controller to stop the loop safely; carries the reason (a
+    :class:`~vsvision.errors.SafeStop`, exit code 3)."""
 
 
 
@@ -74,7 +76,8 @@ class TrackingController:
         # the nominal path (see _nominal): what it needs, computed once per run
         c = self.c
         self._fast = (fast_path and plan.pinv is not None
-                      and c.latency_compensation in ("none", "aligned") and c.depth not in ("truth", "pose") and not c.reanchor_entering
+                      and c.latency_compensation in ("none", "aligned")
+                      and c.depth not in ("truth", "pose") and not c.reanchor_entering
                       and c.interaction_at == "reference")
         self._aligned = c.latency_compensation == "aligned"
         self._prev_planned = False

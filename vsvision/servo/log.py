@@ -68,6 +68,22 @@ class RunLog:
         return RunLog(**kw, status=self.status, stop_reason=self.stop_reason,
                       wall_s=self.wall_s, images=self.images[:k])
 
+    @classmethod
+    def for_plan(cls, plan, world_from_cam0: np.ndarray) -> RunLog:
+        """An empty log of ``plan``'s steps (:class:`~vsvision.servo.plan.Plan`): the
+        reference filled in, everything measured NaN or zero; ``world_from_cam0`` (4, 4) the
+        start pose."""
+        n, m = len(plan.t), plan.ref.s.shape[1]
+        ref = plan.ref
+        return cls(t=plan.t.copy(), s=np.full((n, m, 2), np.nan),
+                   s_meas=np.full((n, m, 2), np.nan), t_meas=np.full(n, np.nan),
+                   s_ref=ref.s.copy(), s_true=np.full((n, m, 2), np.nan), T=np.zeros((n, 6)),
+                   T_ref=ref.screw.copy(), T_held=plan.step_screw.copy(), T_fb=np.zeros((n, 6)),
+                   switch_jump=np.zeros(n), pose=np.zeros((n, 4, 4)),
+                   pose_ref=world_from_cam0 @ ref.cam0_from_cam, weights=np.zeros((n, m)),
+                   cond=np.full(n, np.nan), depth=plan.depth.copy(),
+                   depth_true=np.full((n, m), np.nan), scale=np.ones(n))
+
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays for ``log.npz``."""
         return {f: getattr(self, f) for f in ARRAY_FIELDS}

@@ -1,11 +1,12 @@
 """The closed loop: reference, (delayed) measurements, latency compensation, the tracking law
 (eq. 4) and the plant, step by step; and its log.
 
-Timing (README, Conventions): step k starts at ``t_k = k·Δt``; the field used is exposed at ``t_k`` (even)
-or ``t_k + field_offset_s`` (odd), timestamped at mid-exposure, and usable ``latency_s`` later
-(:class:`vsvision.plant.latency.DelayLine`); the command ``T_k`` is computed at ``t_k`` from the
-newest usable field and held over ``[t_k, t_k + Δt)``. Before t = 0 the camera rests at the start
-pose with the vision running, so the line holds fields from then and the first command has one.
+Timing (README, Conventions): step k starts at ``t_k = k·Δt``; the field used is exposed at ``t_k``
+(even) or ``t_k + field_offset_s`` (odd), timestamped at mid-exposure, and usable ``latency_s``
+later (:class:`vsvision.plant.latency.DelayLine`); the command ``T_k`` is computed at ``t_k`` from
+the newest usable field and held over ``[t_k, t_k + Δt)``. Before t = 0 the camera rests at the
+start pose with the vision running, so the line holds fields from then and the first command has
+one.
 
 What does not depend on measurements is computed once per run, vectorised over all steps:
 s*(t_k), ds*/dt, the reference depths, the feature weights along the reference, and — when L̂ is
@@ -95,16 +96,9 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
     if plan is None or c.reference_anchor in ("first_field", "image_affine"):
         plan = make_plan(setup, at_rest)
     n = len(plan.t)
-    ref = plan.ref
     pts_cube = setup.cube.points
     cam_true = field_camera(setup.camera, parity)
-    log = RunLog(t=plan.t.copy(), s=np.full((n, 8, 2), np.nan), s_meas=np.full((n, 8, 2), np.nan),
-                 t_meas=np.full(n, np.nan), s_ref=ref.s.copy(), s_true=np.full((n, 8, 2), np.nan),
-                 T=np.zeros((n, 6)), T_ref=ref.screw.copy(), T_held=plan.step_screw.copy(),
-                 T_fb=np.zeros((n, 6)), switch_jump=np.zeros(n), pose=np.zeros((n, 4, 4)),
-                 pose_ref=setup.world_from_cam0 @ ref.cam0_from_cam, weights=np.zeros((n, 8)),
-                 cond=np.full(n, np.nan), depth=plan.depth.copy(),
-                 depth_true=np.full((n, 8), np.nan), scale=np.ones(n))
+    log = RunLog.for_plan(plan, setup.world_from_cam0)
     ctrl = TrackingController(setup, plan, log, fast_path)
     ctrl.prime(pre, line.ready(0.0)[0])
 

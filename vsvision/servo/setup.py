@@ -83,6 +83,14 @@ class Setup:
                              r.max_revolute_rad_s or min(ang, default=np.inf), a.margin_px)
 
 
+def load_setup(experiment: str, overrides: dict | None = None) -> Setup:
+    """The :class:`Setup` of an experiment named (``helix``) or given by path, with
+    ``overrides`` (dotted keys → values) applied."""
+    from ..files.experiment import load_experiment
+
+    return build_setup(*load_experiment(experiment, overrides))
+
+
 def build_setup(cfg: ExperimentConfig, path: Path) -> Setup:
     """Resolve files, compute the start pose, and check the cube is in view there."""
     base = path.parent
