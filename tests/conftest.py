@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from vsvision.camera import default_camera
-from vsvision.target import load_cube
+from vsvision.files.camera import default_camera
+from vsvision.files.target import load_cube
 
 
 @pytest.fixture

@@ -53,8 +53,8 @@ def test_odd_field_grid(cube, cam):
 
 
 def test_bad_noise():
-    from vsvision.camera import default_camera
-    from vsvision.target import load_cube
+    from vsvision.files.camera import default_camera
+    from vsvision.files.target import load_cube
 
     with pytest.raises(ValueError, match="noise_px"):
         AnalyticPlant(load_cube(), np.eye(4), default_camera(), np.random.default_rng(0),

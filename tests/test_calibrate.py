@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from vsvision.app.calibrate import calibrate, load_truth, read_poses, simulate_views
-from vsvision.camera import default_camera, load_camera
 from vsvision.errors import InputError
-from vsvision.handeye import load_hand_eye
+from vsvision.files.camera import default_camera, load_camera
+from vsvision.files.handeye import load_hand_eye
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from vsvision.camera import CameraIntrinsics, load_camera, project_normalized, save_camera
+from vsvision.camera import CameraIntrinsics, project_normalized
 from vsvision.errors import ConfigError
+from vsvision.files.camera import load_camera, save_camera
 from vsvision.resources import resource
 
 finite = st.floats(-1e3, 1e3, allow_nan=False)

@@ -106,3 +106,11 @@ def test_se3_exp_paths_agree(screws, dts):
     np.testing.assert_allclose(many, general, atol=1e-12)
     small = screws * 0.1
     np.testing.assert_allclose(se3_log(se3_exp(small, 1.0), 1.0), small, atol=1e-9)
+
+
+@given(arrays(float, 3, elements=st.floats(-1.5, 1.5)))
+def test_rpy_round_trip(rpy):
+    from vsvision.geometry import matrix_to_rpy, rpy_to_matrix
+
+    r = rpy_to_matrix(rpy)
+    np.testing.assert_allclose(rpy_to_matrix(matrix_to_rpy(r)), r, atol=1e-9)

@@ -6,8 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vsvision.calib.intrinsics import View, calibrate_intrinsics, initial_guess
-from vsvision.camera import default_camera
 from vsvision.errors import InputError
+from vsvision.files.camera import default_camera
 from vsvision.geometry import invert_pose, make_pose, so3_exp
 
 
@@ -28,7 +28,7 @@ def _views(cube, cam, rng, n=12, noise=0.0):
 @given(st.floats(-0.04, 0.04), st.floats(-0.04, 0.04), st.floats(-8, 8), st.floats(-8, 8),
        st.integers(0, 10_000))
 def test_recovers_random_intrinsics(dfx, dfy, du, dv, seed):
-    from vsvision.target import load_cube
+    from vsvision.files.target import load_cube
 
     cube = load_cube()
     truth = default_camera().perturbed(dfx, dfy, du, dv)

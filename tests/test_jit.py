@@ -58,8 +58,8 @@ def test_analytic_step_scales_to_the_limits_and_moves_all_three_poses(screw, vli
 def test_led_image_from_one_pose_is_the_numpy_path(pert, margin):
     """LedCube.image with ``cube_from_cam`` (the compiled single-pose path) against the
     general path, around the front view and past the edges."""
-    from vsvision.camera import default_camera
-    from vsvision.target import load_cube
+    from vsvision.files.camera import default_camera
+    from vsvision.files.target import load_cube
 
     cube, cam = load_cube(), default_camera().other_field("even")
     cube_from_cam = cube.nominal_view("front") @ se3_exp(pert, 1.0)

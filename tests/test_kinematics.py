@@ -4,7 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vsvision.errors import ConfigError
-from vsvision.plant.kinematics import Chain, gantry_ik, rpy_to_matrix
+from vsvision.geometry import rpy_to_matrix
+from vsvision.plant.kinematics import Chain, gantry_ik
 from vsvision.resources import resource
 
 

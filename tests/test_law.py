@@ -37,7 +37,7 @@ def test_unit_weights_give_the_pseudo_inverse(cam):
 def test_feed_forward_of_a_consistent_rate_is_exact(screw, w):
     """L̂⁺·(L·T) = T for any positive weights: the feed-forward reproduces the reference's
     own screw whatever the feature weights."""
-    from vsvision.camera import default_camera
+    from vsvision.files.camera import default_camera
 
     L = _lpx(default_camera())
     pinv, _, rank = weighted_pinv(L, w)

@@ -3,7 +3,7 @@
 import numpy as np
 
 from vsvision.calib.perturb import perturbed_camera, write_perturbed
-from vsvision.camera import default_camera, load_camera
+from vsvision.files.camera import default_camera, load_camera
 
 
 def test_reproducible_from_a_seed(tmp_path):

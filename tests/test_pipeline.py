@@ -97,9 +97,9 @@ def test_extract_on_random_images_never_crashes(tmp_path, img, n_spots):
     or stops with a one-line InputError, and its CSV is always well formed."""
     import csv
 
-    from vsvision.camera import default_camera
     from vsvision.errors import InputError
-    from vsvision.target import load_cube
+    from vsvision.files.camera import default_camera
+    from vsvision.files.target import load_cube
     from vsvision.vision.pipeline import CSV_COLUMNS, extract
 
     img = img.copy()

@@ -61,7 +61,7 @@ def test_resume_refuses_rows_made_with_other_settings(tmp_path):
 
 
 def test_a_changed_file_changes_the_fingerprint(tmp_path):
-    from vsvision.camera import default_camera, save_camera
+    from vsvision.files.camera import default_camera, save_camera
     from vsvision.studies.runner import fingerprint
 
     cam = tmp_path / "cam.toml"

@@ -2,8 +2,9 @@ import numpy as np
 import pytest
 
 from vsvision.errors import ConfigError
+from vsvision.files.target import load_cube
 from vsvision.geometry import invert_pose
-from vsvision.target import FACES, LedCube, load_cube
+from vsvision.target import FACES, LedCube
 from vsvision.vision.label import face_order
 
 

@@ -27,8 +27,8 @@ from importlib import import_module
 from ._version import __version__
 
 _LAZY = {
-    "CameraIntrinsics": "camera", "load_camera": "camera", "default_camera": "camera",
-    "LedCube": "target", "load_cube": "target",
+    "CameraIntrinsics": "camera", "load_camera": "files.camera",
+    "default_camera": "files.camera", "LedCube": "target", "load_cube": "files.target",
     "interaction_matrix": "control.interaction", "interaction_matrix_px": "control.interaction",
     "tracking_law": "control.law", "weighted_pinv": "control.law",
     "feature_weights": "control.law", "saturate": "control.law",

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -179,57 +178,3 @@ def project_normalized(points_cam: np.ndarray) -> np.ndarray:
     if (z > 0).all():                       # the usual case: a plain division
         return p[..., :2] / z
     return np.divide(p[..., :2], z, out=np.full(p.shape[:-1] + (2,), np.nan), where=z > 0)
-
-
-def load_camera(path: str | Path) -> CameraIntrinsics:
-    """Read a camera TOML file (top-level ``fx, fy, u0, v0, width, height``).
-
-    Optional tables ``[distortion]`` (``k1, k2, p1, p2, k3``) and ``[provenance]`` are accepted
-    and validated; distortion is not applied by the pinhole model.
-    """
-    from .config import Strict, validate
-    from .io import read_toml
-
-    class _Distortion(Strict):
-        k1: float = 0.0
-        k2: float = 0.0
-        p1: float = 0.0
-        p2: float = 0.0
-        k3: float = 0.0
-
-    class _CameraFile(Strict):
-        fx: float
-        fy: float
-        u0: float
-        v0: float
-        width: int
-        height: int
-        distortion: _Distortion | None = None
-        provenance: dict | None = None
-
-    path = Path(path)
-    doc = validate(_CameraFile, read_toml(path), str(path))
-    try:
-        return CameraIntrinsics(doc.fx, doc.fy, doc.u0, doc.v0, doc.width, doc.height)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
-
-
-def save_camera(cam: CameraIntrinsics, path: str | Path, *, distortion: dict | None = None,
-                provenance: dict | None = None) -> None:
-    """Write ``cam`` as a camera TOML file (atomically)."""
-    from .io import write_toml_atomic
-
-    data: dict = cam.to_dict()
-    if distortion:
-        data["distortion"] = {k: float(v) for k, v in distortion.items()}
-    if provenance:
-        data["provenance"] = provenance
-    write_toml_atomic(path, data)
-
-
-def default_camera() -> CameraIntrinsics:
-    """The simulated camera: the even field's intrinsics from ``calibration/camera.toml``."""
-    from .resources import resource
-
-    return load_camera(resource("calibration", "camera.toml"))

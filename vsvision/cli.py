@@ -15,14 +15,14 @@ from .errors import EXIT_INTERRUPTED, EXIT_OK, VsvisionError
 
 
 def _camera(path: str | None):
-    from .camera import default_camera, load_camera
+    from .files.camera import default_camera, load_camera
 
     return load_camera(path) if path else default_camera()
 
 
 def cmd_extract(args: argparse.Namespace) -> int:
+    from .files.target import load_cube
     from .resources import resource
-    from .target import load_cube
     from .vision.pipeline import extract
 
     inputs = args.inputs or [str(resource("data", "sample"))]
@@ -126,7 +126,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from .errors import ConfigError
-    from .target import load_cube
+    from .files.target import load_cube
 
     if args.perturb is not None:
         from .calib.perturb import write_perturbed

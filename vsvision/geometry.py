@@ -221,6 +221,22 @@ def xyzquat_to_pose(xyzquat: np.ndarray) -> np.ndarray:
     return make_pose(rot, flat[:, :3]).reshape(*a.shape[:-1], 4, 4)
 
 
+def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
+    """URDF roll-pitch-yaw (rad, fixed axes x, y, z) → rotation matrix (3, 3):
+    ``Rz(yaw)·Ry(pitch)·Rx(roll)``."""
+    r, p, y = rpy
+    rz, ry, rx = (so3_exp(np.array(v, dtype=float)) for v in ([0, 0, y], [0, p, 0], [r, 0, 0]))
+    return rz @ ry @ rx
+
+
+def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`rpy_to_matrix`: (3, 3) → roll, pitch, yaw (3,) rad (SciPy's
+    extrinsic ``xyz`` Euler angles)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(np.asarray(rot, dtype=float)).as_euler("xyz")
+
+
 def rotation_angle(rot: np.ndarray) -> np.ndarray:
     """Angle (rad) of rotation matrices ``(..., 3, 3)``."""
     rot = np.asarray(rot, dtype=float)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -193,25 +192,3 @@ class LedCube:
         rot = so3_exp(np.array([0.0, -yaw_rad, 0.0]))
         eye = rot @ (n * (self.edge_m / 2 + distance_m))
         return look_at(eye, np.zeros(3), np.array([0.0, 1.0, 0.0]))
-
-
-def load_cube(path: str | Path | None = None) -> LedCube:
-    """Read a cube TOML file (default: the embedded ``sim/cube.toml``)."""
-    from .config import Strict, validate
-    from .io import read_toml
-    from .resources import resource
-
-    class _CubeFile(Strict):
-        edge_m: float
-        led_y_m: float
-        led_offset_m: float = 0.0
-        led_radius_m: float = 0.004
-
-    path = Path(path) if path is not None else resource("sim", "cube.toml")
-    doc = validate(_CubeFile, read_toml(path), str(path))
-    from .errors import ConfigError
-
-    try:
-        return LedCube(**doc.model_dump())
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None

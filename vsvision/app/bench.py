@@ -27,8 +27,8 @@ def _vision(repeat: int) -> Iterator[tuple[str, float]]:
     import tempfile
     from pathlib import Path
 
-    from ..camera import default_camera
-    from ..target import load_cube
+    from ..files.camera import default_camera
+    from ..files.target import load_cube
     from ..vision.detect import detect
     from ..vision.label import LedLabeller
     from ..vision.pipeline import extract

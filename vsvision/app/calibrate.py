@@ -19,10 +19,11 @@ import numpy as np
 from ..calib.handeye import estimate_hand_eye, hand_eye_error
 from ..calib.intrinsics import IntrinsicsResult, View, calibrate_intrinsics
 from ..calib.perturb import perturbed_camera
-from ..camera import CameraIntrinsics, load_camera, save_camera
+from ..camera import CameraIntrinsics
 from ..errors import ConfigError, InputError
+from ..files.camera import load_camera, save_camera
+from ..files.handeye import load_hand_eye, save_hand_eye
 from ..geometry import make_pose, pose_to_xyzquat, so3_exp, xyzquat_to_pose
-from ..handeye import load_hand_eye, save_hand_eye
 from ..io import write_csv_atomic
 from ..target import LedCube
 from .render import POSE_COLUMNS, _png

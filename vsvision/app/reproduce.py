@@ -8,15 +8,13 @@ Each run lands in its own folder of ``out`` (as ``vsvision run`` writes it); ``R
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..io import write_text_atomic
+from ..paper import PAPER_DESIRED, PAPER_EDGE_PATH_MM, PAPER_TABLE1, PAPER_VY_VX, fmt
 
 #: The paper's Table 1 (helix): mean absolute velocity errors, mm/s and deg/s.
-PAPER_TABLE1 = {"vx": 5.51, "vy": 7.20, "vz": 0.38, "wx": 0.31, "wy": 0.14, "wz": 0.006}
-PAPER_DESIRED = {"vx": 75.4, "vy": 75.4, "vz": 20.0, "wx": 0.0, "wy": 0.0, "wz": 0.0}
 
 
 @dataclass(frozen=True)
@@ -72,10 +70,6 @@ VARIANTS = (
 )
 
 
-def _f(v, nd: int = 2) -> str:
-    return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
-
-
 def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed: int = 0,
               progress: bool = True, variants: tuple[Variant, ...] = VARIANTS) -> Path:
     """Run every variant into ``out_dir`` and write ``out_dir/README.md``; returns its path."""
@@ -129,15 +123,15 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
         lines += ["## Helix: Table 1 (mean absolute velocity error)", "",
                   "| | vx (mm/s) | vy (mm/s) | vz (mm/s) | ωx (deg/s) | ωy (deg/s) | ωz (deg/s) |",
                   "|---|---|---|---|---|---|---|",
-                  "| desired (max) | " + " | ".join(_f(PAPER_DESIRED[k], 1) for k in
+                  "| desired (max) | " + " | ".join(fmt(PAPER_DESIRED[k], 1) for k in
                                                    PAPER_DESIRED) + " |",
-                  "| paper | " + " | ".join(_f(PAPER_TABLE1[k], 3) for k in PAPER_TABLE1)
+                  "| paper | " + " | ".join(fmt(PAPER_TABLE1[k], 3) for k in PAPER_TABLE1)
                   + " |"]
         for v in variants:
             if v.experiment == "helix" and v.name in results:
                 m = results[v.name].metrics["velocity_mae"]
                 lines.append(f"| [`{v.name}`]({v.name}/report.md) | "
-                             + " | ".join(_f(m[k], 3) for k in PAPER_TABLE1) + " |")
+                             + " | ".join(fmt(m[k], 3) for k in PAPER_TABLE1) + " |")
         lines += ["", "| run | what | image RMS seen (px) | true image RMS (px) | position "
                   "error RMS / max (mm) | along-track lag (mm) | vy/vx error |",
                   "|---|---|---|---|---|---|---|"]
@@ -146,11 +140,11 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
                 m = results[v.name].metrics
                 pe, vm = m.get("position_error_mm", {}), m["velocity_mae"]
                 ratio = vm["vy"] / vm["vx"] if vm["vx"] else float("nan")
-                lines.append(f"| `{v.name}` | {v.why} | {_f(m['image_rms_px'], 3)} | "
-                             f"{_f(m['image_rms_true_px'], 3)} | {_f(pe.get('rms'))} / "
-                             f"{_f(pe.get('max'))} | {_f(m.get('lag_mm', {}).get('mean'))} | "
-                             f"{_f(ratio)} |")
-        lines += ["", "The paper's Vy/Vx error ratio is 1.31.", ""]
+                lines.append(f"| `{v.name}` | {v.why} | {fmt(m['image_rms_px'], 3)} | "
+                             f"{fmt(m['image_rms_true_px'], 3)} | {fmt(pe.get('rms'))} / "
+                             f"{fmt(pe.get('max'))} | {fmt(m.get('lag_mm', {}).get('mean'))} | "
+                             f"{fmt(ratio)} |")
+        lines += ["", f"The paper's Vy/Vx error ratio is {PAPER_VY_VX:.2f}.", ""]
     if "cube_edge" in results:
         lines += ["## Around the edge: the ±1 cm claim", "",
                   "| run | what | path deviation RMS / max (mm) | position error (time-aligned)"
@@ -161,11 +155,11 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
                 m = results[v.name].metrics
                 pd, pe = m.get("path_deviation_mm", {}), m.get("position_error_mm", {})
                 sw = m["feature_switches"]
-                ok = pd.get("max") is not None and pd["max"] <= 10.0
-                lines.append(f"| `{v.name}` | {v.why} | {_f(pd.get('rms'))} / "
-                             f"{_f(pd.get('max'))} {'✓' if ok else '✗'} | {_f(pe.get('rms'))} "
-                             f"/ {_f(pe.get('max'))} | {m['saturated_steps']} | "
-                             f"{_f(sw['switch_max_dT'], 4)} / {_f(sw['steady_max_dT'], 4)} |")
+                ok = pd.get("max") is not None and pd["max"] <= PAPER_EDGE_PATH_MM
+                lines.append(f"| `{v.name}` | {v.why} | {fmt(pd.get('rms'))} / "
+                             f"{fmt(pd.get('max'))} {'✓' if ok else '✗'} | {fmt(pe.get('rms'))} "
+                             f"/ {fmt(pe.get('max'))} | {m['saturated_steps']} | "
+                             f"{fmt(sw['switch_max_dT'], 4)} / {fmt(sw['steady_max_dT'], 4)} |")
         lines += ["", "Path deviation: distance from the camera to the nearest point of the "
                   "desired path; position error: to the desired pose at the same time (it "
                   "includes running ahead of or behind the schedule).", ""]
@@ -174,8 +168,8 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
         if v.name in results:
             m = results[v.name].metrics
             lines.append(f"- [`{v.name}`]({v.name}/report.md): {v.why} — {m['status']}, "
-                         f"{m['steps']} steps, loop {_f(m['wall_s'])} s")
+                         f"{m['steps']} steps, loop {fmt(m['wall_s'])} s")
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["PAPER_TABLE1", "VARIANTS", "Variant", "reproduce", "reproduction_report"]
+__all__ = ["VARIANTS", "Variant", "reproduce", "reproduction_report"]

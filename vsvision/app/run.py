@@ -20,6 +20,7 @@ from pathlib import Path
 from .._version import __version__
 from ..files.experiment import ExperimentConfig, load_experiment
 from ..io import save_npz_atomic, write_text_atomic, write_toml_atomic
+from ..paper import PAPER_TABLE1, fmt
 from ..servo.log import RunLog
 from ..servo.metrics import run_metrics
 from ..servo.plan import make_plan
@@ -126,10 +127,6 @@ def write_outputs(setup, log: RunLog, out: Path, renderer: str, seed: int, video
     return files
 
 
-def _fmt(v, nd: int = 2) -> str:
-    return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
-
-
 def run_report(cfg: ExperimentConfig, m: dict, renderer: str, seed: int,
                files: list[str]) -> str:
     """``report.md`` of one run: settings, metrics against the paper's Table 1, figures."""
@@ -143,7 +140,7 @@ def run_report(cfg: ExperimentConfig, m: dict, renderer: str, seed: int,
     lines = [
         f"# {cfg.name}: {cfg.description}", "",
         f"Status: **{m['status']}**" + (f" — {m['stop_reason']}" if m["stop_reason"] else ""),
-        f"({m['steps']} steps, {_fmt(m['sim_s'])} s simulated in {_fmt(m['wall_s'])} s of "
+        f"({m['steps']} steps, {fmt(m['sim_s'])} s simulated in {fmt(m['wall_s'])} s of "
         f"loop time; renderer `{renderer}`, seed {seed}, vsvision {__version__}).", "",
         "## Settings", "",
         f"- gain λ = {lam:.4g} /s = {lam * dt:.4g} per {dt * 1e3:.0f} ms sample; feed-forward "
@@ -156,30 +153,31 @@ def run_report(cfg: ExperimentConfig, m: dict, renderer: str, seed: int,
         "## Velocity error (mean absolute, as the paper's Table 1)", "",
         "| | vx (mm/s) | vy (mm/s) | vz (mm/s) | ωx (deg/s) | ωy (deg/s) | ωz (deg/s) |",
         "|---|---|---|---|---|---|---|",
-        "| this run | " + " | ".join(_fmt(vm[k], 3) for k in ("vx", "vy", "vz", "wx", "wy",
+        "| this run | " + " | ".join(fmt(vm[k], 3) for k in ("vx", "vy", "vz", "wx", "wy",
                                                              "wz")) + " |",
-        "| paper (helix) | 5.51 | 7.20 | 0.38 | 0.31 | 0.14 | 0.006 |", "",
+        "| paper (helix) | " + " | ".join(fmt(v, 3 if k == "wz" else 2)
+                                          for k, v in PAPER_TABLE1.items()) + " |", "",
         "## Tracking", "",
         f"- image error the law saw (delayed measurement vs s*(t_k)): "
-        f"{_fmt(m['image_rms_px'], 3)} px RMS; true image vs s*(t_k): "
-        f"{_fmt(m['image_rms_true_px'], 3)} px RMS",
-        f"- camera position error (time-aligned): RMS {_fmt(pe.get('rms'))} mm, max "
-        f"{_fmt(pe.get('max'))} mm; along-track lag mean {_fmt(lag.get('mean'))} mm "
+        f"{fmt(m['image_rms_px'], 3)} px RMS; true image vs s*(t_k): "
+        f"{fmt(m['image_rms_true_px'], 3)} px RMS",
+        f"- camera position error (time-aligned): RMS {fmt(pe.get('rms'))} mm, max "
+        f"{fmt(pe.get('max'))} mm; along-track lag mean {fmt(lag.get('mean'))} mm "
         f"(negative: ahead of the reference)",
         f"- path deviation (to the nearest point of the desired path): RMS "
-        f"{_fmt(m.get('path_deviation_mm', {}).get('rms'))} mm, max "
-        f"{_fmt(m.get('path_deviation_mm', {}).get('max'))} mm",
-        f"- orientation error: RMS {_fmt(oe.get('rms'), 3)}°, max {_fmt(oe.get('max'), 3)}°",
+        f"{fmt(m.get('path_deviation_mm', {}).get('rms'))} mm, max "
+        f"{fmt(m.get('path_deviation_mm', {}).get('max'))} mm",
+        f"- orientation error: RMS {fmt(oe.get('rms'), 3)}°, max {fmt(oe.get('max'), 3)}°",
         "- velocity error against the desired screw held over each step (what a sampled command "
-        "can follow): " + ", ".join(f"{k} {_fmt(m.get('velocity_mae_held', {}).get(k), 3)}"
+        "can follow): " + ", ".join(f"{k} {fmt(m.get('velocity_mae_held', {}).get(k), 3)}"
                                     for k in ("vx", "vy", "vz", "wx", "wy", "wz")),
         f"- feature-set switches: {sw['switch_steps']} steps with changing weights; largest "
-        f"command change due to a weight change alone {_fmt(sw['switch_max_dT'], 5)}, largest "
-        f"step change of the feedback on steady stretches {_fmt(sw['steady_max_dT'], 5)} "
+        f"command change due to a weight change alone {fmt(sw['switch_max_dT'], 5)}, largest "
+        f"step change of the feedback on steady stretches {fmt(sw['steady_max_dT'], 5)} "
         f"(m/s, rad/s; norm of the 6-vector)",
-        f"- depths in L̂ (`{c.depth}`): {_fmt(m.get('depth_error_pct'), 3)} % RMS from the truth",
+        f"- depths in L̂ (`{c.depth}`): {fmt(m.get('depth_error_pct'), 3)} % RMS from the truth",
         f"- saturated steps: {m['saturated_steps']}; largest condition of L̂: "
-        f"{_fmt(m['max_condition'], 1)}", "",
+        f"{fmt(m['max_condition'], 1)}", "",
         "## Files", "",
         *[f"- `{name}`" + (f": {FIGURES[name]}" if name in FIGURES else "") for name in files],
         "",

@@ -113,7 +113,7 @@ def _usable(view: View, cube: LedCube) -> View | None:
 def check_views(views: list[View], source: str, cube: LedCube | None = None) -> list[View]:
     """The usable views (see :func:`_usable`); an :class:`InputError` if fewer than 3 remain or
     they are degenerate (all from one pose)."""
-    from ..target import load_cube
+    from ..files.target import load_cube
 
     cube = cube or load_cube()
     ok = [u for u in (_usable(v, cube) for v in views) if u is not None]

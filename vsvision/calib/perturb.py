@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..camera import CameraIntrinsics, save_camera
+from ..camera import CameraIntrinsics
+from ..files.camera import save_camera
 
 
 def perturbed_camera(cam: CameraIntrinsics, rng: np.random.Generator, f_rel_sd: float = 0.03,

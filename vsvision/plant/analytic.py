@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import CameraIntrinsics
+from ..files.experiment import AnalyticSection
 from ..geometry import invert_pose
 from ..target import LedCube
 from . import StepReport
@@ -37,7 +38,8 @@ class AnalyticPlant:
     """
 
     def __init__(self, cube: LedCube, world_from_cube: np.ndarray, field_cam: CameraIntrinsics,
-                 rng: np.random.Generator, noise_px: tuple[float, float] = (0.03, 0.03),
+                 rng: np.random.Generator,
+                 noise_px: tuple[float, float] = tuple(AnalyticSection().noise_px),
                  max_linear_m_s: float = np.inf, max_angular_rad_s: float = np.inf,
                  margin_px: float = 2.0) -> None:
         self.cube = cube

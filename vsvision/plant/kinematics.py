@@ -14,14 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from ..geometry import invert_pose, make_pose, so3_exp
-
-
-def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
-    """URDF roll-pitch-yaw (fixed axes x, y, z) → rotation matrix (3, 3)."""
-    r, p, y = rpy
-    rz, ry, rx = (so3_exp(np.array(v, dtype=float)) for v in ([0, 0, y], [0, p, 0], [r, 0, 0]))
-    return rz @ ry @ rx
+from ..geometry import invert_pose, make_pose, rpy_to_matrix, so3_exp
 
 
 @dataclass(frozen=True)

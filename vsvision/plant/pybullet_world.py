@@ -20,7 +20,7 @@ import pybullet as pb
 
 from ..camera import CameraIntrinsics
 from ..errors import ConfigError
-from ..geometry import invert_pose, make_pose, move_points
+from ..geometry import invert_pose, make_pose, matrix_to_rpy, move_points
 from ..target import LedCube
 from . import StepReport
 from . import _kernels as _k
@@ -62,7 +62,6 @@ def view_matrix(world_from_cam: np.ndarray) -> list:
 
 def _patched_urdf(urdf: Path, effector_from_cam: np.ndarray) -> str:
     """URDF text with ``camera_joint``'s origin set to the hand-eye transform."""
-    from scipy.spatial.transform import Rotation
 
     tree = ET.parse(urdf)
     joint = next((j for j in tree.getroot().findall("joint") if j.get("name") == "camera_joint"),
@@ -73,7 +72,7 @@ def _patched_urdf(urdf: Path, effector_from_cam: np.ndarray) -> str:
     if origin is None:
         origin = ET.SubElement(joint, "origin")
     origin.set("xyz", " ".join(f"{v:.12g}" for v in effector_from_cam[:3, 3]))
-    rpy = Rotation.from_matrix(effector_from_cam[:3, :3]).as_euler("xyz")
+    rpy = matrix_to_rpy(effector_from_cam[:3, :3])
     origin.set("rpy", " ".join(f"{v:.12g}" for v in rpy))
     return ET.tostring(tree.getroot(), encoding="unicode")
 

@@ -17,7 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera import CameraIntrinsics
+from ..files.experiment import SensorSection
 from . import _kernels as _k
+
+#: The defaults' one source: the experiment file's ``[sensor]`` schema.
+_D = SensorSection()
 
 
 @dataclass(frozen=True)
@@ -43,19 +47,19 @@ class SensorModel:
         fresh draws per pixel.
     """
 
-    led_peak: float = 230.0
-    cube_grey: float = 50.0
-    read_noise: float = 1.0
-    shot_gain: float = 0.0
-    saturation: float = 255.0
-    bit_depth: int = 8
-    blur_sigma_px: float = 0.0
-    bloom_fraction: float = 0.0
-    bloom_sigma_px: float = 3.0
-    motion_blur_samples: int = 1
-    exposure_s: float = 0.02
-    supersample: int = 8
-    noise_pool: bool = True
+    led_peak: float = _D.led_peak
+    cube_grey: float = _D.cube_grey
+    read_noise: float = _D.read_noise
+    shot_gain: float = _D.shot_gain
+    saturation: float = _D.saturation
+    bit_depth: int = _D.bit_depth
+    blur_sigma_px: float = _D.blur_sigma_px
+    bloom_fraction: float = _D.bloom_fraction
+    bloom_sigma_px: float = _D.bloom_sigma_px
+    motion_blur_samples: int = _D.motion_blur_samples
+    exposure_s: float = _D.exposure_s
+    supersample: int = _D.supersample
+    noise_pool: bool = _D.noise_pool
 
 
 def led_windows(cam: CameraIntrinsics, centres_cam: np.ndarray, radius_m: float,

@@ -7,14 +7,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..camera import CameraIntrinsics, load_camera
+from ..camera import CameraIntrinsics
 from ..errors import ConfigError
+from ..files.camera import load_camera
 from ..files.experiment import ExperimentConfig, resolve
-from ..geometry import invert_pose, make_pose
-from ..handeye import load_hand_eye
-from ..plant.kinematics import rpy_to_matrix
+from ..files.handeye import load_hand_eye
+from ..files.target import load_cube
+from ..geometry import invert_pose, make_pose, rpy_to_matrix
 from ..reference.screws import ConstantScrew, Helix, Sequence, rotation_about_axis
-from ..target import LedCube, load_cube
+from ..target import LedCube
 
 
 @dataclass

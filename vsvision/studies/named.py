@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..camera import save_camera
+from ..files.camera import save_camera
 from ..io import write_text_atomic
+from ..paper import PAPER_VY_VX, fmt
 from .predict import predicted_velocity_mae, stability_limit
 from .runner import RunSpec
 
@@ -51,10 +52,6 @@ def _group(rows: list[dict], keys: tuple[str, ...]) -> dict[tuple, list[dict]]:
     for r in rows:
         out.setdefault(tuple(r.get(k) for k in keys), []).append(r)
     return out
-
-
-def _f(v, nd: int = 2) -> str:
-    return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
 
 
 def _plot(path: Path, draw: Callable) -> None:
@@ -173,9 +170,9 @@ def anisotropy_findings(table: list[tuple[tuple, list[float], np.ndarray]]) -> l
         return ["- The rows lack the σu-only or σv-only runs: no reading of which noise drives "
                 "which component."]
     us, vs = u[0] - floor, v[0] - floor           # noise-driven part, above the floor
-    line = (f"- Noise on u alone (0.1 px) gives vx {_f(u[0][0])}, vy {_f(u[0][1])} mm/s; on v "
-            f"alone vx {_f(v[0][0])}, vy {_f(v[0][1])} mm/s (noise-free floor vx "
-            f"{_f(floor[0])}, vy {_f(floor[1])}). ")
+    line = (f"- Noise on u alone (0.1 px) gives vx {fmt(u[0][0])}, vy {fmt(u[0][1])} mm/s; on v "
+            f"alone vx {fmt(v[0][0])}, vy {fmt(v[0][1])} mm/s (noise-free floor vx "
+            f"{fmt(floor[0])}, vy {fmt(floor[1])}). ")
     cross = us[1] > 2 * us[0] and vs[0] > 2 * vs[1]
     direct = us[0] > 2 * us[1] and vs[1] > 2 * vs[0]
     if cross:
@@ -191,13 +188,14 @@ def anisotropy_findings(table: list[tuple[tuple, list[float], np.ndarray]]) -> l
     if both is not None:
         r = _ratio(both[0][1], both[0][0])
         paper = ("so equal pixel noise in a field gives a **larger Vy** error, as the paper "
-                 "reports (its Vy/Vx 1.31)" if r > 1.1 else
+                 f"reports (its Vy/Vx {PAPER_VY_VX:.2f})" if r > 1.1 else
                  "so equal pixel noise in a field does **not** give the paper's larger Vy "
-                 "error (its Vy/Vx 1.31): its explanation by the focal factor and the field's "
-                 "sub-sampling does not hold for centroid noise here" if r < 0.9 else
-                 "so equal pixel noise gives Vy ≈ Vx: the paper's Vy/Vx 1.31 is not explained "
-                 "by centroid noise here")
-        out.append(f"- σu = σv = 0.1 px in a field (Fx/Fy 1.5): vy/vx = {_f(r)}, {paper}.")
+                 f"error (its Vy/Vx {PAPER_VY_VX:.2f}): its explanation by the focal factor "
+                 "and the field's sub-sampling does not hold for centroid noise here"
+                 if r < 0.9 else
+                 f"so equal pixel noise gives Vy ≈ Vx: the paper's Vy/Vx {PAPER_VY_VX:.2f} is "
+                 "not explained by centroid noise here")
+        out.append(f"- σu = σv = 0.1 px in a field (Fx/Fy 1.5): vy/vx = {fmt(r)}, {paper}.")
     focal = sorted((float(k[3]), _ratio(s[1], s[0])) for k, s, _ in table
                    if k[0] in ("focal", "image"))
     if len(focal) >= 2:
@@ -206,7 +204,7 @@ def anisotropy_findings(table: list[tuple[tuple, list[float], np.ndarray]]) -> l
                  "rises" if all(b > a for a, b in pairwise(ratios)) else
                  "does not change monotonically")
         out.append("- vy/vx against the focal factor Fx/Fy (" + ", ".join(
-            f"{fr:g}: {_f(q)}" for fr, q in focal) + f"): it {trend} as Fx/Fy grows"
+            f"{fr:g}: {fmt(q)}" for fr, q in focal) + f"): it {trend} as Fx/Fy grows"
             + (" — a pixel of v noise is Fx/Fy times larger in normalised units, and v noise "
                "drives vx." if trend == "falls" and cross else "."))
     dev = []
@@ -243,10 +241,10 @@ def anisotropy_summary(rows: list[dict], out: Path, quick: bool) -> str:
         pred = _prediction(sp.overrides, (float(key[1]), float(key[2]))) if sp else \
             np.full(6, np.nan)
         table.append((key, sim, pred))
-        cells = " | ".join(f"{_f(s)} ({_f(p)})" for s, p in zip(sim, pred, strict=True))
+        cells = " | ".join(f"{fmt(s)} ({fmt(p)})" for s, p in zip(sim, pred, strict=True))
         ratio = sim[1] / sim[0] if sim[0] else float("nan")
         lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {key[4]} | {key[5]} | "
-                     f"{key[6]} | {cells} | {_f(ratio)} |")
+                     f"{key[6]} | {cells} | {fmt(ratio)} |")
     lines += ["", "Simulated (predicted). Reading (each sentence checked on the rows above):",
               "", *anisotropy_findings(table), ""]
     noise = {(float(k[1]), float(k[2])): (s, p) for k, s, p in table if k[0] == "noise"}
@@ -332,7 +330,7 @@ def latency_findings(comp: dict[tuple, list[dict]], rows: list[dict]) -> list[st
     ahead = all(x < 0 for x in none.values() if math.isfinite(x))
     ratio = [none[lat] / (-v * lat * 1e3) for lat in lats if math.isfinite(none[lat])]
     out.append("- Without compensation, along-track lag " + ", ".join(
-        f"{lat * 1e3:.0f} ms: {_f(none[lat])} mm" for lat in lats) + f" against −v·δ "
+        f"{lat * 1e3:.0f} ms: {fmt(none[lat])} mm" for lat in lats) + f" against −v·δ "
         f"(v = {v * 1e3:.1f} mm/s, the mean desired speed): " + (
             f"the camera runs **ahead** by {min(ratio) * 100:.0f}–{max(ratio) * 100:.0f} % "
             "of v·δ (with feed-forward the loop settles where the delayed image matches "
@@ -344,14 +342,14 @@ def latency_findings(comp: dict[tuple, list[dict]], rows: list[dict]) -> list[st
                  if float(la) == lat]
         best[lat] = min(cands, key=lambda x: x[1] if math.isfinite(x[1]) else math.inf)
     out.append("- Best compensation per latency (image RMS): " + ", ".join(
-        f"{lat * 1e3:.0f} ms: `{c}` ({_f(val, 3)} px)" for lat, (c, val) in best.items()) + ".")
+        f"{lat * 1e3:.0f} ms: `{c}` ({fmt(val, 3)} px)" for lat, (c, val) in best.items()) + ".")
     kal = [_mean(comp.get((lat, "kalman"), []), "image_rms_px") for lat in lats]
     ali = [_mean(comp.get((lat, "aligned"), []), "image_rms_px") for lat in lats]
     if all(math.isfinite(x) for x in kal + ali):
         grows = all(b > a for a, b in pairwise(kal))
         worse = kal[-1] > 2 * ali[-1]
         out.append("- The constant-velocity Kalman filter: image RMS " + ", ".join(
-            f"{_f(x, 3)}" for x in kal) + " px at " + ", ".join(f"{lat * 1e3:.0f}"
+            f"{fmt(x, 3)}" for x in kal) + " px at " + ", ".join(f"{lat * 1e3:.0f}"
                                                                  for lat in lats) + " ms — " +
             ("it degrades as the latency grows and ends worse than `aligned` (it predicts "
              "the image motion the loop itself causes, which feeds back)." if grows and worse
@@ -387,9 +385,9 @@ def latency_summary(rows: list[dict], out: Path, quick: bool) -> str:
     comp = _group([r for r in rows if r.get("kind") == "compensation"],
                   ("latency_s", "compensation"))
     for (lat, c), rs in sorted(comp.items()):
-        lines.append(f"| {float(lat) * 1e3:.0f} | {c} | {_f(_mean(rs, 'image_rms_px'), 3)} | "
-                     f"{_f(_mean(rs, 'vx_mae'))} | {_f(_mean(rs, 'vy_mae'))} | "
-                     f"{_f(_mean(rs, 'lag_mm'))} |")
+        lines.append(f"| {float(lat) * 1e3:.0f} | {c} | {fmt(_mean(rs, 'image_rms_px'), 3)} | "
+                     f"{fmt(_mean(rs, 'vx_mae'))} | {fmt(_mean(rs, 'vy_mae'))} | "
+                     f"{fmt(_mean(rs, 'lag_mm'))} |")
     lines += ["", *latency_findings(comp, rows), "",
               "| latency (ms) | predicted limit (per sample) | first unstable gain measured |",
               "|---|---|---|"]
@@ -400,7 +398,7 @@ def latency_summary(rows: list[dict], out: Path, quick: bool) -> str:
         bad = sorted(float(r["gain_per_sample"]) for r in rs if unstable(r))
         meas[float(lat)] = (stability_limit(d), bad[0] if bad else float("nan"))
         lines.append(f"| {float(lat) * 1e3:.0f} | {stability_limit(d):.3f} | "
-                     f"{_f(meas[float(lat)][1])} |")
+                     f"{fmt(meas[float(lat)][1])} |")
     lines += ["", "The limit is that of z^(d+1) − z^d + g (a discrete integrator with a "
               "d-sample delay); the measured one is the smallest swept gain whose run is "
               "unstable (status not completed, its error growing by 1.3× or saturating on 10 "
@@ -447,7 +445,7 @@ def calibration_specs(out: Path, quick: bool, renderer: str) -> list[RunSpec]:
             else:
                 kw = {"fx_pct": "dfx_rel", "fy_pct": "dfy_rel", "u0_px": "du0_px",
                       "v0_px": "dv0_px"}[par]
-                from ..camera import default_camera
+                from ..files.camera import default_camera
 
                 amount = v / 100 if par.endswith("pct") else float(v)
                 cam = default_camera().perturbed(**{kw: amount})
@@ -489,7 +487,7 @@ def calibration_findings(rows: list[dict]) -> list[str]:
         if bad:
             ok = [float(r["error"]) for r in depth if not unstable(r) and float(r["error"]) > 0]
             below = max([e for e in ok if e < bad[0]], default=float("nan"))
-            out.append(f"- Depth overestimated: stable up to +{_f(below, 0)} %, unstable from "
+            out.append(f"- Depth overestimated: stable up to +{fmt(below, 0)} %, unstable from "
                        f"+{bad[0]:.0f} % (predicted +{pred:.0f} %): "
                        + ("the prediction falls between them." if below <= pred <= bad[0]
                           else "the prediction does not fall between them."))
@@ -510,9 +508,9 @@ def calibration_summary(rows: list[dict], out: Path, quick: bool) -> str:
              "| parameter | error | position error RMS / max (mm) | image RMS (px) | vx | vy "
              "(mm/s) | stable |", "|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['parameter']} | {r['error']} | {_f(r['position_rms_mm'])} / "
-                     f"{_f(r['position_max_mm'])} | {_f(r['image_rms_px'], 3)} | "
-                     f"{_f(r['vx_mae'])} | {_f(r['vy_mae'])} | "
+        lines.append(f"| {r['parameter']} | {r['error']} | {fmt(r['position_rms_mm'])} / "
+                     f"{fmt(r['position_max_mm'])} | {fmt(r['image_rms_px'], 3)} | "
+                     f"{fmt(r['vx_mae'])} | {fmt(r['vy_mae'])} | "
                      f"{'no' if unstable(r) else 'yes'} |")
     lines += ["", "An overestimated depth raises the loop's effective gain (L̂⁺ ∝ Ẑ): with "
               f"λ = 0.2 per sample and the 2-sample delay the limit {stability_limit(2):.3f} is "
@@ -598,8 +596,8 @@ def faults_summary(rows: list[dict], out: Path, quick: bool) -> str:
         div = sum(r["status"] == "diverged" for r in rs)
         crash = sum(r["status"] in ("crashed", "error") for r in rs)
         lines.append(f"| {fault} | {level} | {len(done)} | {stop} | {div} | {crash} | "
-                     f"{_f(_mean(done, 'image_rms_px'), 3)} | {_f(_mean(done, 'vx_mae'))} | "
-                     f"{_f(_mean(done, 'vy_mae'))} | {_f(_mean(done, 'position_max_mm'))} |")
+                     f"{fmt(_mean(done, 'image_rms_px'), 3)} | {fmt(_mean(done, 'vx_mae'))} | "
+                     f"{fmt(_mean(done, 'vy_mae'))} | {fmt(_mean(done, 'position_max_mm'))} |")
     crashed = [r for r in rows if r["status"] in ("crashed", "error")]
     lines += ["", f"Crashed or failed runs: {len(crashed)}."
               + "".join(f"\n- `{r['id']}`: {r.get('stop_reason', '')}" for r in crashed), ""]

@@ -108,9 +108,9 @@ def sample_sequence(n_frames: int = 40, seed: int = 0, yaw_step_rad: float = 0.6
     front side towards the right one, so that LEDs enter the view (from frame 10 on, with the
     defaults). Yields ``(frame, image, uv (8,2), visible (8,))``.
     """
-    from ..camera import default_camera
+    from ..files.camera import default_camera
+    from ..files.target import load_cube
     from ..geometry import invert_pose
-    from ..target import load_cube
 
     cam = default_camera()
     cube = load_cube()
