@@ -81,16 +81,16 @@ def cmd_score(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _run_status(metrics: dict) -> int:
+def _run_status(metrics) -> int:
     from .errors import EXIT_SAFE_STOP
 
-    if metrics["status"] == "stopped":
-        print(f"vsvision: safe stop: {metrics['stop_reason']}", file=sys.stderr)
+    if metrics.status == "stopped":
+        print(f"vsvision: safe stop: {metrics.stop_reason}", file=sys.stderr)
         return EXIT_SAFE_STOP
-    if metrics["status"] == "diverged":
-        print(f"vsvision: diverged: {metrics['stop_reason']}", file=sys.stderr)
+    if metrics.status == "diverged":
+        print(f"vsvision: diverged: {metrics.stop_reason}", file=sys.stderr)
         return EXIT_SAFE_STOP
-    if metrics["status"] == "interrupted":
+    if metrics.status == "interrupted":
         print("vsvision: interrupted (outputs written for the steps done)", file=sys.stderr)
         return EXIT_INTERRUPTED
     return EXIT_OK
@@ -104,13 +104,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         sets[f"faults.{key}"] = value
     res = run_experiment(args.experiment, args.out, args.renderer, args.seed, sets,
                          video=args.video)
+    from .paper import fmt
+
     m = res.metrics
-    v = m["velocity_mae"]
-    pe = m.get("position_error_mm", {})
-    print(f"{res.cfg.name}: {m['status']}, {m['steps']} steps in {m['wall_s']:.2f} s "
-          f"({m['sim_s'] / max(m['wall_s'], 1e-9):.0f}x real time); velocity MAE vx {v['vx']:.2f} "
-          f"vy {v['vy']:.2f} vz {v['vz']:.2f} mm/s; image RMS {m['image_rms_px']:.3f} px; "
-          f"position error max {pe.get('max', float('nan')):.2f} mm -> {args.out}")
+    v = m.velocity_mae
+    print(f"{res.cfg.name}: {m.status}, {m.steps} steps in {m.wall_s:.2f} s "
+          f"({m.sim_s / max(m.wall_s, 1e-9):.0f}x real time); velocity MAE vx {fmt(v['vx'])} "
+          f"vy {fmt(v['vy'])} vz {fmt(v['vz'])} mm/s; image RMS {fmt(m.image_rms_px, 3)} px; "
+          f"position error max {fmt(m.position_max_mm)} mm -> {args.out}")
     return _run_status(m)
 
 

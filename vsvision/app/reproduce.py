@@ -84,7 +84,9 @@ def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed:
         results[v.name] = res
     path = out / "README.md"
     write_text_atomic(path, reproduction_report(results, variants, renderer, seed))
-    summary = {name: r.metrics for name, r in results.items()}
+    from .run import _finite
+
+    summary = {name: _finite(r.metrics.to_dict()) for name, r in results.items()}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
     return path
 
@@ -129,7 +131,7 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
                   + " |"]
         for v in variants:
             if v.experiment == "helix" and v.name in results:
-                m = results[v.name].metrics["velocity_mae"]
+                m = results[v.name].metrics.velocity_mae
                 lines.append(f"| [`{v.name}`]({v.name}/report.md) | "
                              + " | ".join(fmt(m[k], 3) for k in PAPER_TABLE1) + " |")
         lines += ["", "| run | what | image RMS seen (px) | true image RMS (px) | position "
@@ -138,11 +140,11 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
         for v in variants:
             if v.experiment == "helix" and v.name in results:
                 m = results[v.name].metrics
-                pe, vm = m.get("position_error_mm", {}), m["velocity_mae"]
+                vm = m.velocity_mae
                 ratio = vm["vy"] / vm["vx"] if vm["vx"] else float("nan")
-                lines.append(f"| `{v.name}` | {v.why} | {fmt(m['image_rms_px'], 3)} | "
-                             f"{fmt(m['image_rms_true_px'], 3)} | {fmt(pe.get('rms'))} / "
-                             f"{fmt(pe.get('max'))} | {fmt(m.get('lag_mm', {}).get('mean'))} | "
+                lines.append(f"| `{v.name}` | {v.why} | {fmt(m.image_rms_px, 3)} | "
+                             f"{fmt(m.image_rms_true_px, 3)} | {fmt(m.position_rms_mm)} / "
+                             f"{fmt(m.position_max_mm)} | {fmt(m.lag_mean_mm)} | "
                              f"{fmt(ratio)} |")
         lines += ["", f"The paper's Vy/Vx error ratio is {PAPER_VY_VX:.2f}.", ""]
     if "cube_edge" in results:
@@ -153,12 +155,12 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
         for v in variants:
             if v.experiment == "cube_edge" and v.name in results:
                 m = results[v.name].metrics
-                pd, pe = m.get("path_deviation_mm", {}), m.get("position_error_mm", {})
-                sw = m["feature_switches"]
-                ok = pd.get("max") is not None and pd["max"] <= PAPER_EDGE_PATH_MM
-                lines.append(f"| `{v.name}` | {v.why} | {fmt(pd.get('rms'))} / "
-                             f"{fmt(pd.get('max'))} {'✓' if ok else '✗'} | {fmt(pe.get('rms'))} "
-                             f"/ {fmt(pe.get('max'))} | {m['saturated_steps']} | "
+                sw = m.feature_switches
+                ok = m.path_max_mm <= PAPER_EDGE_PATH_MM
+                lines.append(f"| `{v.name}` | {v.why} | {fmt(m.path_rms_mm)} / "
+                             f"{fmt(m.path_max_mm)} {'✓' if ok else '✗'} | "
+                             f"{fmt(m.position_rms_mm)} / {fmt(m.position_max_mm)} | "
+                             f"{m.saturated_steps} | "
                              f"{fmt(sw['switch_max_dT'], 4)} / {fmt(sw['steady_max_dT'], 4)} |")
         lines += ["", "Path deviation: distance from the camera to the nearest point of the "
                   "desired path; position error: to the desired pose at the same time (it "
@@ -167,8 +169,8 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
     for v in variants:
         if v.name in results:
             m = results[v.name].metrics
-            lines.append(f"- [`{v.name}`]({v.name}/report.md): {v.why} — {m['status']}, "
-                         f"{m['steps']} steps, loop {fmt(m['wall_s'])} s")
+            lines.append(f"- [`{v.name}`]({v.name}/report.md): {v.why} — {m.status}, "
+                         f"{m.steps} steps, loop {fmt(m.wall_s)} s")
     return "\n".join(lines) + "\n"
 
 

@@ -22,7 +22,7 @@ from ..files.experiment import ExperimentConfig, load_experiment
 from ..io import save_npz_atomic, write_text_atomic, write_toml_atomic
 from ..paper import PAPER_TABLE1, fmt
 from ..servo.log import RunLog
-from ..servo.metrics import run_metrics
+from ..servo.metrics import RunMetrics, run_metrics
 from ..servo.plan import make_plan
 from ..servo.setup import build_setup
 from .figures import FIGURES, FigureWorker, write_figures
@@ -33,7 +33,7 @@ class RunResult:
     """A finished run: its log, metrics, output folder and the files written."""
 
     log: RunLog
-    metrics: dict
+    metrics: RunMetrics
     out_dir: Path
     files: list[Path]
     cfg: ExperimentConfig
@@ -96,8 +96,8 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
     finally:
         if worker is not None:
             worker.close()
-    metrics = json.loads((out / "metrics.json").read_text())
-    metrics["command_s"] = time.perf_counter() - t_start
+    metrics = RunMetrics.from_dict(json.loads((out / "metrics.json").read_text()))
+    metrics.extra["command_s"] = time.perf_counter() - t_start
     return RunResult(log, metrics, out, files, cfg)
 
 
@@ -109,8 +109,8 @@ def write_outputs(setup, log: RunLog, out: Path, renderer: str, seed: int, video
     save_npz_atomic(files[0], **log.arrays())
     write_toml_atomic(files[1], used_config(cfg, renderer, seed, setup.path))
     metrics = run_metrics(log)
-    metrics["renderer"], metrics["seed"] = renderer, int(seed)
-    write_text_atomic(files[2], json.dumps(_finite(metrics), indent=2) + "\n")
+    metrics.extra.update(renderer=renderer, seed=int(seed))
+    write_text_atomic(files[2], json.dumps(_finite(metrics.to_dict()), indent=2) + "\n")
     cam = setup.camera
     if figures and log.n > 1:
         size = (cam.width, cam.height)
@@ -127,20 +127,18 @@ def write_outputs(setup, log: RunLog, out: Path, renderer: str, seed: int, video
     return files
 
 
-def run_report(cfg: ExperimentConfig, m: dict, renderer: str, seed: int,
+def run_report(cfg: ExperimentConfig, m: RunMetrics, renderer: str, seed: int,
                files: list[str]) -> str:
     """``report.md`` of one run: settings, metrics against the paper's Table 1, figures."""
     c, tm = cfg.controller, cfg.timing
     dt = tm.frame_period_s
     lam = c.gain_1_s(dt)
-    vm = m["velocity_mae"]
-    pe, lag, oe = (m.get("position_error_mm", {}), m.get("lag_mm", {}),
-                   m.get("orientation_error_deg", {}))
-    sw = m["feature_switches"]
+    vm, sw = m.velocity_mae, m.feature_switches
+    oe = m.orientation_error_deg or {}
     lines = [
         f"# {cfg.name}: {cfg.description}", "",
-        f"Status: **{m['status']}**" + (f" — {m['stop_reason']}" if m["stop_reason"] else ""),
-        f"({m['steps']} steps, {fmt(m['sim_s'])} s simulated in {fmt(m['wall_s'])} s of "
+        f"Status: **{m.status}**" + (f" — {m.stop_reason}" if m.stop_reason else ""),
+        f"({m.steps} steps, {fmt(m.sim_s)} s simulated in {fmt(m.wall_s)} s of "
         f"loop time; renderer `{renderer}`, seed {seed}, vsvision {__version__}).", "",
         "## Settings", "",
         f"- gain λ = {lam:.4g} /s = {lam * dt:.4g} per {dt * 1e3:.0f} ms sample; feed-forward "
@@ -159,23 +157,22 @@ def run_report(cfg: ExperimentConfig, m: dict, renderer: str, seed: int,
                                           for k, v in PAPER_TABLE1.items()) + " |", "",
         "## Tracking", "",
         f"- image error the law saw (delayed measurement vs s*(t_k)): "
-        f"{fmt(m['image_rms_px'], 3)} px RMS; true image vs s*(t_k): "
-        f"{fmt(m['image_rms_true_px'], 3)} px RMS",
-        f"- camera position error (time-aligned): RMS {fmt(pe.get('rms'))} mm, max "
-        f"{fmt(pe.get('max'))} mm; along-track lag mean {fmt(lag.get('mean'))} mm "
+        f"{fmt(m.image_rms_px, 3)} px RMS; true image vs s*(t_k): "
+        f"{fmt(m.image_rms_true_px, 3)} px RMS",
+        f"- camera position error (time-aligned): RMS {fmt(m.position_rms_mm)} mm, max "
+        f"{fmt(m.position_max_mm)} mm; along-track lag mean {fmt(m.lag_mean_mm)} mm "
         f"(negative: ahead of the reference)",
         f"- path deviation (to the nearest point of the desired path): RMS "
-        f"{fmt(m.get('path_deviation_mm', {}).get('rms'))} mm, max "
-        f"{fmt(m.get('path_deviation_mm', {}).get('max'))} mm",
+        f"{fmt(m.path_rms_mm)} mm, max {fmt(m.path_max_mm)} mm",
         f"- orientation error: RMS {fmt(oe.get('rms'), 3)}°, max {fmt(oe.get('max'), 3)}°",
         "- velocity error against the desired screw held over each step (what a sampled command "
-        "can follow): " + ", ".join(f"{k} {fmt(m.get('velocity_mae_held', {}).get(k), 3)}"
+        "can follow): " + ", ".join(f"{k} {fmt(m.velocity_mae_held.get(k), 3)}"
                                     for k in ("vx", "vy", "vz", "wx", "wy", "wz")),
         f"- feature-set switches: {sw['switch_steps']} steps with changing weights; largest "
         f"command change due to a weight change alone {fmt(sw['switch_max_dT'], 5)}, largest "
         f"step change of the feedback on steady stretches {fmt(sw['steady_max_dT'], 5)} "
         f"(m/s, rad/s; norm of the 6-vector)",
-        f"- depths in L̂ (`{c.depth}`): {fmt(m.get('depth_error_pct'), 3)} % RMS from the truth",
+        f"- depths in L̂ (`{c.depth}`): {fmt(m.depth_error_pct, 3)} % RMS from the truth",
         f"- saturated steps: {m['saturated_steps']}; largest condition of L̂: "
         f"{fmt(m['max_condition'], 1)}", "",
         "## Files", "",

@@ -18,7 +18,7 @@ from ..control.law import saturate
 from ..errors import ConfigError
 from .controller import StopRun, TrackingController
 from .log import RunLog
-from .metrics import run_metrics
+from .metrics import RunMetrics, run_metrics
 from .plan import make_plan
 from .setup import Setup, load_setup
 
@@ -166,15 +166,14 @@ class Controller:
             raise ConfigError("Controller: no step done (call start() first)")
         return self.log if self._k == self.log.n else self.log.truncated(self._k)
 
-    def metrics(self) -> dict:
-        """The run's metrics (as ``metrics.json``) over the steps done; the pose-based ones
-        only when every step was given its ``world_from_cam``."""
+    def metrics(self) -> RunMetrics:
+        """The run's metrics over the steps done; the pose-based ones (None) only when every
+        step was given its ``world_from_cam``."""
         log = self.done_log()
         m = run_metrics(log)
         if self._poses < log.n:
-            for key in ("position_error_mm", "path_deviation_mm", "lag_mm",
-                        "orientation_error_deg"):
-                m.pop(key, None)
+            m.position_error_mm = m.path_deviation_mm = m.lag_mm = None
+            m.orientation_error_deg = None
         return m
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field, fields
+
 import numpy as np
 
 from ..geometry import invert_pose, rotation_angle
@@ -205,26 +207,129 @@ def _period(t: np.ndarray) -> float:
     return float(t[1] - t[0]) if len(t) > 1 else 1.0
 
 
-def run_metrics(log, sim_s: float | None = None) -> dict:
-    """Every metric of ``metrics.json`` from a :class:`~vsvision.servo.log.RunLog`."""
-    out = {"status": log.status, "stop_reason": log.stop_reason,
-           "steps": int(log.n),
-           "velocity_mae": velocity_mae(log.T, log.T_ref),
-           "velocity_mae_held": velocity_mae(log.T, log.T_held),
-           "image_rms_px": image_rms_px(log.s, log.s_ref),
-           "image_rms_true_px": image_rms_px(
-               np.where(np.isfinite(log.s), log.s_true, np.nan), log.s_ref),
-           **(path_errors(log.pose, log.pose_ref, _period(log.t)) if log.n else {}),
-           "feature_switches": step_changes(log.T_fb, log.switch_jump, log.weights),
-           "depth_error_pct": depth_error_pct(log.depth, log.depth_true, log.weights),
-           "saturated_steps": int((log.scale < 1 - 1e-12).sum()),
-           "max_condition": float(np.nanmax(log.cond)) if np.isfinite(log.cond).any()
-           else float("nan"),
-           "sim_s": float(sim_s if sim_s is not None else (log.t[-1] + log.t[1] - log.t[0]
-                                                          if log.n > 1 else 0.0)),
-           "wall_s": float(log.wall_s)}
-    return out
+PATH_KEYS = ("position_error_mm", "path_deviation_mm", "lag_mm", "orientation_error_deg")
 
 
-__all__ = ["divergence", "image_error_px", "image_rms_px", "path_errors", "run_metrics",
-           "step_changes", "velocity_mae"]
+def _num(v) -> float:
+    return float("nan") if v is None else float(v)
+
+
+@dataclass
+class RunMetrics:
+    """Every metric of a run, as ``metrics.json`` holds them.
+
+    Attributes
+    ----------
+    status, stop_reason : the run's end (``completed``, ``stopped``, ``diverged``,
+        ``interrupted``) and why.  steps : steps logged.
+    velocity_mae, velocity_mae_held : ``vx, vy, vz`` (mm/s), ``wx, wy, wz`` (deg/s): the
+        applied screw against T*(t_k) (the paper's Table 1) and against the screw held over
+        each step.
+    image_rms_px, image_rms_true_px : the error the law saw and the true image's, px.
+    position_error_mm, path_deviation_mm, orientation_error_deg : ``{rms, max}``;
+    lag_mm : ``{mean, max}`` (:func:`path_errors`; None for a run with no step).
+    feature_switches : :func:`step_changes`.  depth_error_pct : :func:`depth_error_pct`.
+    saturated_steps : steps whose command was scaled down.  max_condition : of the weighted L̂.
+    sim_s, wall_s : simulated and loop time, s.
+    extra : what a command adds (``renderer``, ``seed``, ``command_s``).
+    """
+
+    status: str
+    stop_reason: str
+    steps: int
+    velocity_mae: dict[str, float]
+    velocity_mae_held: dict[str, float]
+    image_rms_px: float
+    image_rms_true_px: float
+    position_error_mm: dict | None
+    path_deviation_mm: dict | None
+    lag_mm: dict | None
+    orientation_error_deg: dict | None
+    feature_switches: dict
+    depth_error_pct: float
+    saturated_steps: int
+    max_condition: float
+    sim_s: float
+    wall_s: float
+    extra: dict = field(default_factory=dict)
+
+    def _stat(self, name: str, key: str) -> float:
+        d = getattr(self, name)
+        return float("nan") if d is None else _num(d.get(key))
+
+    @property
+    def position_rms_mm(self) -> float:
+        """Time-aligned camera position error, RMS, mm (NaN: no step)."""
+        return self._stat("position_error_mm", "rms")
+
+    @property
+    def position_max_mm(self) -> float:
+        """Time-aligned camera position error, max, mm."""
+        return self._stat("position_error_mm", "max")
+
+    @property
+    def path_rms_mm(self) -> float:
+        """Distance to the desired path, RMS, mm."""
+        return self._stat("path_deviation_mm", "rms")
+
+    @property
+    def path_max_mm(self) -> float:
+        """Distance to the desired path, max, mm."""
+        return self._stat("path_deviation_mm", "max")
+
+    @property
+    def lag_mean_mm(self) -> float:
+        """Along-track lag, mean, mm (negative: ahead)."""
+        return self._stat("lag_mm", "mean")
+
+    def to_dict(self) -> dict:
+        """The ``metrics.json`` mapping (path keys left out for a run with no step)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
+        for k in PATH_KEYS:
+            if out[k] is None:
+                del out[k]
+        return {**out, **self.extra}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RunMetrics:
+        """From a ``metrics.json`` mapping (None read as NaN)."""
+        names = {f.name for f in fields(cls)} - {"extra"}
+        kw = {k: d.get(k) for k in names}
+        for k in ("image_rms_px", "image_rms_true_px", "depth_error_pct", "max_condition",
+                  "sim_s", "wall_s"):
+            kw[k] = _num(kw[k])
+        return cls(**kw, extra={k: v for k, v in d.items() if k not in names})
+
+    def __getitem__(self, key: str):
+        """Read access by ``metrics.json`` key."""
+        return self.to_dict()[key]
+
+    def get(self, key: str, default=None):
+        """Read access by ``metrics.json`` key, with a default."""
+        return self.to_dict().get(key, default)
+
+
+def run_metrics(log, sim_s: float | None = None) -> RunMetrics:
+    """Every metric of a :class:`~vsvision.servo.log.RunLog` (:class:`RunMetrics`)."""
+    path = path_errors(log.pose, log.pose_ref, _period(log.t)) if log.n else \
+        dict.fromkeys(PATH_KEYS)
+    return RunMetrics(
+        status=log.status, stop_reason=log.stop_reason, steps=int(log.n),
+        velocity_mae=velocity_mae(log.T, log.T_ref),
+        velocity_mae_held=velocity_mae(log.T, log.T_held),
+        image_rms_px=image_rms_px(log.s, log.s_ref),
+        image_rms_true_px=image_rms_px(np.where(np.isfinite(log.s), log.s_true, np.nan),
+                                       log.s_ref),
+        **path,
+        feature_switches=step_changes(log.T_fb, log.switch_jump, log.weights),
+        depth_error_pct=depth_error_pct(log.depth, log.depth_true, log.weights),
+        saturated_steps=int((log.scale < 1 - 1e-12).sum()),
+        max_condition=float(np.nanmax(log.cond)) if np.isfinite(log.cond).any()
+        else float("nan"),
+        sim_s=float(sim_s if sim_s is not None else (log.t[-1] + log.t[1] - log.t[0]
+                                                     if log.n > 1 else 0.0)),
+        wall_s=float(log.wall_s))
+
+
+__all__ = ["RunMetrics", "divergence", "image_error_px", "image_rms_px", "path_errors",
+           "run_metrics", "step_changes", "velocity_mae"]

@@ -68,17 +68,15 @@ def _row(spec: RunSpec, log) -> dict:
     from ..servo.metrics import run_metrics
 
     m = run_metrics(log)
-    v = m["velocity_mae"]
-    return {"id": spec.id, **spec.params, "seed": spec.seed, "status": m["status"],
-            "stop_reason": m["stop_reason"][:200],
+    v = m.velocity_mae
+    return {"id": spec.id, **spec.params, "seed": spec.seed, "status": m.status,
+            "stop_reason": m.stop_reason[:200],
             **{f"{k}_mae": v[k] for k in ("vx", "vy", "vz", "wx", "wy", "wz")},
-            "image_rms_px": m["image_rms_px"], "image_rms_true_px": m["image_rms_true_px"],
-            "position_rms_mm": m.get("position_error_mm", {}).get("rms", math.nan),
-            "position_max_mm": m.get("position_error_mm", {}).get("max", math.nan),
-            "path_max_mm": m.get("path_deviation_mm", {}).get("max", math.nan),
-            "lag_mm": m.get("lag_mm", {}).get("mean", math.nan),
-            "saturated_steps": m["saturated_steps"], "growth": growth(log),
-            "depth_error_pct": m["depth_error_pct"], "wall_s": m["wall_s"]}
+            "image_rms_px": m.image_rms_px, "image_rms_true_px": m.image_rms_true_px,
+            "position_rms_mm": m.position_rms_mm, "position_max_mm": m.position_max_mm,
+            "path_max_mm": m.path_max_mm, "lag_mm": m.lag_mean_mm,
+            "saturated_steps": m.saturated_steps, "growth": growth(log),
+            "depth_error_pct": m.depth_error_pct, "wall_s": m.wall_s}
 
 
 def run_one(spec: RunSpec) -> dict:
