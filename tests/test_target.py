@@ -1,5 +1,8 @@
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from vsvision.errors import ConfigError
 from vsvision.files.target import load_cube
@@ -66,3 +69,15 @@ def test_image_of_the_leds(cube, cam):
     assert list(np.flatnonzero(vis)) == [0, 1, 2, 3]
     _, vis = cube.image(cam_from_cube, cam, margin_px=130.0)   # LEDs within 130 px of a border
     assert not vis.any()
+
+
+@given(arrays(float, (5, 3), elements=st.floats(-2.0, 2.0)))
+def test_facing_cosine_one_source_and_its_array_twin(cams):
+    """The float path (side_cos), the array twin and the compiled LED image agree."""
+    from vsvision.geometry import make_pose
+
+    cube = load_cube()
+    poses = np.stack([make_pose(np.eye(3), c) for c in cams])
+    many = cube.facing_cos(poses)
+    for pose, row in zip(poses, many, strict=True):
+        np.testing.assert_allclose(cube.facing_cos(pose), row, rtol=1e-12, atol=1e-12)

@@ -13,12 +13,14 @@ import math
 import numba as nb
 import numpy as np
 
+from ._facing import side_cos
 from ._se3 import se3_entries
 
 _JIT = {"cache": True, "nogil": True}
 
 
 _entries = nb.njit(**_JIT)(se3_entries)
+_side_cos = nb.njit(**_JIT)(side_cos)
 
 
 @nb.njit(**_JIT)
@@ -130,8 +132,8 @@ def led_image_one(cam_from_cube, cube_from_cam, points, edge_signs, half, fx, fy
         uv[i, 0], uv[i, 1] = u, v
         ncx = edge_signs[i, 0] * cx
         ncz = edge_signs[i, 1] * cz
-        cos_x = (ncx - half) / math.sqrt(max(r2h - 2 * half * ncx, 1e-24))
-        cos_z = (ncz - half) / math.sqrt(max(r2h - 2 * half * ncz, 1e-24))
+        cos_x = _side_cos(ncx, r2h, half)
+        cos_z = _side_cos(ncz, r2h, half)
         vis[i] = z > 0 and max(cos_z, cos_x) > 0.0 and u >= lo and v >= lo and u <= hi_u \
             and v <= hi_v
     return uv, vis

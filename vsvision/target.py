@@ -8,11 +8,11 @@ X2 (upper left), X3 (lower right), X4 (lower left) is ids 0, 1, 2, 3; facing the
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ._facing import side_cos
 from .geometry import invert_pose
 
 #: Outward normals of the four sides that carry LEDs, in the cube frame.
@@ -115,15 +115,14 @@ class LedCube:
             # one pose: the four sides of the vertical edges (±x, ±z), on floats
             x, y, z = cam.tolist()
             r2h = x * x + y * y + z * z + half * half
-
-            def cos(nc: float) -> float:
-                return (nc - half) / math.sqrt(max(r2h - 2 * half * nc, 1e-24))
-
-            cx, cz = (0.0, cos(x), cos(-x)), (0.0, cos(z), cos(-z))   # [1]: +, [-1]: -
+            cx = (0.0, side_cos(x, r2h, half), side_cos(-x, r2h, half))   # [1]: +, [-1]: -
+            cz = (0.0, side_cos(z, r2h, half), side_cos(-z, r2h, half))
             return np.array([max(cz[sz], cx[sx]) for sx, sz in _EDGE_SIGNS])
         else:
             nc = (cam @ _LED_FACES.reshape(16, 3).T).reshape(*cam.shape[:-1], 8, 2)
             r2 = (cam * cam).sum(axis=-1)[..., None, None]
+        # side_cos vectorised over poses and LEDs (a twin of vsvision._facing.side_cos for
+        # arrays, tested equal; numpy per element would be slower than this one pass):
         # |cam - half·n|² = |cam|² - 2·half·n·cam + half²
         dist = np.sqrt(np.maximum(r2 - 2 * half * nc + half * half, 1e-24))
         cos = (nc - half) / dist

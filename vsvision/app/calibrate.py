@@ -94,14 +94,14 @@ def views_from_images(inputs: list[str], guess: CameraIntrinsics, cube: LedCube,
                       ) -> tuple[list[View], tuple[int, int]]:
     """Run the vision pipeline over the images (labels tracked from image to image, cold
     starts checked against ``guess`` within ``cold_start_tol_px``); one view per image."""
-    from ..vision.pipeline import VisionPipeline, _named_field
+    from ..vision.pipeline import VisionPipeline, named_field
     from ..vision.readers import iter_images
 
     pipe = VisionPipeline(guess, cube, field, face, cold_start_tol_px=cold_start_tol_px)
     views: list[View] = []
     sizes: set[tuple[int, int]] = set()
     for k, (source, img) in enumerate(iter_images(list(inputs))):
-        frame, parity = _named_field(source, k)
+        frame, parity = named_field(source, k)
         if parity is not None and parity != field:
             continue
         res = pipe.process(img, frame, source, parity)

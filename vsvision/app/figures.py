@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import stop_child, write_bytes_atomic
+from ..io import write_bytes_atomic
+from ..procs import stop_child
 
 FIGURES = {
     "image_trajectories.png": "measured and reference feature trajectories in the image (Fig. 4)",

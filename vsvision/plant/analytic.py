@@ -18,6 +18,7 @@ from ..files.experiment import AnalyticSection
 from ..geometry import invert_pose
 from ..target import LedCube
 from . import StepReport
+from .measurement import noise_stream
 
 #: The report of a step within the limits (shared; callers only read reports).
 _UNSATURATED = StepReport()
@@ -86,6 +87,12 @@ class AnalyticPlant:
         self.time_s += dt
         return _UNSATURATED if scale == 1.0 else StepReport(velocity_saturated=True, scale=scale)
 
+    @property
+    def inv_limits(self) -> tuple[float, ...]:
+        """1 / the velocity limits (6,): three linear (world frame, s/m), three angular
+        (camera frame, s/rad); 0 where unlimited."""
+        return self._inv_limits
+
     def field_camera(self, parity: str) -> CameraIntrinsics:
         """True intrinsics of field ``parity``."""
         return self.field_cams[parity]
@@ -98,7 +105,7 @@ class AnalyticPlant:
         call, so the batch path can reproduce it)."""
         i = self._noise_i
         if i >= len(self._noise_block):
-            self._noise_block = self.rng.standard_normal((64, 8, 2)) * self.noise_px
+            self._noise_block = noise_stream(self.rng, 64, 8, self.noise_px)
             i = 0
         self._noise_i = i + 1
         return self._noise_block[i]

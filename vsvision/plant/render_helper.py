@@ -16,7 +16,7 @@ from multiprocessing import shared_memory
 import numpy as np
 import pybullet as pb
 
-from ..io import stop_child
+from ..procs import stop_child
 
 
 def _render(cid: int, view: list, proj: list, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:

@@ -16,6 +16,15 @@ latency that is a whole number of samples, ``latency_compensation`` ``none`` or 
 (``reference``, ``biased``, ``constant``), no damping, no re-anchoring, no ``[faults]``. A run
 whose measured features differ from the plan's (an LED lost, or near the border) is flagged
 ``exact = False``: its steps used the planned L̂⁺ all the same.
+
+Shared with the serial path: the plan, the LEDs' image and visibility, the noise streams
+(:func:`vsvision.plant.measurement.noise_stream`), the command saturation, the SE(3)
+exponential, the metrics of a run's log (:func:`run_logs`). Twins kept for speed, each held
+equal to the serial loop to 1e-9 by ``tests/test_batch.py``: the feedback term as one matrix
+product over all runs (``tracking_law`` per run would be R matrix-vector products), the
+plant's world-frame velocity limit in numpy (the serial plant's is compiled per step), the
+switch jump under the previous weights, and :func:`batch_metrics` (the Table-1 MAEs, image and
+position RMS of all runs in one pass, for the throughput benchmark).
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import numpy as np
 from ..control.law import saturate
 from ..errors import ConfigError
 from ..geometry import invert_pose, se3_exp
+from ..plant.measurement import measurement_rng, noise_stream
 from ..servo.plan import field_camera, make_plan
 from ..servo.setup import Setup
 
@@ -118,22 +128,20 @@ def run_batch(setup: Setup, seeds: np.ndarray, noise_px: np.ndarray,
     plant = setup.make_analytic(np.random.default_rng(0))          # limits, margin, cameras
     cam = field_camera(setup.camera, "even")
     # each run's noise, in the order the serial plant draws it (pre-roll, then one per step)
-    noise = np.stack([np.random.default_rng(int(sd)).standard_normal((n_pre + n, 8, 2))
-                      for sd in seeds]) * sig[:, None, None, :]
+    noise = np.stack([noise_stream(np.random.default_rng(int(sd)), n_pre + n, 8, sg)
+                      for sd, sg in zip(seeds, sig, strict=True)])
     # the [measurement] noise, from each run's child generator (as make_plant wraps the plant)
     sig_m = np.broadcast_to(np.asarray(cfg.measurement.noise_px if measurement_px is None
                                        else measurement_px, dtype=float), (r, 2))
     meas_noise = None
     if (sig_m > 0).any():
-        from ..plant.measurement import measurement_rng, noise_stream
-
         meas_noise = np.stack([noise_stream(measurement_rng(np.random.default_rng(int(sd))),
                                             n_pre + n, 8, sm) for sd, sm in zip(seeds, sig_m,
                                                                                strict=True)])
     ref_s = plan.ref.s
     w_plan, ff = plan.weights, plan.ff_screw
     hi = c.weights.border_ramp_px[1]
-    inv_lim = np.array(plant._inv_limits)
+    inv_lim = np.array(plant.inv_limits)
     world_from_cube = setup.world_from_cube
     cube_from_world = invert_pose(world_from_cube)
     cube_from_cam = np.broadcast_to(cube_from_world @ setup.world_from_cam0, (r, 4, 4)).copy()

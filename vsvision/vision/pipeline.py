@@ -155,7 +155,7 @@ def write_csv(path: str | os.PathLike, rows: list[tuple]) -> None:
 _FIELD_NAME = re.compile(r"f(\d+)_(even|odd)\.[A-Za-z0-9]+$")
 
 
-def _named_field(source: str, index: int) -> tuple[int, str | None]:
+def named_field(source: str, index: int) -> tuple[int, str | None]:
     """Frame number and parity of a field file named as ``vsvision render`` names them
     (``fNNNNNN_even.png``); otherwise the input's index and no parity."""
     m = _FIELD_NAME.search(source)
@@ -204,7 +204,7 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
     ov = Path(overlay_dir) if overlay_dir is not None else None
     try:
         for k, (source, img) in enumerate(iter_images(list(inputs))):
-            frame, parity = _named_field(source, k)
+            frame, parity = named_field(source, k)
             if parity is not None and field in ("even", "odd") and parity != field:
                 bar.update(1)
                 continue
