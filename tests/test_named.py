@@ -40,7 +40,7 @@ def test_anisotropy_sweeps_what_acts_on_the_rendered_plant(tmp_path):
 
 def test_anisotropy_reading_follows_the_rows():
     """Each sentence is decided by the numbers: reversed numbers, reversed reading."""
-    from vsvision.studies.named import anisotropy_findings
+    from vsvision.studies.anisotropy import anisotropy_findings
 
     def key(su, sv, group="noise", ratio=1.5):
         return (group, su, sv, ratio, "field", "25x15", "0.2/sample")
@@ -105,10 +105,11 @@ def _lat_rows(lag_none, kalman):
 
 
 def test_latency_reading_follows_the_rows():
-    from vsvision.studies.named import _group, latency_findings
+    from vsvision.studies.common import group_rows
+    from vsvision.studies.latency import latency_findings
 
     def text(rows):
-        comp = _group(rows, ("latency_s", "compensation"))
+        comp = group_rows(rows, ("latency_s", "compensation"))
         return "\n".join(latency_findings(comp, rows))
 
     good = text(_lat_rows((-2.7, -5.6), (0.2, 0.5)))
@@ -118,7 +119,7 @@ def test_latency_reading_follows_the_rows():
 
 
 def test_calibration_reading_follows_the_rows():
-    from vsvision.studies.named import calibration_findings
+    from vsvision.studies.calibration import calibration_findings
 
     def row(par, err, pos, status="completed"):
         return {"parameter": par, "error": err, "position_rms_mm": pos, "status": status,
