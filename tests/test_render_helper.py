@@ -8,7 +8,7 @@ import pytest
 
 from vsvision.files.experiment import load_experiment
 from vsvision.plant.pybullet_world import projection_matrix, view_matrix
-from vsvision.plant.render_helper import RegionHelper, _render
+from vsvision.plant.render_helper import RegionHelper, render_region
 from vsvision.servo.setup import build_setup
 
 
@@ -28,7 +28,7 @@ def test_helper_renders_the_regions_the_world_renders(setup):
             proj = projection_matrix(cam, roi=roi)
             helper.submit(view, proj, roi[2], roi[3])
             rgba, depth = helper.collect()
-            ref_rgba, ref_depth = _render(world.cid, view, proj, roi[2], roi[3])
+            ref_rgba, ref_depth = render_region(world.cid, view, proj, roi[2], roi[3])
             assert np.array_equal(rgba, ref_rgba) and np.array_equal(depth, ref_depth)
             del rgba, depth
         with pytest.raises(ValueError, match="exceeds"):

@@ -69,3 +69,23 @@ def test_sequence_keeps_each_segments_displacement():
     assert v == pytest.approx(seq.screw_at(6.0)[0], abs=1e-4)
     assert seq.screw_at(np.array([6.25]))[0] == pytest.approx(0.5 * (np.array(
         [0.02, 0, 0, 0, 0, 0]) + np.array(rot)))
+
+
+def test_every_motion_conforms_to_the_protocol():
+    """Each motion the package builds is a Motion: shapes, and its poses are the exact
+    integral of its screws (the finite-difference rate matches T*)."""
+    from vsvision.geometry import invert_pose, se3_log
+    from vsvision.reference.screws import Motion
+    from vsvision.servo.setup import load_setup
+
+    motions = [load_setup(name).motion for name in ("helix", "cube_edge")]
+    motions.append(load_setup("helix", {"motion": {"type": "constant",
+                                                   "screw": [0.01, 0, 0, 0, 0.1, 0]}}).motion)
+    for m in motions:
+        assert isinstance(m, Motion)
+        t = np.linspace(0.0, 5.0, 401)
+        screws, poses = m.screw_at(t), m.start_from_cam(t)
+        assert screws.shape == (401, 6) and poses.shape == (401, 4, 4)
+        rate = se3_log(invert_pose(poses[:-1]) @ poses[1:], float(t[1] - t[0]))
+        mid = 0.5 * (screws[:-1] + screws[1:])
+        np.testing.assert_allclose(rate, mid, atol=2e-4)

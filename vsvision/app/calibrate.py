@@ -26,7 +26,7 @@ from ..files.handeye import load_hand_eye, save_hand_eye
 from ..geometry import make_pose, pose_to_xyzquat, so3_exp, xyzquat_to_pose
 from ..io import write_csv_atomic
 from ..target import LedCube
-from .render import POSE_COLUMNS, _png
+from .render import POSE_COLUMNS, write_png
 
 
 @dataclass
@@ -224,7 +224,7 @@ def simulate_views(out_dir: str | os.PathLike, n_views: int, seed: int = 0,
     try:
         for k, cube_from_cam in enumerate(simulated_orbit(setup.cube, n)):
             world.reset(setup.world_from_cube @ cube_from_cam)
-            _png(out / f"f{k:06d}_even.png", world.render_field("even"))
+            write_png(out / f"f{k:06d}_even.png", world.render_field("even"))
             eff = pose_to_xyzquat(world.world_from_effector)
             cam = pose_to_xyzquat(world.world_from_cam)
             rows.append((k, "even", f"{k * cfg.timing.frame_period_s:.6f}",

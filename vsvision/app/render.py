@@ -28,7 +28,7 @@ POSE_COLUMNS = ("frame", "field", "t_s",
                 *(f"cam_{k}" for k in ("x_m", "y_m", "z_m", "qx", "qy", "qz", "qw")))
 
 
-def _png(path: Path, img: np.ndarray) -> None:
+def write_png(path: Path, img: np.ndarray) -> None:
     ok, buf = cv2.imencode(".png", img)
     if not ok:
         raise InputError(f"{path}: cannot encode image")
@@ -83,9 +83,9 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
                 poses.append((k, parity, f"{t:.6f}", *(f"{v:.9f}" for v in eff),
                               *(f"{v:.9f}" for v in cam)))
                 if not interlaced:
-                    _png(out / f"f{k:06d}_{parity}.png", img)
+                    write_png(out / f"f{k:06d}_{parity}.png", img)
             if interlaced:
-                _png(out / f"f{k:06d}.png", interleave(fields["even"], fields["odd"]))
+                write_png(out / f"f{k:06d}.png", interleave(fields["even"], fields["odd"]))
             advance(world, setup.motion, t_k + tm.field_offset_s,
                     tm.frame_period_s - tm.field_offset_s)
             done = k + 1

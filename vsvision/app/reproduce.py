@@ -84,9 +84,9 @@ def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed:
         results[v.name] = res
     path = out / "README.md"
     write_text_atomic(path, reproduction_report(results, variants, renderer, seed))
-    from .run import _finite
+    from .run import finite_json
 
-    summary = {name: _finite(r.metrics.to_dict()) for name, r in results.items()}
+    summary = {name: finite_json(r.metrics.to_dict()) for name, r in results.items()}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
     return path
 

@@ -39,12 +39,12 @@ class RunResult:
     cfg: ExperimentConfig
 
 
-def _finite(obj):
+def finite_json(obj):
     """NaN/inf → None, recursively (strict JSON)."""
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
+        return {k: finite_json(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
+        return [finite_json(v) for v in obj]
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
@@ -110,7 +110,7 @@ def write_outputs(setup, log: RunLog, out: Path, renderer: str, seed: int, video
     write_toml_atomic(files[1], used_config(cfg, renderer, seed, setup.path))
     metrics = run_metrics(log)
     metrics.extra.update(renderer=renderer, seed=int(seed))
-    write_text_atomic(files[2], json.dumps(_finite(metrics.to_dict()), indent=2) + "\n")
+    write_text_atomic(files[2], json.dumps(finite_json(metrics.to_dict()), indent=2) + "\n")
     cam = setup.camera
     if figures and log.n > 1:
         size = (cam.width, cam.height)

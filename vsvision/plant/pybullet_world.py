@@ -25,7 +25,7 @@ from ..target import LedCube
 from . import StepReport
 from . import _kernels as _k
 from .kinematics import Chain, gantry_ik
-from .render_helper import _render
+from .render_helper import render_region
 from .sensor import NoiseSource, SensorModel, composite_leds, finish
 
 NEAR_M, FAR_M = 0.05, 5.0
@@ -264,7 +264,7 @@ class PyBulletWorld:
         OpenGL ``view`` matrix into ``grey`` (grey levels) and ``depth`` (m), (H, W) float32
         (a region renders pixel-identically to the same crop of a full render)."""
         x0, y0, w, h = roi
-        rgba, buf = _render(self.cid, view, projection_matrix(cam, roi=roi), w, h)
+        rgba, buf = render_region(self.cid, view, projection_matrix(cam, roi=roi), w, h)
         _k.paste_scene(rgba, buf, grey, depth, x0, y0, NEAR_M, FAR_M)
 
     def _render_split(self, cam: CameraIntrinsics, view: list, roi: tuple[int, int, int, int],

@@ -19,7 +19,8 @@ import pybullet as pb
 from ..procs import stop_child
 
 
-def _render(cid: int, view: list, proj: list, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
+def render_region(cid: int, view: list, proj: list, w: int, h: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """RGBA (h, w, 4) uint8 and OpenGL depth buffer (h, w) float32 of one region."""
     _, _, rgb, depth, _ = pb.getCameraImage(
         w, h, view, proj, renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
@@ -38,7 +39,7 @@ def _serve(conn, name: str, cid: int, max_px: int) -> None:
             if job is None:
                 return
             view, proj, w, h = job
-            rgba, depth = _render(cid, view, proj, w, h)
+            rgba, depth = render_region(cid, view, proj, w, h)
             np.frombuffer(shm.buf, np.uint8, w * h * 4).reshape(h, w, 4)[:] = rgba
             np.frombuffer(shm.buf, np.float32, w * h, offset=4 * max_px).reshape(h, w)[:] = depth
             conn.send((w, h))

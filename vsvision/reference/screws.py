@@ -1,6 +1,6 @@
 """Camera motions as desired velocity screws ``T*(t)`` and their exact integration.
 
-Every motion gives ``screw(t)`` (n, 6) in the camera frame (m/s, rad/s) and
+Every motion (:class:`Motion`) gives ``screw_at(t)`` (n, 6) in the camera frame (m/s, rad/s) and
 ``start_from_cam(t)`` (n, 4, 4): the camera's pose at t in its pose at t = 0, integrated exactly
 (closed form or SE(3) exponential, eq. 6), never by Euler steps.
 """
@@ -8,10 +8,27 @@ Every motion gives ``screw(t)`` (n, 6) in the camera frame (m/s, rad/s) and
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from ..geometry import make_pose, se3_exp
+
+
+@runtime_checkable
+class Motion(Protocol):
+    """A reference camera motion: what the plan, the features and the renderer use.
+
+    ``screw_at(t)``: T*(t) (n, 6) at times ``t`` (n,) s, camera frame, m/s and rad/s.
+    ``start_from_cam(t)``: the desired pose at ``t`` in the pose at t = 0, (n, 4, 4),
+    integrated exactly (closed form or SE(3) exponential), never by Euler steps.
+    """
+
+    def screw_at(self, t: np.ndarray) -> np.ndarray:
+        """T*(t), (n, 6)."""
+
+    def start_from_cam(self, t: np.ndarray) -> np.ndarray:
+        """The desired pose at t in the start pose, (n, 4, 4)."""
 
 
 @dataclass(frozen=True)
