@@ -10,6 +10,7 @@ from scipy.linalg import expm
 
 from vsvision import _jit
 from vsvision.geometry import invert_pose, se3_exp, skew
+from vsvision.plant._analytic_kernel import analytic_step
 
 finite = st.floats(-3, 3, allow_nan=False)
 
@@ -44,7 +45,7 @@ def test_analytic_step_scales_to_the_limits_and_moves_all_three_poses(screw, vli
     cube_from_cam = invert_pose(world_from_cube) @ pose
     cam_from_cube = invert_pose(cube_from_cam)
     p0 = pose.copy()
-    scale = _jit.analytic_step(pose, cube_from_cam, cam_from_cube, screw, 0.04, 1 / vlin,
+    scale = analytic_step(pose, cube_from_cam, cam_from_cube, screw, 0.04, 1 / vlin,
                                1 / vang)
     applied = screw * scale
     ratio = max(np.abs(p0[:3, :3] @ screw[:3]).max() / vlin, np.abs(screw[3:]).max() / vang)

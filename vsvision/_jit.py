@@ -1,5 +1,5 @@
-"""Compiled kernels of the core geometry (numba): the SE(3) exponential, the analytic plant's
-step and the image of the LED cube from one pose.
+"""Compiled kernels of the core geometry (numba): the SE(3) exponential (and the 4×4 helpers
+the plant kernels build on) and the image of the LED cube from one pose.
 
 The closed loop calls these once per step on a handful of numbers, where numpy's per-call
 overhead would dominate. Imported by the functions that use them (``import vsvision`` does
@@ -24,7 +24,7 @@ _side_cos = nb.njit(**_JIT)(side_cos)
 
 
 @nb.njit(**_JIT)
-def _se3_into(vx, vy, vz, wx, wy, wz, fwd, inv):
+def se3_into(vx, vy, vz, wx, wy, wz, fwd, inv):
     """``prev_from_next = exp([v, w])`` (the twist already multiplied by dt) into ``fwd`` and
     its inverse into ``inv``, both (4, 4) (:func:`vsvision._se3.se3_entries`; the series
     of A, B, C below θ = 1e-4)."""
@@ -54,13 +54,13 @@ def se3_exp_pair(screw, dt):
     """``se3_exp`` of one screw (6,) held ``dt`` s and its inverse, both (4, 4)."""
     fwd = np.empty((4, 4))
     inv = np.empty((4, 4))
-    _se3_into(screw[0] * dt, screw[1] * dt, screw[2] * dt, screw[3] * dt, screw[4] * dt,
+    se3_into(screw[0] * dt, screw[1] * dt, screw[2] * dt, screw[3] * dt, screw[4] * dt,
               screw[5] * dt, fwd, inv)
     return fwd, inv
 
 
 @nb.njit(**_JIT)
-def _matmul_into(a, b, out):
+def matmul4_into(a, b, out):
     for i in range(4):
         for j in range(4):
             out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j] \
@@ -68,40 +68,10 @@ def _matmul_into(a, b, out):
 
 
 @nb.njit(**_JIT)
-def _copy4(src, dst):
+def copy4(src, dst):
     for i in range(4):
         for j in range(4):
             dst[i, j] = src[i, j]
-
-
-@nb.njit(**_JIT)
-def analytic_step(pose, cube_from_cam, cam_from_cube, screw, dt, inv_linear, inv_angular):
-    """One step of the analytic plant (see :meth:`vsvision.plant.analytic.AnalyticPlant.step`):
-    the screw (6,) scaled down to the robot's limits (world-frame linear components and
-    angular components, ``inv_*`` their inverses in s/m and s/rad), held ``dt`` s; updates
-    ``pose`` (world_from_cam), ``cube_from_cam`` and ``cam_from_cube`` (4, 4) in place.
-    Returns the scale applied (1: not saturated)."""
-    vx, vy, vz, wx, wy, wz = screw[0], screw[1], screw[2], screw[3], screw[4], screw[5]
-    lin = max(abs(pose[0, 0] * vx + pose[0, 1] * vy + pose[0, 2] * vz),
-              abs(pose[1, 0] * vx + pose[1, 1] * vy + pose[1, 2] * vz),
-              abs(pose[2, 0] * vx + pose[2, 1] * vy + pose[2, 2] * vz))
-    ratio = max(lin * inv_linear, max(abs(wx), abs(wy), abs(wz)) * inv_angular)
-    scale = 1.0
-    if ratio > 1.0:
-        scale = 1.0 / ratio
-        vx, vy, vz, wx, wy, wz = vx / ratio, vy / ratio, vz / ratio, wx / ratio, wy / ratio, \
-            wz / ratio
-    fwd = np.empty((4, 4))
-    inv = np.empty((4, 4))
-    tmp = np.empty((4, 4))
-    _se3_into(vx * dt, vy * dt, vz * dt, wx * dt, wy * dt, wz * dt, fwd, inv)
-    _matmul_into(pose, fwd, tmp)
-    _copy4(tmp, pose)
-    _matmul_into(cube_from_cam, fwd, tmp)
-    _copy4(tmp, cube_from_cam)
-    _matmul_into(inv, cam_from_cube, tmp)
-    _copy4(tmp, cam_from_cube)
-    return scale
 
 
 @nb.njit(**_JIT)

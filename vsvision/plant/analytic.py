@@ -79,9 +79,9 @@ class AnalyticPlant:
 
     def step(self, screw: np.ndarray, dt: float) -> StepReport:
         """Hold the camera screw (6,) (m/s, rad/s, camera frame) for ``dt`` s."""
-        from .. import _jit
+        from ._analytic_kernel import analytic_step
 
-        scale = _jit.analytic_step(self._pose, self._cube_from_cam, self._cam_from_cube,
+        scale = analytic_step(self._pose, self._cube_from_cam, self._cam_from_cube,
                                    np.ascontiguousarray(screw, dtype=float), float(dt),
                                    self._inv_limits[0], self._inv_limits[3])
         self.time_s += dt
