@@ -30,8 +30,8 @@ def test_import_is_light():
 def test_only_the_plant_imports_pybullet():
     users = {p.relative_to(PKG).as_posix() for p in PKG.rglob("*.py")
              if any(m.split(".")[0] == "pybullet" for m in imported_modules(p))}
-    # the PyBullet world and its render helper, both in the plant subpackage
-    assert users == {"plant/pybullet_world.py", "plant/render_helper.py"}
+    # one module imports it, quietly; the world and its render helper use it from there
+    assert users == {"plant/_pybullet.py"}
 
 
 #: The layer map: a module may import from a lower layer or its own package, never from a
@@ -118,3 +118,12 @@ def test_core_never_imports_plotting_or_the_simulator():
                                                            "matplotlib", "dask", "pybullet",
                                                            "plant"))]
             assert not bad, (p, bad)
+
+
+def test_pybullet_prints_no_banner():
+    """PyBullet's build-time banner (printed from C on stdout) never reaches the user."""
+    code = ("from vsvision.servo.setup import load_setup; import numpy as np; "
+            "w = load_setup('helix').make_world(np.random.default_rng(0)); w.close(); "
+            "print('ok')")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.stdout == "ok\n" and r.stderr == ""

@@ -16,7 +16,6 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 
 from ..camera import CameraIntrinsics
 from ..errors import ConfigError
@@ -24,6 +23,7 @@ from ..geometry import invert_pose, make_pose, matrix_to_rpy, move_points
 from ..target import LedCube
 from . import StepReport
 from . import _kernels as _k
+from ._pybullet import connect_direct, pb
 from .kinematics import Chain, gantry_ik
 from .render_helper import render_region
 from .sensor import NoiseSource, SensorModel, composite_leds, finish
@@ -112,7 +112,7 @@ class PyBulletWorld:
         self.substep_s = float(substep_s)
         self.effector_from_cam = np.asarray(effector_from_cam, dtype=float)
         self.noise = NoiseSource(field_cam.shape, rng, sensor.noise_pool)
-        self.cid = pb.connect(pb.DIRECT)
+        self.cid = connect_direct()
         pb.setTimeStep(self.substep_s, physicsClientId=self.cid)
         pb.setGravity(0, 0, 0, physicsClientId=self.cid)
         text = _patched_urdf(Path(urdf), self.effector_from_cam)

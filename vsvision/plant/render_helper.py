@@ -14,9 +14,9 @@ import multiprocessing as mp
 from multiprocessing import shared_memory
 
 import numpy as np
-import pybullet as pb
 
 from ..procs import stop_child
+from ._pybullet import pb
 
 
 def render_region(cid: int, view: list, proj: list, w: int, h: int
