@@ -113,3 +113,57 @@ def test_render_writes_full_fidelity_fields_by_default(tmp_path):
     fast = cv2.imread(str(tmp_path / "fast" / "f000000_even.png"), cv2.IMREAD_UNCHANGED)
     face = full > 20                                     # the grey cube face, LEDs included
     assert face.mean() > 0.1 and (fast > 20).mean() < 0.5 * face.mean()
+
+
+def test_set_takes_bare_words_and_unset_removes_a_key(tmp_path):
+    r = run("config", "helix", "--set", "controller.latency_compensation=aligned",
+            "--unset", "controller.gain_per_sample", "--set", "controller.gain_per_s=5.0")
+    assert r.returncode == 0, r.stderr
+    import tomllib
+
+    cfg = tomllib.loads(r.stdout)
+    assert cfg["controller"]["latency_compensation"] == "aligned"
+    assert cfg["controller"]["gain_per_s"] == 5.0 and "gain_per_sample" not in cfg["controller"]
+    r = run("run", "helix", "--renderer", "analytic", "--out", str(tmp_path / "u"), "-q",
+            "--unset", "controller.gain_per_sample", "--set", "controller.gain_per_s=5.0",
+            "--set", "timing.duration_s=1.0")
+    assert r.returncode == 0 and r.stdout == "" and r.stderr == ""       # -q: silent
+
+
+def test_an_error_an_override_causes_names_the_override():
+    r = run("config", "helix", "--set", "controller.gain_per_s=0.2")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert r.stderr.startswith("vsvision: error: --set controller.gain_per_s=0.2:")
+    assert "helix.toml" not in r.stderr
+    r = run("config", "helix", "--set", "timing.latency_s=-1")
+    assert "--set timing.latency_s=-1" in r.stderr and "timing.latency_s" in r.stderr
+    r = run("config", "helix", "--set", "timing.field=both sides")
+    assert r.returncode == 2 and "quote strings" in r.stderr
+
+
+def test_reproduce_prints_its_headline(tmp_path):
+    r = run("reproduce", "--renderer", "analytic", "--out", str(tmp_path / "r"))
+    assert r.returncode == 0, r.stderr
+    assert "| paper | 5.510 | 7.200" in r.stdout and "| helix |" in r.stdout
+    assert "Around the edge" in r.stdout and "✓" in r.stdout
+
+
+def test_verbose_shows_labelled_progress_off_a_terminal(tmp_path):
+    r = run("run", "helix", "--renderer", "analytic", "--out", str(tmp_path / "v"), "-v",
+            "--set", "timing.duration_s=1.0")
+    assert r.returncode == 0 and "helix" in r.stderr and "26/26" in r.stderr
+    r = run("run", "helix", "--renderer", "analytic", "--out", str(tmp_path / "w"),
+            "--set", "timing.duration_s=1.0")
+    assert r.returncode == 0 and r.stderr == ""                 # not a terminal: no bar
+
+
+def test_help_is_plain_text():
+    """No reST markup in any --help (double backquotes, roles)."""
+    from vsvision.cli import build_parser
+
+    parser = build_parser()
+    texts = [parser.format_help()]
+    sub = next(a for a in parser._actions if a.dest == "command")
+    texts += [p.format_help() for p in sub.choices.values()]
+    for text in texts:
+        assert "``" not in text and ":class:" not in text and ":func:" not in text, text

@@ -7,6 +7,7 @@ on purpose is a :class:`~vsvision.errors.VsvisionError`, printed as one line.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Sequence
 
@@ -20,6 +21,17 @@ def _camera(path: str | None):
     return load_camera(path) if path else default_camera()
 
 
+def _progress(args: argparse.Namespace):
+    """The progress setting of ``-q`` / ``-v`` (:mod:`vsvision.progress`)."""
+    return False if args.quiet else ("always" if args.verbose else True)
+
+
+def _say(args: argparse.Namespace, text: str) -> None:
+    """An informational line on stdout (not with ``-q``)."""
+    if not args.quiet:
+        print(text)
+
+
 def cmd_extract(args: argparse.Namespace) -> int:
     from .files.target import load_cube
     from .resources import resource
@@ -27,18 +39,28 @@ def cmd_extract(args: argparse.Namespace) -> int:
 
     inputs = args.inputs or [str(resource("data", "sample"))]
     n = extract(inputs, args.out, _camera(args.camera), load_cube(args.cube), field=args.field,
-                face=args.face, overlay_dir=args.overlay)
-    print(f"{n} images -> {args.out}")
+                face=args.face, overlay_dir=args.overlay, progress=_progress(args))
+    _say(args, f"{n} images -> {args.out}")
     return EXIT_OK
 
 
-def parse_sets(items: list[str] | None) -> dict:
-    """``--set a.b=VALUE`` pairs → {dotted key: value}, VALUE a TOML literal."""
+_BARE = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-/]*")
+
+
+def parse_sets(items: list[str] | None, unsets: list[str] | None = None) -> dict:
+    """``--set a.b=VALUE`` pairs → {dotted key: value}, VALUE a TOML literal or a bare word
+    (a string: ``--set controller.latency_compensation=aligned``); ``--unset a.b`` keys →
+    :data:`~vsvision.files.experiment.UNSET` (the key removed, its default applies)."""
     import tomllib
 
     from .errors import ConfigError
+    from .files.experiment import UNSET
 
     out: dict = {}
+    for key in unsets or []:
+        if not key.strip():
+            raise ConfigError("--unset: expected a dotted KEY")
+        out[key.strip()] = UNSET
     for item in items or []:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
@@ -46,8 +68,10 @@ def parse_sets(items: list[str] | None) -> dict:
         try:
             out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
-            raise ConfigError(f"--set {item!r}: {value!r} is not a TOML value "
-                              f"(quote strings: key='text')") from None
+            if _BARE.fullmatch(value.strip()) is None:
+                raise ConfigError(f"--set {item!r}: {value!r} is not a TOML value "
+                                  f"(quote strings with spaces: key='some text')") from None
+            out[key.strip()] = value.strip()
     return out
 
 
@@ -56,14 +80,14 @@ def cmd_render(args: argparse.Namespace) -> int:
     from .files.experiment import load_experiment
     from .servo.setup import build_setup
 
-    sets = parse_sets(args.set)
+    sets = parse_sets(args.set, args.unset)
     # a test set is rendered at full fidelity unless asked otherwise (the experiments' own
     # sensor.fast serves the closed loop, whose pipeline looks only around the LEDs)
     sets.setdefault("sensor.fast", bool(args.fast))
     cfg, path = load_experiment(args.experiment, sets)
     n = render_sequence(build_setup(cfg, path), args.out, args.frames, args.interlaced,
-                        args.seed)
-    print(f"{n} frames -> {args.out}")
+                        args.seed, progress=_progress(args))
+    _say(args, f"{n} frames -> {args.out}")
     return EXIT_OK
 
 
@@ -99,27 +123,30 @@ def _run_status(metrics) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from .app.run import run_experiment
 
-    sets = parse_sets(args.set)
+    sets = parse_sets(args.set, args.unset)
     for key, value in parse_sets(args.fault).items():
         sets[f"faults.{key}"] = value
     res = run_experiment(args.experiment, args.out, args.renderer, args.seed, sets,
-                         video=args.video)
+                         video=args.video, progress=_progress(args))
     from .paper import fmt
 
     m = res.metrics
     v = m.velocity_mae
-    print(f"{res.cfg.name}: {m.status}, {m.steps} steps in {m.wall_s:.2f} s "
-          f"({m.sim_s / max(m.wall_s, 1e-9):.0f}x real time); velocity MAE vx {fmt(v['vx'])} "
-          f"vy {fmt(v['vy'])} vz {fmt(v['vz'])} mm/s; image RMS {fmt(m.image_rms_px, 3)} px; "
-          f"position error max {fmt(m.position_max_mm)} mm -> {args.out}")
+    _say(args, f"{res.cfg.name}: {m.status}, {m.steps} steps in {m.wall_s:.2f} s "
+         f"({m.sim_s / max(m.wall_s, 1e-9):.0f}x real time); velocity MAE vx {fmt(v['vx'])} "
+         f"vy {fmt(v['vy'])} vz {fmt(v['vz'])} mm/s; image RMS {fmt(m.image_rms_px, 3)} px; "
+         f"position error max {fmt(m.position_max_mm)} mm -> {args.out}")
     return _run_status(m)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from .app.reproduce import reproduce
+    from .app.reproduce import headline, reproduce
 
-    report = reproduce(args.out, renderer=args.renderer, seed=args.seed)
-    print(f"reproduction -> {report}")
+    report = reproduce(args.out, renderer=args.renderer, seed=args.seed,
+                       progress=_progress(args))
+    if not args.quiet:
+        print(headline(report))
+    _say(args, f"reproduction -> {report}")
     return EXIT_OK
 
 
@@ -136,7 +163,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             raise ConfigError(f"--perturb must be at least 1, got {args.perturb}")
         paths = write_perturbed(_camera(args.camera), args.perturb, args.seed, args.out,
                                 args.f_sd, args.c_sd)
-        print(f"{len(paths)} perturbed camera files -> {args.out}")
+        _say(args, f"{len(paths)} perturbed camera files -> {args.out}")
         return EXIT_OK
     from .app.calibrate import calibrate, load_truth, simulate_views
 
@@ -158,7 +185,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                     args.field, args.face, args.distortion, max_views, args.hand_eye_out, truth)
     for line in rep.lines():
         print(line)
-    print(f"-> {args.out}")
+    _say(args, f"-> {args.out}")
     return EXIT_OK
 
 
@@ -175,8 +202,20 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
     path = run_named(args.name, args.out, args.quick, executor, args.workers, args.dask,
-                     args.renderer, force=args.force)
-    print(f"{args.name} -> {path}")
+                     args.renderer, progress=_progress(args), force=args.force)
+    _say(args, f"{args.name} -> {path}")
+    return EXIT_OK
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    import tomli_w
+
+    from .files.experiment import load_experiment
+
+    cfg, path = load_experiment(args.experiment, parse_sets(args.set, args.unset))
+    print(f"# {path}" + (" with overrides" if args.set or args.unset else ""))
+    print(tomli_w.dumps(cfg.model_dump(mode="json", exclude_none=True, exclude={"run"})),
+          end="")
     return EXIT_OK
 
 
@@ -190,11 +229,26 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``vsvision``."""
-    p = argparse.ArgumentParser(prog="vsvision", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="vsvision",
+        description="Image-based visual servoing that tracks camera trajectories in image "
+                    "space: the LED vision pipeline, a PyBullet simulator, the closed loop of "
+                    "Berry, Martinet & Gallice and studies.",
+        epilog="Exit codes: 0 done, 2 bad input (one line naming the file, key or value), "
+               "3 safe stop or diverged loop, 130 interrupted.")
     p.add_argument("--version", action="version", version=f"vsvision {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    talk = common.add_mutually_exclusive_group()
+    talk.add_argument("-q", "--quiet", action="store_true",
+                      help="no progress bars, no informational lines (errors still)")
+    talk.add_argument("-v", "--verbose", action="store_true",
+                      help="progress bars also when the output is not a terminal")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    e = sub.add_parser("extract", help="LED centroids from recorded or rendered images -> CSV")
+    def command(name: str, **kw) -> argparse.ArgumentParser:
+        return sub.add_parser(name, parents=[common], **kw)     # every command: -q / -v
+
+    e = command("extract", help="LED centroids from recorded or rendered images -> CSV")
     e.add_argument("inputs", nargs="*", metavar="INPUT",
                    help="image folders, image files, videos, .npy/.npz stacks "
                         "(default: the embedded sample sequence in data/)")
@@ -208,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--overlay", metavar="DIR", help="write each image with centroids drawn")
     e.set_defaults(func=cmd_extract)
 
-    r = sub.add_parser("render", help="render an experiment's camera motion open-loop, "
+    r = command("render", help="render an experiment's camera motion open-loop, "
                                       "with ground truth")
     r.add_argument("experiment", help="experiment name (helix) or TOML file")
     r.add_argument("--out", required=True, metavar="DIR", help="folder written")
@@ -221,9 +275,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: whole fields at full fidelity)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a setting, e.g. --set sensor.read_noise=2.0 (repeatable)")
+    r.add_argument("--unset", action="append", metavar="KEY",
+                   help="remove a setting of the file (its default applies; repeatable)")
     r.set_defaults(func=cmd_render)
 
-    x = sub.add_parser("run", help="run a closed-loop experiment: log, metrics, figures, report")
+    x = command("run", help="run a closed-loop experiment: log, metrics, figures, report")
     x.add_argument("experiment", help="experiment name (helix, cube_edge) or TOML file")
     x.add_argument("--out", required=True, metavar="DIR", help="folder written")
     x.add_argument("--renderer", default="pybullet", choices=["pybullet", "analytic"],
@@ -231,8 +287,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "analytic: projected LEDs with a noise model")
     x.add_argument("--seed", type=int, default=0, help="seed of every random draw")
     x.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a setting, VALUE a TOML literal, e.g. "
-                        "--set controller.gain_per_s=0.2 (repeatable)")
+                   help="override a setting, VALUE a TOML literal or a bare word, e.g. "
+                        "--set controller.latency_compensation=aligned (repeatable)")
+    x.add_argument("--unset", action="append", metavar="KEY",
+                   help="remove a setting of the file (its default applies), e.g. "
+                        "--unset controller.gain_per_sample --set controller.gain_per_s=5.0")
     x.add_argument("--video", action="store_true", help="also write a video of the camera view")
     x.add_argument("--fault", action="append", metavar="NAME=VALUE",
                    help="inject a fault (repeatable): dropout=0.2, spurious=2, drop_frames=0.1, "
@@ -240,13 +299,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "noise_burst=[2.0,4.0,10.0]")
     x.set_defaults(func=cmd_run)
 
-    q = sub.add_parser("reproduce", help="the paper's two experiments, figures and tables")
+    q = command("reproduce", help="the paper's two experiments, figures and tables")
     q.add_argument("--out", default="results", metavar="DIR", help="folder (default: results)")
     q.add_argument("--renderer", default="pybullet", choices=["pybullet", "analytic"])
     q.add_argument("--seed", type=int, default=0)
     q.set_defaults(func=cmd_reproduce)
 
-    c = sub.add_parser("calibrate", help="intrinsics (and hand-eye) from LED images at known "
+    c = command("calibrate", help="intrinsics (and hand-eye) from LED images at known "
                                          "robot poses; --simulate renders the views first")
     c.add_argument("images", nargs="*", metavar="IMAGES",
                    help="image folders/files/stacks of the cube (fields as 'vsvision render' "
@@ -272,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the side faced in the first image")
     c.set_defaults(func=cmd_calibrate)
 
-    y = sub.add_parser("study", help="a named study: many runs, results.csv, summary, plots")
+    y = command("study", help="a named study: many runs, results.csv, summary, plots")
     y.add_argument("name", choices=["anisotropy", "latency", "calibration", "faults"])
     y.add_argument("--out", required=True, metavar="DIR", help="folder written (resumable)")
     y.add_argument("--quick", action="store_true", help="a small version (tests, CI)")
@@ -285,7 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(another renderer, --quick, changed files) instead of refusing them")
     y.set_defaults(func=cmd_study)
 
-    s = sub.add_parser("score", help="judge an extraction CSV against rendered ground truth")
+    s = command("score", help="judge an extraction CSV against rendered ground truth")
     s.add_argument("extracted", help="CSV written by 'vsvision extract'")
     s.add_argument("truth", help="truth.csv written by 'vsvision render'")
     s.add_argument("--match-px", type=float, default=3.0,
@@ -293,7 +352,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", help="also write the scores to this JSON file")
     s.set_defaults(func=cmd_score)
 
-    b = sub.add_parser("bench", help="measure the speed of the pipeline's stages (medians)")
+    g = command("config", help="print an experiment's resolved settings (TOML)")
+    g.add_argument("experiment", help="experiment name (helix, cube_edge) or TOML file")
+    g.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting")
+    g.add_argument("--unset", action="append", metavar="KEY", help="remove a setting")
+    g.set_defaults(func=cmd_config)
+
+    b = command("bench", help="measure the speed of the pipeline's stages (medians)")
     b.add_argument("what", nargs="?", default="vision",
                    choices=["vision", "sim", "loop", "batch", "all"])
     b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")

@@ -45,14 +45,14 @@ def advance(world, motion, t0: float, dt: float) -> None:
 
 
 def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | None = None,
-                    interlaced: bool = False, seed: int = 0, progress: bool = True) -> int:
+                    interlaced: bool = False, seed: int = 0, progress=True) -> int:
     """Render ``n_frames`` frames (default: the experiment's duration) into ``out_dir``.
 
     Returns
     -------
     The number of frames written.
     """
-    from tqdm import tqdm
+    from ..progress import progress_bar
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -64,8 +64,10 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
     truth: list[tuple] = []
     poses: list[tuple] = []
     done = 0
+    bar = progress_bar(n, f"render {setup.cfg.name}", "frame", progress)
     try:
-        for k in tqdm(range(n), unit="frame", disable=None if progress else True, leave=False):
+        for k in range(n):
+            bar.update()
             t_k = k * tm.frame_period_s
             fields = {}
             for parity, t in (("even", t_k), ("odd", t_k + tm.field_offset_s)):
@@ -90,6 +92,7 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
                     tm.frame_period_s - tm.field_offset_s)
             done = k + 1
     finally:
+        bar.close()
         world.close()
         write_csv_atomic(out / "truth.csv", TRUTH_COLUMNS, truth)
         write_csv_atomic(out / "poses.csv", POSE_COLUMNS, poses)

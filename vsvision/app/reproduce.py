@@ -70,17 +70,42 @@ VARIANTS = (
 )
 
 
+def headline(report: Path) -> str:
+    """The reproduction's headline, from its ``README.md``: Table 1 beside the paper's (the
+    desired, the paper's and the ``helix`` run's rows) and the verdict on the ±1 cm claim (the
+    ``cube_edge`` run's row)."""
+    out: list[str] = []
+    section, table_done = "", False
+    for line in Path(report).read_text().splitlines():
+        if line.startswith("## "):
+            section, table_done = line, False
+        elif section.startswith("## Helix: Table 1") and not table_done:
+            if not line.startswith("|"):
+                table_done = bool(out)
+                continue
+            first = line.strip("|").split("|")[0].strip()
+            if first in ("", "---", "desired (max)", "paper", "[`helix`](helix/report.md)"):
+                out.append(line.replace("[`helix`](helix/report.md)", "helix"))
+        elif section.startswith("## Around the edge") and line.startswith("| `cube_edge` |"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            dev, mark = cells[2].rsplit(" ", 1)
+            out += ["", f"Around the edge (paper: within ±{PAPER_EDGE_PATH_MM / 10:.0f} cm of the "
+                        f"desired path): path deviation RMS / max {dev} mm {mark}"]
+    return "\n".join(out)
+
+
 def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed: int = 0,
-              progress: bool = True, variants: tuple[Variant, ...] = VARIANTS) -> Path:
+              progress=True, variants: tuple[Variant, ...] = VARIANTS) -> Path:
     """Run every variant into ``out_dir`` and write ``out_dir/README.md``; returns its path."""
     from .run import run_experiment
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results = {}
-    for v in variants:
+    for i, v in enumerate(variants):
         res = run_experiment(v.experiment, out / v.name, renderer, seed, dict(v.overrides),
-                             figures=v.figures, progress=progress)
+                             figures=v.figures, progress=progress,
+                             label=f"{v.name} {i + 1}/{len(variants)}")
         results[v.name] = res
     path = out / "README.md"
     write_text_atomic(path, reproduction_report(results, variants, renderer, seed))

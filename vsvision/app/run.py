@@ -65,7 +65,7 @@ def used_config(cfg: ExperimentConfig, renderer: str, seed: int, source: Path) -
 
 def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybullet",
                    seed: int = 0, overrides: dict | None = None, video: bool = False,
-                   figures: bool = True, progress: bool = True) -> RunResult:
+                   figures: bool = True, progress=True, label: str = "") -> RunResult:
     """Load, run and write one experiment (see the module docstring).
 
     Raises
@@ -91,7 +91,8 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
     out.mkdir(parents=True, exist_ok=True)
     worker = FigureWorker() if figures else None     # imports matplotlib during the loop
     try:
-        log, _ = run_on_plant(setup, renderer, seed, plan, progress, keep_images=video)
+        log, _ = run_on_plant(setup, renderer, seed, plan, progress, keep_images=video,
+                              label=label)
         files = write_outputs(setup, log, out, renderer, seed, video, figures, worker)
     finally:
         if worker is not None:

@@ -366,17 +366,56 @@ def experiment_path(name_or_path: str) -> Path:
                       f"or a path to a .toml file)")
 
 
+class _Unset:
+    """The value of an override that removes its key (``--unset KEY``)."""
+
+    def __repr__(self) -> str:
+        return "UNSET"
+
+
+#: An override value that removes the key from the file (its default applies).
+UNSET = _Unset()
+
+
+def _override_text(key: str, value) -> str:
+    return f"--unset {key}" if value is UNSET else f"--set {key}={value!r}"
+
+
 def load_experiment(name_or_path: str, overrides: dict | None = None) -> tuple[
         ExperimentConfig, Path]:
-    """Read and validate an experiment; ``overrides`` maps dotted keys to values."""
+    """Read and validate an experiment; ``overrides`` maps dotted keys to values
+    (:data:`UNSET` removes the key). An error that an override causes names the override."""
+    import re
+
     path = experiment_path(name_or_path)
     data = read_toml(path)
     for key, value in (overrides or {}).items():
         node = data
         parts = key.split(".")
+        if not all(parts):
+            raise ConfigError(f"{_override_text(key, value)}: not a dotted key")
         for part in parts[:-1]:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise ConfigError(f"--set {key}: '{part}' is not a table")
-        node[parts[-1]] = value
-    return validate(ExperimentConfig, data, str(path)), path
+                raise ConfigError(f"{_override_text(key, value)}: '{part}' is not a table")
+        if value is UNSET:
+            node.pop(parts[-1], None)
+        else:
+            node[parts[-1]] = value
+    try:
+        return validate(ExperimentConfig, data, str(path)), path
+    except ConfigError as exc:
+        if not overrides:
+            raise
+        try:
+            validate(ExperimentConfig, read_toml(path), str(path))
+        except ConfigError:
+            raise exc from None                       # the file itself is at fault
+        # the file is valid: an override made it invalid; name the one(s) at the key
+        m = re.search(r"key '([^']+)'", str(exc))
+        loc = m.group(1) if m else ""
+        near = [k for k in overrides if loc and (k == loc or k.startswith(loc + ".")
+                                                 or loc.startswith(k + "."))] or list(overrides)
+        what = str(exc)[len(str(path)) + 2:]
+        raise ConfigError(f"{', '.join(_override_text(k, overrides[k]) for k in near)}: "
+                          f"{what}") from None

@@ -28,6 +28,7 @@ from ..control.law import (
 from ..errors import ConfigError
 from ..geometry import invert_pose
 from ..plant.latency import DelayLine
+from ..progress import Progress, progress_bar
 from .controller import StopRun, TrackingController
 from .log import RunLog
 from .plan import Plan, field_camera, latency_steps, make_plan
@@ -56,16 +57,14 @@ def ramp_down(plant, log: RunLog, k: int, ramp_s: float, dt: float) -> int:
     return k
 
 
-def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = True,
-             keep_images: bool = False, fast_path: bool = True) -> RunLog:
+def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: Progress = True,
+             keep_images: bool = False, fast_path: bool = True, label: str = "") -> RunLog:
     """Run the closed loop of ``setup`` on ``plant`` (a :class:`vsvision.plant.Plant`).
 
     A safe stop (L̂ rank-deficient or more ill-conditioned than ``controller.max_condition``,
     a joint position limit) ends the run early with ``status = "stopped"``; Ctrl-C ends it with
     ``"interrupted"``. Either way the log holds every step done.
     """
-    from tqdm import tqdm
-
     cfg = setup.cfg
     tm, c = cfg.timing, cfg.controller
     dt = tm.frame_period_s
@@ -130,7 +129,7 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: bool = Tru
     window = max(100, 16 * (d_steps + 1))           # the trailing steps checked when watching
     wall0 = time.perf_counter()
     k = 0
-    bar = tqdm(total=n, unit="step", disable=None if progress else True, leave=False)
+    bar = progress_bar(n, label or setup.cfg.name, "step", progress)
     try:
         times = plan.t.tolist()
         for k in range(n):

@@ -123,8 +123,8 @@ def make_plant(setup: Setup, renderer: str, rng: np.random.Generator):
     return plant
 
 
-def run_on_plant(setup: Setup, renderer: str, seed: int, plan=None, progress: bool = False,
-                 keep_images: bool = False, fast_path: bool = True):
+def run_on_plant(setup: Setup, renderer: str, seed: int, plan=None, progress=False,
+                 keep_images: bool = False, fast_path: bool = True, label: str = ""):
     """Make the plant ``renderer`` of ``setup`` seeded by ``seed`` (:func:`make_plant`), run
     the closed loop on it (:func:`vsvision.servo.loop.run_loop`, ``plan`` and ``fast_path`` as
     there) and
@@ -135,7 +135,7 @@ def run_on_plant(setup: Setup, renderer: str, seed: int, plan=None, progress: bo
     plant = make_plant(setup, renderer, np.random.default_rng(seed))
     try:
         log = run_loop(setup, plant, plan, progress=progress, keep_images=keep_images,
-                       fast_path=fast_path)
+                       fast_path=fast_path, label=label)
     finally:
         plant.close()
     return log, plant

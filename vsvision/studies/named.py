@@ -27,7 +27,7 @@ STUDIES = {
 
 def run_named(name: str, out_dir: str | Path, quick: bool = False, executor: str = "batch",
               workers: int | None = None, dask_address: str | None = None,
-              renderer: str = "analytic", progress: bool = True, force: bool = False) -> Path:
+              renderer: str = "analytic", progress=True, force: bool = False) -> Path:
     """Run study ``name`` into ``out_dir``; returns the summary's path. ``force``: rerun the
     rows of ``results.csv`` made with other settings instead of refusing them."""
     from ..errors import ConfigError

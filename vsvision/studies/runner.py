@@ -267,7 +267,7 @@ def _iter_results(specs: list[RunSpec], executor: str, workers: int | None,
 
 def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "processes",
               workers: int | None = None, dask_address: str | None = None,
-              progress: bool = True, on_row: Callable[[dict], None] | None = None,
+              progress=True, on_row: Callable[[dict], None] | None = None,
               force: bool = False) -> list[dict]:
     """Run every spec not yet in ``out_dir/results.csv``; returns all rows in spec order.
 
@@ -278,7 +278,7 @@ def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "proces
     runs this study does not have are refused (:class:`~vsvision.errors.ConfigError`) unless
     ``force``, which reruns them (and drops the rows of runs not in ``specs``).
     """
-    from tqdm import tqdm
+    from ..progress import progress_bar
 
     ids = [s.id for s in specs]
     if len(set(ids)) != len(ids):
@@ -307,8 +307,8 @@ def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "proces
     def rows_sorted() -> list[dict]:
         return sorted(done.values(), key=lambda r: order.get(str(r["id"]), len(order)))
 
-    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="run",
-               disable=None if progress else True, leave=False)
+    bar = progress_bar(len(specs), f"study {out.name}", "run", progress,
+                       initial=len(specs) - len(todo))
     try:
         for row in _iter_results(todo, executor, workers, dask_address):
             row["fingerprint"] = prints[str(row["id"])]

@@ -165,7 +165,7 @@ def named_field(source: str, index: int) -> tuple[int, str | None]:
 def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
             field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto", face: str = "front",
             overlay_dir: str | os.PathLike | None = None, detector: DetectorParams | None = None,
-            progress: bool = True,
+            progress=True,
             on_result: Callable[[FieldResult], None] | None = None) -> int:
     """Run the pipeline over recorded images and write the blob table.
 
@@ -193,14 +193,14 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
     InputError
         At the first bad input; the CSV then holds every image before it.
     """
-    from tqdm import tqdm
+    from ..progress import progress_bar
 
     pipe = VisionPipeline(field_cam, cube, field, face, detector)
     rows: list[tuple] = []
     n_done = 0
     total = count_images(list(inputs))
-    bar = tqdm(total=total, unit="img", disable=None if progress and (total or 0) >= 50
-               else True, leave=False)
+    bar = progress_bar(total, "extract", "img",
+                       progress if progress == "always" or (total or 0) >= 50 else False)
     ov = Path(overlay_dir) if overlay_dir is not None else None
     try:
         for k, (source, img) in enumerate(iter_images(list(inputs))):
