@@ -63,3 +63,29 @@ def test_cli_simulate_and_errors(tmp_path):
     r = run("--perturb", "2", "--out", str(tmp_path / "pert"))
     assert r.returncode == 0 and (tmp_path / "pert" / "coarse_001.toml").exists()
     assert np.isfinite(load_camera(tmp_path / "pert" / "coarse_000.toml").fx)
+
+
+def test_small_simulated_calibrations_work_or_say_why(tmp_path):
+    """--simulate 10 (once: 0 views of 0 images) calibrates; the tour is always rendered finely
+    enough for the labels to be tracked. Four views are too few for a hand-eye transform: one
+    line saying so, the camera file kept."""
+    import subprocess
+    import sys
+
+    from vsvision.files.camera import load_camera
+
+    out = tmp_path / "c10.toml"
+    r = subprocess.run([sys.executable, "-m", "vsvision", "calibrate", "--simulate", "10",
+                        "--seed", "1", "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    truth = load_camera(tmp_path / "c10_views" / "truth_camera.toml")
+    got = load_camera(out)
+    assert abs(got.fx / truth.fx - 1) < 0.005 and abs(got.u0 - truth.u0) < 1.0
+    assert "hand-eye vs truth" in r.stdout
+    mm = float(r.stdout.split("hand-eye vs truth:")[1].split("mm")[0])
+    assert mm < 5.0
+    out4 = tmp_path / "c4.toml"
+    r = subprocess.run([sys.executable, "-m", "vsvision", "calibrate", "--simulate", "4",
+                        "--seed", "1", "--out", str(out4)], capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "6 or more views" in r.stderr and out4.exists()

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..calib.handeye import estimate_hand_eye, hand_eye_error
-from ..calib.intrinsics import IntrinsicsResult, View, calibrate_intrinsics
+from ..calib.handeye import estimate_hand_eye, hand_eye_error, hand_eye_residual
+from ..calib.intrinsics import IntrinsicsResult, View, calibrate_intrinsics, usable_view
 from ..calib.perturb import perturbed_camera
 from ..camera import CameraIntrinsics
 from ..errors import ConfigError, InputError
@@ -140,20 +140,21 @@ def calibrate(inputs: list[str], out: str | os.PathLike, poses: str | os.PathLik
     """
     src = ", ".join(str(i) for i in inputs)
 
-    def pick(views: list[View]) -> list[View]:
-        usable = [v for v in views if len(v.ids) >= 4]
-        if max_views is not None and len(usable) > max_views:
-            idx = np.unique(np.linspace(0, len(usable) - 1, max_views).round().astype(int))
+    def pick(views: list[View], limit: int | None) -> list[View]:
+        usable = [v for v in views if usable_view(v, cube) is not None]    # as OpenCV can use
+        if limit is not None and len(usable) > limit:
+            idx = np.unique(np.linspace(0, len(usable) - 1, limit).round().astype(int))
             usable = [usable[i] for i in idx]
         return usable
 
     # Two passes: labels with the guess (cold starts loosely checked, the intrinsics being
-    # uncertain), a calibration without the views that fit badly; then labels again with that
-    # calibration (strictly checked), and the final calibration.
+    # uncertain), a calibration from every usable view without those that fit badly (a few
+    # views spread over a tour cannot correct a coarse guess); then labels again with that
+    # calibration (strictly checked), and the final calibration from at most max_views.
     views, size = views_from_images(inputs, guess, cube, field, face, cold_start_tol_px=15.0)
-    first = robust_intrinsics(pick(views), cube, size, distortion, src)
+    first = robust_intrinsics(pick(views, None), cube, size, distortion, src)
     views, size = views_from_images(inputs, first.camera, cube, field, face)
-    res = robust_intrinsics(pick(views), cube, size, distortion, src)
+    res = robust_intrinsics(pick(views, max_views), cube, size, distortion, src)
     if res.rms_px > 1.0:
         raise InputError(f"{src}: reprojection RMS {res.rms_px:.2f} px after calibration: the "
                          f"LEDs are mislabelled or the views do not show the cube model")
@@ -168,12 +169,38 @@ def calibrate(inputs: list[str], out: str | os.PathLike, poses: str | os.PathLik
         if missing:
             raise InputError(f"{poses}: no robot pose for frame(s) "
                              f"{', '.join(map(str, missing[:5]))}: poses and images do not match")
-        eff = estimate_hand_eye(np.stack([robot[int(f)] for f in res.frames]),
-                                res.cam_from_cube, source=str(poses))
+        if len(res.frames) < MIN_HAND_EYE_VIEWS:
+            raise InputError(f"{poses}: the hand-eye transform needs {MIN_HAND_EYE_VIEWS} or "
+                             f"more views, the calibration kept {len(res.frames)} (the camera "
+                             f"file is written; give more views, e.g. --views "
+                             f"{MIN_HAND_EYE_VIEWS})")
+        world_from_eff = np.stack([robot[int(f)] for f in res.frames])
+        eff = estimate_hand_eye(world_from_eff, res.cam_from_cube, source=str(poses))
+        t_mm, r_deg = hand_eye_residual(world_from_eff, res.cam_from_cube, eff)
+        if not np.isfinite(eff).all():
+            raise InputError(f"{poses}: the hand-eye transform is undetermined by these "
+                             f"{len(res.frames)} views (their rotations too few or too alike)")
+        if not (t_mm <= MAX_HAND_EYE_RESIDUAL_MM and r_deg <= MAX_HAND_EYE_RESIDUAL_DEG):
+            raise InputError(f"{poses}: the views disagree with the robot poses by {t_mm:.1f} mm "
+                             f"and {r_deg:.2f}° RMS after the hand-eye fit (more than "
+                             f"{MAX_HAND_EYE_RESIDUAL_MM:g} mm or {MAX_HAND_EYE_RESIDUAL_DEG:g}°): "
+                             f"mislabelled LEDs, or poses that do not belong to the images")
         he = Path(hand_eye_out) if hand_eye_out else Path(out).with_name(
             Path(out).stem + "_hand_eye.toml")
         save_hand_eye(eff, he, provenance={"source": str(poses), "views": len(res.frames)})
     return CalibrationReport(res, eff, *(truth if truth else (None, None)))
+
+
+#: The largest disagreement of the views with the robot poses a calibration accepts: RMS
+#: spread of the target's pose in the world after the hand-eye fit.
+MAX_HAND_EYE_RESIDUAL_MM = 5.0
+#: The fewest views a hand-eye transform is estimated from: with fewer, views fit a wrong
+#: transform as well as the right one (4 simulated views: 0.4 m off with a small residual).
+MIN_HAND_EYE_VIEWS = 6
+MAX_HAND_EYE_RESIDUAL_DEG = 0.5
+#: The fewest fields a simulated tour is rendered with: sampled more coarsely, consecutive
+#: fields are too far apart for the labels to be tracked from one to the next.
+MIN_TOUR_FIELDS = 160
 
 
 def simulated_orbit(cube: LedCube, n: int) -> np.ndarray:
@@ -195,7 +222,8 @@ def simulated_orbit(cube: LedCube, n: int) -> np.ndarray:
 def simulate_views(out_dir: str | os.PathLike, n_views: int, seed: int = 0,
                    experiment: str = "helix", frames_per_view: int = 8
                    ) -> tuple[CameraIntrinsics, np.ndarray, int]:
-    """Render a smooth tour of ``n_views · frames_per_view`` even fields with a camera whose
+    """Render a smooth tour of ``n_views · frames_per_view`` (at least :data:`MIN_TOUR_FIELDS`)
+    even fields with a camera whose
     intrinsics are drawn from ``seed`` (fx, fy with sd 2 %, u0, v0 with sd 4 px around
     ``calibration/camera.toml``), writing ``fNNNNNN_even.png``, ``poses.csv``, and the truth
     (``truth_camera.toml``, ``truth_hand_eye.toml``).
@@ -218,7 +246,7 @@ def simulate_views(out_dir: str | os.PathLike, n_views: int, seed: int = 0,
     setup = replace(setup, camera=true_cam)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    n = n_views * frames_per_view
+    n = max(n_views * frames_per_view, MIN_TOUR_FIELDS)
     world = setup.make_world(rng)
     rows = []
     try:

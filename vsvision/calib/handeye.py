@@ -40,10 +40,23 @@ def estimate_hand_eye(world_from_effector: np.ndarray, cam_from_target: np.ndarr
     return make_pose(r, np.asarray(t).ravel())
 
 
+def hand_eye_residual(world_from_effector: np.ndarray, cam_from_target: np.ndarray,
+                      effector_from_cam: np.ndarray) -> tuple[float, float]:
+    """How much the views disagree with a hand-eye transform: the (static) target's pose in
+    the world, ``world_from_effector · effector_from_cam · cam_from_target`` (V, 4, 4), is one
+    pose when they agree; its RMS spread about its first view, translation (mm) and rotation
+    (deg)."""
+    w = np.asarray(world_from_effector) @ effector_from_cam @ np.asarray(cam_from_target)
+    d = invert_pose(w[0]) @ w
+    t = np.linalg.norm(d[:, :3, 3], axis=1) * 1e3
+    r = np.degrees(rotation_angle(d[:, :3, :3]))
+    return float(np.sqrt(np.mean(t ** 2))), float(np.sqrt(np.mean(r ** 2)))
+
+
 def hand_eye_error(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     """Translation (mm) and rotation (deg) difference between two ``effector_from_cam``."""
     d = invert_pose(truth) @ estimate
     return float(np.linalg.norm(d[:3, 3]) * 1e3), float(np.degrees(rotation_angle(d[:3, :3])))
 
 
-__all__ = ["estimate_hand_eye", "hand_eye_error"]
+__all__ = ["estimate_hand_eye", "hand_eye_error", "hand_eye_residual"]

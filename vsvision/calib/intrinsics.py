@@ -95,7 +95,7 @@ def initial_guess(cube: LedCube, views: list[View], size: tuple[int, int]) -> np
     return np.array([[w, 0, (w - 1) / 2], [0, w, (h - 1) / 2], [0, 0, 1.0]])
 
 
-def _usable(view: View, cube: LedCube) -> View | None:
+def usable_view(view: View, cube: LedCube) -> View | None:
     """The view as OpenCV can use it: 6 or more LEDs, or 4 coplanar ones (a 5-LED view keeps
     the 4 of one side: OpenCV's first pose of a non-planar view needs 6 points)."""
     if len(view.ids) != len(view.uv) or not np.isfinite(view.uv).all() or \
@@ -111,12 +111,12 @@ def _usable(view: View, cube: LedCube) -> View | None:
 
 
 def check_views(views: list[View], source: str, cube: LedCube | None = None) -> list[View]:
-    """The usable views (see :func:`_usable`); an :class:`InputError` if fewer than 3 remain or
+    """The usable views (see :func:`usable_view`); an :class:`InputError` if fewer than 3 remain or
     they are degenerate (all from one pose)."""
     from ..files.target import load_cube
 
     cube = cube or load_cube()
-    ok = [u for u in (_usable(v, cube) for v in views) if u is not None]
+    ok = [u for u in (usable_view(v, cube) for v in views) if u is not None]
     if len(ok) < MIN_VIEWS:
         raise InputError(f"{source}: {len(ok)} views with 4 coplanar or 6 labelled LEDs, "
                          f"{MIN_VIEWS} needed (of {len(views)} images)")
