@@ -1,4 +1,5 @@
-"""``--video``: the camera view of a run with measured (green) and reference (red) features.
+"""``--video``: the camera view of a run with measured (green circles) and reference (red
+crosses) features — only the features the law used at that step (a weight above zero).
 
 Each field is shown at frame aspect (lines doubled). Written as MP4 (OpenCV's ``mp4v``) to a
 temporary file renamed into place; where OpenCV cannot encode MP4, an animated GIF (Pillow).
@@ -13,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..io import publish
 from ..vision.synthetic import draw_spots
 
 
@@ -29,9 +31,9 @@ def video_frames(log, size_px: tuple[int, int], led_radius_px: float = 3.0):
         if g.dtype != np.uint8:
             g = np.clip(g / max(float(g.max()), 1.0) * 255, 0, 255).astype(np.uint8)
         bgr = cv2.cvtColor(np.repeat(g, 2, axis=0), cv2.COLOR_GRAY2BGR)
-        for i in range(8):
+        for i in range(log.s_ref.shape[1]):
             r = log.s_ref[k, i]
-            if np.isfinite(r).all():
+            if log.weights[k, i] > 0 and np.isfinite(r).all():
                 c = (int(round(r[0])), int(round(2 * r[1])))
                 cv2.drawMarker(bgr, c, (0, 0, 255), cv2.MARKER_CROSS, 9, 1)
             m = log.s[k, i]
@@ -61,7 +63,7 @@ def write_video(log, out_dir: str | Path, size_px: tuple[int, int], fps: float) 
             writer.release()
             if os.path.getsize(tmp) > 0:
                 dest = out / "video.mp4"
-                os.replace(tmp, dest)
+                publish(tmp, dest)
                 return dest
         from PIL import Image
 
@@ -71,7 +73,7 @@ def write_video(log, out_dir: str | Path, size_px: tuple[int, int], fps: float) 
         with open(tmp, "wb") as fh:
             imgs[0].save(fh, format="GIF", save_all=True, append_images=imgs[1:],
                          duration=int(1000 / fps), loop=0)
-        os.replace(tmp, gif)
+        publish(tmp, gif)
         return gif
     finally:
         writer.release()

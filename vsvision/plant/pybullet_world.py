@@ -329,9 +329,13 @@ class PyBulletWorld:
 
     def render_field(self, parity: str = "even",
                      world_from_cam: np.ndarray | None = None,
-                     hidden: np.ndarray | None = None) -> np.ndarray:
+                     hidden: np.ndarray | None = None, full: bool = False,
+                     noise: NoiseSource | None = None) -> np.ndarray:
         """Render the field ``parity`` exposed at the camera's current pose (mid-exposure);
         LEDs where ``hidden`` (8,) bool is True are not drawn (a fault: off or occluded).
+        ``full``: at full fidelity even in fast mode; ``noise``: the sensor noise's source
+        instead of the world's own (an extra render that must not shift the world's noise
+        stream, e.g. a video frame).
 
         Returns
         -------
@@ -357,7 +361,7 @@ class PyBulletWorld:
         img = np.zeros(cam.shape, np.float32)
         depth = np.full(cam.shape, FAR_M, np.float32)
         view = view_matrix(pose)
-        if not self.fast:
+        if full or not self.fast:
             # Full fidelity: every pixel of the scene, rendered over the cube's image only.
             roi = self._cube_region(cam, cam_from_cube)
             if roi is not None:
@@ -378,7 +382,7 @@ class PyBulletWorld:
                     continue
                 self._render_region(cam, view, (x0, y0, x1 - x0, y1 - y0), img, depth)
         composite_leds(img, cam, centres, self.cube.led_radius_m, self.sensor, depth)
-        return finish(img, self.sensor, self.noise)
+        return finish(img, self.sensor, self.noise if noise is None else noise)
 
 
 __all__ = ["PyBulletWorld", "projection_matrix", "view_matrix"]

@@ -22,11 +22,20 @@ class RenderedPlant:
     ----------
     world : :class:`vsvision.plant.pybullet_world.PyBulletWorld`.
     pipeline : :class:`vsvision.vision.pipeline.VisionPipeline` (one labeller per field).
-    last_image : the last field rendered, (H, W).
+    last_image : the last field rendered, (H, W) — with ``full_images``, the field rendered
+        again at full fidelity (for a video: fast mode shows the scene around the LEDs only),
+        its noise from a generator of its own so that the measured fields do not change.
     """
 
-    def __init__(self, world, pipeline: VisionPipeline) -> None:
+    def __init__(self, world, pipeline: VisionPipeline, full_images: bool = False) -> None:
         self.world, self.pipeline = world, pipeline
+        self.full_images = full_images and world.fast
+        self._image_noise = None
+        if self.full_images:
+            from ..plant.sensor import NoiseSource
+
+            self._image_noise = NoiseSource(world.field_cams["even"].shape,
+                                            world.rng.spawn(1)[0], world.sensor.noise_pool)
         self.last_image: np.ndarray | None = None
         self.extra_delay_s = 0.0          # delivered on time
         self.frozen = False
@@ -61,7 +70,9 @@ class RenderedPlant:
             img = self.world.render_field(parity)
         else:
             img = self._faulty_field(parity, faults)
-        self.last_image = img
+        self.last_image = img if not self.full_images else self.world.render_field(
+            parity, hidden=None if faults is None else faults.hidden, full=True,
+            noise=self._image_noise)
         res = self.pipeline.process(img, self._frame, source="rendered field", field=parity)
         self._frame += 1
         return res.led_uv()
@@ -95,19 +106,21 @@ class RenderedPlant:
         return img
 
 
-def make_plant(setup: Setup, renderer: str, rng: np.random.Generator):
+def make_plant(setup: Setup, renderer: str, rng: np.random.Generator,
+               full_images: bool = False):
     """The plant ``renderer`` (``pybullet`` or ``analytic``) of an experiment, wrapped in
     :class:`vsvision.plant.faults.FaultyPlant` when its ``[faults]`` inject any (their
     generator is drawn from ``rng``), then in
     :class:`vsvision.plant.measurement.MeasurementNoise` when ``[measurement]`` adds noise
-    (its generator: :func:`vsvision.plant.measurement.measurement_rng`)."""
+    (its generator: :func:`vsvision.plant.measurement.measurement_rng`). ``full_images``:
+    the rendered plant keeps full-fidelity images (:class:`RenderedPlant`)."""
     if renderer == "analytic":
         plant = setup.make_analytic(rng)
     elif renderer == "pybullet":
         world = setup.make_world(rng)
         pipeline = VisionPipeline(setup.camera, setup.cube, field=setup.cfg.timing.field,
                                   face=setup.cfg.start.face)
-        plant = RenderedPlant(world, pipeline)
+        plant = RenderedPlant(world, pipeline, full_images)
     else:
         raise ConfigError(f"unknown renderer {renderer!r} (choose {' or '.join(RENDERERS)})")
     faults = setup.cfg.faults
@@ -132,7 +145,7 @@ def run_on_plant(setup: Setup, renderer: str, seed: int, plan=None, progress=Fal
     and the (closed) plant."""
     from .loop import run_loop
 
-    plant = make_plant(setup, renderer, np.random.default_rng(seed))
+    plant = make_plant(setup, renderer, np.random.default_rng(seed), full_images=keep_images)
     try:
         log = run_loop(setup, plant, plan, progress=progress, keep_images=keep_images,
                        fast_path=fast_path, label=label)
