@@ -42,7 +42,8 @@ def test_run_on_plant_closes_the_world_also_when_the_loop_fails(monkeypatch):
     assert log.n == 11 and plant.world.cid is None
     made = []
     real_make = plants.make_plant
-    monkeypatch.setattr(plants, "make_plant", lambda *a: made.append(real_make(*a)) or made[-1])
+    monkeypatch.setattr(plants, "make_plant",
+                        lambda *a, **k: made.append(real_make(*a, **k)) or made[-1])
 
     def interrupted(setup, plant, *a, **k):
         raise KeyboardInterrupt

@@ -86,7 +86,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     sets.setdefault("sensor.fast", bool(args.fast))
     cfg, path = load_experiment(args.experiment, sets)
     n = render_sequence(build_setup(cfg, path), args.out, args.frames, args.interlaced,
-                        args.seed, progress=_progress(args))
+                        args.seed, progress=_progress(args), overwrite=args.overwrite)
     _say(args, f"{n} frames -> {args.out}")
     return EXIT_OK
 
@@ -127,7 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for key, value in parse_sets(args.fault).items():
         sets[f"faults.{key}"] = value
     res = run_experiment(args.experiment, args.out, args.renderer, args.seed, sets,
-                         video=args.video, progress=_progress(args))
+                         video=args.video, progress=_progress(args), overwrite=args.overwrite)
     from .paper import fmt
 
     m = res.metrics
@@ -143,7 +143,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from .app.reproduce import headline, reproduce
 
     report = reproduce(args.out, renderer=args.renderer, seed=args.seed,
-                       progress=_progress(args))
+                       progress=_progress(args), overwrite=args.overwrite)
     if not args.quiet:
         print(headline(report))
     _say(args, f"reproduction -> {report}")
@@ -277,6 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a setting, e.g. --set sensor.read_noise=2.0 (repeatable)")
     r.add_argument("--unset", action="append", metavar="KEY",
                    help="remove a setting of the file (its default applies; repeatable)")
+    r.add_argument("--overwrite", action="store_true",
+                   help="write into OUT even if it holds files vsvision did not write")
     r.set_defaults(func=cmd_render)
 
     x = command("run", help="run a closed-loop experiment: log, metrics, figures, report")
@@ -297,12 +299,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="inject a fault (repeatable): dropout=0.2, spurious=2, drop_frames=0.1, "
                         "jitter_s=0.04, occlusion=[[0,2.0,3.0]], freeze=[3.0,3.5], "
                         "noise_burst=[2.0,4.0,10.0]")
+    x.add_argument("--overwrite", action="store_true",
+                   help="write into OUT even if it holds files vsvision did not write")
     x.set_defaults(func=cmd_run)
 
     q = command("reproduce", help="the paper's two experiments, figures and tables")
     q.add_argument("--out", default="results", metavar="DIR", help="folder (default: results)")
     q.add_argument("--renderer", default="pybullet", choices=["pybullet", "analytic"])
     q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--overwrite", action="store_true",
+                   help="write into OUT even if it holds files vsvision did not write")
     q.set_defaults(func=cmd_reproduce)
 
     c = command("calibrate", help="intrinsics (and hand-eye) from LED images at known "

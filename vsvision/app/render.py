@@ -19,6 +19,7 @@ import numpy as np
 from ..errors import InputError
 from ..geometry import pose_to_xyzquat
 from ..io import write_bytes_atomic, write_csv_atomic
+from ..outdir import claim_folder, release_folder
 from ..servo.setup import Setup
 from ..vision.fields import interleave
 
@@ -45,8 +46,10 @@ def advance(world, motion, t0: float, dt: float) -> None:
 
 
 def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | None = None,
-                    interlaced: bool = False, seed: int = 0, progress=True) -> int:
-    """Render ``n_frames`` frames (default: the experiment's duration) into ``out_dir``.
+                    interlaced: bool = False, seed: int = 0, progress=True,
+                    overwrite: bool = False) -> int:
+    """Render ``n_frames`` frames (default: the experiment's duration) into ``out_dir`` (the
+    command's own folder: a rerun replaces it; other files there need ``overwrite``).
 
     Returns
     -------
@@ -55,11 +58,12 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
     from ..progress import progress_bar
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     tm = setup.cfg.timing
     n = setup.n_frames() if n_frames is None else int(n_frames)
     if n < 1:
         raise InputError(f"--frames must be at least 1, got {n}")
+    listed = claim_folder(out, overwrite)
+    written: list[str] = ["truth.csv", "poses.csv"]
     world = setup.make_world(np.random.default_rng(seed))
     truth: list[tuple] = []
     poses: list[tuple] = []
@@ -86,8 +90,10 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
                               *(f"{v:.9f}" for v in cam)))
                 if not interlaced:
                     write_png(out / f"f{k:06d}_{parity}.png", img)
+                    written.append(f"f{k:06d}_{parity}.png")
             if interlaced:
                 write_png(out / f"f{k:06d}.png", interleave(fields["even"], fields["odd"]))
+                written.append(f"f{k:06d}.png")
             advance(world, setup.motion, t_k + tm.field_offset_s,
                     tm.frame_period_s - tm.field_offset_s)
             done = k + 1
@@ -96,4 +102,5 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
         world.close()
         write_csv_atomic(out / "truth.csv", TRUTH_COLUMNS, truth)
         write_csv_atomic(out / "poses.csv", POSE_COLUMNS, poses)
+        release_folder(out, written, listed)
     return done

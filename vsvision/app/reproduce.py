@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..io import write_text_atomic
+from ..outdir import claim_folder, release_folder
 from ..paper import PAPER_DESIRED, PAPER_EDGE_PATH_MM, PAPER_TABLE1, PAPER_VY_VX, fmt
 
 #: The paper's Table 1 (helix): mean absolute velocity errors, mm/s and deg/s.
@@ -95,17 +96,18 @@ def headline(report: Path) -> str:
 
 
 def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed: int = 0,
-              progress=True, variants: tuple[Variant, ...] = VARIANTS) -> Path:
+              progress=True, variants: tuple[Variant, ...] = VARIANTS,
+              overwrite: bool = False) -> Path:
     """Run every variant into ``out_dir`` and write ``out_dir/README.md``; returns its path."""
     from .run import run_experiment
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    listed = claim_folder(out, overwrite)
     results = {}
     for i, v in enumerate(variants):
         res = run_experiment(v.experiment, out / v.name, renderer, seed, dict(v.overrides),
                              figures=v.figures, progress=progress,
-                             label=f"{v.name} {i + 1}/{len(variants)}")
+                             label=f"{v.name} {i + 1}/{len(variants)}", overwrite=overwrite)
         results[v.name] = res
     path = out / "README.md"
     write_text_atomic(path, reproduction_report(results, variants, renderer, seed))
@@ -113,6 +115,7 @@ def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed:
 
     summary = {name: finite_json(r.metrics.to_dict()) for name, r in results.items()}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
+    release_folder(out, ["README.md", "summary.json", *(v.name for v in variants)], listed)
     return path
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from .._version import __version__
 from ..files.experiment import ExperimentConfig, load_experiment
 from ..io import save_npz_atomic, write_text_atomic, write_toml_atomic
+from ..outdir import claim_folder, release_folder
 from ..paper import PAPER_TABLE1, fmt
 from ..servo.log import RunLog
 from ..servo.metrics import RunMetrics, run_metrics
@@ -65,13 +66,19 @@ def used_config(cfg: ExperimentConfig, renderer: str, seed: int, source: Path) -
 
 def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybullet",
                    seed: int = 0, overrides: dict | None = None, video: bool = False,
-                   figures: bool = True, progress=True, label: str = "") -> RunResult:
+                   figures: bool = True, progress=True, label: str = "",
+                   overwrite: bool = False) -> RunResult:
     """Load, run and write one experiment (see the module docstring).
+
+    ``out_dir`` is the run's own: a rerun into it replaces its files and removes those it
+    wrote before but not now; a folder holding other files is refused unless ``overwrite``
+    (:mod:`vsvision.outdir`).
 
     Raises
     ------
     ConfigError
-        The experiment file, a setting or an override is invalid (nothing is written).
+        The experiment file, a setting or an override is invalid, or ``out_dir`` is not this
+        command's to write (nothing is written).
     """
     from ..errors import ConfigError
     from ..servo.plants import run_on_plant
@@ -88,12 +95,13 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
     # the plan needs the first field when the reference is anchored on it (run_loop builds it)
     plan = make_plan(setup) if cfg.controller.reference_anchor == "model" else None
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    listed = claim_folder(out, overwrite)
     worker = FigureWorker() if figures else None     # imports matplotlib during the loop
     try:
         log, _ = run_on_plant(setup, renderer, seed, plan, progress, keep_images=video,
                               label=label)
         files = write_outputs(setup, log, out, renderer, seed, video, figures, worker)
+        release_folder(out, files, listed)
     finally:
         if worker is not None:
             worker.close()
