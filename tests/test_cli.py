@@ -35,7 +35,7 @@ def test_bad_input_is_one_line_exit_2(tmp_path):
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
     assert "s.npy#0: image size 100x100" in r.stderr
-    assert (tmp_path / "x.csv").read_text().startswith("frame,field,led_id")
+    assert (tmp_path / "x.csv").read_text().startswith("frame,field,t_s,led_id")
     r = run("extract", str(tmp_path / "none"), "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 2 and "no such file" in r.stderr
     (tmp_path / "cam.toml").write_text("fx = 0.0\nfy = 1.0\nu0 = 1.0\nv0 = 1.0\n"

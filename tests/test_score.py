@@ -48,12 +48,43 @@ def test_score_bad_files(tmp_path):
 
 def test_score_counts_only_the_fields_extracted(tmp_path):
     """An extraction of the even fields is scored against the even fields; an empty one
-    against every field (all missed)."""
+    matches nothing: an error, not a score of NaN."""
     odd = "".join(line.replace(",even,", ",odd,") + "\n" for line in TRUTH.splitlines()[1:])
     (tmp_path / "t.csv").write_text(TRUTH + odd)
     (tmp_path / "e.csv").write_text(EXTRACTED)
     sc = score_files(tmp_path / "e.csv", tmp_path / "t.csv")
     assert (sc.n_truth, sc.missed, sc.spurious) == (4, 1, 1)
     (tmp_path / "none.csv").write_text(EXTRACTED.splitlines()[0] + "\n")
-    sc = score_files(tmp_path / "none.csv", tmp_path / "t.csv")
-    assert (sc.n_truth, sc.missed, sc.n_matched) == (8, 8, 0)
+    with pytest.raises(InputError, match="nothing matched: none of the 8 visible LEDs"):
+        score_files(tmp_path / "none.csv", tmp_path / "t.csv")
+
+
+def test_frame_extractions_are_scored_and_empty_scores_are_errors(tmp_path):
+    """--field frame extractions are scored in the frame's grid (between the two fields'
+    images); a score that matches nothing is an error, not NaN with exit 0."""
+    import subprocess
+    import sys
+
+    def cli(*a):
+        return subprocess.run([sys.executable, "-m", "vsvision", *a], capture_output=True,
+                              text=True)
+
+    seq = tmp_path / "seq"
+    assert cli("render", "helix", "--out", str(seq), "--frames", "3", "--interlaced",
+               "-q").returncode == 0
+    assert cli("extract", str(seq), "--field", "frame", "--out", str(tmp_path / "x.csv"),
+               "-q").returncode == 0
+    header = (tmp_path / "x.csv").read_text().splitlines()[0]
+    assert header == "frame,field,t_s,led_id,u_px,v_px,area_px,peak,quality"
+    r = cli("score", str(tmp_path / "x.csv"), str(seq / "truth.csv"), "--json",
+            str(tmp_path / "s.json"))
+    assert r.returncode == 0, r.stderr
+    import json
+
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["n_truth"] == 12 and s["n_matched"] >= 11 and s["rms_px"] < 0.1
+    other = tmp_path / "other"
+    assert cli("render", "helix", "--out", str(other), "--frames", "3", "--interlaced", "-q",
+               "--set", "start.offset_m=[0.1,0.05]").returncode == 0
+    r = cli("score", str(tmp_path / "x.csv"), str(other / "truth.csv"))
+    assert r.returncode == 2 and "nothing matched" in r.stderr

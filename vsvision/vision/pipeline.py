@@ -26,7 +26,19 @@ from .fields import select_field
 from .label import LedLabeller
 from .readers import count_images, iter_images
 
-CSV_COLUMNS = ("frame", "field", "led_id", "u_px", "v_px", "area_px", "peak", "quality")
+CSV_COLUMNS = ("frame", "field", "t_s", "led_id", "u_px", "v_px", "area_px", "peak",
+               "quality")
+#: The nominal timing of recorded fields without timestamps: a frame every 40 ms, the odd
+#: field 20 ms after the even one (``t_s`` = mid-exposure).
+FRAME_PERIOD_S = 0.04
+FIELD_OFFSET_S = 0.02
+
+
+def field_time_s(frame: int, field: str, frame_period_s: float = FRAME_PERIOD_S,
+                 field_offset_s: float = FIELD_OFFSET_S) -> float:
+    """A field's timestamp, s: ``frame · frame_period_s``, plus ``field_offset_s`` for an odd
+    field (as ``vsvision render`` exposes them)."""
+    return frame * frame_period_s + (field_offset_s if field == "odd" else 0.0)
 
 
 @dataclass
@@ -118,15 +130,17 @@ def usable_blobs(blobs: Blobs, predicted: np.ndarray, gate_px: float) -> np.ndar
     return usable
 
 
-def result_rows(res: FieldResult) -> list[tuple]:
-    """CSV rows (see :data:`CSV_COLUMNS`) of one image's result: blobs, then missing LEDs."""
+def result_rows(res: FieldResult, t_s: float | None = None) -> list[tuple]:
+    """CSV rows (see :data:`CSV_COLUMNS`) of one image's result: blobs, then missing LEDs;
+    ``t_s`` its timestamp (default :func:`field_time_s` of its frame and field)."""
     b = res.blobs
+    t = f"{field_time_s(res.frame, res.field) if t_s is None else t_s:.6f}"
     # Python numbers format several times faster than numpy scalars
-    rows = [(res.frame, res.field, i, f"{u:.4f}", f"{v:.4f}", f"{a:g}", f"{p:g}",
+    rows = [(res.frame, res.field, t, i, f"{u:.4f}", f"{v:.4f}", f"{a:g}", f"{p:g}",
              QUALITY_NAMES[q]) for i, (u, v), a, p, q in zip(
                  res.ids.tolist(), b.uv.tolist(), b.area.tolist(), b.peak.tolist(),
                  b.quality.tolist(), strict=True)]
-    rows += [(res.frame, res.field, i, "", "", "", "", QUALITY_NAMES[MISSING])
+    rows += [(res.frame, res.field, t, i, "", "", "", "", QUALITY_NAMES[MISSING])
              for i in res.missing.tolist()]
     return rows
 
@@ -166,7 +180,8 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
             field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto", face: str = "front",
             overlay_dir: str | os.PathLike | None = None, detector: DetectorParams | None = None,
             progress=True,
-            on_result: Callable[[FieldResult], None] | None = None) -> int:
+            on_result: Callable[[FieldResult], None] | None = None,
+            frame_period_s: float = FRAME_PERIOD_S) -> int:
     """Run the pipeline over recorded images and write the blob table.
 
     Parameters
@@ -182,6 +197,8 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
     overlay_dir : if given, each measured field is written there as ``fNNNNNN_<field>.png``
         (NNNNNN its frame number) with centroids and ids drawn.
     progress : show a progress bar (on a terminal, for inputs of 50 images or more).
+    frame_period_s : the frames' period, s (``t_s`` = frame · period, odd fields half a period
+        later).
     on_result : called with each image's result.
 
     Returns
@@ -209,7 +226,8 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
                 bar.update(1)
                 continue
             res = pipe.process(img, frame, source, parity if field == "auto" else None)
-            rows.extend(result_rows(res))
+            rows.extend(result_rows(res, field_time_s(res.frame, res.field, frame_period_s,
+                                                      frame_period_s / 2)))
             if ov is not None:
                 ok, png = cv2.imencode(".png", draw_overlay(res.image, res))
                 if not ok:

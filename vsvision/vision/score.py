@@ -82,25 +82,39 @@ def score_files(extracted: str | os.PathLike, truth: str | os.PathLike,
 
     Only the fields the extraction measured count: an extraction of the even fields alone
     (``extract --field even``) is scored against the even fields of the truth; a frame or field
-    of those parities it has no row for counts its LEDs missed.
+    of those parities it has no row for counts its LEDs missed. An extraction of whole frames
+    (``--field frame``) is scored against the LEDs seen in both fields of a frame, at the
+    middle of their two images in the frame's grid. A truth with no visible LED in those
+    fields, or an extraction that matches none of them, is an
+    :class:`~vsvision.errors.InputError` (nothing to score).
 
     Parameters
     ----------
     extracted, truth : CSV paths.
     match_px : a blob within this distance of a visible LED image is taken to be it, px.
     """
-    from .pipeline import CSV_COLUMNS
-
     ep, tp = Path(extracted), Path(truth)
-    ext = _read(ep, CSV_COLUMNS)
+    ext = _read(ep, ("frame", "field", "led_id", "u_px", "v_px", "quality"))
     tru = _read(tp, TRUTH_COLUMNS)
     parities = {r["field"] for r in ext} or {r["field"] for r in tru}
     truth_by: dict[tuple, list[tuple[int, float, float]]] = {}
+    fields: dict[tuple, dict[str, tuple[float, float]]] = {}
     for r in tru:
-        if r["field"] in parities and _num(r, "visible", tp, int):
-            key = (_num(r, "frame", tp, int), r["field"])
-            truth_by.setdefault(key, []).append((_num(r, "led_id", tp, int),
-                                                 _num(r, "u_px", tp), _num(r, "v_px", tp)))
+        if not _num(r, "visible", tp, int):
+            continue
+        frame, led = _num(r, "frame", tp, int), _num(r, "led_id", tp, int)
+        uv = (_num(r, "u_px", tp), _num(r, "v_px", tp))
+        if r["field"] in parities:
+            truth_by.setdefault((frame, r["field"]), []).append((led, *uv))
+        fields.setdefault((frame, led), {})[r["field"]] = uv
+    if "frame" in parities:
+        # a whole interlaced frame: an LED's image is where its two fields' images meet, in
+        # the frame's grid (even field rows 2v, odd field rows 2v + 1)
+        for (frame, led), f in sorted(fields.items()):
+            if "even" in f and "odd" in f:
+                (ue, ve), (uo, vo) = f["even"], f["odd"]
+                truth_by.setdefault((frame, "frame"), []).append(
+                    (led, (ue + uo) / 2, ve + vo + 0.5))
     blobs_by: dict[tuple, list[tuple[int, float, float]]] = {}
     for r in ext:
         if r["quality"] == "missing":
@@ -134,6 +148,13 @@ def score_files(extracted: str | os.PathLike, truth: str | os.PathLike,
             if same:
                 j = same[0]
                 errs.append((b[j][1] - tu, b[j][2] - tv))
+    if n_truth == 0:
+        raise InputError(f"{ep}: nothing to score: {tp} has no visible LED in the "
+                         f"{'/'.join(sorted(parities))} fields the extraction measured")
+    if not errs:
+        raise InputError(f"{ep}: nothing matched: none of the {n_truth} visible LEDs of {tp} has "
+                         f"a blob of its id within {match_px:g} px (another sequence, or fields "
+                         f"of another parity?)")
     e = np.array(errs).reshape(-1, 2)
     dist = np.hypot(e[:, 0], e[:, 1])
     nan = float("nan")
