@@ -127,7 +127,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     for key, value in parse_sets(args.fault).items():
         sets[f"faults.{key}"] = value
     res = run_experiment(args.experiment, args.out, args.renderer, args.seed, sets,
-                         video=args.video, progress=_progress(args), overwrite=args.overwrite)
+                         video=args.video, progress=_progress(args), overwrite=args.overwrite,
+                         figure_format=args.figure_format)
     from .paper import fmt
 
     m = res.metrics
@@ -143,7 +144,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from .app.reproduce import headline, reproduce
 
     report = reproduce(args.out, renderer=args.renderer, seed=args.seed,
-                       progress=_progress(args), overwrite=args.overwrite)
+                       progress=_progress(args), overwrite=args.overwrite,
+                       figure_format=args.figure_format)
     if not args.quiet:
         print(headline(report))
     _say(args, f"reproduction -> {report}")
@@ -202,7 +204,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
     path = run_named(args.name, args.out, args.quick, executor, args.workers, args.dask,
-                     args.renderer, progress=_progress(args), force=args.force)
+                     args.renderer, progress=_progress(args), force=args.force,
+                     figure_format=args.figure_format)
     _say(args, f"{args.name} -> {path}")
     return EXIT_OK
 
@@ -295,6 +298,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="remove a setting of the file (its default applies), e.g. "
                         "--unset controller.gain_per_sample --set controller.gain_per_s=5.0")
     x.add_argument("--video", action="store_true", help="also write a video of the camera view")
+    x.add_argument("--figure-format", default="png", choices=["png", "svg", "pdf"],
+                   help="the figures' file format (default: png)")
     x.add_argument("--fault", action="append", metavar="NAME=VALUE",
                    help="inject a fault (repeatable): dropout=0.2, spurious=2, drop_frames=0.1, "
                         "jitter_s=0.04, occlusion=[[0,2.0,3.0]], freeze=[3.0,3.5], "
@@ -309,6 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--overwrite", action="store_true",
                    help="write into OUT even if it holds files vsvision did not write")
+    q.add_argument("--figure-format", default="png", choices=["png", "svg", "pdf"],
+                   help="the figures' file format (default: png)")
     q.set_defaults(func=cmd_reproduce)
 
     c = command("calibrate", help="intrinsics (and hand-eye) from LED images at known "
@@ -348,6 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("--force", action="store_true",
                    help="rerun the finished runs in OUT that were made with other settings "
                         "(another renderer, --quick, changed files) instead of refusing them")
+    y.add_argument("--figure-format", default="png", choices=["png", "svg", "pdf"],
+                   help="the plots' file format (default: png)")
     y.set_defaults(func=cmd_study)
 
     s = command("score", help="judge an extraction CSV against rendered ground truth")

@@ -97,7 +97,7 @@ def headline(report: Path) -> str:
 
 def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed: int = 0,
               progress=True, variants: tuple[Variant, ...] = VARIANTS,
-              overwrite: bool = False) -> Path:
+              overwrite: bool = False, figure_format: str = "png") -> Path:
     """Run every variant into ``out_dir`` and write ``out_dir/README.md``; returns its path."""
     from .run import run_experiment
 
@@ -107,7 +107,8 @@ def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed:
     for i, v in enumerate(variants):
         res = run_experiment(v.experiment, out / v.name, renderer, seed, dict(v.overrides),
                              figures=v.figures, progress=progress,
-                             label=f"{v.name} {i + 1}/{len(variants)}", overwrite=overwrite)
+                             label=f"{v.name} {i + 1}/{len(variants)}", overwrite=overwrite,
+                             figure_format=figure_format)
         results[v.name] = res
     path = out / "README.md"
     write_text_atomic(path, reproduction_report(results, variants, renderer, seed))
@@ -129,7 +130,8 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
         "generation*", "",
         f"vsvision {__version__}, renderer `{renderer}`, seed {seed}. Every run's folder holds "
         "its `log.npz`, `config.toml` (every setting used), `metrics.json` and `report.md`; the "
-        "four main runs also their figures (the paper's Fig. 4, 5, 7, 8).", "",
+        "four main runs also their figures (the helix's are the paper's Fig. 4 and 5, the "
+        "edge's Fig. 7 and 8).", "",
         "## Settings used, and why", "",
         "- 25 Hz loop, the even field of 512×256 px, 80 ms vision latency (two samples), the "
         "coarse calibration (fx +3 %, fy −2 %, u0 +5 px, v0 −3 px) for the "

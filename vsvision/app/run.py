@@ -26,7 +26,7 @@ from ..servo.log import RunLog
 from ..servo.metrics import RunMetrics, run_metrics
 from ..servo.plan import make_plan
 from ..servo.setup import build_setup
-from .figures import FIGURES, FigureWorker, write_figures
+from .figures import FIGURES, FigureWorker, figure_data, figure_title, write_figures
 
 
 @dataclass
@@ -67,7 +67,7 @@ def used_config(cfg: ExperimentConfig, renderer: str, seed: int, source: Path) -
 def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybullet",
                    seed: int = 0, overrides: dict | None = None, video: bool = False,
                    figures: bool = True, progress=True, label: str = "",
-                   overwrite: bool = False) -> RunResult:
+                   overwrite: bool = False, figure_format: str = "png") -> RunResult:
     """Load, run and write one experiment (see the module docstring).
 
     ``out_dir`` is the run's own: a rerun into it replaces its files and removes those it
@@ -100,7 +100,8 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
     try:
         log, _ = run_on_plant(setup, renderer, seed, plan, progress, keep_images=video,
                               label=label)
-        files = write_outputs(setup, log, out, renderer, seed, video, figures, worker)
+        files = write_outputs(setup, log, out, renderer, seed, video, figures, worker,
+                              figure_format)
         release_folder(out, files, listed)
     finally:
         if worker is not None:
@@ -111,7 +112,8 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
 
 
 def write_outputs(setup, log: RunLog, out: Path, renderer: str, seed: int, video: bool,
-                  figures: bool = True, worker: FigureWorker | None = None) -> list[Path]:
+                  figures: bool = True, worker: FigureWorker | None = None,
+                  figure_format: str = "png") -> list[Path]:
     """Write log, config, metrics, figures, report (and video) of a run into ``out``."""
     cfg = setup.cfg
     files = [out / "log.npz", out / "config.toml", out / "metrics.json"]
@@ -122,9 +124,9 @@ def write_outputs(setup, log: RunLog, out: Path, renderer: str, seed: int, video
     write_text_atomic(files[2], json.dumps(finite_json(metrics.to_dict()), indent=2) + "\n")
     cam = setup.camera
     if figures and log.n > 1:
-        size = (cam.width, cam.height)
-        files += worker.draw(log, out, cfg.name, size) if worker is not None else \
-            write_figures(log, out, cfg.name, size)
+        data = figure_data(log, cfg.name, (cam.width, cam.height), setup)
+        files += worker.draw(data, out, figure_format) if worker is not None else \
+            write_figures(data, out, figure_format)
     if video and log.n:
         from .video import write_video
 
@@ -185,11 +187,12 @@ def run_report(cfg: ExperimentConfig, m: RunMetrics, renderer: str, seed: int,
         f"- saturated steps: {m['saturated_steps']}; largest condition of L̂: "
         f"{fmt(m['max_condition'], 1)}", "",
         "## Files", "",
-        *[f"- `{name}`" + (f": {FIGURES[name]}" if name in FIGURES else "") for name in files],
+        *[f"- `{name}`" + (f": {figure_title(Path(name).stem, cfg.name)}"
+                           if Path(name).stem in FIGURES else "") for name in files],
         "",
     ]
-    figs = [f for f in files if f in FIGURES]
-    lines += [f"![{FIGURES[f]}]({f})" for f in figs]
+    figs = [f for f in files if Path(f).stem in FIGURES]
+    lines += [f"![{figure_title(Path(f).stem, cfg.name)}]({f})" for f in figs]
     return "\n".join(lines) + "\n"
 
 

@@ -18,6 +18,7 @@ from .common import (
     plant_words,
     safe_ratio,
     seeds_for,
+    spread_of,
     write_plot,
 )
 from .predict import predicted_velocity_mae
@@ -187,25 +188,34 @@ def anisotropy_summary(rows: list[dict], out: Path, quick: bool) -> str:
     lines += ["", "Simulated (predicted). Reading (each sentence checked on the rows above):",
               "", *anisotropy_findings(table), ""]
     noise = {(float(k[1]), float(k[2])): (s, p) for k, s, p in table if k[0] == "noise"}
+    spread = {(float(k[1]), float(k[2])): [spread_of(rs, c) for c in MAE_COLS]
+              for k, rs in groups.items() if k[0] == "noise"}
 
     def draw(plt):
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
-        for ax, (sigma, title) in zip(axes, (((0.1, 0.0), "σu = 0.1 px"),
-                                             ((0.0, 0.1), "σv = 0.1 px")), strict=True):
-            if sigma in noise:
-                s, p = noise[sigma]
-                x = np.arange(6)
-                ax.bar(x - 0.2, s, 0.4, label="simulated")
-                ax.bar(x + 0.2, p, 0.4, label="predicted")
-                ax.set_xticks(x, ["vx", "vy", "vz", "ωx", "ωy", "ωz"])
-                ax.set_title(title)
-                ax.set_ylabel("MAE (mm/s, deg/s)")
-        axes[0].legend()
-        fig.tight_layout()
+        fig, axes = plt.subplots(2, 2, figsize=(9, 6), layout="constrained")
+        cases = (((0.1, 0.0), "σu = 0.1 px alone"), ((0.0, 0.1), "σv = 0.1 px alone"))
+        for col, (sigma, title) in enumerate(cases):
+            if sigma not in noise:
+                continue
+            s, p = np.asarray(noise[sigma][0]), np.asarray(noise[sigma][1])
+            sd = np.asarray(spread[sigma])
+            for row, (sl, names, unit) in enumerate(((slice(0, 3), ("vx", "vy", "vz"), "mm/s"),
+                                                     (slice(3, 6), ("ωx", "ωy", "ωz"),
+                                                      "deg/s"))):
+                ax = axes[row, col]
+                x = np.arange(3)
+                ax.bar(x - 0.2, s[sl], 0.4, yerr=sd[sl], capsize=3,
+                       label="simulated (± sd over seeds)")
+                ax.bar(x + 0.2, p[sl], 0.4, hatch="//", label="linear prediction")
+                ax.set_xticks(x, names)
+                ax.set_ylabel(f"mean absolute error ({unit})")
+                ax.set_title(title, fontsize=10)
+        handles, labels = axes[0, 0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize=8)
         return fig
 
-    write_plot(out / "anisotropy_noise.png", draw)
-    lines.append("![noise to velocity](anisotropy_noise.png)")
+    name = write_plot(out, "anisotropy_noise", draw)
+    lines.append(f"![noise to velocity]({name})")
     return "\n".join(lines) + "\n"
 
 

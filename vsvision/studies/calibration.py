@@ -117,23 +117,34 @@ def calibration_summary(rows: list[dict], out: Path, quick: bool) -> str:
               *calibration_findings(rows), ""]
     by = group_rows(rows, ("parameter",))
 
+    names = {"fx_pct": "fx", "fy_pct": "fy", "depth_pct": "depth Ẑ", "u0_px": "u0",
+             "v0_px": "v0"}
+    styles = {"fx_pct": "-o", "fy_pct": "--s", "depth_pct": ":^", "u0_px": "-o", "v0_px": "--s"}
+
     def draw(plt):
-        fig, ax = plt.subplots(figsize=(6, 3.5))
-        for (par,), rs in by.items():
-            if par == "none":
-                continue
-            rs = sorted(rs, key=lambda r: float(r["error"]))
-            ax.plot([float(r["error"]) for r in rs], [float(r["position_rms_mm"]) for r in rs],
-                    "-o", label=par)
-        ax.set_xlabel("error (% or px)")
-        ax.set_ylabel("position error RMS (mm)")
-        ax.set_yscale("log")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+        for ax, pars, unit in ((axes[0], ("fx_pct", "fy_pct", "depth_pct"), "%"),
+                               (axes[1], ("u0_px", "v0_px"), "px")):
+            for par in pars:
+                rs = sorted(by.get((par,), []), key=lambda r: float(r["error"]))
+                if not rs:
+                    continue
+                ax.plot([float(r["error"]) for r in rs],
+                        [float(r["position_rms_mm"]) for r in rs], styles[par],
+                        label=names[par])
+                bad = [r for r in rs if unstable(r)]
+                if bad:
+                    ax.plot([float(r["error"]) for r in bad],
+                            [float(r["position_rms_mm"]) for r in bad], "x", color="red",
+                            ms=9, label=f"{names[par]}: unstable")
+            ax.set_xlabel(f"calibration error ({unit})")
+            ax.set_ylabel("position error RMS (mm)")
+            ax.set_yscale("log")
+            ax.legend(fontsize=8)
         return fig
 
-    write_plot(out / "calibration_errors.png", draw)
-    lines.append("![calibration errors](calibration_errors.png)")
+    name = write_plot(out, "calibration_errors", draw)
+    lines.append(f"![calibration errors]({name})")
     return "\n".join(lines) + "\n"
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,7 +45,14 @@ def group_rows(rows: list[dict], keys: tuple[str, ...]) -> dict[tuple, list[dict
     return out
 
 
-def write_plot(path: Path, draw: Callable) -> None:
+#: The studies' plot file format (``png``, ``svg``, ``pdf``), set per study by
+#: :func:`vsvision.studies.named.run_named`.
+PLOT_FORMAT: ContextVar[str] = ContextVar("plot_format", default="png")
+
+
+def write_plot(out: Path, stem: str, draw: Callable) -> str:
+    """Draw ``draw(plt)``'s figure into ``out/stem.<format>`` (:data:`PLOT_FORMAT`); returns
+    the file's name."""
     import io
 
     import matplotlib
@@ -54,11 +62,20 @@ def write_plot(path: Path, draw: Callable) -> None:
 
     from ..io import write_bytes_atomic
 
+    fmt = PLOT_FORMAT.get()
     fig = draw(plt)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
+    fig.savefig(buf, format=fmt, dpi=100)
     plt.close(fig)
-    write_bytes_atomic(path, buf.getvalue())
+    write_bytes_atomic(out / f"{stem}.{fmt}", buf.getvalue())
+    return f"{stem}.{fmt}"
+
+
+def spread_of(rows: list[dict], key: str) -> float:
+    """The standard deviation of ``key`` over ``rows`` (the seeds), 0 for one row."""
+    vals = [float(r[key]) for r in rows if isinstance(r.get(key), int | float)
+            and math.isfinite(float(r[key]))]
+    return float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0
 
 
 def plant_words(rows: list[dict], own_noise: str = "its `analytic.noise_px`") -> str:
@@ -82,5 +99,17 @@ def unstable(row: dict) -> bool:
     return row.get("status") != "completed" or (isinstance(g, float) and g > 1.3) or sat > 10
 
 
-__all__ = ["CLEAN", "MAE_COLS", "Study", "group_rows", "mean_of", "plant_words", "safe_ratio",
-           "seeds_for", "unstable", "write_plot"]
+__all__ = [
+    "CLEAN",
+    "MAE_COLS",
+    "PLOT_FORMAT",
+    "Study",
+    "group_rows",
+    "mean_of",
+    "plant_words",
+    "safe_ratio",
+    "seeds_for",
+    "spread_of",
+    "unstable",
+    "write_plot",
+]

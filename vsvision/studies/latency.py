@@ -147,18 +147,19 @@ def latency_summary(rows: list[dict], out: Path, quick: bool) -> str:
               "steps).", "", stability_finding(meas, rows), ""]
 
     def draw(plt):
-        fig, ax = plt.subplots(figsize=(5, 3.5))
+        fig, ax = plt.subplots(figsize=(5.5, 3.8), layout="constrained")
         lat = sorted(meas)
-        ax.plot([x * 1e3 for x in lat], [meas[x][0] for x in lat], "k-o", label="predicted")
-        ax.plot([x * 1e3 for x in lat], [meas[x][1] for x in lat], "rs", label="measured")
+        ax.plot([x * 1e3 for x in lat], [meas[x][0] for x in lat], "k-o",
+                label="predicted limit, z^(d+1) − z^d + g")
+        ax.plot([x * 1e3 for x in lat], [meas[x][1] for x in lat], "rs", ls="none",
+                label="first unstable swept gain")
         ax.set_xlabel("latency (ms)")
         ax.set_ylabel("gain limit (per sample)")
-        ax.legend()
-        fig.tight_layout()
+        ax.legend(fontsize=8)
         return fig
 
-    write_plot(out / "latency_stability.png", draw)
-    lines.append("![stability limit](latency_stability.png)")
+    name = write_plot(out, "latency_stability", draw)
+    lines.append(f"![stability limit]({name})")
     return "\n".join(lines) + "\n"
 
 

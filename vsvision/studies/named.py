@@ -13,7 +13,7 @@ from pathlib import Path
 from ..io import write_text_atomic
 from .anisotropy import anisotropy_specs, anisotropy_summary
 from .calibration import calibration_specs, calibration_summary
-from .common import Study, unstable
+from .common import PLOT_FORMAT, Study, unstable
 from .faults import faults_specs, faults_summary
 from .latency import latency_specs, latency_summary
 
@@ -27,7 +27,8 @@ STUDIES = {
 
 def run_named(name: str, out_dir: str | Path, quick: bool = False, executor: str = "batch",
               workers: int | None = None, dask_address: str | None = None,
-              renderer: str = "analytic", progress=True, force: bool = False) -> Path:
+              renderer: str = "analytic", progress=True, force: bool = False,
+              figure_format: str = "png") -> Path:
     """Run study ``name`` into ``out_dir``; returns the summary's path. ``force``: rerun the
     rows of ``results.csv`` made with other settings instead of refusing them."""
     from ..errors import ConfigError
@@ -41,7 +42,11 @@ def run_named(name: str, out_dir: str | Path, quick: bool = False, executor: str
     specs = study.specs(out, quick, renderer)
     rows = run_study(specs, out, executor, workers, dask_address, progress, force=force)
     path = out / "summary.md"
-    write_text_atomic(path, study.summarize(rows, out, quick))
+    token = PLOT_FORMAT.set(figure_format)
+    try:
+        write_text_atomic(path, study.summarize(rows, out, quick))
+    finally:
+        PLOT_FORMAT.reset(token)
     return path
 
 

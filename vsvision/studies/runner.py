@@ -55,11 +55,16 @@ class RunSpec:
 def growth(log) -> float:
     """Largest image error in the last quarter of a run over that in its second quarter (> 1:
     the error grows, as in an unstable loop); NaN for runs too short."""
-    e = np.sqrt(np.nanmean(((log.s - log.s_ref) ** 2).sum(-1), axis=1)) if log.n else []
+    from ..servo.metrics import image_error_px
+
+    e = image_error_px(log.s, log.s_ref) if log.n else np.zeros(0)
     q = len(e) // 4
     if q < 2:
         return float("nan")
-    early, late = np.nanmax(e[q:2 * q]), np.nanmax(e[3 * q:])
+    early, late = e[q:2 * q], e[3 * q:]
+    if not (np.isfinite(early).any() and np.isfinite(late).any()):
+        return float("nan")                     # no feature used there (a stopped run)
+    early, late = np.nanmax(early), np.nanmax(late)
     return float(late / early) if early > 0 else float("nan")
 
 
