@@ -145,7 +145,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     report = reproduce(args.out, renderer=args.renderer, seed=args.seed,
                        progress=_progress(args), overwrite=args.overwrite,
-                       figure_format=args.figure_format)
+                       figure_format=args.figure_format, fit=args.fit)
     if not args.quiet:
         print(headline(report))
     _say(args, f"reproduction -> {report}")
@@ -316,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write into OUT even if it holds files vsvision did not write")
     q.add_argument("--figure-format", default="png", choices=["png", "svg", "pdf"],
                    help="the figures' file format (default: png)")
+    q.add_argument("--fit", action="store_true",
+                   help="also fit the choices the paper leaves open (delay, the unit of the "
+                        "gain, centroid noise) to its Table 1 and run the best fit")
     q.set_defaults(func=cmd_reproduce)
 
     c = command("calibrate", help="intrinsics (and hand-eye) from LED images at known "

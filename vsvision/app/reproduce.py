@@ -97,8 +97,10 @@ def headline(report: Path) -> str:
 
 def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed: int = 0,
               progress=True, variants: tuple[Variant, ...] = VARIANTS,
-              overwrite: bool = False, figure_format: str = "png") -> Path:
-    """Run every variant into ``out_dir`` and write ``out_dir/README.md``; returns its path."""
+              overwrite: bool = False, figure_format: str = "png", fit: bool = False) -> Path:
+    """Run every variant into ``out_dir`` and write ``out_dir/README.md``; returns its path.
+    ``fit``: also fit the paper's open choices to Table 1 (:mod:`vsvision.app.fit`, in
+    ``out_dir/fit``) and run the best fit on ``renderer`` (``out_dir/helix_fit``)."""
     from .run import run_experiment
 
     out = Path(out_dir)
@@ -110,19 +112,34 @@ def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed:
                              label=f"{v.name} {i + 1}/{len(variants)}", overwrite=overwrite,
                              figure_format=figure_format)
         results[v.name] = res
+    extra: list[str] = []
+    written = ["README.md", "summary.json", *(v.name for v in variants)]
+    if fit:
+        from .fit import FIT_KEYS, fit_report, fit_table1
+
+        f = fit_table1(out / "fit", progress=progress)
+        best = run_experiment("helix", out / "helix_fit", renderer, seed, f.overrides(),
+                              figures=False, progress=progress, label="helix_fit",
+                              overwrite=overwrite)
+        results["helix_fit"] = best
+        head = results.get("helix")
+        extra = fit_report(f, {k: best.metrics.velocity_mae[k] for k in FIT_KEYS},
+                           {k: head.metrics.velocity_mae[k] for k in FIT_KEYS}
+                           if head is not None else None)
+        written += ["fit", "helix_fit"]
     path = out / "README.md"
-    write_text_atomic(path, reproduction_report(results, variants, renderer, seed))
+    write_text_atomic(path, reproduction_report(results, variants, renderer, seed, extra))
     from .run import finite_json
 
     summary = {name: finite_json(r.metrics.to_dict()) for name, r in results.items()}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
-    release_folder(out, ["README.md", "summary.json", *(v.name for v in variants)], listed)
+    release_folder(out, written, listed)
     return path
 
 
 def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: str,
-                        seed: int) -> str:
-    """The reproduction's README.md."""
+                        seed: int, extra: list[str] | None = None) -> str:
+    """The reproduction's README.md (``extra``: sections put before the list of runs)."""
     from .._version import __version__
 
     lines = [
@@ -195,7 +212,7 @@ def reproduction_report(results: dict, variants: tuple[Variant, ...], renderer: 
         lines += ["", "Path deviation: distance from the camera to the nearest point of the "
                   "desired path; position error: to the desired pose at the same time (it "
                   "includes running ahead of or behind the schedule).", ""]
-    lines += ["## Runs", ""]
+    lines += [*(extra or []), "## Runs", ""]
     for v in variants:
         if v.name in results:
             m = results[v.name].metrics
