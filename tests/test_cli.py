@@ -167,3 +167,31 @@ def test_help_is_plain_text():
     texts += [p.format_help() for p in sub.choices.values()]
     for text in texts:
         assert "``" not in text and ":class:" not in text and ":func:" not in text, text
+
+
+def test_the_readmes_first_steps(tmp_path):
+    """A new user's first steps, as the README gives them: every `vsvision` command of its
+    shell blocks runs (paths under /tmp moved into a test folder; the install lines and the
+    test command are CI's own), and exits 0."""
+    import re
+    import shlex
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    commands = []
+    for block in re.findall(r"```bash\n(.*?)```", readme, flags=re.S):
+        for line in block.splitlines():
+            cmd = line.split("#", 1)[0].strip()
+            for part in cmd.split("&&"):
+                part = part.strip()
+                if part.startswith("vsvision "):
+                    commands.append(part.replace("/tmp/", f"{tmp_path}/"))
+    assert any(c.startswith("vsvision reproduce") for c in commands)
+    assert any(c.startswith("vsvision score") for c in commands)
+    for cmd in commands:
+        args = shlex.split(cmd)[1:]
+        if args[0] == "reproduce":
+            args += ["--renderer", "analytic", "--out", str(tmp_path / "results")]
+        r = run(*args, cwd=tmp_path)
+        assert r.returncode == 0, (cmd, r.stderr)
+        assert "Traceback" not in r.stderr
