@@ -34,17 +34,19 @@ def _say(args: argparse.Namespace, text: str) -> None:
 
 def cmd_extract(args: argparse.Namespace) -> int:
     from .files.target import load_cube
+    from .io import check_output_file
     from .resources import resource
     from .vision.pipeline import extract
 
     inputs = args.inputs or [str(resource("data", "sample"))]
+    check_output_file(args.out, tuple(inputs))
     n = extract(inputs, args.out, _camera(args.camera), load_cube(args.cube), field=args.field,
                 face=args.face, overlay_dir=args.overlay, progress=_progress(args))
     _say(args, f"{n} images -> {args.out}")
     return EXIT_OK
 
 
-_BARE = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-/]*")
+_BARE = re.compile(r"[A-Za-z_./~][A-Za-z0-9_.\-/~]*")
 
 
 def parse_sets(items: list[str] | None, unsets: list[str] | None = None) -> dict:
@@ -92,8 +94,11 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_score(args: argparse.Namespace) -> int:
+    from .io import check_output_file
     from .vision.score import score_files
 
+    if args.json:
+        check_output_file(args.json, (args.extracted, args.truth), "--json")
     sc = score_files(args.extracted, args.truth, args.match_px)
     print(sc.format())
     if args.json:
@@ -157,18 +162,24 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     from .errors import ConfigError
     from .files.target import load_cube
+    from .io import check_output_file
 
     if args.perturb is not None:
         from .calib.perturb import write_perturbed
+        from .outdir import claim_folder
 
         if args.perturb < 1:
             raise ConfigError(f"--perturb must be at least 1, got {args.perturb}")
+        claim_folder(args.out, overwrite=True)             # a folder (it may hold others)
         paths = write_perturbed(_camera(args.camera), args.perturb, args.seed, args.out,
                                 args.f_sd, args.c_sd)
         _say(args, f"{len(paths)} perturbed camera files -> {args.out}")
         return EXIT_OK
     from .app.calibrate import calibrate, load_truth, simulate_views
 
+    check_output_file(args.out, tuple(args.images))
+    if args.hand_eye_out:
+        check_output_file(args.hand_eye_out, tuple(args.images), "--hand-eye-out")
     inputs, poses = list(args.images), args.poses
     if args.simulate is not None:
         if inputs or poses:
@@ -230,9 +241,51 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2), like every other bad input."""
+
+    def error(self, message: str):
+        self.exit(2, f"vsvision: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _count(text: str) -> int:
+    """A positive integer (argparse type)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
+    return v
+
+
+def _seed(text: str) -> int:
+    """A seed: an integer >= 0 (argparse type)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"a seed is an integer >= 0, got {v}")
+    return v
+
+
+def _positive(text: str) -> float:
+    """A finite number > 0 (argparse type)."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``vsvision``."""
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="vsvision",
         description="Image-based visual servoing that tracks camera trajectories in image "
                     "space: the LED vision pipeline, a PyBullet simulator, the closed loop of "
@@ -240,13 +293,14 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Exit codes: 0 done, 2 bad input (one line naming the file, key or value), "
                "3 safe stop or diverged loop, 130 interrupted.")
     p.add_argument("--version", action="version", version=f"vsvision {__version__}")
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     talk = common.add_mutually_exclusive_group()
     talk.add_argument("-q", "--quiet", action="store_true",
                       help="no progress bars, no informational lines (errors still)")
     talk.add_argument("-v", "--verbose", action="store_true",
                       help="progress bars also when the output is not a terminal")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                           parser_class=_Parser)
 
     def command(name: str, **kw) -> argparse.ArgumentParser:
         return sub.add_parser(name, parents=[common], **kw)     # every command: -q / -v
@@ -269,10 +323,10 @@ def build_parser() -> argparse.ArgumentParser:
                                       "with ground truth")
     r.add_argument("experiment", help="experiment name (helix) or TOML file")
     r.add_argument("--out", required=True, metavar="DIR", help="folder written")
-    r.add_argument("--frames", type=int, help="number of frames (default: the duration's)")
+    r.add_argument("--frames", type=_count, help="number of frames (default: the duration's)")
     r.add_argument("--interlaced", action="store_true",
                    help="write interlaced 512x512 frames instead of separate fields")
-    r.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    r.add_argument("--seed", type=_seed, default=0, help="seed of the sensor noise")
     r.add_argument("--fast", action="store_true",
                    help="render the scene only around the LEDs, as the closed loop does "
                         "(default: whole fields at full fidelity)")
@@ -290,7 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--renderer", default="pybullet", choices=["pybullet", "analytic"],
                    help="pybullet: rendered fields through the vision pipeline (default); "
                         "analytic: projected LEDs with a noise model")
-    x.add_argument("--seed", type=int, default=0, help="seed of every random draw")
+    x.add_argument("--seed", type=_seed, default=0, help="seed of every random draw")
     x.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a setting, VALUE a TOML literal or a bare word, e.g. "
                         "--set controller.latency_compensation=aligned (repeatable)")
@@ -311,7 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = command("reproduce", help="the paper's two experiments, figures and tables")
     q.add_argument("--out", default="results", metavar="DIR", help="folder (default: results)")
     q.add_argument("--renderer", default="pybullet", choices=["pybullet", "analytic"])
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=_seed, default=0)
     q.add_argument("--overwrite", action="store_true",
                    help="write into OUT even if it holds files vsvision did not write")
     q.add_argument("--figure-format", default="png", choices=["png", "svg", "pdf"],
@@ -336,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="instead: write N perturbed copies of --camera into the folder OUT")
     c.add_argument("--f-sd", type=float, default=0.03, help="--perturb: focal sd, relative")
     c.add_argument("--c-sd", type=float, default=5.0, help="--perturb: principal point sd, px")
-    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--seed", type=_seed, default=0)
     c.add_argument("--views", type=int, help="use at most N views, spread over the sequence")
     c.add_argument("--distortion", action="store_true", help="also estimate k1, k2")
     c.add_argument("--camera", help="initial guess / camera to perturb (default: "
@@ -365,7 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = command("score", help="judge an extraction CSV against rendered ground truth")
     s.add_argument("extracted", help="CSV written by 'vsvision extract'")
     s.add_argument("truth", help="truth.csv written by 'vsvision render'")
-    s.add_argument("--match-px", type=float, default=3.0,
+    s.add_argument("--match-px", type=_positive, default=3.0,
                    help="a blob this close to a true LED image is taken to be it (px)")
     s.add_argument("--json", help="also write the scores to this JSON file")
     s.set_defaults(func=cmd_score)
@@ -379,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = command("bench", help="measure the speed of the pipeline's stages (medians)")
     b.add_argument("what", nargs="?", default="vision",
                    choices=["vision", "sim", "loop", "batch", "all"])
-    b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")
+    b.add_argument("--repeat", type=_count, default=2000, help="calls per measurement")
     b.set_defaults(func=cmd_bench)
     return p
 

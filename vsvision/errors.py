@@ -28,6 +28,13 @@ class InputError(VsvisionError, ValueError):
     """An input image, video, stack or table cannot be used."""
 
 
+def warn(message: str) -> None:
+    """A warning for the user: one line on the standard error (``vsvision: warning: …``)."""
+    import sys
+
+    print(f"vsvision: warning: {message}", file=sys.stderr)
+
+
 class SafeStop(VsvisionError):
     """The control loop stopped itself safely (e.g. before a singularity); exit code 3."""
 

@@ -51,6 +51,47 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", **kwargs: Any) -> Iter
         raise
 
 
+def check_output_file(path: str | os.PathLike, inputs: tuple = (), what: str = "--out"
+                      ) -> Path:
+    """A file a command may write: not empty, not one of its ``inputs``, not a folder, a
+    device or another non-regular file, in a folder that exists (or can be made) and is
+    writable. Returns it as a :class:`~pathlib.Path`.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the path and what is wrong.
+    """
+    if not str(path).strip():
+        raise ConfigError(f"{what}: an empty path")
+    p = Path(path)
+    if p.exists():
+        if p.is_dir():
+            raise ConfigError(f"{what} {p}: is a folder, not a file")
+        if not p.is_file():
+            raise ConfigError(f"{what} {p}: not a regular file (a device or a pipe)")
+        for i in inputs:
+            try:
+                if Path(i).exists() and p.samefile(i):
+                    raise ConfigError(f"{what} {p}: is one of the inputs (it would be "
+                                      f"overwritten)")
+            except OSError:
+                continue
+    parent = p.parent
+    for q in (parent, *parent.parents):
+        if q.exists():
+            if not q.is_dir():
+                raise ConfigError(f"{what} {p}: {q} is a file, not a folder")
+            break
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{what} {p}: cannot make its folder: {exc.strerror or exc}") from None
+    if not os.access(parent, os.W_OK):
+        raise ConfigError(f"{what} {p}: the folder {parent} is not writable")
+    return p
+
+
 def publish(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
     """Rename a finished temporary file over ``path``, with the mode of any other output
     (``mkstemp`` makes files private; outputs are not: 0666 less the umask)."""

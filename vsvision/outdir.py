@@ -36,10 +36,22 @@ def claim_folder(path: str | os.PathLike, overwrite: bool = False,
         ``path`` is a file, or a folder holding files that no vsvision manifest lists (and
         not ``overwrite``).
     """
+    if not str(path).strip():
+        raise ConfigError("--out: an empty path")
     folder = Path(path)
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"{folder}: exists and is not a folder")
-    folder.mkdir(parents=True, exist_ok=True)
+    for q in folder.parents:
+        if q.exists():
+            if not q.is_dir():
+                raise ConfigError(f"{folder}: {q} is a file, not a folder")
+            break
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{folder}: cannot make the folder: {exc.strerror or exc}") from None
+    if not os.access(folder, os.W_OK):
+        raise ConfigError(f"{folder}: the folder is not writable")
     listed = _listed(folder)
     if not overwrite:
         tops = {p.split("/", 1)[0] for p in listed}

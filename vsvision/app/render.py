@@ -62,7 +62,7 @@ def render_sequence(setup: Setup, out_dir: str | os.PathLike, n_frames: int | No
     n = setup.n_frames() if n_frames is None else int(n_frames)
     if n < 1:
         raise InputError(f"--frames must be at least 1, got {n}")
-    listed = claim_folder(out, overwrite)
+    listed = claim_folder(out_dir, overwrite)
     written: list[str] = ["truth.csv", "poses.csv"]
     world = setup.make_world(np.random.default_rng(seed))
     truth: list[tuple] = []

@@ -104,7 +104,7 @@ def reproduce(out_dir: str | Path = "results", renderer: str = "pybullet", seed:
     from .run import run_experiment
 
     out = Path(out_dir)
-    listed = claim_folder(out, overwrite)
+    listed = claim_folder(out_dir, overwrite)
     results = {}
     for i, v in enumerate(variants):
         res = run_experiment(v.experiment, out / v.name, renderer, seed, dict(v.overrides),

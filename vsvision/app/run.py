@@ -95,7 +95,7 @@ def run_experiment(experiment: str, out_dir: str | Path, renderer: str = "pybull
     # the plan needs the first field when the reference is anchored on it (run_loop builds it)
     plan = make_plan(setup) if cfg.controller.reference_anchor == "model" else None
     out = Path(out_dir)
-    listed = claim_folder(out, overwrite)
+    listed = claim_folder(out_dir, overwrite)
     worker = FigureWorker() if figures else None     # imports matplotlib during the loop
     try:
         log, _ = run_on_plant(setup, renderer, seed, plan, progress, keep_images=video,

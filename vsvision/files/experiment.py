@@ -83,6 +83,14 @@ class TimingSection(Strict):
     latency_s: float = Field(default=0.08, ge=0, le=5)
     duration_s: float = Field(default=10.0, gt=0, le=3600)
 
+    @model_validator(mode="after")
+    def _offset_within_frame(self) -> TimingSection:
+        if self.field_offset_s >= self.frame_period_s:
+            raise ValueError(f"field_offset_s ({self.field_offset_s} s) must be shorter than "
+                             f"frame_period_s ({self.frame_period_s} s): both fields of a "
+                             f"frame are exposed within it")
+        return self
+
 
 class StartSection(Strict):
     """The start pose: facing side ``face`` upright at ``distance_m`` from it, displaced by

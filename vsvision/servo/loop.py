@@ -139,7 +139,11 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: Progress =
                 expose(tk)
             t_e, uv_m = line.ready(tk)
             log.t_meas[k], log.s_meas[k] = t_e, uv_m
-            screw = ctrl.command(k, t_e, uv_m, depth_true)
+            try:
+                screw = ctrl.command(k, t_e, uv_m, depth_true)
+            except (np.linalg.LinAlgError, FloatingPointError) as exc:
+                raise StopRun(f"numerical failure of the control law at t = {tk:.2f} s "
+                              f"({exc})") from None
             screw, scale = saturate(screw, c.max_linear_m_s, c.max_angular_rad_s)
             # apply over [t_k, t_k + Δt), exposing the odd field on the way
             if off > 0:

@@ -136,5 +136,28 @@ def build_setup(cfg: ExperimentConfig, path: Path) -> Setup:
         raise ConfigError(f"{path}: unknown motion type {m.type!r}")
     ctrl_camera = (load_camera(resolve(cfg.controller.intrinsics, base, "calibration"))
                    if cfg.controller is not None else camera)
-    return Setup(cfg, path, camera, cube, hand_eye, world_from_cube, world_from_cam0, motion,
-                 urdf, ctrl_camera)
+    setup = Setup(cfg, path, camera, cube, hand_eye, world_from_cube, world_from_cam0, motion,
+                  urdf, ctrl_camera)
+    check_clearance(setup)
+    return setup
+
+
+#: The closest the desired camera path may come to the target's body, m.
+CLEARANCE_M = 0.05
+
+
+def check_clearance(setup: Setup, clearance_m: float = CLEARANCE_M) -> None:
+    """Refuse a motion whose desired path comes closer than ``clearance_m`` to the cube (or
+    into it) at any step (:class:`ConfigError` naming the time and the keys to change)."""
+    n = setup.n_frames()
+    t = np.arange(n) * setup.cfg.timing.frame_period_s
+    cube_from_cam0 = invert_pose(setup.world_from_cube) @ setup.world_from_cam0
+    p = (cube_from_cam0 @ setup.motion.start_from_cam(t))[:, :3, 3]      # camera, cube frame
+    outside = np.maximum(np.abs(p) - setup.cube.edge_m / 2, 0.0)
+    dist = np.linalg.norm(outside, axis=1)
+    k = int(np.argmax(dist < clearance_m)) if (dist < clearance_m).any() else -1
+    if k >= 0:
+        where = "into the cube" if dist[k] == 0 else f"{dist[k] * 100:.1f} cm from the cube"
+        raise ConfigError(f"{setup.path}: the desired camera path goes {where} at t = "
+                          f"{t[k]:.2f} s (clearance {clearance_m * 100:.0f} cm): shorten "
+                          f"'timing.duration_s' or change 'motion' / 'start'")

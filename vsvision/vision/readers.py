@@ -14,7 +14,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, warn
+
+#: The largest image a reader accepts, pixels (2^26: 8192 × 8192).
+MAX_PIXELS = 1 << 26
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".gif", ".webm")
@@ -36,9 +39,33 @@ def to_grey(img: np.ndarray, source: str) -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
+def _check_pixels(source: str, h: int, w: int) -> None:
+    if h * w > MAX_PIXELS:
+        raise InputError(f"{source}: image of {w}x{h} pixels, more than the {MAX_PIXELS} "
+                         f"accepted")
+
+
+def _header_size(path: Path) -> tuple[int, int] | None:
+    """(height, width) from the file's header alone (Pillow reads no pixels), if it knows
+    the format."""
+    try:
+        from PIL import Image
+
+        Image.MAX_IMAGE_PIXELS = None          # the size is checked here, not by Pillow
+        with Image.open(path) as im:
+            w, h = im.size
+        return int(h), int(w)
+    except Exception:                          # not a format Pillow reads: OpenCV decides
+        return None
+
+
 def read_image(path: str | os.PathLike) -> np.ndarray:
-    """One image file as a grey array; unreadable or truncated files raise :class:`InputError`."""
+    """One image file as a grey array; unreadable, truncated or oversized files (more than
+    :data:`MAX_PIXELS`, checked from the header before decoding) raise :class:`InputError`."""
     path = Path(path)
+    size = _header_size(path)
+    if size is not None:
+        _check_pixels(str(path), *size)
     try:
         data = np.fromfile(path, dtype=np.uint8)
     except OSError as exc:
@@ -59,7 +86,11 @@ def _complete(path: Path, data: np.ndarray) -> bool:
 
 
 def _folder_files(folder: Path) -> list[Path]:
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_EXTS and p.is_file())
+    try:
+        files = sorted(p for p in folder.iterdir()
+                       if p.suffix.lower() in IMAGE_EXTS and p.is_file())
+    except OSError as exc:
+        raise InputError(f"{folder}: cannot list the folder: {exc.strerror or exc}") from None
     if not files:
         raise InputError(f"{folder}: folder holds no images ({', '.join(IMAGE_EXTS)})")
     return files
@@ -69,42 +100,84 @@ def _read_video(path: Path) -> Iterator[tuple[str, np.ndarray]]:
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise InputError(f"{path}: video cannot be opened")
+    announced = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
     try:
         k = 0
         while True:
             ok, frame = cap.read()
             if not ok:
                 break
+            if k == 0:
+                _check_pixels(str(path), *frame.shape[:2])
             yield f"{path}#{k}", to_grey(frame, f"{path}#{k}")
             k += 1
         if k == 0:
             raise InputError(f"{path}: video holds no readable frame")
+        if announced > k:
+            warn(f"{path}: {announced - k} of the {announced} frames the file announces could "
+                 f"not be decoded (truncated or corrupt); {k} read")
     finally:
         cap.release()
 
 
+def _npz_member(path: Path, zf, name: str) -> Iterator[np.ndarray]:
+    """The frames (H, W) of an .npz member read one at a time from the archive's stream (a
+    small archive can hold a huge array of zeros: it is never loaded whole)."""
+    from numpy.lib import format as npformat
+
+    with zf.open(name) as fh:
+        version = npformat.read_magic(fh)
+        read_header = npformat.read_array_header_1_0 if version == (1, 0) else \
+            npformat.read_array_header_2_0
+        shape, fortran, dtype = read_header(fh)
+        if dtype.hasobject:
+            raise InputError(f"{path}: array '{name}' holds Python objects")
+        if fortran:
+            raise InputError(f"{path}: array '{name}' is in Fortran order")
+        shape = (1, *shape) if len(shape) == 2 else shape
+        if len(shape) != 3:
+            raise InputError(f"{path}: stack must be shaped (frames, H, W), got {shape}")
+        _check_pixels(f"{path}#0", shape[1], shape[2])
+        per = shape[1] * shape[2] * dtype.itemsize
+        for _ in range(shape[0]):
+            buf = fh.read(per)
+            if len(buf) < per:
+                raise InputError(f"{path}: array '{name}' ends early (truncated archive)")
+            yield np.frombuffer(buf, dtype=dtype).reshape(shape[1], shape[2])
+
+
 def _read_stack(path: Path) -> Iterator[tuple[str, np.ndarray]]:
+    import zipfile
+
+    if path.suffix.lower() == ".npz":
+        try:
+            zf = zipfile.ZipFile(path)
+        except (OSError, zipfile.BadZipFile) as exc:
+            raise InputError(f"{path}: not a readable .npz archive: {exc}") from None
+        with zf:
+            names = [n for n in zf.namelist() if n.endswith(".npy")]
+            if not names:
+                raise InputError(f"{path}: empty .npz archive")
+            key = next((f"{k}.npy" for k in ("frames", "images", "fields")
+                        if f"{k}.npy" in names), names[0])
+            try:
+                for k, frame in enumerate(_npz_member(path, zf, key)):
+                    yield f"{path}#{k}", to_grey(np.array(frame), f"{path}#{k}")
+            except InputError:
+                raise
+            except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+                raise InputError(f"{path}: array '{key[:-4]}' unreadable: {exc}") from None
+        return
     try:
         # .npy: memory-mapped, so a long recording is read field by field, never all at once
-        arr = np.load(path, allow_pickle=False,
-                      mmap_mode="r" if path.suffix.lower() == ".npy" else None)
+        arr = np.load(path, allow_pickle=False, mmap_mode="r")
     except (OSError, ValueError, EOFError) as exc:
-        raise InputError(f"{path}: not a readable numpy file: {exc}") from None
-    if isinstance(arr, np.lib.npyio.NpzFile):
-        with arr:
-            keys = list(arr.keys())
-            key = next((k for k in ("frames", "images", "fields") if k in keys),
-                       keys[0] if keys else None)
-            if key is None:
-                raise InputError(f"{path}: empty .npz archive")
-            try:
-                arr = arr[key]
-            except (OSError, ValueError, EOFError) as exc:
-                raise InputError(f"{path}: array '{key}' unreadable: {exc}") from None
+        raise InputError(f"{path}: not a readable numpy file: {exc or 'empty file'}") from None
     if arr.ndim == 2:
         arr = arr[None]
     if arr.ndim != 3:
         raise InputError(f"{path}: stack must be shaped (frames, H, W), got {arr.shape}")
+    _check_pixels(f"{path}#0", arr.shape[1], arr.shape[2])
     for k in range(arr.shape[0]):
         yield f"{path}#{k}", to_grey(np.asarray(arr[k]), f"{path}#{k}")
 
@@ -129,6 +202,8 @@ def iter_images(inputs: list[str | os.PathLike]) -> Iterator[tuple[str, np.ndarr
         path = Path(item)
         if not path.exists():
             raise InputError(f"{path}: no such file or folder")
+        if not (path.is_dir() or path.is_file()):
+            raise InputError(f"{path}: not a regular file or a folder (a pipe or a device)")
         if path.is_dir():
             gen: Iterator[tuple[str, np.ndarray]] = ((str(p), read_image(p))
                                                       for p in _folder_files(path))
@@ -150,13 +225,21 @@ def iter_images(inputs: list[str | os.PathLike]) -> Iterator[tuple[str, np.ndarr
 
 
 def count_images(inputs: list[str | os.PathLike]) -> int | None:
-    """Number of images the inputs hold, when cheap to know (else ``None``)."""
+    """Number of images the inputs hold, when cheap to know (else ``None``; a bad input is
+    the reader's to report)."""
+    try:
+        return _count_images(inputs)
+    except Exception:
+        return None
+
+
+def _count_images(inputs: list[str | os.PathLike]) -> int | None:
     total = 0
     for item in inputs:
         path = Path(item)
         if path.is_dir():
             total += sum(1 for p in path.iterdir() if p.suffix.lower() in IMAGE_EXTS)
-        elif path.suffix.lower() == ".npy":
+        elif path.suffix.lower() == ".npy" and path.is_file():
             try:
                 arr = np.load(path, mmap_mode="r", allow_pickle=False)
             except (OSError, ValueError):

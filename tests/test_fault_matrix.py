@@ -1,0 +1,172 @@
+"""The fault matrix: hostile but realistic inputs and settings, each one line on stderr with
+the promised exit code, no traceback, every output that exists readable, no temporary file
+left behind. (Analytic plant, short runs: small and fast.)"""
+
+import json
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+
+
+def vsvision(*args, cwd=None, timeout=120):
+    return subprocess.run([sys.executable, "-m", "vsvision", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=timeout)
+
+
+def one_line(r) -> str:
+    err = r.stderr.strip().splitlines()
+    assert "Traceback" not in r.stderr, r.stderr
+    assert len(err) == 1, r.stderr
+    return err[0]
+
+
+def no_tmp(folder):
+    left = [p for p in folder.rglob("*") if p.name.endswith(".tmp")]
+    assert not left, left
+
+
+@pytest.fixture
+def inputs(tmp_path):
+    import cv2
+
+    from vsvision.resources import resource
+
+    fs = sorted(resource("data", "sample").glob("f*_even.png"))[:4]
+    good = np.stack([cv2.imread(str(f), cv2.IMREAD_UNCHANGED) for f in fs])
+    np.save(tmp_path / "good.npy", good)
+    (tmp_path / "zero.npy").write_bytes(b"")
+    (tmp_path / "corrupt.npz").write_bytes(b"PK\x03\x04 not a zip")
+    np.savez_compressed(tmp_path / "zeros.npz", frames=np.zeros((50, 1024, 1024), np.uint8))
+    from numpy.lib import format as npformat
+    import io
+
+    head = io.BytesIO()
+    npformat.write_array_header_1_0(head, {"descr": "|u1", "fortran_order": False,
+                                           "shape": (10, 10 ** 7, 10 ** 8)})
+    with zipfile.ZipFile(tmp_path / "declared.npz", "w") as z:
+        z.writestr("frames.npy", npformat.magic(1, 0) + head.getvalue()[8:])
+    return tmp_path
+
+
+@pytest.mark.parametrize("case, args, message", [
+    ("zero-byte npy after a good one", ["good.npy", "zero.npy"], "zero.npy"),
+    ("corrupt npz", ["corrupt.npz"], "not a readable .npz"),
+    ("npz declaring 1e15 pixels", ["declared.npz"], "more than the 67108864"),
+])
+def test_bad_stacks_are_one_line_and_keep_the_earlier_frames(inputs, case, args, message):
+    out = inputs / "x.csv"
+    r = vsvision("extract", *[str(inputs / a) for a in args], "--out", str(out))
+    assert r.returncode == 2 and message in one_line(r), case
+    rows = out.read_text().splitlines()
+    assert rows[0].startswith("frame,field,t_s")
+    if case.startswith("zero-byte"):
+        assert len(rows) > 1                      # the good file's frames were written
+    no_tmp(inputs)
+
+
+def test_a_small_npz_of_zeros_is_read_frame_by_frame(inputs):
+    """50 MB of zeros in a ~50 kB archive: read one frame at a time (not the whole member);
+    its size is then refused as another camera's."""
+    r = vsvision("extract", str(inputs / "zeros.npz"), "--out", str(inputs / "z.csv"))
+    assert r.returncode == 2 and "1024x1024" in one_line(r)
+
+
+def test_a_huge_png_header_and_a_fifo_are_refused(tmp_path):
+    import os
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + \
+            struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 60000, 60000, 8, 0,
+                                                             0, 0, 0)) + chunk(b"IEND", b"")
+    (tmp_path / "big.png").write_bytes(png)
+    r = vsvision("extract", str(tmp_path / "big.png"), "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 2 and "60000x60000" in one_line(r)
+    os.mkfifo(tmp_path / "pipe.npy")
+    r = vsvision("extract", str(tmp_path / "pipe.npy"), "--out", str(tmp_path / "y.csv"),
+                 timeout=60)
+    assert r.returncode == 2 and "not a regular file" in one_line(r)
+
+
+@pytest.mark.parametrize("out, message", [
+    ("good.npy", "is one of the inputs"), ("", "empty path"), (".", "is a folder"),
+    ("/dev/null", "not a regular file"), ("good.npy/x.csv", "is a file, not a folder"),
+])
+def test_extract_refuses_bad_output_paths(inputs, out, message):
+    before = (inputs / "good.npy").read_bytes()
+    target = out if out in ("", "/dev/null") else str(inputs / out)
+    r = vsvision("extract", str(inputs / "good.npy"), "--out", target, cwd=inputs)
+    assert r.returncode == 2 and message in one_line(r)
+    assert (inputs / "good.npy").read_bytes() == before          # the input is intact
+
+
+@pytest.mark.parametrize("out, message", [("", "empty path"), ("f/run", "is a file")])
+def test_run_refuses_bad_output_folders(tmp_path, out, message):
+    (tmp_path / "f").write_text("a file")
+    r = vsvision("run", "helix", "--renderer", "analytic", "--out",
+                 out and str(tmp_path / out), cwd=tmp_path)
+    assert r.returncode == 2 and message in one_line(r)
+
+
+@pytest.mark.parametrize("args, code, message", [
+    (["--fault", "dropout=1.0"], 3, "safe stop"),
+    (["--fault", "spurious=20"], 0, None),
+    (["--fault", "noise_burst=[0.0,10.0,1e6]"], 3, "safe stop"),
+    (["--set", "start.distance_m=5.0"], 3, "safe stop"),
+    (["--set", "timing.field=odd", "--set", "timing.field_offset_s=1.0"], 2,
+     "field_offset_s"),
+    (["--set", "timing.duration_s=40"], 2, "from the cube"),
+    (["--set", "motion={type='constant', screw=[0, 0, 0.2, 0, 0, 0]}"], 2, "from the cube"),
+    (["--set", "timing.latency_s=0.3"], 3, "diverged"),
+    (["--seed", "-1"], 2, "seed"),
+])
+def test_valid_looking_settings_end_as_promised(tmp_path, args, code, message):
+    out = tmp_path / "r"
+    r = vsvision("run", "helix", "--renderer", "analytic", "--out", str(out), "-q", *args)
+    assert r.returncode == code, r.stderr
+    if message is None:
+        assert r.stderr == ""
+    else:
+        assert message in one_line(r)
+    if out.exists() and code != 2:
+        json.loads((out / "metrics.json").read_text())            # every output readable
+        with np.load(out / "log.npz") as z:
+            assert "T" in z.files
+        no_tmp(out)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["bench", "--repeat", "0"], "--repeat"),
+    (["score", "a.csv", "b.csv", "--match-px", "nan"], "--match-px"),
+    (["score", "a.csv", "b.csv", "--match-px", "-1"], "--match-px"),
+    (["render", "helix", "--out", "x", "--frames", "0"], "--frames"),
+])
+def test_bad_arguments_are_one_line(tmp_path, args, message):
+    r = vsvision(*args, cwd=tmp_path)
+    assert r.returncode == 2 and message in one_line(r)
+
+
+def test_a_camera_file_with_an_absurd_focal_length(tmp_path):
+    (tmp_path / "cam.toml").write_text("fx = 1e300\nfy = 330.0\nu0 = 256.0\nv0 = 128.0\n"
+                                       "width = 512\nheight = 256\n")
+    r = vsvision("extract", "--camera", str(tmp_path / "cam.toml"), "--out",
+                 str(tmp_path / "x.csv"))
+    assert r.returncode == 2 and "'fx'" in one_line(r)
+
+
+def test_bad_urdf_files(tmp_path):
+    (tmp_path / "bad.urdf").write_text("not xml")
+    bomb = ('<?xml version="1.0"?>\n<!DOCTYPE b [<!ENTITY a "aaaaaaaaaa">'
+            + "".join(f'<!ENTITY a{i + 1} "{("&a;" if i == 0 else f"&a{i};") * 10}">'
+                      for i in range(8)) + ']>\n<robot name="&a8;"></robot>\n')
+    (tmp_path / "bomb.urdf").write_text(bomb)
+    for name in ("bad.urdf", "bomb.urdf"):
+        r = vsvision("run", "helix", "--renderer", "analytic", "--out", str(tmp_path / name[:3]),
+                     "--set", f"robot.urdf={tmp_path / name}", timeout=60)
+        assert r.returncode == 2 and "URDF" in one_line(r)
