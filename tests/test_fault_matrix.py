@@ -40,8 +40,9 @@ def inputs(tmp_path):
     (tmp_path / "zero.npy").write_bytes(b"")
     (tmp_path / "corrupt.npz").write_bytes(b"PK\x03\x04 not a zip")
     np.savez_compressed(tmp_path / "zeros.npz", frames=np.zeros((50, 1024, 1024), np.uint8))
-    from numpy.lib import format as npformat
     import io
+
+    from numpy.lib import format as npformat
 
     head = io.BytesIO()
     npformat.write_array_header_1_0(head, {"descr": "|u1", "fortran_order": False,
@@ -170,3 +171,104 @@ def test_bad_urdf_files(tmp_path):
         r = vsvision("run", "helix", "--renderer", "analytic", "--out", str(tmp_path / name[:3]),
                      "--set", f"robot.urdf={tmp_path / name}", timeout=60)
         assert r.returncode == 2 and "URDF" in one_line(r)
+
+
+# ---- interrupts: made deterministic by the loop's test hook (the signal sent at step k);
+# every subprocess has a timeout, the watchdog that fails a test that would hang
+
+def _hooked(signal_name: str, step: int) -> dict:
+    import os
+
+    return {**os.environ, "VSVISION_TEST_SIGNAL": signal_name,
+            "VSVISION_TEST_SIGNAL_AT_STEP": str(step)}
+
+
+@pytest.mark.parametrize("renderer", ["analytic", "pybullet"])
+@pytest.mark.parametrize("sig, code", [("INT", 130), ("TERM", 143)])
+def test_an_interrupted_run_writes_everything_it_did(tmp_path, renderer, sig, code):
+    out = tmp_path / "r"
+    r = subprocess.run([sys.executable, "-m", "vsvision", "run", "helix", "--renderer",
+                        renderer, "--out", str(out)], capture_output=True, text=True,
+                       env=_hooked(sig, 40), timeout=120)
+    assert r.returncode == code and "Traceback" not in r.stderr, r.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "interrupted" and m["steps"] == 40
+    assert (out / "report.md").exists() and (out / "velocities.png").exists()
+    no_tmp(out)
+
+
+def test_an_interrupted_study_stops_and_resumes_the_interrupted_run(tmp_path):
+    """Ctrl-C inside a run of a serial study: the study stops (130), the run is no row, and a
+    resume runs it."""
+    out = tmp_path / "s"
+    args = [sys.executable, "-m", "vsvision", "study", "calibration", "--quick",
+            "--workers", "1", "--out", str(out)]
+    r = subprocess.run(args, capture_output=True, text=True, env=_hooked("INT", 30),
+                       timeout=120)
+    assert r.returncode == 130 and "Traceback" not in r.stderr
+    from vsvision.studies.runner import read_results
+
+    assert not [x for x in read_results(out / "results.csv") if x["status"] == "interrupted"]
+    r = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rows = read_results(out / "results.csv")
+    assert len(rows) == 10 and all(x["status"] in ("completed", "diverged") for x in rows)
+    no_tmp(out)
+
+
+def test_ctrl_c_on_a_process_pool_study_exits(tmp_path):
+    """Ctrl-C (to the whole process group, as a terminal sends it) on a study running in a
+    process pool: the workers are stopped and the study exits 130 at once, its finished rows
+    kept."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "p"
+    proc = subprocess.Popen([sys.executable, "-m", "vsvision", "study", "anisotropy",
+                             "--renderer", "pybullet", "--out", str(out), "-q"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.time() + 90
+    while not (out / "results.csv").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("the study hung after Ctrl-C")
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert (out / "results.csv").read_text().startswith("id,")
+    no_tmp(out)
+
+
+def test_children_die_with_a_killed_parent(tmp_path):
+    """SIGKILL of a rendered run: the figure process and the render helper go with it."""
+    import os
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "vsvision", "run", "helix", "--out",
+                             str(tmp_path / "k"), "--set", "timing.duration_s=600",
+                             "--set", "motion.vz_m_s=0.0", "-q"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(2.5)
+
+    def children(pid: int) -> list[int]:
+        out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True,
+                             text=True).stdout.split()
+        return [int(p) for p in out]
+
+    kids = children(proc.pid)
+    assert kids, "the run has its helper processes"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    deadline = time.time() + 10
+    while time.time() < deadline and any(os.path.exists(f"/proc/{k}") and
+                                         "zombie" not in open(f"/proc/{k}/status").read()
+                                         for k in kids):
+        time.sleep(0.2)
+    alive = [k for k in kids if os.path.exists(f"/proc/{k}")
+             and "zombie" not in open(f"/proc/{k}/status").read()]
+    assert not alive, alive

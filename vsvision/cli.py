@@ -120,8 +120,11 @@ def _run_status(metrics) -> int:
         print(f"vsvision: diverged: {metrics.stop_reason}", file=sys.stderr)
         return EXIT_SAFE_STOP
     if metrics.status == "interrupted":
-        print("vsvision: interrupted (outputs written for the steps done)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        word = "terminated" if metrics.stop_reason.startswith("terminated") else "interrupted"
+        print(f"vsvision: {word} (outputs written for the steps done)", file=sys.stderr)
+        from .errors import EXIT_TERMINATED
+
+        return EXIT_TERMINATED if word == "terminated" else EXIT_INTERRUPTED
     return EXIT_OK
 
 
@@ -438,20 +441,47 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _on_sigterm(signum, frame):
+    from .errors import Terminated
+
+    _on_sigterm.hit = True
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit code."""
+    """Entry point; returns the exit code (0 done, 2 bad input, 3 safe stop or diverged,
+    130 interrupted, 143 terminated, 1 an internal error)."""
+    import signal
+
+    from .errors import EXIT_TERMINATED, Terminated, interrupted_by
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or EXIT_OK)
+        old = signal.signal(signal.SIGTERM, _on_sigterm)   # SIGTERM as Ctrl-C: outputs kept
+    except ValueError:                                     # not the main thread
+        old = None
+    try:
+        code = int(args.func(args) or EXIT_OK)
+        if code == EXIT_INTERRUPTED and getattr(_on_sigterm, "hit", False):
+            code = EXIT_TERMINATED
+        return code
     except VsvisionError as exc:
         print(f"vsvision: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
-        print("vsvision: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except (KeyboardInterrupt, SystemError) as exc:
+        why = interrupted_by(exc)
+        if why is None:
+            raise
+        terminated = isinstance(why, Terminated)
+        print(f"vsvision: {'terminated' if terminated else 'interrupted'} (outputs written "
+              f"for what was done)", file=sys.stderr)
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_OK
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,40 @@ EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_SAFE_STOP = 3
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+EXIT_INTERNAL = 1
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, delivered as an interruption (outputs are written as on Ctrl-C; exit 143)."""
+
+
+def interrupted_by(exc: BaseException) -> KeyboardInterrupt | None:
+    """The interruption behind ``exc``: itself, or the one a compiled kernel turned into a
+    ``SystemError`` ("returned a result with an exception set"); else None."""
+    seen = 0
+    while exc is not None and seen < 10:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+        seen += 1
+    return None
+
+
+def die_with_parent() -> None:
+    """In a child process: be killed when the parent dies (Linux: the parent-death signal),
+    so that no helper outlives a killed command."""
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))          # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 class VsvisionError(Exception):

@@ -293,7 +293,11 @@ def _figure_child(conn) -> None:
     inherits the imported matplotlib: the two halves use both cores)."""
     import signal
 
+    from ..errors import die_with_parent
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # Ctrl-C is the parent's to handle
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    die_with_parent()
     try:
         import matplotlib
 

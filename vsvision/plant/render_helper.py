@@ -31,7 +31,15 @@ def render_region(cid: int, view: list, proj: list, w: int, h: int
 
 
 def _serve(conn, name: str, cid: int, max_px: int) -> None:
-    """The helper's loop: render each region sent, into the shared buffers; ``None`` ends."""
+    """The helper's loop: render each region sent, into the shared buffers; ``None`` ends.
+    Ctrl-C and SIGTERM are the parent's to handle; the helper dies with its parent."""
+    import signal
+
+    from ..errors import die_with_parent
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    die_with_parent()
     shm = shared_memory.SharedMemory(name=name)
     try:
         while True:

@@ -25,7 +25,7 @@ import numpy as np
 from ..control.law import (
     saturate,
 )
-from ..errors import ConfigError
+from ..errors import ConfigError, Terminated, interrupted_by
 from ..geometry import invert_pose
 from ..plant.latency import DelayLine
 from ..progress import Progress, progress_bar
@@ -38,6 +38,26 @@ from .setup import Setup
 class DivergedRun(StopRun):
     """Raised inside the loop when it has diverged and ``controller.stop_on_divergence``."""
 
+
+
+def _interrupt_hook() -> int:
+    """Test hook: ``VSVISION_TEST_SIGNAL_AT_STEP=k`` sends this process the signal of
+    ``VSVISION_TEST_SIGNAL`` (INT or TERM) at step k, so that tests interrupt a run at a known
+    point; -1 (no hook) otherwise."""
+    import os
+
+    try:
+        return int(os.environ.get("VSVISION_TEST_SIGNAL_AT_STEP", "-1"))
+    except ValueError:
+        return -1
+
+
+def _raise_signal() -> None:
+    import os
+    import signal
+
+    name = os.environ.get("VSVISION_TEST_SIGNAL", "INT")
+    os.kill(os.getpid(), signal.SIGTERM if name == "TERM" else signal.SIGINT)
 
 
 def ramp_down(plant, log: RunLog, k: int, ramp_s: float, dt: float) -> int:
@@ -132,8 +152,11 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: Progress =
     bar = progress_bar(n, label or setup.cfg.name, "step", progress)
     try:
         times = plan.t.tolist()
+        hook = _interrupt_hook()
         for k in range(n):
             tk = times[k]
+            if k == hook:
+                _raise_signal()
             log.pose[k] = plant.world_from_cam
             if off == 0:
                 expose(tk)
@@ -176,8 +199,13 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: Progress =
         log.status = "diverged" if isinstance(stop, DivergedRun) else "stopped"
         log.stop_reason = str(stop)
         k = ramp_down(plant, log, k + (log.status == "diverged"), c.stop_ramp_s, dt)
-    except KeyboardInterrupt:
-        log.status, log.stop_reason = "interrupted", "interrupted by the user (Ctrl-C)"
+    except (KeyboardInterrupt, SystemError) as exc:
+        why = interrupted_by(exc)
+        if why is None:                              # a real SystemError: not ours to hide
+            raise
+        log.status = "interrupted"
+        log.stop_reason = ("terminated (SIGTERM)" if isinstance(why, Terminated)
+                           else "interrupted by the user (Ctrl-C)")
     finally:
         bar.close()
     log.wall_s = time.perf_counter() - wall0

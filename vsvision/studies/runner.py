@@ -89,13 +89,15 @@ def run_one(spec: RunSpec) -> dict:
     :data:`METRIC_COLUMNS` (velocity MAEs in mm/s and deg/s). A run that fails is a row too:
     status ``error`` (a :class:`~vsvision.errors.VsvisionError`, e.g. a bad setting) or
     ``crashed`` (anything else — a bug), so that a study records it and goes on."""
-    from ..errors import VsvisionError
+    from ..errors import VsvisionError, interrupted_by
 
     try:
         return _run_one(spec)
     except VsvisionError as exc:
         status, why = "error", str(exc)
     except Exception as exc:
+        if interrupted_by(exc) is not None:      # Ctrl-C inside a compiled kernel
+            raise interrupted_by(exc) from None
         status, why = "crashed", f"{type(exc).__name__}: {exc}"
     return {"id": spec.id, **spec.params, "seed": spec.seed, "status": status,
             "stop_reason": why.splitlines()[0][:200],
@@ -103,12 +105,16 @@ def run_one(spec: RunSpec) -> dict:
 
 
 def _run_one(spec: RunSpec) -> dict:
+    from ..errors import Terminated
     from ..files.experiment import load_experiment
     from ..servo.plants import run_on_plant
     from ..servo.setup import build_setup
 
     cfg, path = load_experiment(spec.experiment, dict(spec.overrides))
     log, _ = run_on_plant(build_setup(cfg, path), spec.renderer, spec.seed)
+    if log.status == "interrupted":             # never a result: the study stops (a resume
+        raise Terminated() if log.stop_reason.startswith("terminated") \
+            else KeyboardInterrupt()            # runs it again)
     return _row(spec, log)
 
 
@@ -150,6 +156,17 @@ def fingerprint(spec: RunSpec) -> str:
 
 #: Columns read back as text (a fingerprint of digits is not a number).
 TEXT_COLUMNS = ("fingerprint",)
+
+
+def _worker_init() -> None:
+    """A study's worker process: Ctrl-C is the parent's to handle (it stops the workers), and
+    the worker dies with the parent."""
+    import signal
+
+    from ..errors import die_with_parent
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent()
 
 
 def read_results(path: Path) -> list[dict]:
@@ -237,15 +254,20 @@ def _iter_results(specs: list[RunSpec], executor: str, workers: int | None,
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         n = workers or os.cpu_count() or 1
-        with ProcessPoolExecutor(max_workers=n) as pool:
-            futures = [pool.submit(run_one, s) for s in specs]
-            try:
-                for f in as_completed(futures):
-                    yield f.result()
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
+        pool = ProcessPoolExecutor(max_workers=n, initializer=_worker_init)
+        futures = [pool.submit(run_one, s) for s in specs]
+        try:
+            for f in as_completed(futures):
+                yield f.result()
+        except BaseException:
+            # Ctrl-C, SIGTERM, a failure: drop what has not run, stop the workers now (a
+            # plain shutdown would wait for every queued run)
+            procs = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                proc.terminate()
+            raise
+        pool.shutdown(wait=True)
     elif executor == "dask":
         if not dask_address:
             raise ConfigError("the dask executor needs --dask ADDRESS (a scheduler)")
@@ -291,6 +313,8 @@ def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "proces
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "results.csv"
+    for stale in out.glob(".results.csv.*.tmp"):       # left by a process that was killed
+        stale.unlink(missing_ok=True)
     prints = {s.id: fingerprint(s) for s in specs}
     known = {str(r["id"]): r for r in read_results(path)}
     stale = [i for i, r in known.items() if str(r.get("fingerprint", "")) != prints.get(i)]
