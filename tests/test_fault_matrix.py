@@ -272,3 +272,27 @@ def test_children_die_with_a_killed_parent(tmp_path):
     alive = [k for k in kids if os.path.exists(f"/proc/{k}")
              and "zombie" not in open(f"/proc/{k}/status").read()]
     assert not alive, alive
+
+
+def test_long_runs_are_bounded_and_huge_ones_refused(tmp_path):
+    """A long run finishes (the path metric is linear in its length; the watchdog is the
+    timeout, not a speed bound); one whose steps would not fit in memory is refused before
+    anything is allocated."""
+    r = vsvision("run", "helix", "--renderer", "analytic", "--out", str(tmp_path / "l"), "-q",
+                 "--set", "timing.duration_s=900", "--set", "motion.vz_m_s=0.0", timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "l" / "metrics.json").read_text())["steps"] == 22501
+    r = vsvision("run", "helix", "--renderer", "analytic", "--out", str(tmp_path / "h"),
+                 "--set", "timing.duration_s=3600", "--set", "timing.frame_period_s=1e-6",
+                 "--set", "timing.field_offset_s=0.0", "--set", "timing.latency_s=0.0")
+    assert r.returncode == 2 and "more than half this machine's memory" in one_line(r)
+    assert not (tmp_path / "h").exists()
+
+
+def test_the_path_metric_with_a_window_equals_the_whole_path_near_the_schedule():
+    from vsvision.servo.metrics import distance_to_path
+
+    t = np.linspace(0, 20, 501)
+    path = np.stack([0.1 * np.cos(t), 0.1 * np.sin(t), 0.01 * t], axis=1)
+    pts = path + np.random.default_rng(0).normal(0, 1e-3, path.shape)
+    np.testing.assert_array_equal(distance_to_path(pts, path, 50), distance_to_path(pts, path))

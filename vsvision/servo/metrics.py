@@ -26,20 +26,36 @@ def image_rms_px(s: np.ndarray, s_ref: np.ndarray) -> float:
     return float(np.sqrt(d2[ok].mean())) if ok.any() else float("nan")
 
 
-def distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
-    """Distance of each point (n, 3) to the polyline ``path`` (m, 3), same unit; (n,)."""
+#: The desired path near a point in time that its distance to the path considers, s either
+#: side (a camera off its schedule by more is off the path for this metric's purpose).
+PATH_WINDOW_S = 10.0
+
+
+def distance_to_path(points: np.ndarray, path: np.ndarray, window: int | None = None
+                     ) -> np.ndarray:
+    """Distance of each point (n, 3) to the polyline ``path`` (m, 3), same unit; (n,).
+
+    ``window``: point i is measured against the path's segments from i - window to
+    i + window only (points and path sampled at the same times), so that the cost is linear
+    in the run's length; None: the whole path."""
     points, path = np.asarray(points, float), np.asarray(path, float)
     if len(path) == 1:
         return np.linalg.norm(points - path[0], axis=1)
-    a, b = path[:-1], path[1:]
-    ab = b - a
-    den = np.maximum((ab * ab).sum(1), 1e-300)
+    a_all, b_all = path[:-1], path[1:]
+    ab_all = b_all - a_all
+    den_all = np.maximum((ab_all * ab_all).sum(1), 1e-300)
     best = np.full(len(points), np.inf)
+    m = len(a_all)
     for lo in range(0, len(points), 256):                     # bounded memory
-        p = points[lo:lo + 256, None, :]
+        hi = min(lo + 256, len(points))
+        s0, s1 = (0, m) if window is None else (max(0, lo - window), min(m, hi + window))
+        if s1 <= s0:
+            s0, s1 = max(0, m - 1), m
+        a, ab, den = a_all[s0:s1], ab_all[s0:s1], den_all[s0:s1]
+        p = points[lo:hi, None, :]
         u = np.clip(((p - a) * ab).sum(-1) / den, 0.0, 1.0)
         d = np.linalg.norm(p - (a + u[..., None] * ab), axis=-1)
-        best[lo:lo + 256] = d.min(axis=1)
+        best[lo:hi] = d.min(axis=1)
     return best
 
 
@@ -74,7 +90,7 @@ def path_errors(pose: np.ndarray, pose_ref: np.ndarray, dt: float) -> dict:
         first = float(np.sqrt((x ** 2).mean())) if kind == "rms" else float(x.mean())
         return {kind: first, "max": float(np.abs(x).max())}
 
-    dev = distance_to_path(p, pr) * 1e3
+    dev = distance_to_path(p, pr, int(np.ceil(PATH_WINDOW_S / dt))) * 1e3
     return {"position_error_mm": stats(dist, "rms"), "path_deviation_mm": stats(dev, "rms"),
             "lag_mm": stats(lag, "mean"),
             "orientation_error_deg": stats(ang, "rms")}

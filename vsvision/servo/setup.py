@@ -138,8 +138,35 @@ def build_setup(cfg: ExperimentConfig, path: Path) -> Setup:
                    if cfg.controller is not None else camera)
     setup = Setup(cfg, path, camera, cube, hand_eye, world_from_cube, world_from_cam0, motion,
                   urdf, ctrl_camera)
+    check_run_size(setup)
     check_clearance(setup)
     return setup
+
+
+#: Memory a run needs per step (its plan, log and references, measured with margin), bytes.
+BYTES_PER_STEP = 8192
+
+
+def machine_memory_bytes() -> int:
+    """This machine's physical memory, bytes (16 GiB where it cannot be read)."""
+    import os
+
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 16 << 30
+
+
+def check_run_size(setup: Setup) -> None:
+    """Refuse a run whose steps would not fit in half this machine's memory (one line naming
+    the keys), before anything is allocated."""
+    n = setup.n_frames()
+    need, limit = n * BYTES_PER_STEP, machine_memory_bytes() // 2
+    if need > limit:
+        raise ConfigError(f"{setup.path}: {n} steps ('timing.duration_s' / "
+                          f"'timing.frame_period_s') need about {need / 2 ** 30:.1f} GiB, more "
+                          f"than half this machine's memory ({limit / 2 ** 30:.1f} GiB): "
+                          f"shorten the run or lengthen the frame period")
 
 
 #: The closest the desired camera path may come to the target's body, m.
