@@ -296,3 +296,26 @@ def test_the_path_metric_with_a_window_equals_the_whole_path_near_the_schedule()
     path = np.stack([0.1 * np.cos(t), 0.1 * np.sin(t), 0.01 * t], axis=1)
     pts = path + np.random.default_rng(0).normal(0, 1e-3, path.shape)
     np.testing.assert_array_equal(distance_to_path(pts, path, 50), distance_to_path(pts, path))
+
+
+def test_a_truncated_video_says_what_it_could_not_decode(inputs):
+    import cv2
+
+    frames = np.load(inputs / "good.npy")
+    path = inputs / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (512, 256), False)
+    if not w.isOpened():
+        pytest.skip("OpenCV cannot write MJPG here")
+    for k in range(20):
+        w.write(frames[k % len(frames)])
+    w.release()
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    r = vsvision("extract", str(path), "--out", str(inputs / "v.csv"))
+    cap = cv2.VideoCapture(str(path))
+    announced = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    cap.release()
+    if announced <= 10:
+        pytest.skip("this OpenCV build announces only the frames it can read")
+    assert r.returncode == 0 and "could not be decoded" in one_line(r)
+    assert "warning" in r.stderr and (inputs / "v.csv").exists()

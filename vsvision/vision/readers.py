@@ -97,6 +97,9 @@ def _folder_files(folder: Path) -> list[Path]:
 
 
 def _read_video(path: Path) -> Iterator[tuple[str, np.ndarray]]:
+    # FFmpeg's own messages (e.g. "overread" on a truncated file) would reach the user's
+    # terminal from C; what matters is said here, in one line
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise InputError(f"{path}: video cannot be opened")
