@@ -77,19 +77,28 @@ def check_output_file(path: str | os.PathLike, inputs: tuple = (), what: str = "
                                       f"overwritten)")
             except OSError:
                 continue
-    parent = p.parent
-    for q in (parent, *parent.parents):
+    make_writable_folder(p.parent, f"{what} {p}")
+    return p
+
+
+def make_writable_folder(folder: str | os.PathLike, name: str) -> Path:
+    """Make ``folder`` (and its parents) if missing and check it is a writable folder; a
+    :class:`ConfigError` prefixed by ``name`` otherwise (a parent that is a file, no right to
+    make or write it)."""
+    folder = Path(folder)
+    for q in (folder, *folder.parents):
         if q.exists():
             if not q.is_dir():
-                raise ConfigError(f"{what} {p}: {q} is a file, not a folder")
+                raise ConfigError(f"{name}: {q} is a file, not a folder")
             break
     try:
-        parent.mkdir(parents=True, exist_ok=True)
+        folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ConfigError(f"{what} {p}: cannot make its folder: {exc.strerror or exc}") from None
-    if not os.access(parent, os.W_OK):
-        raise ConfigError(f"{what} {p}: the folder {parent} is not writable")
-    return p
+        raise ConfigError(f"{name}: cannot make the folder {folder}: "
+                          f"{exc.strerror or exc}") from None
+    if not os.access(folder, os.W_OK):
+        raise ConfigError(f"{name}: the folder {folder} is not writable")
+    return folder
 
 
 def publish(tmp: str | os.PathLike, path: str | os.PathLike) -> None:

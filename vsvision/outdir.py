@@ -14,7 +14,7 @@ import shutil
 from pathlib import Path
 
 from .errors import ConfigError
-from .io import write_text_atomic
+from .io import make_writable_folder, write_text_atomic
 
 MANIFEST = ".vsvision-outputs"
 
@@ -41,17 +41,7 @@ def claim_folder(path: str | os.PathLike, overwrite: bool = False,
     folder = Path(path)
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"{folder}: exists and is not a folder")
-    for q in folder.parents:
-        if q.exists():
-            if not q.is_dir():
-                raise ConfigError(f"{folder}: {q} is a file, not a folder")
-            break
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"{folder}: cannot make the folder: {exc.strerror or exc}") from None
-    if not os.access(folder, os.W_OK):
-        raise ConfigError(f"{folder}: the folder is not writable")
+    make_writable_folder(folder, str(folder))
     listed = _listed(folder)
     if not overwrite:
         tops = {p.split("/", 1)[0] for p in listed}
