@@ -319,3 +319,95 @@ def test_a_truncated_video_says_what_it_could_not_decode(inputs):
         pytest.skip("this OpenCV build announces only the frames it can read")
     assert r.returncode == 0 and "could not be decoded" in one_line(r)
     assert "warning" in r.stderr and (inputs / "v.csv").exists()
+
+
+# ---- Dask: every wait bounded, finished rows kept, one line
+
+def test_dask_addresses_that_are_no_scheduler(tmp_path):
+    import socket
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    port = srv.getsockname()[1]
+    stop = threading.Event()
+
+    def accept_and_ignore():                 # accepts connections, never speaks dask
+        srv.settimeout(0.2)
+        held = []
+        while not stop.is_set():
+            try:
+                held.append(srv.accept()[0])
+            except OSError:
+                pass
+
+    t = threading.Thread(target=accept_and_ignore, daemon=True)
+    t.start()
+    try:
+        r = vsvision("study", "latency", "--quick", "--out", str(tmp_path / "a"), "--dask",
+                     f"tcp://127.0.0.1:{port}", "--dask-timeout", "2", timeout=60)
+        assert r.returncode == 2 and "no dask scheduler answered" in one_line(r)
+    finally:
+        stop.set()
+        srv.close()
+    r = vsvision("study", "latency", "--quick", "--out", str(tmp_path / "b"), "--dask",
+                 "http://localhost:8786")
+    assert r.returncode == 2 and "not a scheduler address" in one_line(r)
+
+
+def _specs(n):
+    from vsvision.studies.runner import RunSpec
+
+    return [RunSpec(f"r{i}", "helix", {"timing.duration_s": 2.0}, i, "analytic", {"i": i})
+            for i in range(n)]
+
+
+def test_dask_without_workers_ends_with_one_line(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from vsvision.studies.dask_exec import ExecutorError
+    from vsvision.studies.runner import run_study
+
+    with distributed.LocalCluster(n_workers=0, processes=False,
+                                  dashboard_address=None) as cluster, \
+            pytest.raises(ExecutorError, match="no worker for 2 s"):
+        run_study(_specs(2), tmp_path, "dask", dask_address=cluster.scheduler_address,
+                  progress=False, dask_timeout_s=2.0)
+
+
+def test_dask_workers_lost_mid_study_keep_the_finished_rows(tmp_path):
+    """The workers go away after some rows: the study ends in one line (exit 1's error), its
+    finished rows kept; a rerun on a cluster with workers resumes and completes it."""
+    distributed = pytest.importorskip("distributed")
+    import threading
+
+    from vsvision.studies.dask_exec import ExecutorError
+    from vsvision.studies.runner import read_results, run_study
+
+    specs = _specs(12)
+    two = threading.Event()
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        def leave():                           # the workers leave after two rows
+            two.wait(60)
+            cluster.scale(0)
+
+        t = threading.Thread(target=leave, daemon=True)
+        t.start()
+        seen = []
+
+        def on_row(row):
+            seen.append(row["id"])
+            if len(seen) == 2:
+                two.set()
+
+        with pytest.raises(ExecutorError, match="no worker|worker gone"):
+            run_study(specs, tmp_path, "dask", dask_address=cluster.scheduler_address,
+                      progress=False, on_row=on_row, dask_timeout_s=2.0)
+    kept = read_results(tmp_path / "results.csv")
+    assert 2 <= len(kept) < 12
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        rows = run_study(specs, tmp_path, "dask", dask_address=cluster.scheduler_address,
+                         progress=False, dask_timeout_s=10.0)
+    assert len(rows) == 12 and all(r["status"] == "completed" for r in rows)

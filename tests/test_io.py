@@ -27,3 +27,29 @@ def test_toml_round_trip_and_errors(tmp_path):
     assert read_toml(tmp_path / "a.toml") == {"a": 1.5, "t": {"b": "x"}}
     with pytest.raises(ConfigError, match="is a folder"):
         read_toml(tmp_path)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=60)
+@given(st.lists(st.sampled_from(["a", "b.csv", "..", ".", "in.npy", "d", "", " ", "x y"]),
+                min_size=0, max_size=4))
+def test_output_paths_are_checked_never_crash(tmp_path_factory, parts):
+    """Any output path a user may type: a Path back, or a one-line ConfigError; the input and
+    files already there are never touched."""
+    from vsvision.errors import ConfigError
+    from vsvision.io import check_output_file
+
+    root = tmp_path_factory.mktemp("paths")
+    (root / "in.npy").write_bytes(b"data")
+    (root / "d").mkdir()
+    path = "/".join(parts)
+    target = str(root / path) if path.strip() else path
+    try:
+        p = check_output_file(target, (str(root / "in.npy"),))
+        assert not p.exists() or p.is_file()
+    except ConfigError as exc:
+        assert "\n" not in str(exc)
+    assert (root / "in.npy").read_bytes() == b"data"

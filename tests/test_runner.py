@@ -108,8 +108,8 @@ def test_bad_executor_settings(tmp_path):
         run_study(_specs(1), tmp_path, "threads", progress=False)
     with pytest.raises(ConfigError, match="--dask ADDRESS"):
         run_study(_specs(1), tmp_path, "dask", progress=False)
-    with pytest.raises(ConfigError, match="cannot reach"):
+    with pytest.raises(ConfigError, match="no dask scheduler answered within 2 s"):
         run_study(_specs(1), tmp_path / "x", "dask", dask_address="tcp://127.0.0.1:9",
-                  progress=False)
+                  progress=False, dask_timeout_s=2.0)
     with pytest.raises(ConfigError, match="unique"):
         run_study(_specs(1) * 2, tmp_path, "serial", progress=False)

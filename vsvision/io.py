@@ -64,7 +64,9 @@ def check_output_file(path: str | os.PathLike, inputs: tuple = (), what: str = "
     """
     if not str(path).strip():
         raise ConfigError(f"{what}: an empty path")
-    p = Path(path)
+    p = Path(os.path.normpath(path))
+    if p.name in ("", ".", ".."):
+        raise ConfigError(f"{what} {path}: names a folder, not a file")
     if p.exists():
         if p.is_dir():
             raise ConfigError(f"{what} {p}: is a folder, not a file")

@@ -219,7 +219,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
     path = run_named(args.name, args.out, args.quick, executor, args.workers, args.dask,
                      args.renderer, progress=_progress(args), force=args.force,
-                     figure_format=args.figure_format)
+                     figure_format=args.figure_format, dask_timeout_s=args.dask_timeout)
     _say(args, f"{args.name} -> {path}")
     return EXIT_OK
 

@@ -156,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("--workers", type=int, help="parallel processes (default: all cores; 1: "
                                                "in this process)")
     y.add_argument("--dask", metavar="ADDRESS", help="run on this dask.distributed scheduler")
+    y.add_argument("--dask-timeout", type=_positive, default=30.0, metavar="S",
+                   help="how long to wait for the scheduler to answer, or for a worker when "
+                        "it has none, s (default: 30)")
     y.add_argument("--renderer", default="analytic", choices=["analytic", "pybullet"])
     y.add_argument("--force", action="store_true",
                    help="rerun the finished runs in OUT that were made with other settings "

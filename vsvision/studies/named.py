@@ -28,7 +28,7 @@ STUDIES = {
 def run_named(name: str, out_dir: str | Path, quick: bool = False, executor: str = "batch",
               workers: int | None = None, dask_address: str | None = None,
               renderer: str = "analytic", progress=True, force: bool = False,
-              figure_format: str = "png") -> Path:
+              figure_format: str = "png", dask_timeout_s: float = 30.0) -> Path:
     """Run study ``name`` into ``out_dir``; returns the summary's path. ``force``: rerun the
     rows of ``results.csv`` made with other settings instead of refusing them."""
     from ..errors import ConfigError
@@ -40,7 +40,8 @@ def run_named(name: str, out_dir: str | Path, quick: bool = False, executor: str
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     specs = study.specs(out, quick, renderer)
-    rows = run_study(specs, out, executor, workers, dask_address, progress, force=force)
+    rows = run_study(specs, out, executor, workers, dask_address, progress, force=force,
+                     dask_timeout_s=dask_timeout_s)
     path = out / "summary.md"
     token = PLOT_FORMAT.set(figure_format)
     try:

@@ -244,7 +244,7 @@ def _iter_batched(specs: list[RunSpec], workers: int | None) -> Iterable[dict]:
 
 
 def _iter_results(specs: list[RunSpec], executor: str, workers: int | None,
-                  dask_address: str | None) -> Iterable[dict]:
+                  dask_address: str | None, dask_timeout_s: float = 30.0) -> Iterable[dict]:
     if executor == "batch":
         yield from _iter_batched(specs, workers)
     elif executor == "serial" or not specs:
@@ -271,23 +271,10 @@ def _iter_results(specs: list[RunSpec], executor: str, workers: int | None,
     elif executor == "dask":
         if not dask_address:
             raise ConfigError("the dask executor needs --dask ADDRESS (a scheduler)")
-        try:
-            from distributed import Client, as_completed
-        except ImportError:
-            raise ConfigError("--dask needs dask.distributed: pip install 'vsvision[dask]'") \
-                from None
-        try:
-            client = Client(dask_address, timeout=10)
-        except (OSError, TimeoutError) as exc:
-            raise ConfigError(f"--dask {dask_address}: cannot reach the scheduler ({exc})") \
-                from None
-        try:
-            futures = client.map(run_one, specs, key=[f"vsvision-{s.id}" for s in specs],
-                                 pure=False)
-            for f in as_completed(futures):
-                yield f.result()
-        finally:
-            client.close()
+        from ..errors import warn
+        from .dask_exec import iter_dask
+
+        yield from iter_dask(run_one, specs, dask_address, dask_timeout_s, say=warn)
     else:
         raise ConfigError(f"unknown executor {executor!r} (choose {', '.join(EXECUTORS)})")
 
@@ -295,7 +282,7 @@ def _iter_results(specs: list[RunSpec], executor: str, workers: int | None,
 def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "processes",
               workers: int | None = None, dask_address: str | None = None,
               progress=True, on_row: Callable[[dict], None] | None = None,
-              force: bool = False) -> list[dict]:
+              force: bool = False, dask_timeout_s: float = 30.0) -> list[dict]:
     """Run every spec not yet in ``out_dir/results.csv``; returns all rows in spec order.
 
     ``results.csv`` is rewritten (atomically) after each finished run, so a study stopped at
@@ -339,7 +326,7 @@ def run_study(specs: list[RunSpec], out_dir: str | Path, executor: str = "proces
     bar = progress_bar(len(specs), f"study {out.name}", "run", progress,
                        initial=len(specs) - len(todo))
     try:
-        for row in _iter_results(todo, executor, workers, dask_address):
+        for row in _iter_results(todo, executor, workers, dask_address, dask_timeout_s):
             row["fingerprint"] = prints[str(row["id"])]
             done[str(row["id"])] = row
             write_results(path, rows_sorted(), columns)
