@@ -411,3 +411,47 @@ def test_dask_workers_lost_mid_study_keep_the_finished_rows(tmp_path):
         rows = run_study(specs, tmp_path, "dask", dask_address=cluster.scheduler_address,
                          progress=False, dask_timeout_s=10.0)
     assert len(rows) == 12 and all(r["status"] == "completed" for r in rows)
+
+
+@pytest.mark.parametrize("sig, code", [("INT", 130), ("TERM", 143)])
+def test_an_interrupt_while_outputs_are_written_loses_nothing_written(tmp_path, sig, code):
+    """The signal arrives while metrics.json is being written: the files written before it
+    are whole, the one being written is not half there, no temporary file is left."""
+    import os
+
+    out = tmp_path / "w"
+    env = {**os.environ, "VSVISION_TEST_SIGNAL": sig,
+           "VSVISION_TEST_SIGNAL_ON_WRITE": "metrics.json"}
+    r = subprocess.run([sys.executable, "-m", "vsvision", "run", "helix", "--renderer",
+                        "analytic", "--out", str(out), "--set", "timing.duration_s=1.0"],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == code and "Traceback" not in r.stderr, r.stderr
+    with np.load(out / "log.npz") as z:
+        assert len(z["t"]) == 26
+    assert "[run]" in (out / "config.toml").read_text()
+    assert not (out / "metrics.json").exists()
+    no_tmp(out)
+
+
+def test_an_interrupt_inside_a_compiled_kernel_is_an_interruption(monkeypatch):
+    """Ctrl-C while numba code runs reaches Python as a SystemError chaining the
+    KeyboardInterrupt: the loop ends 'interrupted' with its log, not as a crash."""
+    from vsvision.errors import interrupted_by
+    from vsvision.servo import controller
+    from vsvision.servo.plants import run_on_plant
+    from vsvision.servo.setup import load_setup
+
+    def kernel_interrupted(self, k, *a, **kw):
+        if k == 7:
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as inner:
+                raise SystemError("<built-in function> returned a result with an exception "
+                                  "set") from inner
+        return original(self, k, *a, **kw)
+
+    original = controller.TrackingController.command
+    monkeypatch.setattr(controller.TrackingController, "command", kernel_interrupted)
+    log, _ = run_on_plant(load_setup("helix", {"timing.duration_s": 1.0}), "analytic", 0)
+    assert log.status == "interrupted" and log.n == 7
+    assert interrupted_by(SystemError("x")) is None

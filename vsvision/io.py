@@ -25,6 +25,16 @@ def _umask() -> int:
 
 
 _UMASK = _umask()
+#: Test hook: ``VSVISION_TEST_SIGNAL_ON_WRITE=NAME`` sends this process SIGINT (or the signal
+#: of ``VSVISION_TEST_SIGNAL``) while a file of that name is being written, before its rename.
+_SIGNAL_ON_WRITE = os.environ.get("VSVISION_TEST_SIGNAL_ON_WRITE", "")
+
+
+def _signal_self() -> None:
+    import signal
+
+    name = os.environ.get("VSVISION_TEST_SIGNAL", "INT")
+    os.kill(os.getpid(), signal.SIGTERM if name == "TERM" else signal.SIGINT)
 
 
 @contextlib.contextmanager
@@ -44,6 +54,8 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", **kwargs: Any) -> Iter
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
+        if _SIGNAL_ON_WRITE and path.name == _SIGNAL_ON_WRITE:
+            _signal_self()                       # test hook: interrupted while writing
         publish(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
