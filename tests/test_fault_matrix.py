@@ -455,3 +455,38 @@ def test_an_interrupt_inside_a_compiled_kernel_is_an_interruption(monkeypatch):
     log, _ = run_on_plant(load_setup("helix", {"timing.duration_s": 1.0}), "analytic", 0)
     assert log.status == "interrupted" and log.n == 7
     assert interrupted_by(SystemError("x")) is None
+
+
+def test_dask_killed_worker_and_lost_scheduler_are_one_line(tmp_path):
+    """A run that kills its workers (KilledWorker) and a scheduler lost mid-study each end the
+    study with one ExecutorError line, not a traceback."""
+    import os
+    import threading
+
+    distributed = pytest.importorskip("distributed")
+    from vsvision.studies.dask_exec import ExecutorError, iter_dask
+    from vsvision.studies.runner import RunSpec, run_one
+
+    specs = [RunSpec(f"r{i}", "helix", {"timing.duration_s": 1.0}, i, "analytic", {})
+             for i in range(4)]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        def crash(spec):
+            return os._exit(3) if spec.id == "r1" else run_one(spec)
+
+        with pytest.raises(ExecutorError, match="KilledWorker") as err:
+            list(iter_dask(crash, specs, cluster.scheduler_address, 20.0))
+        assert "\n" not in str(err.value)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        rows = []
+
+        def lose_scheduler():
+            cluster.sync(cluster.scheduler.close)
+
+        with pytest.raises(ExecutorError, match="scheduler|cancelled"):
+            for row in iter_dask(run_one, specs, cluster.scheduler_address, 5.0):
+                rows.append(row)
+                if len(rows) == 1:
+                    threading.Thread(target=lose_scheduler, daemon=True).start()
+        assert len(rows) >= 1
