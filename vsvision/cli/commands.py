@@ -41,7 +41,8 @@ def cmd_extract(args: argparse.Namespace) -> int:
     inputs = args.inputs or [str(resource("data", "sample"))]
     check_output_file(args.out, tuple(inputs))
     n = extract(inputs, args.out, _camera(args.camera), load_cube(args.cube), field=args.field,
-                face=args.face, overlay_dir=args.overlay, progress=_progress(args))
+                face=args.face, overlay_dir=args.overlay, progress=_progress(args),
+                topic=args.topic)
     _say(args, f"{n} images -> {args.out}")
     return EXIT_OK
 

@@ -60,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = command("extract", help="LED centroids from recorded or rendered images -> CSV")
     e.add_argument("inputs", nargs="*", metavar="INPUT",
-                   help="image folders, image files, videos, .npy/.npz stacks "
+                   help="image folders, image files, videos, .npy/.npz stacks, ROS bags "
                         "(default: the embedded sample sequence in data/)")
     e.add_argument("--out", required=True, help="CSV file written")
     e.add_argument("--field", default="auto", choices=["auto", "even", "odd", "frame"],
@@ -70,6 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--face", default="front", choices=["front", "right", "back", "left"],
                    help="the cube side faced in the first image (default: front)")
     e.add_argument("--overlay", metavar="DIR", help="write each image with centroids drawn")
+    e.add_argument("--topic", help="a ROS bag's image topic (needed where it has several)")
 
     r = command("render", help="render an experiment's camera motion open-loop, "
                                       "with ground truth")

@@ -24,7 +24,7 @@ from ..target import LedCube
 from .detect import MERGED, MISSING, QUALITY_NAMES, Blobs, DetectorParams, detect
 from .fields import select_field
 from .label import LedLabeller
-from .readers import count_images, iter_images
+from .readers import count_images, iter_frames
 
 CSV_COLUMNS = ("frame", "field", "t_s", "led_id", "u_px", "v_px", "area_px", "peak",
                "quality")
@@ -181,7 +181,7 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
             overlay_dir: str | os.PathLike | None = None, detector: DetectorParams | None = None,
             progress=True,
             on_result: Callable[[FieldResult], None] | None = None,
-            frame_period_s: float = FRAME_PERIOD_S) -> int:
+            frame_period_s: float = FRAME_PERIOD_S, topic: str | None = None) -> int:
     """Run the pipeline over recorded images and write the blob table.
 
     Parameters
@@ -198,7 +198,8 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
         (NNNNNN its frame number) with centroids and ids drawn.
     progress : show a progress bar (on a terminal, for inputs of 50 images or more).
     frame_period_s : the frames' period, s (``t_s`` = frame · period, odd fields half a period
-        later).
+        later; a ROS bag's images carry their own header stamps).
+    topic : a ROS bag's image topic (needed where it has several).
     on_result : called with each image's result.
 
     Returns
@@ -220,14 +221,14 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
                        progress if progress == "always" or (total or 0) >= 50 else False)
     ov = Path(overlay_dir) if overlay_dir is not None else None
     try:
-        for k, (source, img) in enumerate(iter_images(list(inputs))):
+        for k, (source, img, stamp) in enumerate(iter_frames(list(inputs), topic)):
             frame, parity = named_field(source, k)
             if parity is not None and field in ("even", "odd") and parity != field:
                 bar.update(1)
                 continue
             res = pipe.process(img, frame, source, parity if field == "auto" else None)
-            rows.extend(result_rows(res, field_time_s(res.frame, res.field, frame_period_s,
-                                                      frame_period_s / 2)))
+            rows.extend(result_rows(res, stamp if stamp is not None else field_time_s(
+                res.frame, res.field, frame_period_s, frame_period_s / 2)))
             if ov is not None:
                 ok, png = cv2.imencode(".png", draw_overlay(res.image, res))
                 if not ok:

@@ -186,12 +186,21 @@ def _read_stack(path: Path) -> Iterator[tuple[str, np.ndarray]]:
 
 
 def iter_images(inputs: list[str | os.PathLike]) -> Iterator[tuple[str, np.ndarray]]:
-    """Yield ``(source, grey image)`` for every image of the inputs, in order.
+    """Yield ``(source, grey image)`` for every image of the inputs, in order (see
+    :func:`iter_frames`)."""
+    for source, img, _ in iter_frames(inputs):
+        yield source, img
+
+
+def iter_frames(inputs: list[str | os.PathLike], topic: str | None = None
+                ) -> Iterator[tuple[str, np.ndarray, float | None]]:
+    """Yield ``(source, grey image, t_s)`` for every image of the inputs, in order; ``t_s``
+    the image's own timestamp where the input has one (a ROS bag), else None.
 
     Parameters
     ----------
-    inputs : folders of images, image files, video files, or ``.npy``/``.npz`` stacks shaped
-        ``(frames, H, W)``.
+    inputs : folders of images, image files, video files, ``.npy``/``.npz`` stacks shaped
+        ``(frames, H, W)``, or ROS bags (:mod:`.bags`; ``topic`` their image topic).
 
     Raises
     ------
@@ -207,24 +216,34 @@ def iter_images(inputs: list[str | os.PathLike]) -> Iterator[tuple[str, np.ndarr
             raise InputError(f"{path}: no such file or folder")
         if not (path.is_dir() or path.is_file()):
             raise InputError(f"{path}: not a regular file or a folder (a pipe or a device)")
-        if path.is_dir():
-            gen: Iterator[tuple[str, np.ndarray]] = ((str(p), read_image(p))
-                                                      for p in _folder_files(path))
-        elif path.suffix.lower() in STACK_EXTS:
-            gen = _read_stack(path)
-        elif path.suffix.lower() in VIDEO_EXTS:
-            gen = _read_video(path)
-        elif path.suffix.lower() in IMAGE_EXTS:
-            gen = iter([(str(path), read_image(path))])
+        from .bags import is_bag, iter_bag
+
+        if is_bag(path):
+            stamped: Iterator[tuple[str, np.ndarray, float | None]] = iter_bag(path, topic)
         else:
-            raise InputError(f"{path}: unknown input type (an image, video, .npy/.npz or folder)")
-        for source, img in gen:
+            stamped = ((s, i, None) for s, i in _plain(path))
+        for source, img, t_s in stamped:
             if shape is None:
                 shape = img.shape
             elif img.shape != shape:
                 raise InputError(f"{source}: image size {img.shape[1]}x{img.shape[0]} differs "
                                  f"from the first image's {shape[1]}x{shape[0]}")
-            yield source, img
+            yield source, img, t_s
+
+
+def _plain(path: Path) -> Iterator[tuple[str, np.ndarray]]:
+    """The images of one input that is not a bag."""
+    if path.is_dir():
+        yield from ((str(p), read_image(p)) for p in _folder_files(path))
+    elif path.suffix.lower() in STACK_EXTS:
+        yield from _read_stack(path)
+    elif path.suffix.lower() in VIDEO_EXTS:
+        yield from _read_video(path)
+    elif path.suffix.lower() in IMAGE_EXTS:
+        yield str(path), read_image(path)
+    else:
+        raise InputError(f"{path}: unknown input type (an image, video, .npy/.npz stack, ROS "
+                         f"bag or folder)")
 
 
 def count_images(inputs: list[str | os.PathLike]) -> int | None:
