@@ -29,13 +29,18 @@ SEEDS = (0, 1, 2)
 FIT_KEYS = ("vx", "vy", "vz")
 
 
+def gain_overrides(unit: str) -> dict:
+    """λ = 0.2 read ``per sample`` or ``per second``, as overrides of the helix."""
+    return ({"controller.gain_per_sample": 0.2} if unit == "per sample" else
+            {"controller.gain_per_sample": None, "controller.gain_per_s": 0.2})
+
+
 def grid_specs(seeds: tuple[int, ...] = SEEDS) -> list[RunSpec]:
     """The fit's runs: every grid point × seed, the helix's headline settings otherwise."""
     specs = []
     for d in DELAYS_S:
         for unit in UNITS:
-            gain = ({"controller.gain_per_sample": 0.2} if unit == "per sample" else
-                    {"controller.gain_per_sample": None, "controller.gain_per_s": 0.2})
+            gain = gain_overrides(unit)
             for sigma in NOISE_PX:
                 for seed in seeds:
                     ov = {"timing.latency_s": d, **gain,
@@ -63,10 +68,8 @@ class FitResult:
 
     def overrides(self) -> dict:
         """The best point's settings, as overrides of the helix."""
-        gain = ({"controller.gain_per_sample": 0.2} if self.best["gain_unit"] == "per sample"
-                else {"controller.gain_per_sample": None, "controller.gain_per_s": 0.2})
         s = self.best["noise_px"]
-        return {"timing.latency_s": self.best["delay_s"], **gain,
+        return {"timing.latency_s": self.best["delay_s"], **gain_overrides(self.best["gain_unit"]),
                 "measurement.noise_px": [s, s]}
 
 

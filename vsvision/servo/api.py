@@ -19,7 +19,7 @@ from ..errors import ConfigError
 from .controller import StopRun, TrackingController
 from .log import RunLog
 from .metrics import RunMetrics, run_metrics
-from .plan import make_plan
+from .plan import make_plan, preroll_times
 from .setup import Setup, load_setup
 
 
@@ -108,10 +108,7 @@ class Controller:
         if uv0 is not None:
             # as the loop's pre-roll: the newest field at rest usable at t = 0
             tm = self.setup.cfg.timing
-            off = tm.field_offset_s if tm.field == "odd" else 0.0
-            n_pre = int(np.ceil((tm.latency_s + off) / tm.frame_period_s - 1e-9)) + 1
-            t0 = max(j * tm.frame_period_s + off for j in range(-n_pre, 0)
-                     if j * tm.frame_period_s + off <= -tm.latency_s + 1e-9)
+            t0 = max(t for t in preroll_times(tm) if t <= -tm.latency_s + 1e-9)
             self._ctrl.prime([uv0], t0)
         self._k = 0
         self._poses = 0

@@ -31,7 +31,7 @@ from ..plant.latency import DelayLine
 from ..progress import Progress, progress_bar
 from .controller import StopRun, TrackingController
 from .log import RunLog
-from .plan import Plan, field_camera, latency_steps, make_plan
+from .plan import Plan, field_camera, latency_steps, make_plan, preroll_times
 from .setup import Setup
 
 
@@ -93,7 +93,8 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: Progress =
     line = DelayLine(tm.latency_s)
     plant.reset(setup.world_from_cam0)
     # Pre-roll: the camera rests at the start pose, fields exposed before t = 0 enter the line.
-    n_pre = int(math.ceil((tm.latency_s + off) / dt - 1e-9)) + 1
+    times_pre = preroll_times(tm)
+    n_pre = len(times_pre)
     pre: list[np.ndarray] = []
     for _ in range(100 * n_pre):              # fields lost to a fault are not delivered
         uv0 = plant.measure(parity)
@@ -104,8 +105,8 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: Progress =
     if not pre:
         raise ConfigError(f"{setup.path}: no field delivered at the start pose")
     pre = [pre[0]] * (n_pre - len(pre)) + pre
-    for j, uv0 in zip(range(-n_pre, 0), pre, strict=True):
-        line.push(j * dt + off, uv0)          # at rest, the delivery delay does not matter
+    for t_pre, uv0 in zip(times_pre, pre, strict=True):
+        line.push(t_pre, uv0)                 # at rest, the delivery delay does not matter
     # the camera is at rest: each LED's image is its position in any pre-roll field
     import warnings
 

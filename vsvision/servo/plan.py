@@ -28,6 +28,14 @@ def latency_steps(timing) -> int:
     return int(math.ceil((timing.latency_s + off) / timing.frame_period_s - 1e-9))
 
 
+def preroll_times(timing) -> list[float]:
+    """Exposure times (s) of the fields measured at rest before t = 0, oldest first: enough
+    that the field usable at t = 0 (``latency_s`` after its exposure) is among them."""
+    dt = timing.frame_period_s
+    off = timing.field_offset_s if timing.field == "odd" else 0.0
+    return [j * dt + off for j in range(-(latency_steps(timing) + 1), 0)]
+
+
 def field_camera(cam_even: CameraIntrinsics, parity: str) -> CameraIntrinsics:
     """Intrinsics of field ``parity`` from those of the even field."""
     return cam_even if parity == "even" else cam_even.other_field("even")
@@ -185,5 +193,13 @@ def make_plan(setup: Setup, first_uv: np.ndarray | None = None) -> Plan:
                 anchor is not None, pinv_fb, ff_screw, step)
 
 
-__all__ = ["Plan", "anchored_points", "field_camera", "image_affine", "latency_steps",
-           "make_plan", "mapped_reference"]
+__all__ = [
+    "Plan",
+    "anchored_points",
+    "field_camera",
+    "image_affine",
+    "latency_steps",
+    "make_plan",
+    "mapped_reference",
+    "preroll_times",
+]

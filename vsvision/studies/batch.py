@@ -29,7 +29,6 @@ position RMS of all runs in one pass, for the throughput benchmark).
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -39,7 +38,7 @@ from ..control.law import saturate
 from ..errors import ConfigError
 from ..geometry import invert_pose, se3_exp
 from ..plant.measurement import measurement_rng, noise_stream
-from ..servo.plan import field_camera, make_plan
+from ..servo.plan import field_camera, make_plan, preroll_times
 from ..servo.setup import Setup
 
 
@@ -124,7 +123,7 @@ def run_batch(setup: Setup, seeds: np.ndarray, noise_px: np.ndarray,
     dt = tm.frame_period_s
     n = len(plan.t)
     d = int(round(tm.latency_s / dt))
-    n_pre = int(math.ceil(tm.latency_s / dt - 1e-9)) + 1
+    n_pre = len(preroll_times(tm))                 # as the serial loop's pre-roll
     plant = setup.make_analytic(np.random.default_rng(0))          # limits, margin, cameras
     cam = field_camera(setup.camera, "even")
     # each run's noise, in the order the serial plant draws it (pre-roll, then one per step)

@@ -64,6 +64,11 @@ def connect(address: str, timeout_s: float):
                       f"{detail}")
 
 
+def _lost(address: str, exc: BaseException) -> ExecutorError:
+    return ExecutorError(f"--dask {address}: lost the scheduler ({exc}); the finished rows are "
+                         f"kept, a rerun resumes")
+
+
 def iter_dask(run_one: Callable, specs: list, address: str, timeout_s: float = 30.0,
               say: Callable[[str], None] | None = None) -> Iterable[dict]:
     """Yield the rows of ``specs`` run by ``run_one`` on the scheduler at ``address``, as they
@@ -92,8 +97,7 @@ def iter_dask(run_one: Callable, specs: list, address: str, timeout_s: float = 3
                                         f"{timeout_s:g} s (--dask-timeout; its worker gone?); "
                                         f"the finished rows are kept, a rerun resumes") from None
                 except OSError as exc:
-                    raise ExecutorError(f"--dask {address}: lost the scheduler ({exc}); the "
-                                        f"finished rows are kept, a rerun resumes") from None
+                    raise _lost(address, exc) from None
                 except Exception as exc:
                     if type(exc).__name__ in ("KilledWorker", "CancelledError",
                                               "FutureCancelledError"):
@@ -109,8 +113,7 @@ def iter_dask(run_one: Callable, specs: list, address: str, timeout_s: float = 3
             try:
                 n_workers = len(client.scheduler_info().get("workers", {}))
             except Exception as exc:
-                raise ExecutorError(f"--dask {address}: lost the scheduler ({exc}); the "
-                                    f"finished rows are kept, a rerun resumes") from None
+                raise _lost(address, exc) from None
             if n_workers == 0:
                 no_workers_since = no_workers_since or now
                 if now - no_workers_since > timeout_s:

@@ -207,6 +207,8 @@ def iter_frames(inputs: list[str | os.PathLike], topic: str | None = None
     InputError
         A missing input, an empty folder, an unreadable file; images of different sizes.
     """
+    from .bags import is_bag, iter_bag  # rosbags itself loads only for a bag
+
     if not inputs:
         raise InputError("no input given")
     shape = None
@@ -216,8 +218,6 @@ def iter_frames(inputs: list[str | os.PathLike], topic: str | None = None
             raise InputError(f"{path}: no such file or folder")
         if not (path.is_dir() or path.is_file()):
             raise InputError(f"{path}: not a regular file or a folder (a pipe or a device)")
-        from .bags import is_bag, iter_bag
-
         if is_bag(path):
             stamped: Iterator[tuple[str, np.ndarray, float | None]] = iter_bag(path, topic)
         else:
