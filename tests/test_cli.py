@@ -5,6 +5,7 @@ import numpy as np
 
 from vsvision import __version__
 from vsvision.cli import main
+from vsvision.resources import resource
 
 
 def run(*args, cwd=None):
@@ -21,7 +22,6 @@ def test_extract_default_sample_and_score(tmp_path, capsys):
     out = tmp_path / "x.csv"
     assert main(["extract", "--out", str(out)]) == 0
     assert "40 images" in capsys.readouterr().out
-    from vsvision.resources import resource
 
     assert main(["score", str(out), str(resource("data", "sample") / "truth.csv"),
                  "--json", str(tmp_path / "s.json")]) == 0
@@ -31,11 +31,17 @@ def test_extract_default_sample_and_score(tmp_path, capsys):
 
 def test_bad_input_is_one_line_exit_2(tmp_path):
     np.save(tmp_path / "s.npy", np.zeros((2, 100, 100), np.uint8))
-    r = run("extract", str(tmp_path / "s.npy"), "--out", str(tmp_path / "x.csv"))
+    # the cube is not planar: images of another size than the camera's have no intrinsics
+    r = run("extract", str(tmp_path / "s.npy"), "--target", str(resource("sim", "cube.toml")),
+            "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
-    assert "s.npy#0: image size 100x100" in r.stderr
+    assert "s.npy#0: target 'led_cube' is not planar" in r.stderr and "--camera" in r.stderr
     assert (tmp_path / "x.csv").read_text().startswith("frame,field,t_s,led_id")
+    # without a target: unlabelled blobs, one line saying so, exit 0
+    r = run("extract", str(tmp_path / "s.npy"), "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 0 and r.stderr.count("\n") == 1
+    assert "100x100 images match neither the camera's field nor its frame" in r.stderr
     r = run("extract", str(tmp_path / "none"), "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 2 and "no such file" in r.stderr
     (tmp_path / "cam.toml").write_text("fx = 0.0\nfy = 1.0\nu0 = 1.0\nv0 = 1.0\n"

@@ -75,7 +75,7 @@ def test_frame_extractions_are_scored_and_empty_scores_are_errors(tmp_path):
     assert cli("extract", str(seq), "--field", "frame", "--out", str(tmp_path / "x.csv"),
                "-q").returncode == 0
     header = (tmp_path / "x.csv").read_text().splitlines()[0]
-    assert header == "frame,field,t_s,led_id,u_px,v_px,area_px,peak,quality"
+    assert header == "frame,field,t_s,led_id,track_id,u_px,v_px,area_px,peak,quality"
     r = cli("score", str(tmp_path / "x.csv"), str(seq / "truth.csv"), "--json",
             str(tmp_path / "s.json"))
     assert r.returncode == 0, r.stderr

@@ -191,3 +191,154 @@ class LedCube:
         rot = so3_exp(np.array([0.0, -yaw_rad, 0.0]))
         eye = rot @ (n * (self.edge_m / 2 + distance_m))
         return look_at(eye, np.zeros(3), np.array([0.0, 1.0, 0.0]))
+
+
+#: Point kinds of a target file: a light source, or a mark painted or printed on the body.
+POINT_KINDS = ("emitter", "painted")
+POLARITIES = ("bright", "dark")
+
+
+@dataclass(frozen=True, eq=False)
+class PointTarget:
+    """A target of N points seen as blobs: the model every vision function takes.
+
+    Attributes
+    ----------
+    name : str
+        The target's name.
+    ids : (N,) int array
+        Point ids (unique, ≥ 0), the ``led_id`` of extraction rows.
+    points : (N, 3) float array
+        Point centres in the target frame, m.
+    normals : (N, 2, 3) float array
+        One or two outward unit normals per point (the second row NaN when there is one); a
+        point is visible when one of them faces the camera.
+    radius_m : (N,) float array
+        Point radii, m (NaN: not given).
+    kind : tuple of str
+        Per point, ``emitter`` or ``painted``.
+    polarity : tuple of str
+        Per point, ``bright`` (brighter than its surround) or ``dark``.
+    body : dict
+        The body carrying the points, for rendering: ``kind`` (``box``, ``plate``, ``none``),
+        ``size_m`` (3 floats) and ``albedo`` (0–1).
+    """
+
+    name: str
+    ids: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    radius_m: np.ndarray
+    kind: tuple[str, ...]
+    polarity: tuple[str, ...]
+    body: dict
+
+    def __post_init__(self) -> None:
+        from .errors import ConfigError
+
+        n = len(self.points)
+        if self.points.shape != (n, 3) or self.normals.shape != (n, 2, 3) or \
+                self.ids.shape != (n,) or self.radius_m.shape != (n,):
+            raise ConfigError(f"target '{self.name}': inconsistent point arrays")
+        if n < 4:
+            raise ConfigError(f"target '{self.name}': needs at least 4 points, got {n}")
+        if len(np.unique(self.ids)) != n:
+            dup = sorted({int(i) for i in self.ids if (self.ids == i).sum() > 1})
+            raise ConfigError(f"target '{self.name}': duplicate point id(s) {dup}")
+        for a in (self.ids, self.points, self.normals, self.radius_m):
+            a.setflags(write=False)
+
+    @property
+    def n_points(self) -> int:
+        """Number of points N."""
+        return len(self.points)
+
+    @property
+    def is_planar(self) -> bool:
+        """Whether the points lie in one plane (within 1 mm)."""
+        c = self.points - self.points.mean(axis=0)
+        return bool(np.linalg.svd(c, compute_uv=False)[-1] / np.sqrt(self.n_points) < 1e-3)
+
+    def plane_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Two unit axes (3,) of the points' best-fit plane in the target frame: principal
+        directions, the second turned towards the target frame's +y, the pair ordered so that
+        the side the normals face sees them as image x (right) and y (down), unmirrored."""
+        c = self.points - self.points.mean(axis=0)
+        _, _, vt = np.linalg.svd(c)
+        e1, e2 = vt[0], vt[1]
+        if e2[1] < 0 or (e2[1] == 0 and e1[1] > 0):
+            e2 = -e2
+        n = np.mean(np.nan_to_num(self.normals[:, 0]), axis=0)
+        if np.cross(e1, e2) @ n > 0:
+            e1 = -e1
+        return e1, e2
+
+    def plane_coords(self) -> np.ndarray:
+        """(N, 2) coordinates of the points along :meth:`plane_axes`, m (for homographies)."""
+        e1, e2 = self.plane_axes()
+        c = self.points - self.points.mean(axis=0)
+        return np.stack([c @ e1, c @ e2], axis=1)
+
+    def index_of(self, ids: np.ndarray) -> np.ndarray:
+        """Row indices (M,) of point ids (M,); ``ValueError`` for an unknown id."""
+        pos = {int(i): k for k, i in enumerate(self.ids)}
+        try:
+            return np.array([pos[int(i)] for i in np.asarray(ids).ravel()], dtype=int)
+        except KeyError as exc:
+            raise ValueError(f"target '{self.name}' has no point id {exc.args[0]}") from None
+
+    def points_in_camera(self, cam_from_target: np.ndarray) -> np.ndarray:
+        """Points in the camera frame for a pose (4, 4) → (N, 3), m."""
+        t = np.asarray(cam_from_target, dtype=float)
+        return self.points @ t[:3, :3].T + t[:3, 3]
+
+    def visible(self, cam_from_target: np.ndarray) -> np.ndarray:
+        """(N,) bool: in front of the camera, with a normal facing it."""
+        t = np.asarray(cam_from_target, dtype=float)
+        pc = self.points_in_camera(t)
+        nc = self.normals @ t[:3, :3].T                       # (N, 2, 3)
+        facing = np.nan_to_num((nc * pc[:, None, :]).sum(-1), nan=1.0) < 0
+        return (pc[:, 2] > 0) & facing.any(axis=1)
+
+    def image(self, cam_from_target: np.ndarray, cam, margin_px: float = 0.0
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Point images (N, 2) px and visibility (N,) bool (in view, facing, inside the image
+        by ``margin_px``)."""
+        pc = self.points_in_camera(cam_from_target)
+        uv = cam.project(pc)
+        return uv, self.visible(cam_from_target) & cam.in_image(uv, margin_px)
+
+
+def cube_target(cube: LedCube, name: str = "led_cube") -> PointTarget:
+    """The LED cube as a :class:`PointTarget` (ids 0–7, two normals per LED)."""
+    return PointTarget(name, np.arange(8), cube.points.copy(), cube.led_faces(),
+                       np.full(8, cube.led_radius_m), ("emitter",) * 8, ("bright",) * 8,
+                       {"kind": "box", "size_m": (cube.edge_m,) * 3, "albedo": 0.2})
+
+
+def cube_from_target(target: PointTarget) -> LedCube | None:
+    """The :class:`LedCube` a target describes, or ``None`` when it is not the cube's layout:
+    a box body with equal sides and 8 LEDs with ids 0–7 at ``(±h, ±y, ±h)`` as
+    :data:`_SIGNS` orders them. Its points are the file's own numbers."""
+    b = target.body
+    if target.n_points != 8 or b.get("kind") != "box" or not np.array_equal(target.ids,
+                                                                           np.arange(8)):
+        return None
+    size = np.asarray(b.get("size_m", (0, 0, 0)), dtype=float)
+    if not np.allclose(size, size[0]) or size[0] <= 0:
+        return None
+    p = target.points
+    h, y = abs(p[0, 0]), abs(p[0, 1])
+    if not np.allclose(p, _SIGNS * np.array([h, y, h]), atol=1e-9, rtol=0):
+        return None
+    r = target.radius_m[0]
+    offset = round(max((h - size[0] / 2) * np.sqrt(2.0), 0.0), 12)
+    try:
+        cube = LedCube(float(size[0]), float(y), float(offset),
+                       float(r) if np.isfinite(r) else 0.004)
+    except Exception:
+        return None
+    pts = p.copy()
+    pts.setflags(write=False)
+    object.__setattr__(cube, "_points", pts)
+    return cube

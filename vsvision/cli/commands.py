@@ -33,16 +33,17 @@ def _say(args: argparse.Namespace, text: str) -> None:
 
 
 def cmd_extract(args: argparse.Namespace) -> int:
-    from ..files.target import load_cube
+    from ..files.target import load_target
     from ..io import check_output_file
     from ..resources import resource
     from ..vision.pipeline import extract
 
     inputs = args.inputs or [str(resource("data", "sample"))]
     check_output_file(args.out, tuple(inputs))
-    n = extract(inputs, args.out, _camera(args.camera), load_cube(args.cube), field=args.field,
-                face=args.face, overlay_dir=args.overlay, progress=_progress(args),
-                topic=args.topic)
+    target = args.target if args.target in (None, "none") else load_target(args.target)
+    n = extract(inputs, args.out, _camera(args.camera), field=args.field, face=args.face,
+                overlay_dir=args.overlay, progress=_progress(args), topic=args.topic,
+                target=target, init=args.init)
     _say(args, f"{n} images -> {args.out}")
     return EXIT_OK
 

@@ -58,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     def command(name: str, **kw) -> argparse.ArgumentParser:
         return sub.add_parser(name, parents=[common], **kw)     # every command: -q / -v
 
-    e = command("extract", help="LED centroids from recorded or rendered images -> CSV")
+    e = command("extract", help="target point (or blob) centroids from recorded or rendered "
+                                "images -> CSV")
     e.add_argument("inputs", nargs="*", metavar="INPUT",
                    help="image folders, image files, videos, .npy/.npz stacks, ROS bags "
                         "(default: the embedded sample sequence in data/)")
@@ -66,7 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--field", default="auto", choices=["auto", "even", "odd", "frame"],
                    help="which field of an interlaced frame to measure (default: auto)")
     e.add_argument("--camera", help="camera TOML (default: calibration/camera.toml)")
-    e.add_argument("--cube", help="cube TOML (default: sim/cube.toml)")
+    e.add_argument("--target", "--cube", dest="target", metavar="FILE|none",
+                   help="target file (TOML; e.g. sim/targets/dot_plate.toml), or 'none' for "
+                        "unlabelled blobs with track ids (default: the LED cube sim/cube.toml "
+                        "for images of the camera's size, unlabelled blobs otherwise)")
+    e.add_argument("--init", metavar="POINTS",
+                   help="the target's points in the first image: 'u,v;u,v;...' in id order, "
+                        "or a CSV file led_id,u_px,v_px (default: acquired automatically)")
     e.add_argument("--face", default="front", choices=["front", "right", "back", "left"],
                    help="the cube side faced in the first image (default: front)")
     e.add_argument("--overlay", metavar="DIR", help="write each image with centroids drawn")

@@ -20,9 +20,14 @@ from . import _kernels as _k
 
 cv2.setNumThreads(1)  # OpenCV's threading slows these small images down
 
-#: Quality codes of a measured blob, as written in CSV files.
-QUALITY_NAMES = ("ok", "merged", "border", "saturated", "missing")
-OK, MERGED, BORDER, SATURATED, MISSING = range(5)
+#: Quality codes of a measured blob, as written in CSV files. One value per row; where several
+#: apply, the first of ``merged, occluded, saturated, blurred, border, ok`` is written
+#: (:data:`QUALITY_PRECEDENCE`). ``missing``: a point expected and not measured; ``ambiguous``:
+#: the target's points could not be told apart in that image.
+QUALITY_NAMES = ("ok", "merged", "border", "saturated", "missing", "occluded", "blurred",
+                 "ambiguous")
+OK, MERGED, BORDER, SATURATED, MISSING, OCCLUDED, BLURRED, AMBIGUOUS = range(8)
+QUALITY_PRECEDENCE = (MERGED, OCCLUDED, SATURATED, BLURRED, BORDER, OK)
 
 
 @dataclass(frozen=True)

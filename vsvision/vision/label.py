@@ -151,7 +151,16 @@ def solve_pose(ids: np.ndarray, uv: np.ndarray, cube: LedCube, cam: CameraIntrin
     keeps a track on one branch where four coplanar LEDs allow two nearly equal fits — and
     optionally refined by Levenberg–Marquardt; ``None`` if the fit fails or puts the cube
     behind the camera."""
-    obj = cube.points[np.asarray(ids, dtype=int)].astype(np.float64)
+    return solve_pose_points(cube.points[np.asarray(ids, dtype=int)], uv, cam, refine, guess)
+
+
+def solve_pose_points(obj: np.ndarray, uv: np.ndarray, cam: CameraIntrinsics,
+                      refine: bool = False, guess: np.ndarray | None = None
+                      ) -> np.ndarray | None:
+    """The pose ``cam_from_target`` (4, 4) of points ``obj`` (M, 3) m (target frame) seen at
+    ``uv`` (M, 2) px, M >= 4, as :func:`solve_pose` fits it; ``None`` if the fit fails or puts
+    the target behind the camera."""
+    obj = np.ascontiguousarray(obj, dtype=np.float64)
     img = np.ascontiguousarray(uv, dtype=np.float64)
     if len(obj) < 4:
         return None

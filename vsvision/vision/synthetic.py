@@ -120,3 +120,116 @@ def sample_sequence(n_frames: int = 40, seed: int = 0, yaw_step_rad: float = 0.6
         cam_from_cube = invert_pose(cube.nominal_view("front", yaw_rad=yaw))
         img, uv, vis = render_cube_view(cam, cube, cam_from_cube, rng)
         yield k, img, uv, vis
+
+
+def lab_wall(rng: np.random.Generator, shape: tuple[int, int] = (768, 1536),
+             n_windows: int = 2, n_posters: int = 4, n_spots: int = 12) -> np.ndarray:
+    """A procedural cluttered wall texture ``shape`` (uint8): grey panels and furniture, bright
+    windows (saturated), high-contrast posters (stripes, checkers, text-like bars), and small
+    bright spots (lamps, reflections)."""
+    import cv2
+
+    h, w = shape
+    img = np.full(shape, rng.uniform(60, 110), dtype=np.float32)
+    for _ in range(40):                               # panels, cupboards, cables
+        x0, y0 = rng.integers(0, w), rng.integers(0, h)
+        x1, y1 = x0 + rng.integers(10, w // 4), y0 + rng.integers(10, h // 3)
+        img[y0:y1, x0:x1] = rng.uniform(20, 170)
+    for _ in range(n_posters):
+        x0, y0 = rng.integers(0, w - 200), rng.integers(0, h - 200)
+        pw, ph = rng.integers(80, 200), rng.integers(80, 200)
+        yy, xx = np.mgrid[0:ph, 0:pw]
+        period = rng.integers(6, 24)
+        pat = ((xx // period + yy // period) % 2) if rng.random() < 0.5 else (xx // period) % 2
+        img[y0:y0 + ph, x0:x0 + pw] = np.where(pat, 235.0, 15.0)
+    for _ in range(n_windows):
+        x0, y0 = rng.integers(0, w - 300), rng.integers(0, h // 2)
+        img[y0:y0 + rng.integers(100, 300), x0:x0 + rng.integers(100, 300)] = 255.0
+    for _ in range(n_spots):
+        cv2.circle(img, (int(rng.integers(0, w)), int(rng.integers(0, h))),
+                   int(rng.integers(3, 9)), float(rng.uniform(200, 255)), -1, cv2.LINE_AA)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def render_planar_scene(cam, target, cam_from_target: np.ndarray, rng: np.random.Generator,
+                        wall: np.ndarray | None = None, wall_distance_m: float = 1.5,
+                        wall_size_m: tuple[float, float] = (4.0, 2.0), dot_level: float = 230.0,
+                        plate_level: float = 15.0, noise_sigma: float = 1.5,
+                        big_disc_m: tuple[float, float, float] | None = None,
+                        supersample: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An image of a planar point target (dots on a plate) in front of a textured wall.
+
+    The plate (``target.body['size_m']`` x and y) carries the points as discs of
+    ``target.radius_m`` (bright or dark per their polarity) and optionally one larger disc
+    ``big_disc_m = (x, y, radius)`` (plate-plane metres); the wall, parallel to the plate
+    ``wall_distance_m`` behind it, shows the texture ``wall``. Rendered at ``supersample``×
+    by perspective warps and averaged down (exact-area anti-aliasing in the limit), then noise.
+
+    Parameters
+    ----------
+    cam : intrinsics of the image.
+    target : a planar PointTarget whose plane is z = const in its frame.
+    cam_from_target : (4, 4) pose of the target in the camera frame.
+
+    Returns
+    -------
+    image : (H, W) uint8.
+    uv : (N, 2) projected point centres, px.
+    visible : (N,) bool (facing, in the image).
+    """
+    import cv2
+
+    s = int(supersample)
+    h, w = cam.shape
+    k = cam.K.copy()
+    k[:2] *= s
+    k[0, 2] += (s - 1) / 2                      # pixel centres of the supersampled grid
+    k[1, 2] += (s - 1) / 2
+    pose = np.asarray(cam_from_target, dtype=float)
+    z0 = float(target.points[:, 2].mean())
+
+    def plane_h(z: float, px_per_m: float, size_m: tuple[float, float]) -> np.ndarray:
+        # texture pixel (i, j) -> target-plane point (x, y, z): x = (i + .5)/ppm - sx/2
+        a = np.array([[1 / px_per_m, 0, -size_m[0] / 2 + 0.5 / px_per_m],
+                      [0, 1 / px_per_m, -size_m[1] / 2 + 0.5 / px_per_m], [0, 0, 1]])
+        m = pose[:3, :3] @ np.array([[1, 0, 0], [0, 1, 0], [0, 0, 0]], float)
+        m[:, 2] = pose[:3, :3] @ np.array([0, 0, z]) + pose[:3, 3]
+        return k @ m @ a
+
+    big = np.zeros((h * s, w * s), np.float32)
+    if wall is not None:
+        ppm = wall.shape[1] / wall_size_m[0]
+        # the wall lies behind the plate: +z of the target frame is away from its seen side
+        side = -np.sign(np.nanmean(target.normals[:, 0, 2]) or -1.0)
+        hw_ = plane_h(z0 + side * wall_distance_m, ppm, wall_size_m)
+        big = cv2.warpPerspective(wall.astype(np.float32), hw_, (w * s, h * s),
+                                  flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                                  borderValue=70.0)
+    size = target.body.get("size_m", (0.2, 0.2, 0.005))
+    ppm = 4000.0                                # plate texture: 0.25 mm per pixel
+    tw, th = int(size[0] * ppm), int(size[1] * ppm)
+    tex = np.full((th, tw), plate_level, np.float32)
+    mask = np.ones((th, tw), np.float32)
+    for (x, y, _), r, pol in zip(target.points, target.radius_m, target.polarity, strict=True):
+        rr = r if np.isfinite(r) else 0.005
+        cv2.circle(tex, (int(round(((x + size[0] / 2) * ppm - 0.5) * 16)),
+                         int(round(((y + size[1] / 2) * ppm - 0.5) * 16))),
+                   int(round(rr * ppm * 16)),
+                   float(dot_level if pol == "bright" else 250.0 - dot_level), -1,
+                   cv2.LINE_AA, 4)
+    if big_disc_m is not None:
+        x, y, r = big_disc_m
+        cv2.circle(tex, (int(round(((x + size[0] / 2) * ppm - 0.5) * 16)),
+                         int(round(((y + size[1] / 2) * ppm - 0.5) * 16))),
+                   int(round(r * ppm * 16)),
+                   float(dot_level), -1, cv2.LINE_AA, 4)
+    hp = plane_h(z0, ppm, (size[0], size[1]))
+    plate = cv2.warpPerspective(tex, hp, (w * s, h * s), flags=cv2.INTER_LINEAR)
+    cover = cv2.warpPerspective(mask, hp, (w * s, h * s), flags=cv2.INTER_LINEAR)
+    big = big * (1 - cover) + plate * cover
+    img = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA)
+    if noise_sigma > 0:
+        img = img + rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
+    uv, vis = target.image(pose, cam, 2.0)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8), uv, vis

@@ -1,0 +1,211 @@
+"""Compiled kernel of the point tracker (numba): one spot measured in a window around each
+prediction, with the window's own background and threshold. Definitions in :mod:`.points`."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ._kernels_windows import sort_inplace
+
+_JIT = {"cache": True, "nogil": True}
+
+#: Flag bits of a measurement (column 9 of :func:`measure_points`' output).
+NO_SIGNAL, TOUCHES_WINDOW, CLIPPED, SATURATED, OTHER_BLOB = 1, 2, 4, 8, 16
+#: Output columns: u, v, area (px² above the half-contrast level), peak (grey levels, of the
+#: input), contrast (peak over the background, grey levels), σuu, σvv, σuv (px²), flags,
+#: background (grey levels), the seed's distance to the prediction (px).
+N_OUT = 11
+
+
+@nb.njit(**_JIT)
+def _measure_one(image, pu, pv, hw, hh, sign, seed_r, min_contrast, noise_sigma, sat, out,
+                 k, mark, stack):
+    """Measure the spot nearest ``(pu, pv)`` in the window of half-sizes ``hw``, ``hh``.
+
+    The signed intensity is ``sign·I`` (bright spots: +1, dark: -1). The background is the
+    20 % quantile of the window's outer ring (a spot next to a bright edge keeps its dark
+    surround's level); the seed is the brightest pixel within ``seed_r`` of the prediction; the
+    spot is the 8-connected region above half the seed's contrast, grown by two pixels over its
+    skirt (pixels below that level, never into another region above it); its centroid and
+    second moments are weighted by the excess over the background above ``4·noise_sigma``.
+    """
+    h, w = image.shape
+    for j in range(N_OUT):
+        out[k, j] = np.nan
+    flags = 0
+    cu = int(np.floor(pu + 0.5))
+    cv = int(np.floor(pv + 0.5))
+    x0, x1 = max(cu - hw, 0), min(cu + hw + 1, w)
+    y0, y1 = max(cv - hh, 0), min(cv + hh + 1, h)
+    if x0 != cu - hw or x1 != cu + hw + 1 or y0 != cv - hh or y1 != cv + hh + 1:
+        flags |= CLIPPED
+    ww, wh = x1 - x0, y1 - y0
+    if ww < 3 or wh < 3:
+        out[k, 8] = NO_SIGNAL | CLIPPED
+        return
+    # background: 20 % quantile of the ring
+    nr = 2 * (ww + wh) - 4
+    ring = np.empty(nr)
+    i = 0
+    for x in range(x0, x1):
+        ring[i] = sign * np.float64(image[y0, x])
+        ring[i + 1] = sign * np.float64(image[y1 - 1, x])
+        i += 2
+    for y in range(y0 + 1, y1 - 1):
+        ring[i] = sign * np.float64(image[y, x0])
+        ring[i + 1] = sign * np.float64(image[y, x1 - 1])
+        i += 2
+    sort_inplace(ring)
+    bg = ring[int(0.2 * (nr - 1))]
+    # seed: brightest pixel within seed_r of the prediction
+    best = -np.inf
+    sx, sy = -1, -1
+    r2 = seed_r * seed_r
+    for y in range(y0, y1):
+        dy = y - pv
+        if dy * dy > r2:
+            continue
+        for x in range(x0, x1):
+            dx = x - pu
+            if dx * dx + dy * dy <= r2:
+                val = sign * np.float64(image[y, x])
+                if val > best:
+                    best, sx, sy = val, x, y
+    if sx < 0 or best - bg < min_contrast:
+        out[k, 8] = flags | NO_SIGNAL
+        return
+    contrast = best - bg
+    level = bg + 0.5 * contrast
+    # region above the level: flood fill from the seed (mark 1); other regions: mark 3
+    for y in range(wh):
+        for x in range(ww):
+            mark[y, x] = 0
+    n = 0
+    stack[0, 0], stack[0, 1] = sy - y0, sx - x0
+    mark[sy - y0, sx - x0] = 1
+    top = 1
+    touches = False
+    bx0, bx1, by0, by1 = sx - x0, sx - x0, sy - y0, sy - y0
+    while top > 0:
+        top -= 1
+        yy, xx = stack[top, 0], stack[top, 1]
+        n += 1
+        bx0, bx1 = min(bx0, xx), max(bx1, xx)
+        by0, by1 = min(by0, yy), max(by1, yy)
+        if yy == 0 or xx == 0 or yy == wh - 1 or xx == ww - 1:
+            touches = True
+        for dy in range(-1, 2):
+            ny = yy + dy
+            if ny < 0 or ny >= wh:
+                continue
+            for dx in range(-1, 2):
+                nx = xx + dx
+                if nx < 0 or nx >= ww or mark[ny, nx] != 0:
+                    continue
+                if sign * np.float64(image[y0 + ny, x0 + nx]) > level:
+                    mark[ny, nx] = 1
+                    stack[top, 0], stack[top, 1] = ny, nx
+                    top += 1
+    if touches:
+        flags |= TOUCHES_WINDOW
+    # the work below is confined to the region's box grown by 3 px
+    gx0, gx1 = max(bx0 - 3, 0), min(bx1 + 4, ww)
+    gy0, gy1 = max(by0 - 3, 0), min(by1 + 4, wh)
+    other = False
+    for y in range(gy0, gy1):
+        for x in range(gx0, gx1):
+            if mark[y, x] == 0 and sign * np.float64(image[y0 + y, x0 + x]) > level:
+                mark[y, x] = 3
+                other = True
+    if other:
+        flags |= OTHER_BLOB
+    # skirt: grow twice over pixels below the level (mark 2)
+    for g in range(2):
+        for y in range(gy0 + 1, gy1 - 1):
+            for x in range(gx0 + 1, gx1 - 1):
+                if mark[y, x] != 0:
+                    continue
+                grow = False
+                for dy in range(-1, 2):
+                    for dx in range(-1, 2):
+                        m = mark[y + dy, x + dx]
+                        if m == 1 or (g == 1 and m == 2):
+                            grow = True
+                if grow:
+                    mark[y, x] = 4
+        for y in range(gy0, gy1):
+            for x in range(gx0, gx1):
+                if mark[y, x] == 4:
+                    mark[y, x] = 2
+    floor = 4.0 * noise_sigma
+    sw = su = sv = suu = svv = suv = 0.0
+    peak_raw = image[sy, sx]
+    for y in range(gy0, gy1):
+        for x in range(gx0, gx1):
+            m = mark[y, x]
+            if m == 1 or m == 2:
+                e = sign * np.float64(image[y0 + y, x0 + x]) - bg
+                if e > floor:
+                    sw += e
+                    su += e * x
+                    sv += e * y
+                    suu += e * x * x
+                    svv += e * y * y
+                    suv += e * x * y
+    if sw <= 0:
+        out[k, 8] = flags | NO_SIGNAL
+        return
+    mu, mv = su / sw, sv / sw
+    if sign > 0 and np.float64(peak_raw) >= sat:
+        flags |= SATURATED
+    if sign < 0 and np.float64(peak_raw) <= 0.0:
+        flags |= SATURATED
+    out[k, 0] = x0 + mu
+    out[k, 1] = y0 + mv
+    out[k, 2] = n
+    out[k, 3] = np.float64(peak_raw)
+    out[k, 4] = contrast
+    out[k, 5] = suu / sw - mu * mu
+    out[k, 6] = svv / sw - mv * mv
+    out[k, 7] = suv / sw - mu * mv
+    out[k, 8] = flags
+    out[k, 9] = sign * bg
+    out[k, 10] = np.sqrt((sx - pu) ** 2 + (sy - pv) ** 2)
+
+
+@nb.njit(**_JIT)
+def measure_points(image, pred, half, sign, seed_r, min_contrast, noise_sigma, sat):
+    """Measure one spot per prediction.
+
+    Parameters
+    ----------
+    image : (H, W) grey array.
+    pred : (M, 2) predicted positions, px (NaN rows are skipped: flag NO_SIGNAL).
+    half : (M, 2) int window half-sizes (x, y), px.
+    sign : (M,) +1.0 for bright spots, -1.0 for dark ones.
+    seed_r : (M,) search radius of each spot's seed around its prediction, px.
+    min_contrast, noise_sigma, sat : grey levels.
+
+    Returns
+    -------
+    (M, N_OUT) float array (columns as :data:`N_OUT` describes).
+    """
+    m = len(pred)
+    out = np.empty((m, N_OUT))
+    hmax = 3
+    wmax = 3
+    for k in range(m):
+        hmax = max(hmax, 2 * half[k, 1] + 1)
+        wmax = max(wmax, 2 * half[k, 0] + 1)
+    mark = np.empty((hmax, wmax), np.int8)
+    stack = np.empty((hmax * wmax, 2), np.int64)
+    for k in range(m):
+        if not (np.isfinite(pred[k, 0]) and np.isfinite(pred[k, 1])):
+            for j in range(N_OUT):
+                out[k, j] = np.nan
+            out[k, 8] = NO_SIGNAL
+            continue
+        _measure_one(image, pred[k, 0], pred[k, 1], half[k, 0], half[k, 1], sign[k],
+                     seed_r[k], min_contrast, noise_sigma, sat, out, k, mark, stack)
+    return out

@@ -1,0 +1,255 @@
+"""Automatic acquisition: find a planar target's points among the candidate blobs of an image.
+
+Geometry alone cannot verify four coplanar points (a homography fits any quadrilateral), so a
+hypothesis must also *look* like the target:
+
+1. Hypotheses: each ordered pair of candidates alike in appearance is put on the target's two
+   farthest-apart points; the similarity transform they define places the other points, and each
+   is matched to the nearest candidate within 30 % of the pair's distance. When the target gives
+   ``radius_m``, the pair's distance must agree with its blobs' radii (the radius-to-spacing ratio).
+2. Checks: a homography fitted to all N points (residuals within ``fit_tol_px`` when N > 4) must
+   keep every point in front (no fold) and not mirror the target (its seen side faces the
+   camera); areas (against the homography's local scale and ``radius_m`` when given), contrasts
+   and surround levels must agree across points; with intrinsics, the pose (OpenCV's IPPE) must
+   reproject the points and face them to the camera.
+3. Choice: the best-scoring set of candidates. **Symmetric targets** (a square's four rotations):
+   the labelling that puts the target's +y axis most nearly down the image is taken; when two
+   labellings are within ``upright_margin_deg`` of each other (the square seen turned by ~45°),
+   or another set of candidates scores nearly as well (a second copy of the target, a distractor
+   next to a point), the result is ``ambiguous``, never a guess.
+
+The pipeline then confirms an acquisition by tracking it over the next frames
+(:mod:`.point_pipeline`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..target import PointTarget
+from .candidates import Candidates
+
+
+@dataclass(frozen=True)
+class AcquireParams:
+    """Settings of acquisition.
+
+    Attributes
+    ----------
+    match_fraction : float
+        A predicted point takes the nearest candidate within this fraction of the basis pair's
+        distance.
+    max_area_ratio, max_contrast_ratio : float
+        Largest spread (max/min) of the points' areas and contrasts.
+    fit_tol_px : float
+        Largest homography residual (N > 4) and reprojection error (with intrinsics), px, or
+        2 % of the target's image span if larger.
+    upright_margin_deg : float
+        Symmetric labellings closer than this in uprightness are ambiguous.
+    ambiguity_ratio : float
+        Another candidate set scoring within this factor of the best makes the result ambiguous.
+    """
+
+    match_fraction: float = 0.3
+    max_area_ratio: float = 3.0
+    max_contrast_ratio: float = 2.5
+    fit_tol_px: float = 2.0
+    upright_margin_deg: float = 20.0
+    ambiguity_ratio: float = 1.5
+
+
+@dataclass
+class Acquisition:
+    """The result of one acquisition.
+
+    Attributes
+    ----------
+    status : ``found``, ``ambiguous`` or ``none``.
+    cand_of : (N,) candidate index of each target point (-1 where not found).
+    score : the chosen hypothesis's score (lower is better; inf without one).
+    reason : one line saying why when not found.
+    n_hypotheses : hypotheses that passed every check.
+    """
+
+    status: str
+    cand_of: np.ndarray
+    score: float = np.inf
+    reason: str = ""
+    n_hypotheses: int = 0
+
+
+def _basis(q: np.ndarray) -> tuple[int, int]:
+    d = np.linalg.norm(q[:, None] - q[None], axis=2)
+    a, b = np.unravel_index(int(np.argmax(d)), d.shape)
+    return int(a), int(b)
+
+
+def _pairs(c: Candidates, target: PointTarget, d_basis_m: float) -> tuple[np.ndarray, ...]:
+    """Ordered candidate pairs (I, J) alike in appearance (and in radius-to-spacing ratio)."""
+    k = len(c)
+    i, j = np.nonzero(~np.eye(k, dtype=bool))
+    a, ct, bg = c.area, c.contrast, c.background
+    ok = (np.maximum(a[i], a[j]) <= 3.0 * np.minimum(a[i], a[j])) & \
+        (np.maximum(ct[i], ct[j]) <= 2.5 * np.minimum(ct[i], ct[j])) & \
+        (np.abs(bg[i] - bg[j]) <= np.maximum(25.0, 0.35 * np.minimum(ct[i], ct[j])))
+    dist = np.hypot(*(c.uv[j] - c.uv[i]).T)
+    r_m = np.nanmedian(target.radius_m) if np.isfinite(target.radius_m).any() else np.nan
+    r_px = np.sqrt(0.5 * (a[i] + a[j]) / np.pi)
+    ok &= dist > 3.0 * r_px
+    if np.isfinite(r_m):
+        expect = r_px / r_m * d_basis_m
+        ok &= (dist >= 0.3 * expect) & (dist <= 1.8 * expect)
+    return i[ok], j[ok]
+
+
+def acquire_planar(c: Candidates, target: PointTarget, cam=None,
+                   params: AcquireParams | None = None) -> Acquisition:
+    """Find a planar target's N points among candidates.
+
+    Parameters
+    ----------
+    c : candidate blobs of the target's polarity.
+    target : a planar target (N ≥ 4).
+    cam : intrinsics of the image (optional; a stronger check when given).
+    params : acquisition settings.
+    """
+    p = params or AcquireParams()
+    n = target.n_points
+    none = np.full(n, -1)
+    if len(c) < n:
+        return Acquisition("none", none, reason=f"{len(c)} candidate blobs for {n} points")
+    q = target.plane_coords()
+    a, b = _basis(q)
+    qa = q[:, 0] + 1j * q[:, 1]
+    i, j = _pairs(c, target, abs(qa[b] - qa[a]))
+    if len(i) == 0:
+        return Acquisition("none", none, reason="no pair of blobs alike and spaced as the "
+                           "target's points")
+    cu = c.uv[:, 0] + 1j * c.uv[:, 1]
+    z = (cu[j] - cu[i]) / (qa[b] - qa[a])                     # (P,) similarity
+    others = np.array([k for k in range(n) if k not in (a, b)])
+    pred = cu[i, None] + z[:, None] * (qa[others] - qa[a])[None]   # (P, N-2)
+    dist = np.abs(pred[:, :, None] - cu[None, None, :])            # (P, N-2, K)
+    dist[np.arange(len(i)), :, i] = np.inf
+    dist[np.arange(len(i)), :, j] = np.inf
+    near = dist.argmin(axis=2)
+    tol = p.match_fraction * np.abs(cu[j] - cu[i])
+    hit = np.take_along_axis(dist, near[:, :, None], 2)[:, :, 0] <= tol[:, None]
+    full = hit.all(axis=1)
+    hyps = []
+    seen: set[tuple] = set()
+    for h in np.flatnonzero(full):
+        idx = np.empty(n, dtype=int)
+        idx[a], idx[b] = i[h], j[h]
+        idx[others] = near[h]
+        key = tuple(idx)
+        if len(set(key)) < n or key in seen:
+            continue
+        seen.add(key)
+        s = _check(idx, c, target, q, cam, p)
+        if s is not None:
+            hyps.append((s[0], s[1], idx))
+    if not hyps:
+        return Acquisition("none", none, reason="no arrangement of blobs looks like the target")
+    hyps.sort(key=lambda t: t[0])
+    best_set = frozenset(hyps[0][2].tolist())
+    same = [h for h in hyps if frozenset(h[2].tolist()) == best_set]
+    other = [h for h in hyps if frozenset(h[2].tolist()) != best_set]
+    if other and other[0][0] <= p.ambiguity_ratio * hyps[0][0] + 0.05:
+        return Acquisition("ambiguous", none, hyps[0][0],
+                           "two sets of blobs look like the target", len(hyps))
+    # symmetric labellings of the same blobs: the most upright one, if clearly so
+    same.sort(key=lambda t: t[1])
+    if len(same) > 1 and same[1][1] - same[0][1] < p.upright_margin_deg and \
+            same[1][0] <= p.ambiguity_ratio * same[0][0] + 0.05:
+        return Acquisition("ambiguous", none, same[0][0],
+                           "a symmetric target seen turned between two of its labellings",
+                           len(hyps))
+    return Acquisition("found", same[0][2], same[0][0], "", len(hyps))
+
+
+def _check(idx: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray, cam,
+           p: AcquireParams) -> tuple[float, float] | None:
+    """(score, tilt from upright in degrees) of a hypothesis, or ``None`` if it fails a check."""
+    uv = c.uv[idx]
+    area, ct, bg = c.area[idx], c.contrast[idx], c.background[idx]
+    if area.max() > p.max_area_ratio * area.min() or ct.max() > p.max_contrast_ratio * ct.min():
+        return None
+    if np.ptp(bg) > max(25.0, 0.35 * float(np.median(ct))):
+        return None
+    h, _ = cv2.findHomography(q, uv, 0)
+    if h is None:
+        return None
+    w = np.c_[q, np.ones(len(q))] @ h.T
+    if (w[:, 2] <= 0).any():
+        return None
+    proj = w[:, :2] / w[:, 2:]
+    span = float(np.ptp(uv, axis=0).max())
+    tol = max(p.fit_tol_px, 0.02 * span)
+    res = np.hypot(*(proj - uv).T)
+    if res.max() > tol:
+        return None
+    # local Jacobian of the homography at each point: det > 0 (not mirrored), area scale
+    hx, hy, hw_ = h[0], h[1], h[2]
+    x, y, ww = w[:, 0], w[:, 1], w[:, 2]
+    j11 = (hx[0] * ww - x * hw_[0]) / ww**2
+    j12 = (hx[1] * ww - x * hw_[1]) / ww**2
+    j21 = (hy[0] * ww - y * hw_[0]) / ww**2
+    j22 = (hy[1] * ww - y * hw_[1]) / ww**2
+    det = j11 * j22 - j12 * j21                       # px² per m²
+    if (det <= 0).any():
+        return None
+    score = float(np.std(np.log(area)) + np.std(np.log(ct)) + res.mean() / tol)
+    r_m = target.radius_m
+    if np.isfinite(r_m).all():
+        expect = np.pi * r_m**2 * det
+        ratio = area / expect
+        if (ratio < 0.3).any() or (ratio > 3.0).any():
+            return None
+        score += float(np.std(np.log(ratio)) + abs(np.log(np.median(ratio))) * 0.5)
+    if cam is not None:
+        obj = np.ascontiguousarray(target.points, dtype=np.float64)
+        try:
+            ok, rvec, tvec = cv2.solvePnP(obj, np.ascontiguousarray(uv, np.float64), cam.K,
+                                          None, flags=cv2.SOLVEPNP_IPPE)
+        except cv2.error:
+            ok = False
+        if not ok:
+            return None
+        rep, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, None)
+        err = np.hypot(*(rep.reshape(-1, 2) - uv).T)
+        if err.max() > tol:
+            return None
+        rot, _ = cv2.Rodrigues(rvec)
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = rot, np.ravel(tvec)
+        if not target.visible(pose).all():
+            return None
+        score += float(err.mean() / tol)
+    # uprightness: the image direction of the target's +y at its centre vs image down
+    cq = q.mean(axis=0)
+    e2 = _plane_y(target, q)
+    p0 = _apply(h, cq)
+    p1 = _apply(h, cq + 0.01 * e2)
+    d = p1 - p0
+    tilt = float(np.degrees(abs(np.arctan2(d[0], d[1]))))
+    return score, tilt
+
+
+def _plane_y(target: PointTarget, q: np.ndarray) -> np.ndarray:
+    """The target frame's +y in the plane coordinates (2,), unit."""
+    e1, e2 = target.plane_axes()
+    v = np.array([e1[1], e2[1]])
+    nv = np.linalg.norm(v)
+    return v / nv if nv > 1e-9 else np.array([0.0, 1.0])
+
+
+def _apply(h: np.ndarray, p: np.ndarray) -> np.ndarray:
+    w = h @ np.array([p[0], p[1], 1.0])
+    return w[:2] / w[2]
+
+
+__all__ = ["AcquireParams", "Acquisition", "acquire_planar"]

@@ -1,0 +1,144 @@
+"""Candidate blobs of a cluttered image, for acquisition and unlabelled tracking.
+
+A real camera's field holds more than the target: bright windows, over-exposed areas, posters,
+reflections. Candidates are the spots *smaller than a structuring element*: the white top-hat
+(image minus its morphological opening with a square of side ``tophat_px``; for dark spots the
+black top-hat) removes every structure wider than that — bright areas, edges, large discs — and
+keeps dots and LEDs whatever the level around them. Its connected regions above
+``max(min_contrast, 6·noise)`` of the right size and compactness are candidates, each measured
+by the point kernel (:func:`.points.measure_at`): centroid, half-contrast area, peak, contrast,
+elongation and the background of its surround.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .detect import DetectorParams, auto_threshold, check_image
+
+
+@dataclass(frozen=True)
+class CandidateParams:
+    """Settings of candidate search.
+
+    Attributes
+    ----------
+    tophat_px : int
+        Side of the square structuring element, px: spots narrower than it are kept.
+    min_contrast : float
+        Grey levels a spot must rise above its surround by.
+    min_area_px, max_area_px : float
+        Accepted region area above the top-hat threshold, px².
+    min_fill : float
+        Smallest ratio of a region's area to its bounding box's (a disc: 0.785; a sliver of
+        an edge: small).
+    max_candidates : int
+        At most this many candidates are kept (the highest-contrast ones).
+    """
+
+    tophat_px: int = 41
+    min_contrast: float = 20.0
+    min_area_px: float = 2.0
+    max_area_px: float = 900.0
+    min_fill: float = 0.35
+    max_candidates: int = 150
+
+    def __post_init__(self) -> None:
+        if self.tophat_px < 3:
+            raise ValueError(f"tophat_px must be >= 3, got {self.tophat_px}")
+        if not 0 < self.min_area_px <= self.max_area_px:
+            raise ValueError("need 0 < min_area_px <= max_area_px")
+
+
+@dataclass
+class Candidates:
+    """Candidate spots of one image (K of them), measured by the point kernel.
+
+    Attributes
+    ----------
+    uv : (K, 2) centroids, px.
+    area : (K,) half-contrast area, px².
+    peak : (K,) extreme grey level of the spot (the brightest, or darkest for dark spots).
+    contrast : (K,) grey levels above (below) the surround.
+    elongation : (K,) ratio of principal standard deviations.
+    background : (K,) grey level of the surround.
+    saturated : (K,) bool.
+    clipped : (K,) bool, at the image border.
+    """
+
+    uv: np.ndarray
+    area: np.ndarray
+    peak: np.ndarray
+    contrast: np.ndarray
+    elongation: np.ndarray
+    background: np.ndarray
+    saturated: np.ndarray
+    clipped: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.uv)
+
+
+def find_candidates(image: np.ndarray, polarity: str = "bright",
+                    params: CandidateParams | None = None,
+                    noise_sigma: float | None = None) -> Candidates:
+    """Candidate spots of one polarity in a whole image.
+
+    Parameters
+    ----------
+    image : (H, W) grey array (uint8, uint16, float32).
+    polarity : ``bright`` or ``dark`` spots.
+    params : search settings.
+    noise_sigma : the image's noise, grey levels (default: :func:`.detect.auto_threshold`'s).
+
+    Returns
+    -------
+    Candidates, highest contrast first.
+    """
+    from .points import measure_at
+
+    params = params or CandidateParams()
+    image = check_image(image)
+    if polarity not in ("bright", "dark"):
+        raise ValueError(f"polarity must be bright or dark, got {polarity!r}")
+    if noise_sigma is None:
+        noise_sigma = auto_threshold(image, DetectorParams())[1]
+    k = int(min(params.tophat_px, max(3, min(image.shape) | 1)))
+    ker = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
+    op = cv2.MORPH_TOPHAT if polarity == "bright" else cv2.MORPH_BLACKHAT
+    hat = cv2.morphologyEx(image, op, ker)
+    level = max(params.min_contrast * 0.5, 6.0 * float(noise_sigma))
+    mask = (hat > level).view(np.uint8) if hat.dtype != np.bool_ else hat.view(np.uint8)
+    _, _, stats, cent = cv2.connectedComponentsWithStats(np.ascontiguousarray(mask), 8,
+                                                         cv2.CV_32S)
+    st = stats[1:]
+    area = st[:, cv2.CC_STAT_AREA].astype(float)
+    box = (st[:, cv2.CC_STAT_WIDTH] * st[:, cv2.CC_STAT_HEIGHT]).astype(float)
+    keep = (area >= params.min_area_px) & (area <= params.max_area_px) & \
+        (area >= params.min_fill * box)
+    idx = np.flatnonzero(keep)
+    if len(idx) == 0:
+        return _empty()
+    # the brightest (darkest) pixel of each region seeds its measurement
+    seeds = cent[1:][idx]
+    half = np.maximum(st[idx, cv2.CC_STAT_WIDTH], st[idx, cv2.CC_STAT_HEIGHT]) // 2 + 4
+    seed_r = np.maximum(st[idx, cv2.CC_STAT_WIDTH], st[idx, cv2.CC_STAT_HEIGHT]) / 2.0 + 0.5
+    m = measure_at(image, seeds, np.stack([half, half], 1), polarity, seed_r,
+                   params.min_contrast, float(noise_sigma))
+    ok = np.isfinite(m["uv"][:, 0])
+    order = np.flatnonzero(ok)[np.argsort(-m["contrast"][ok], kind="stable")]
+    order = order[: params.max_candidates]
+    return Candidates(m["uv"][order], m["area"][order], m["peak"][order],
+                      m["contrast"][order], m["elongation"][order], m["background"][order],
+                      m["saturated"][order], m["clipped"][order])
+
+
+def _empty() -> Candidates:
+    z = np.empty(0)
+    return Candidates(np.empty((0, 2)), z, z, z, z, z, np.empty(0, bool), np.empty(0, bool))
+
+
+__all__ = ["CandidateParams", "Candidates", "find_candidates"]

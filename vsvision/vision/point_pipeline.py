@@ -1,0 +1,291 @@
+"""The pipeline for any target, and for none: acquisition, tracking, back-off, unlabelled tracks.
+
+:class:`PointPipeline` measures a target's points image after image: seeded by the user
+(``--init``) or acquired automatically (:mod:`.acquire`) among the candidate blobs of a whole
+field (:mod:`.candidates`), then tracked in windows (:mod:`.points`). An automatic acquisition
+is *tentative* until the points are tracked over ``confirm_frames`` more images; the images of a
+rejected acquisition are reported as missing. Whole-field search runs only while points are
+lost, with a back-off: after a failed search the next one waits 1, 2, 4 … up to
+``max_backoff_frames`` images, or less when the image's set of blobs changes.
+
+:class:`BlobTracks` is the mode without a target: every candidate blob with a ``track_id`` that
+persists from image to image (nearest-neighbour assignment on velocity predictions).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..target import PointTarget
+from .acquire import AcquireParams, acquire_planar
+from .candidates import CandidateParams, Candidates, find_candidates
+from .detect import AMBIGUOUS, MISSING, OK, Blobs, DetectorParams, _threshold, check_image
+from .label import assign
+from .points import PointMeasurement, PointTracker, PointTrackerParams
+
+
+@dataclass
+class PointResult:
+    """One image's measurement of a target's points, or of unlabelled blobs.
+
+    Attributes
+    ----------
+    blobs : the measured blobs (K).
+    ids : (K,) point id per blob (-1: unlabelled).
+    track_ids : (K,) persistent track id per blob.
+    missing : ids of points not measured.
+    missing_quality : the quality written for them (``missing`` or ``ambiguous``).
+    """
+
+    blobs: Blobs
+    ids: np.ndarray
+    track_ids: np.ndarray
+    missing: np.ndarray
+    missing_quality: int = MISSING
+
+
+def _noise(image: np.ndarray) -> float:
+    return float(_threshold(image, _DET)[1])
+
+
+class PointPipeline:
+    """Acquisition and tracking of one target's points.
+
+    Parameters
+    ----------
+    target : the target model.
+    cam : intrinsics of the images (``None`` when unknown: planar targets only).
+    init : (N, 2) seed positions in the first image, px (NaN rows: unknown), or ``None`` for
+        automatic acquisition.
+    tracker, candidates, acquire : settings.
+    confirm_frames : images an automatic acquisition must be tracked over before it stands.
+    max_backoff_frames : the longest wait between failed whole-field searches, images.
+    """
+
+    def __init__(self, target: PointTarget, cam=None, init: np.ndarray | None = None,
+                 tracker: PointTrackerParams | None = None,
+                 candidates: CandidateParams | None = None,
+                 acquire: AcquireParams | None = None, confirm_frames: int = 2,
+                 max_backoff_frames: int = 32) -> None:
+        if not target.is_planar and cam is None:
+            from ..errors import InputError
+
+            raise InputError(f"target '{target.name}' is not planar: tracking it needs the "
+                             f"camera's intrinsics for these images (--camera FILE)")
+        self.target, self.cam = target, cam
+        self.tracker = PointTracker(target, cam, tracker)
+        self.cand_params = candidates or CandidateParams()
+        self.acq_params = acquire or AcquireParams()
+        self.confirm_frames = int(confirm_frames)
+        self.max_backoff = int(max_backoff_frames)
+        self.init = None if init is None else np.asarray(init, dtype=float).reshape(-1, 2)
+        self.polarities = sorted(set(target.polarity))
+        self._wait = 0
+        self._backoff = 0
+        self._signature: float | None = None
+        self._tentative = 0                # images left to confirm an acquisition
+        self._pending: list[PointResult] = []
+        self.n_searches = 0
+        self.ever_found = False
+        self.last_status = ""
+
+    # -- one image ---------------------------------------------------------------------------
+    def process(self, image: np.ndarray, source: str = "image") -> list[PointResult]:
+        """Measure one image (``source`` names it in errors); returns the results that are final (an automatic acquisition's
+        first images are held back until it is confirmed or rejected)."""
+        image = check_image(image)
+        sigma = _noise(image)
+        tr = self.tracker
+        n = self.target.n_points
+        if self.init is not None:
+            meas = tr.start(image, self.init, noise_sigma=sigma)
+            self.init = None
+            return self._emit(self._result(meas), confirmed=True)
+        meas = tr.step(image, sigma) if tr.n_tracked else _nothing(n)
+        if self._tentative:
+            good = np.count_nonzero(np.isfinite(meas.uv[:, 0]))
+            if good < max(4, n - 1):
+                return self._reject(self._result(meas))
+            self._tentative -= 1
+            res = self._result(meas)
+            if self._tentative == 0:
+                return self._emit(res, confirmed=True)
+            self._pending.append(res)
+            return []
+        lost = ~np.isfinite(meas.uv[:, 0])
+        if lost.any() and self._search_due(image):
+            if tr.n_tracked < 3:
+                acq = self._acquire(image, sigma)
+                if acq is not None:
+                    return acq
+            # partial loss: the tracker's geometry already predicts the lost points
+        return self._emit(self._result(meas), confirmed=True)
+
+    def flush(self) -> list[PointResult]:
+        """At the end of the input: a tentative acquisition still held back stands as it is."""
+        out, self._pending = self._pending, []
+        return out
+
+    # -- internals ---------------------------------------------------------------------------
+    def _acquire(self, image: np.ndarray, sigma: float) -> list[PointResult] | None:
+        self.n_searches += 1
+        cands = {pol: find_candidates(image, pol, self.cand_params, sigma)
+                 for pol in self.polarities}
+        c = cands[self.polarities[0]] if len(self.polarities) == 1 else _merge(cands)
+        acq = acquire_planar(c, self.target, self.cam, self.acq_params) if self.target.is_planar \
+            else _nonplanar_unsupported(self.target)
+        self.last_status = acq.status if acq.status == "found" else f"{acq.status}: {acq.reason}"
+        if acq.status != "found":
+            self._fail(image)
+            res = self._result(_nothing(self.target.n_points))
+            if acq.status == "ambiguous":
+                res.missing_quality = AMBIGUOUS
+            return self._emit(res, confirmed=True)
+        self._backoff, self._wait = 0, 0
+        meas = self.tracker.start(image, c.uv[acq.cand_of], search_px=2.0, noise_sigma=sigma)
+        res = self._result(meas)
+        if self.confirm_frames <= 0:
+            return self._emit(res, confirmed=True)
+        self._tentative = self.confirm_frames
+        self._pending = [res]
+        return []
+
+    def _reject(self, res: PointResult) -> list[PointResult]:
+        """An acquisition not confirmed: its images become missing rows."""
+        out = [self._result(_nothing(self.target.n_points)) for _ in self._pending]
+        out.append(self._result(_nothing(self.target.n_points)))
+        self._pending, self._tentative = [], 0
+        self.tracker.reset()
+        self.last_status = "none: an acquisition was not confirmed by the next images"
+        self._signature = None
+        self._fail_count()
+        return out
+
+    def _emit(self, res: PointResult, confirmed: bool) -> list[PointResult]:
+        out, self._pending = self._pending + [res], []
+        if len(res.ids) and (res.ids >= 0).any():
+            self.ever_found = True
+        return out
+
+    def _search_due(self, image: np.ndarray) -> bool:
+        if self._wait > 0:
+            self._wait -= 1
+            sig = _signature(image)
+            if self._signature is None or abs(sig - self._signature) <= 0.1 * max(
+                    self._signature, 1.0):
+                return False
+        return True
+
+    def _fail(self, image: np.ndarray) -> None:
+        self._signature = _signature(image)
+        self._fail_count()
+
+    def _fail_count(self) -> None:
+        self._backoff = min(max(1, 2 * self._backoff), self.max_backoff)
+        self._wait = self._backoff
+
+    def _result(self, meas: PointMeasurement) -> PointResult:
+        found = np.isfinite(meas.uv[:, 0])
+        ids = self.target.ids[found]
+        blobs = Blobs(meas.uv[found], meas.area[found], meas.peak[found],
+                      meas.quality[found].astype(np.int8))
+        return PointResult(blobs, ids.astype(int), ids.astype(int), self.target.ids[~found])
+
+
+def _nothing(n: int) -> PointMeasurement:
+    return PointMeasurement(np.full((n, 2), np.nan), np.full(n, np.nan), np.full(n, np.nan),
+                            np.full(n, MISSING, dtype=np.int8))
+
+
+def _merge(cands: dict[str, Candidates]) -> Candidates:
+    parts = list(cands.values())
+    return Candidates(*[np.concatenate([getattr(c, f) for c in parts])
+                        for f in ("uv", "area", "peak", "contrast", "elongation", "background",
+                                  "saturated", "clipped")])
+
+
+def _nonplanar_unsupported(target: PointTarget):
+    from .acquire import Acquisition
+
+    return Acquisition("none", np.full(target.n_points, -1),
+                       reason="automatic acquisition needs a planar target; give --init")
+
+
+def _signature(image: np.ndarray) -> float:
+    """A cheap summary of an image's blob set: bright pixels of a sparse grid."""
+    sub = image[::4, ::4]
+    t = float(np.percentile(sub, 99))
+    return float(np.count_nonzero(sub >= t))
+
+
+class BlobTracks:
+    """Unlabelled blobs with persistent track ids.
+
+    Parameters
+    ----------
+    polarity : ``bright`` or ``dark`` blobs.
+    candidates : search settings.
+    gate_px : a blob within this distance (plus half its track's speed) of a track's
+        prediction continues it.
+    max_age : images a track is kept without a blob.
+    """
+
+    def __init__(self, polarity: str = "bright", candidates: CandidateParams | None = None,
+                 gate_px: float = 6.0, max_age: int = 2) -> None:
+        self.polarity, self.params = polarity, candidates or CandidateParams()
+        self.gate_px, self.max_age = float(gate_px), int(max_age)
+        self._uv = np.empty((0, 2))
+        self._vel = np.empty((0, 2))
+        self._ids = np.empty(0, dtype=int)
+        self._age = np.empty(0, dtype=int)
+        self._next = 0
+
+    def process(self, image: np.ndarray, source: str = "image") -> list[PointResult]:
+        """Every candidate blob of ``image`` with its track id (``source``: unused, as
+        :meth:`PointPipeline.process`)."""
+        image = check_image(image)
+        c = find_candidates(image, self.polarity, self.params, _noise(image))
+        pred = self._uv + self._vel
+        tid = np.full(len(c), -1, dtype=int)
+        if len(pred) and len(c):
+            speed = np.hypot(*self._vel.T)
+            gate = self.gate_px + 0.5 * float(speed.max(initial=0.0))
+            blob_of = assign(pred, c.uv, gate)
+            hit = blob_of >= 0
+            tid[blob_of[hit]] = self._ids[hit]
+            new_uv = self._uv.copy()
+            new_uv[hit] = c.uv[blob_of[hit]]
+            self._vel[hit] = 0.8 * (new_uv[hit] - self._uv[hit]) + 0.2 * self._vel[hit]
+            self._uv = np.where(hit[:, None], new_uv, pred)
+            self._age = np.where(hit, 0, self._age + 1)
+        else:
+            self._age = self._age + 1
+        keep = self._age <= self.max_age
+        self._uv, self._vel = self._uv[keep], self._vel[keep]
+        self._ids, self._age = self._ids[keep], self._age[keep]
+        fresh = tid < 0
+        k = int(fresh.sum())
+        tid[fresh] = np.arange(self._next, self._next + k)
+        self._next += k
+        self._uv = np.concatenate([self._uv, c.uv[fresh]])
+        self._vel = np.concatenate([self._vel, np.zeros((k, 2))])
+        self._ids = np.concatenate([self._ids, tid[fresh]])
+        self._age = np.concatenate([self._age, np.zeros(k, dtype=int)])
+        q = np.full(len(c), OK, dtype=np.int8)
+        from .detect import BORDER, SATURATED
+
+        q[c.clipped] = BORDER
+        q[c.saturated] = SATURATED
+        order = np.lexsort((c.uv[:, 0], c.uv[:, 1]))
+        blobs = Blobs(c.uv[order], c.area[order], c.peak[order], q[order])
+        return [PointResult(blobs, np.full(len(c), -1), tid[order], np.empty(0, dtype=int))]
+
+    def flush(self) -> list[PointResult]:
+        """Nothing is held back."""
+        return []
+
+
+_DET = DetectorParams()
+__all__ = ["BlobTracks", "PointPipeline", "PointResult"]

@@ -1,0 +1,355 @@
+"""Tracking the points of any target (a dot plate, an LED board, the cube) in real images.
+
+Each point is measured in a window around its prediction with the window's own background and
+threshold (:func:`measure_at`): a dot on a dark plate a few pixels from the plate's bright edge
+is measured on its dark surround. Predictions move each point at its image velocity; a point
+lost is predicted from the others through the target's geometry (a homography of a planar
+target, a pose of a non-planar one with intrinsics) and measured there again. A measurement is
+accepted only if it looks like the point did (area, shape), lies where it was predicted, and —
+with five or more points — fits the target's geometry with the others; a point that jumps,
+merges with clutter or leaves the image is ``missing``, never given another point's spot.
+
+Quality of each point's row, in order of precedence (:data:`.detect.QUALITY_PRECEDENCE`):
+``merged`` (its region holds another target point's prediction too), ``occluded`` (area below
+``occluded_fraction`` of its reference), ``saturated``, ``blurred`` (elongation above
+``blur_factor`` times its reference shape's), ``border`` (window clipped by the image edge),
+``ok``. The reference area and shape are running averages over the point's ``ok`` frames (a
+field's 3×2 px LED is elongated by interlacing, and that is its reference, not blur).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..target import PointTarget
+from . import _kernels_points as _kp
+from .detect import _TYPE_MAX, BLURRED, BORDER, MERGED, MISSING, OCCLUDED, OK, SATURATED
+
+
+def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
+               polarity: str | np.ndarray, seed_r: np.ndarray | float,
+               min_contrast: float = 20.0, noise_sigma: float = 0.0,
+               saturation: float | None = None) -> dict:
+    """Measure one spot near each prediction, each in its own window.
+
+    Parameters
+    ----------
+    image : (H, W) grey array, C-contiguous (uint8, uint16 or float32).
+    pred : (M, 2) predicted positions, px (NaN rows: not measured).
+    half : (M, 2) int window half-sizes (x, y), px.
+    polarity : ``bright``/``dark``, or (M,) of them.
+    seed_r : (M,) or scalar: the spot's brightest pixel is searched within this radius, px.
+    min_contrast, noise_sigma : grey levels.
+    saturation : grey level of a saturated peak (default: the image type's maximum).
+
+    Returns
+    -------
+    dict of arrays: ``uv`` (M, 2) px (NaN: no spot), ``area`` (M,) px² above half contrast,
+    ``peak``, ``contrast``, ``background`` (M,) grey levels, ``cov`` (M, 3) px² (σuu, σvv, σuv),
+    ``elongation`` (M,), and (M,) bool ``saturated``, ``clipped`` (window cut by the image
+    edge), ``touches`` (the region reaches the window's edge: larger than the window),
+    ``other`` (another region above the level in the window), ``seed_dist`` (M,) px.
+    """
+    pred = np.ascontiguousarray(pred, dtype=float).reshape(-1, 2)
+    m = len(pred)
+    if isinstance(polarity, str):
+        sign = np.full(m, 1.0 if polarity == "bright" else -1.0)
+    else:
+        sign = np.where(np.asarray(polarity) == "dark", -1.0, 1.0)
+    sat = float(saturation) if saturation is not None else _TYPE_MAX.get(image.dtype, np.inf)
+    out = _kp.measure_points(image, pred, np.ascontiguousarray(half, dtype=np.int64).reshape(
+        -1, 2), sign, np.broadcast_to(np.asarray(seed_r, float), (m,)).copy(),
+        float(min_contrast), float(noise_sigma), sat)
+    flags = np.nan_to_num(out[:, 8]).astype(np.int64)
+    cov = out[:, 5:8]
+    return {
+        "uv": out[:, :2], "area": out[:, 2], "peak": out[:, 3], "contrast": out[:, 4],
+        "cov": cov, "elongation": _elongation(cov), "background": out[:, 9],
+        "saturated": (flags & _kp.SATURATED) > 0, "clipped": (flags & _kp.CLIPPED) > 0,
+        "touches": (flags & _kp.TOUCHES_WINDOW) > 0, "other": (flags & _kp.OTHER_BLOB) > 0,
+        "seed_dist": out[:, 10],
+    }
+
+
+def _elongation(cov: np.ndarray) -> np.ndarray:
+    suu, svv, suv = cov[:, 0], cov[:, 1], cov[:, 2]
+    tr = suu + svv
+    disc = np.sqrt((suu - svv) ** 2 + 4 * suv**2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.sqrt(np.maximum(tr + disc, 0.0) / np.maximum(tr - disc, 1e-9))
+
+
+@dataclass(frozen=True)
+class PointTrackerParams:
+    """Settings of point tracking.
+
+    Attributes
+    ----------
+    min_contrast : float
+        Grey levels a spot must rise above its surround by.
+    search_px : float
+        Base search radius around a prediction, px (grown by half the point's image speed).
+    init_search_px : float
+        Search radius around a seed position given by the user, px.
+    max_area_factor : float
+        A region larger than this times the point's reference area has merged with something.
+    occluded_fraction : float
+        A point whose area falls below this fraction of its reference is ``occluded``.
+    blur_factor : float
+        A point more elongated than this times its reference shape is ``blurred``.
+    velocity_gain : float
+        Weight of the newest displacement in the image velocity (0–1).
+    coast_frames : int
+        Frames a lost point is still searched for at its own extrapolated position.
+    fit_tol_px : float
+        Largest residual of a point from the target's geometry fitted to the others, px.
+    """
+
+    min_contrast: float = 20.0
+    search_px: float = 3.0
+    init_search_px: float = 8.0
+    max_area_factor: float = 2.5
+    occluded_fraction: float = 0.5
+    blur_factor: float = 1.5
+    velocity_gain: float = 0.8
+    coast_frames: int = 3
+    fit_tol_px: float = 2.5
+
+
+@dataclass
+class PointMeasurement:
+    """One image's measurement of a target's N points (rows in the target's order).
+
+    Attributes
+    ----------
+    uv : (N, 2) px (NaN: missing).
+    area, peak : (N,) px², grey levels.
+    quality : (N,) codes of :data:`.detect.QUALITY_NAMES`.
+    """
+
+    uv: np.ndarray
+    area: np.ndarray
+    peak: np.ndarray
+    quality: np.ndarray
+
+
+class PointTracker:
+    """Window tracking of a target's N points with persistent ids.
+
+    Parameters
+    ----------
+    target : the target model.
+    cam : intrinsics of the images (optional: predicts the points of a non-planar target).
+    params : tracking settings.
+
+    Attributes
+    ----------
+    uv : (N, 2) last accepted positions, px (NaN: lost).
+    vel : (N, 2) image velocities, px per image.
+    ref_area : (N,) reference areas, px² (NaN: not yet measured).
+    """
+
+    def __init__(self, target: PointTarget, cam=None,
+                 params: PointTrackerParams | None = None) -> None:
+        self.target, self.cam = target, cam
+        self.params = params or PointTrackerParams()
+        self.planar = target.is_planar
+        self.q = target.plane_coords() if self.planar else None
+        self.polarity = np.array(target.polarity)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every track."""
+        n = self.target.n_points
+        self.uv = np.full((n, 2), np.nan)
+        self.vel = np.zeros((n, 2))
+        self.ref_area = np.full(n, np.nan)
+        self.ref_elong = np.ones(n)
+        self._pred = np.full((n, 2), np.nan)
+        self._from_model = np.zeros(n, bool)
+        self._lost_age = np.zeros(n, dtype=int)
+        self._shape: tuple[int, int] | None = None
+
+    @property
+    def n_tracked(self) -> int:
+        """Points with a prediction for the next image."""
+        return int(np.isfinite(self._pred[:, 0]).sum())
+
+    @property
+    def predicted(self) -> np.ndarray:
+        """(N, 2) positions predicted for the next image, px (NaN: none)."""
+        return self._pred.copy()
+
+    def start(self, image: np.ndarray, uv: np.ndarray, search_px: float | None = None,
+              noise_sigma: float = 0.0) -> PointMeasurement:
+        """Start tracks at approximate positions ``uv`` (N, 2) px (NaN rows: unknown) in
+        ``image``: each spot is searched within ``search_px`` (default ``init_search_px``)."""
+        self.reset()
+        self._shape = image.shape
+        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+        r = self.params.init_search_px if search_px is None else float(search_px)
+        half = np.full((len(uv), 2), int(np.ceil(2 * r + 6)))
+        m = measure_at(image, uv, half, self.polarity, r, self.params.min_contrast, noise_sigma)
+        ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"]
+        self.ref_area = np.where(ok, m["area"], np.nan)
+        self.ref_elong = np.where(ok, np.maximum(m["elongation"], 1.0), 1.0)
+        self.uv = np.where(ok[:, None], m["uv"], np.nan)
+        q = np.where(ok, OK, MISSING)
+        q[ok & m["clipped"]] = BORDER
+        q[ok & m["saturated"]] = SATURATED
+        self._predict_next(np.full_like(self.uv, np.nan))
+        return PointMeasurement(self.uv.copy(), np.where(ok, m["area"], np.nan),
+                                np.where(ok, m["peak"], np.nan), q.astype(np.int8))
+
+    def step(self, image: np.ndarray, noise_sigma: float = 0.0) -> PointMeasurement:
+        """Measure every predicted point in ``image`` and predict the next image."""
+        p = self.params
+        n = self.target.n_points
+        self._shape = image.shape
+        pred = self._pred
+        has = np.isfinite(pred[:, 0])
+        r_px = np.sqrt(np.nan_to_num(self.ref_area, nan=12.0) / np.pi)
+        speed = np.hypot(self.vel[:, 0], self.vel[:, 1])
+        seed_r = p.search_px + 0.5 * speed + 0.5 * r_px + np.where(self._from_model, 2.0, 0.0) \
+            + 2.0 * np.minimum(self._lost_age, 3)
+        hw = np.ceil(r_px + seed_r + 4).astype(np.int64)
+        half = np.stack([hw, hw], 1)
+        m = measure_at(image, pred, half, self.polarity, seed_r, p.min_contrast, noise_sigma)
+        uv = m["uv"]
+        found = has & np.isfinite(uv[:, 0])
+        d = np.hypot(*(uv - pred).T)
+        found &= d <= seed_r + r_px                      # a jump: not this point
+        ref = np.where(np.isfinite(self.ref_area), self.ref_area, m["area"])
+        big = found & ((m["area"] > p.max_area_factor * ref) | m["touches"])
+        qual = np.full(n, OK, dtype=np.int8)
+        merged = np.zeros(n, bool)
+        for i in np.flatnonzero(big):
+            # merged with another target point when its region covers that point's prediction
+            rad = np.sqrt(m["area"][i] / np.pi) + 1.0
+            near = has & (np.hypot(*(pred - uv[i]).T) <= rad)
+            near[i] = False
+            if near.any() and not m["touches"][i]:
+                merged[i] = True
+        found &= ~(big & ~merged)                        # merged with clutter: missing
+        # two points on one spot: the one predicted nearer keeps it (unless merged)
+        fi = np.flatnonzero(found & ~merged)
+        if len(fi) > 1:
+            dd = np.hypot(*(uv[fi, None] - uv[None, fi]).transpose(2, 0, 1))
+            np.fill_diagonal(dd, np.inf)
+            for a, b in zip(*np.nonzero(np.triu(dd < 1.0)), strict=True):
+                i, j = fi[a], fi[b]
+                found[j if d[j] > d[i] else i] = False
+        # geometry: with five or more, every point must fit the others
+        good = found & ~merged
+        good &= self._consistent(uv, good)
+        found &= good | merged
+        qual[merged] = MERGED
+        rest = good
+        occl = rest & (m["area"] < p.occluded_fraction * ref)
+        qual[occl] = OCCLUDED
+        rest = rest & ~occl
+        sat = rest & m["saturated"]
+        qual[sat] = SATURATED
+        rest = rest & ~sat
+        blur = rest & (m["elongation"] > p.blur_factor * self.ref_elong)
+        qual[blur] = BLURRED
+        rest = rest & ~blur
+        h, w = image.shape
+        edge = np.minimum.reduce([uv[:, 0] + 0.5, uv[:, 1] + 0.5, w - 0.5 - uv[:, 0],
+                                  h - 0.5 - uv[:, 1]])
+        bord = rest & m["clipped"] & (edge < r_px + 1.5)
+        qual[bord] = BORDER
+        qual[~found] = MISSING
+        out_uv = np.where(found[:, None], uv, np.nan)
+        # update: accepted positions, velocities, reference appearance
+        prev = self.uv
+        new = np.where(good[:, None], uv, np.nan)
+        step_v = new - np.where(np.isfinite(prev), prev, pred)
+        g = p.velocity_gain
+        upd = good & np.isfinite(step_v[:, 0]) & ~self._from_model
+        self.vel[upd] = g * step_v[upd] + (1 - g) * self.vel[upd]
+        okq = good & (qual == OK)
+        a0 = np.isfinite(self.ref_area)
+        self.ref_area[okq & a0] = 0.8 * self.ref_area[okq & a0] + 0.2 * m["area"][okq & a0]
+        self.ref_area[okq & ~a0] = m["area"][okq & ~a0]
+        el = np.maximum(m["elongation"], 1.0)
+        self.ref_elong[okq] = 0.8 * self.ref_elong[okq] + 0.2 * el[okq]
+        coast = ~good & (merged | (has & (self._lost_age < p.coast_frames)))
+        self.uv = np.where(good[:, None], uv, np.where(coast[:, None], pred, np.nan))
+        self._lost_age = np.where(good, 0, self._lost_age + 1)
+        self._predict_next(prev, coast)
+        return PointMeasurement(out_uv, np.where(found, m["area"], np.nan),
+                                np.where(found, m["peak"], np.nan), qual)
+
+    def _consistent(self, uv: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """(N,) bool: False for points that do not fit the target's geometry fitted to the
+        others (dropped worst first while five or more remain)."""
+        keep = ok.copy()
+        while keep.sum() >= 5:
+            res = self._residuals(uv, keep)
+            if res is None:
+                break
+            worst = int(np.nanargmax(np.where(keep, res, -np.inf)))
+            span = np.ptp(uv[keep], axis=0).max()
+            if res[worst] <= max(self.params.fit_tol_px, 0.02 * span):
+                break
+            keep[worst] = False
+        return keep | ~ok
+
+    def _residuals(self, uv: np.ndarray, keep: np.ndarray) -> np.ndarray | None:
+        """(N,) distance of each point from the geometry fitted to the ``keep`` ones, px."""
+        fit = self._model(uv, keep)
+        return None if fit is None else np.hypot(*(fit - uv).T)
+
+    def _model(self, uv: np.ndarray, keep: np.ndarray) -> np.ndarray | None:
+        """(N, 2) every point's image from the geometry fitted to the ``keep`` ones (a
+        homography with 4+, an affine map with 3, of a planar target; a pose of a non-planar
+        target with intrinsics and 4+); ``None`` when too few."""
+        k = np.flatnonzero(keep)
+        if self.planar:
+            q = self.q
+            if len(k) >= 4:
+                h, _ = cv2.findHomography(q[k], uv[k], 0)
+                if h is None:
+                    return None
+                w = np.c_[q, np.ones(len(q))] @ h.T
+                if (w[:, 2] <= 1e-9).any() or (w[k, 2] <= 0).any():
+                    return None
+                return w[:, :2] / w[:, 2:]
+            if len(k) == 3:
+                a = np.linalg.lstsq(np.c_[q[k], np.ones(3)], uv[k], rcond=None)[0]
+                return np.c_[q, np.ones(len(q))] @ a
+            return None
+        if self.cam is None or len(k) < 4:
+            return None
+        from .label import solve_pose_points
+
+        pose = solve_pose_points(self.target.points[k], uv[k], self.cam)
+        if pose is None:
+            return None
+        return self.cam.project(self.target.points_in_camera(pose))
+
+    def _predict_next(self, prev: np.ndarray, coast: np.ndarray | None = None) -> None:
+        """Predictions for the next image: tracked points move on at their velocity; points
+        lost are placed by the geometry of the tracked ones (moved on at their mean velocity)."""
+        tracked = np.isfinite(self.uv[:, 0])
+        nxt = self.uv + self.vel
+        self._from_model = np.zeros(len(nxt), bool)
+        real = tracked & (self._lost_age == 0)
+        if (~real).any() and real.sum() >= 3:
+            fit = self._model(nxt, real)
+            if fit is not None:
+                lost = ~real
+                nxt[lost] = fit[lost]
+                self._from_model = lost & np.isfinite(fit[:, 0])
+        if self._shape is not None:
+            h, w = self._shape
+            out = (nxt[:, 0] < -3) | (nxt[:, 1] < -3) | (nxt[:, 0] > w + 2) | (nxt[:, 1] > h + 2)
+            nxt[out] = np.nan                            # left the image
+        self._pred = nxt
+
+
+__all__ = ["PointMeasurement", "PointTracker", "PointTrackerParams", "measure_at"]
