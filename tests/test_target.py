@@ -81,3 +81,85 @@ def test_facing_cosine_one_source_and_its_array_twin(cams):
     many = cube.facing_cos(poses)
     for pose, row in zip(poses, many, strict=True):
         np.testing.assert_allclose(cube.facing_cos(pose), row, rtol=1e-12, atol=1e-12)
+
+
+# -- target files --------------------------------------------------------------------------
+
+from vsvision.files.target import load_target, parse_target  # noqa: E402
+from vsvision.resources import resource  # noqa: E402
+from vsvision.target import cube_from_target, cube_target  # noqa: E402
+
+
+def _plate(**over):
+    pts = [{"id": i, "xyz_m": [x, y, 0.0], "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.008}
+           for i, (x, y) in enumerate([(-0.05, -0.05), (0.05, -0.05), (0.05, 0.05),
+                                       (-0.05, 0.05)])]
+    doc = {"name": "plate", "polarity": "bright", "points": pts}
+    doc.update(over)
+    return doc
+
+
+def test_the_cube_file_is_a_target_and_gives_the_cube_exactly():
+    t = load_target()
+    assert t.name == "led_cube" and t.n_points == 8 and not t.is_planar
+    c = load_cube()
+    assert np.array_equal(c.points, LedCube(0.25, 0.075, 0.003, 0.004).points)
+    assert np.array_equal(cube_from_target(t).points, c.points)
+    assert np.array_equal(cube_target(c).normals, t.normals)
+
+
+def test_the_dot_plate_file():
+    t = load_target(resource("sim", "targets/dot_plate.toml"))
+    assert t.is_planar and t.n_points == 4 and t.polarity == ("bright",) * 4
+    assert cube_from_target(t) is None
+    with pytest.raises(ConfigError, match="not an LED cube"):
+        load_cube(resource("sim", "targets/dot_plate.toml"))
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda d: d["points"].pop(), "at least 4 points, got 3"),
+    (lambda d: d["points"][1].update(id=0), r"duplicate id\(s\) \[0\]"),
+    (lambda d: d["points"][2].update(normals=[[0.0, 0.0, -2.0]]),
+     r"points\[2\]\.normals\[0\]': not a unit vector"),
+    (lambda d: d["points"][0].update(xyz_m=[float("nan"), 0.0, 0.0]), r"points\.0\.xyz_m|points"),
+    (lambda d: d.update(polarity="grey"), "polarity"),
+    (lambda d: d["points"][0].update(normals=[]), "normals"),
+    (lambda d: d["points"][0].update(colour=1), "unknown key"),
+])
+def test_bad_target_files_are_one_line_errors_naming_the_key(edit, match):
+    doc = _plate()
+    edit(doc)
+    with pytest.raises(ConfigError, match=match) as exc:
+        parse_target(doc, "plate.toml")
+    assert str(exc.value).startswith("plate.toml") and "\n" not in str(exc.value)
+
+
+def test_per_point_polarity_overrides_the_target_s():
+    doc = _plate()
+    doc["points"][3]["polarity"] = "dark"
+    t = parse_target(doc, "p.toml")
+    assert t.polarity == ("bright", "bright", "bright", "dark")
+
+
+@given(st.floats(-3.0, 3.0), st.floats(0.02, 0.5), st.floats(-0.3, 0.3))
+def test_plane_coordinates_are_unmirrored_for_the_seen_side(yaw, size, roll):
+    """Property: seen from the side the normals face, the plane axes map to image x and y
+    without a mirror (det of the projected axes > 0), whatever the plate's orientation."""
+    from vsvision.geometry import so3_exp
+
+    rot = so3_exp(np.array([0.0, yaw, 0.0])) @ so3_exp(np.array([0.0, 0.0, roll]))
+    pts = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0.0]]) * size / 2
+    n = np.array([0.0, 0.0, -1.0])
+    doc = {"name": "p", "points": [{"id": i, "xyz_m": (rot @ p).tolist(),
+                                    "normals": [(rot @ n).tolist()]} for i, p in enumerate(pts)]}
+    t = parse_target(doc, "p.toml")
+    e1, e2 = t.plane_axes()
+    # a camera on the normal's side, looking at the plate: camera z = -normal
+    zc = -(rot @ n)
+    xc = np.cross(np.array([0.0, 1.0, 0.0]), zc)
+    if np.linalg.norm(xc) < 1e-6:
+        return
+    xc /= np.linalg.norm(xc)
+    yc = np.cross(zc, xc)
+    det = (e1 @ xc) * (e2 @ yc) - (e1 @ yc) * (e2 @ xc)
+    assert det > 0

@@ -128,7 +128,9 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     seed_r = np.maximum(st[idx, cv2.CC_STAT_WIDTH], st[idx, cv2.CC_STAT_HEIGHT]) / 2.0 + 0.5
     m = measure_at(image, seeds, np.stack([half, half], 1), polarity, seed_r,
                    params.min_contrast, float(noise_sigma))
-    ok = np.isfinite(m["uv"][:, 0])
+    # a spot is whole: its region in the image (not only in the top-hat) must fit its window
+    # and its size — the rim of a disc wider than the element is no candidate
+    ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"] & (m["area"] <= params.max_area_px)
     order = np.flatnonzero(ok)[np.argsort(-m["contrast"][ok], kind="stable")]
     order = order[: params.max_candidates]
     return Candidates(m["uv"][order], m["area"][order], m["peak"][order],

@@ -84,7 +84,8 @@ class PointPipeline:
         self.polarities = sorted(set(target.polarity))
         self._wait = 0
         self._backoff = 0
-        self._signature: float | None = None
+        self._last_cands: np.ndarray | None = None     # (K, 2) of the last failed search
+        self._cands: Candidates | None = None
         self._tentative = 0                # images left to confirm an acquisition
         self._pending: list[PointResult] = []
         self.n_searches = 0
@@ -93,8 +94,9 @@ class PointPipeline:
 
     # -- one image ---------------------------------------------------------------------------
     def process(self, image: np.ndarray, source: str = "image") -> list[PointResult]:
-        """Measure one image (``source`` names it in errors); returns the results that are final (an automatic acquisition's
-        first images are held back until it is confirmed or rejected)."""
+        """Measure one image (``source`` names it in errors); returns the results that are
+        final (an automatic acquisition's first images are held back until it is confirmed or
+        rejected)."""
         image = check_image(image)
         sigma = _noise(image)
         tr = self.tracker
@@ -115,9 +117,9 @@ class PointPipeline:
             self._pending.append(res)
             return []
         lost = ~np.isfinite(meas.uv[:, 0])
-        if lost.any() and self._search_due(image):
+        if lost.any() and self._search_due(image, sigma):
             if tr.n_tracked < 3:
-                acq = self._acquire(image, sigma)
+                acq = self._acquire(image, sigma, meas)
                 if acq is not None:
                     return acq
             # partial loss: the tracker's geometry already predicts the lost points
@@ -129,17 +131,20 @@ class PointPipeline:
         return out
 
     # -- internals ---------------------------------------------------------------------------
-    def _acquire(self, image: np.ndarray, sigma: float) -> list[PointResult] | None:
+    def _acquire(self, image: np.ndarray, sigma: float,
+                 meas: PointMeasurement) -> list[PointResult] | None:
         self.n_searches += 1
-        cands = {pol: find_candidates(image, pol, self.cand_params, sigma)
-                 for pol in self.polarities}
-        c = cands[self.polarities[0]] if len(self.polarities) == 1 else _merge(cands)
+        c = self._cands if self._cands is not None else self._find(image, sigma)
+        self._cands = None
         acq = acquire_planar(c, self.target, self.cam, self.acq_params) if self.target.is_planar \
             else _nonplanar_unsupported(self.target)
         self.last_status = acq.status if acq.status == "found" else f"{acq.status}: {acq.reason}"
         if acq.status != "found":
-            self._fail(image)
-            res = self._result(_nothing(self.target.n_points))
+            self._last_cands = c.uv
+            self._fail_count()
+            if np.isfinite(meas.uv[:, 0]).any():
+                return None                # the points still tracked stand
+            res = self._result(meas)
             if acq.status == "ambiguous":
                 res.missing_quality = AMBIGUOUS
             return self._emit(res, confirmed=True)
@@ -159,7 +164,7 @@ class PointPipeline:
         self._pending, self._tentative = [], 0
         self.tracker.reset()
         self.last_status = "none: an acquisition was not confirmed by the next images"
-        self._signature = None
+        self._last_cands = None
         self._fail_count()
         return out
 
@@ -169,18 +174,31 @@ class PointPipeline:
             self.ever_found = True
         return out
 
-    def _search_due(self, image: np.ndarray) -> bool:
-        if self._wait > 0:
-            self._wait -= 1
-            sig = _signature(image)
-            if self._signature is None or abs(sig - self._signature) <= 0.1 * max(
-                    self._signature, 1.0):
-                return False
-        return True
+    def _find(self, image: np.ndarray, sigma: float) -> Candidates:
+        cands = {pol: find_candidates(image, pol, self.cand_params, sigma)
+                 for pol in self.polarities}
+        return cands[self.polarities[0]] if len(self.polarities) == 1 else _merge(cands)
 
-    def _fail(self, image: np.ndarray) -> None:
-        self._signature = _signature(image)
-        self._fail_count()
+    def _search_due(self, image: np.ndarray, sigma: float) -> bool:
+        """Whether a whole-field search runs now: not while backing off, unless the image's
+        blob set changed (a quarter of the target's number of blobs, or more, new or gone)."""
+        self._cands = None
+        if self._wait <= 0:
+            return True
+        self._wait -= 1
+        if self._last_cands is None:
+            return False
+        c = self._find(image, sigma)
+        old = self._last_cands
+        if len(c) and len(old):
+            d = np.hypot(*(c.uv[:, None] - old[None]).transpose(2, 0, 1))
+            changed = int((d.min(axis=1) > 4.0).sum() + (d.min(axis=0) > 4.0).sum())
+        else:
+            changed = len(c) + len(old)
+        if changed >= max(1, self.target.n_points // 4):
+            self._cands = c
+            return True
+        return False
 
     def _fail_count(self) -> None:
         self._backoff = min(max(1, 2 * self._backoff), self.max_backoff)
@@ -211,13 +229,6 @@ def _nonplanar_unsupported(target: PointTarget):
 
     return Acquisition("none", np.full(target.n_points, -1),
                        reason="automatic acquisition needs a planar target; give --init")
-
-
-def _signature(image: np.ndarray) -> float:
-    """A cheap summary of an image's blob set: bright pixels of a sparse grid."""
-    sub = image[::4, ::4]
-    t = float(np.percentile(sub, 99))
-    return float(np.count_nonzero(sub >= t))
 
 
 class BlobTracks:

@@ -26,13 +26,14 @@ import numpy as np
 
 from ..target import PointTarget
 from . import _kernels_points as _kp
-from .detect import _TYPE_MAX, BLURRED, BORDER, MERGED, MISSING, OCCLUDED, OK, SATURATED
+from .detect import _TYPE_MAX, BORDER, MERGED, MISSING, OK, SATURATED
 
 
 def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
                polarity: str | np.ndarray, seed_r: np.ndarray | float,
                min_contrast: float = 20.0, noise_sigma: float = 0.0,
-               saturation: float | None = None) -> dict:
+               saturation: float | None = None,
+               ref_contrast: np.ndarray | None = None) -> dict:
     """Measure one spot near each prediction, each in its own window.
 
     Parameters
@@ -41,8 +42,11 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
     pred : (M, 2) predicted positions, px (NaN rows: not measured).
     half : (M, 2) int window half-sizes (x, y), px.
     polarity : ``bright``/``dark``, or (M,) of them.
-    seed_r : (M,) or scalar: the spot's brightest pixel is searched within this radius, px.
+    seed_r : (M,) or scalar: the spot is searched within this radius, px: the pixel nearest
+        the prediction above half ``ref_contrast`` (or, without it, half the brightest contrast
+        within reach), climbed to its spot's brightest pixel.
     min_contrast, noise_sigma : grey levels.
+    ref_contrast : (M,) the spots' expected contrasts, grey levels (NaN or 0: unknown).
     saturation : grey level of a saturated peak (default: the image type's maximum).
 
     Returns
@@ -62,6 +66,7 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
     sat = float(saturation) if saturation is not None else _TYPE_MAX.get(image.dtype, np.inf)
     out = _kp.measure_points(image, pred, np.ascontiguousarray(half, dtype=np.int64).reshape(
         -1, 2), sign, np.broadcast_to(np.asarray(seed_r, float), (m,)).copy(),
+        np.zeros(m) if ref_contrast is None else np.nan_to_num(np.asarray(ref_contrast, float)),
         float(min_contrast), float(noise_sigma), sat)
     flags = np.nan_to_num(out[:, 8]).astype(np.int64)
     cov = out[:, 5:8]
@@ -104,6 +109,12 @@ class PointTrackerParams:
         Weight of the newest displacement in the image velocity (0–1).
     coast_frames : int
         Frames a lost point is still searched for at its own extrapolated position.
+    max_speed_px : float
+        The largest image motion between two images expected before a point's velocity is
+        known (the search radius it adds after a start), px.
+    coherence : float
+        Largest departure of a point's motion from the others' common similarity motion, as a
+        fraction of their spacing.
     fit_tol_px : float
         Largest residual of a point from the target's geometry fitted to the others, px.
     """
@@ -116,6 +127,8 @@ class PointTrackerParams:
     blur_factor: float = 1.5
     velocity_gain: float = 0.8
     coast_frames: int = 3
+    max_speed_px: float = 16.0
+    coherence: float = 0.25
     fit_tol_px: float = 2.5
 
 
@@ -159,6 +172,7 @@ class PointTracker:
         self.planar = target.is_planar
         self.q = target.plane_coords() if self.planar else None
         self.polarity = np.array(target.polarity)
+        self._sign = np.where(self.polarity == "dark", -1.0, 1.0)
         self.reset()
 
     def reset(self) -> None:
@@ -167,7 +181,9 @@ class PointTracker:
         self.uv = np.full((n, 2), np.nan)
         self.vel = np.zeros((n, 2))
         self.ref_area = np.full(n, np.nan)
+        self.ref_contrast = np.full(n, np.nan)
         self.ref_elong = np.ones(n)
+        self._vel_known = np.zeros(n, np.bool_)
         self._pred = np.full((n, 2), np.nan)
         self._from_model = np.zeros(n, bool)
         self._lost_age = np.zeros(n, dtype=int)
@@ -195,94 +211,53 @@ class PointTracker:
         m = measure_at(image, uv, half, self.polarity, r, self.params.min_contrast, noise_sigma)
         ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"]
         self.ref_area = np.where(ok, m["area"], np.nan)
+        self.ref_contrast = np.where(ok, m["contrast"], np.nan)
         self.ref_elong = np.where(ok, np.maximum(m["elongation"], 1.0), 1.0)
         self.uv = np.where(ok[:, None], m["uv"], np.nan)
         q = np.where(ok, OK, MISSING)
         q[ok & m["clipped"]] = BORDER
         q[ok & m["saturated"]] = SATURATED
-        self._predict_next(np.full_like(self.uv, np.nan))
+        self._predict_next()
         return PointMeasurement(self.uv.copy(), np.where(ok, m["area"], np.nan),
                                 np.where(ok, m["peak"], np.nan), q.astype(np.int8))
 
     def step(self, image: np.ndarray, noise_sigma: float = 0.0) -> PointMeasurement:
-        """Measure every predicted point in ``image`` and predict the next image."""
+        """Measure every predicted point in ``image`` and predict the next image.
+
+        Each point is searched around its prediction within a radius that grows with its
+        image speed, for positions from the geometry, for points lost and while its velocity
+        is not yet known (``max_speed_px`` after a start). A spot is rejected when it lies
+        farther than that from the prediction (a jump), when its region is larger than
+        ``max_area_factor`` times the point's reference area without covering another point's
+        prediction (merged with clutter), when another point nearer its prediction has it, when
+        the point's motion departs from the others' common similarity motion, and — with five
+        or more points, when some innovation is large — when it does not fit the target's
+        geometry with the others. All in one compiled call (:mod:`._kernels_points`).
+        """
         p = self.params
-        n = self.target.n_points
         self._shape = image.shape
         pred = self._pred
-        has = np.isfinite(pred[:, 0])
-        r_px = np.sqrt(np.nan_to_num(self.ref_area, nan=12.0) / np.pi)
-        speed = np.hypot(self.vel[:, 0], self.vel[:, 1])
-        seed_r = p.search_px + 0.5 * speed + 0.5 * r_px + np.where(self._from_model, 2.0, 0.0) \
-            + 2.0 * np.minimum(self._lost_age, 3)
-        hw = np.ceil(r_px + seed_r + 4).astype(np.int64)
-        half = np.stack([hw, hw], 1)
-        m = measure_at(image, pred, half, self.polarity, seed_r, p.min_contrast, noise_sigma)
-        uv = m["uv"]
-        found = has & np.isfinite(uv[:, 0])
-        d = np.hypot(*(uv - pred).T)
-        found &= d <= seed_r + r_px                      # a jump: not this point
-        ref = np.where(np.isfinite(self.ref_area), self.ref_area, m["area"])
-        big = found & ((m["area"] > p.max_area_factor * ref) | m["touches"])
-        qual = np.full(n, OK, dtype=np.int8)
-        merged = np.zeros(n, bool)
-        for i in np.flatnonzero(big):
-            # merged with another target point when its region covers that point's prediction
-            rad = np.sqrt(m["area"][i] / np.pi) + 1.0
-            near = has & (np.hypot(*(pred - uv[i]).T) <= rad)
-            near[i] = False
-            if near.any() and not m["touches"][i]:
-                merged[i] = True
-        found &= ~(big & ~merged)                        # merged with clutter: missing
-        # two points on one spot: the one predicted nearer keeps it (unless merged)
-        fi = np.flatnonzero(found & ~merged)
-        if len(fi) > 1:
-            dd = np.hypot(*(uv[fi, None] - uv[None, fi]).transpose(2, 0, 1))
-            np.fill_diagonal(dd, np.inf)
-            for a, b in zip(*np.nonzero(np.triu(dd < 1.0)), strict=True):
-                i, j = fi[a], fi[b]
-                found[j if d[j] > d[i] else i] = False
-        # geometry: with five or more, every point must fit the others
-        good = found & ~merged
-        good &= self._consistent(uv, good)
-        found &= good | merged
-        qual[merged] = MERGED
-        rest = good
-        occl = rest & (m["area"] < p.occluded_fraction * ref)
-        qual[occl] = OCCLUDED
-        rest = rest & ~occl
-        sat = rest & m["saturated"]
-        qual[sat] = SATURATED
-        rest = rest & ~sat
-        blur = rest & (m["elongation"] > p.blur_factor * self.ref_elong)
-        qual[blur] = BLURRED
-        rest = rest & ~blur
-        h, w = image.shape
-        edge = np.minimum.reduce([uv[:, 0] + 0.5, uv[:, 1] + 0.5, w - 0.5 - uv[:, 0],
-                                  h - 0.5 - uv[:, 1]])
-        bord = rest & m["clipped"] & (edge < r_px + 1.5)
-        qual[bord] = BORDER
-        qual[~found] = MISSING
-        out_uv = np.where(found[:, None], uv, np.nan)
-        # update: accepted positions, velocities, reference appearance
-        prev = self.uv
-        new = np.where(good[:, None], uv, np.nan)
-        step_v = new - np.where(np.isfinite(prev), prev, pred)
-        g = p.velocity_gain
-        upd = good & np.isfinite(step_v[:, 0]) & ~self._from_model
-        self.vel[upd] = g * step_v[upd] + (1 - g) * self.vel[upd]
-        okq = good & (qual == OK)
-        a0 = np.isfinite(self.ref_area)
-        self.ref_area[okq & a0] = 0.8 * self.ref_area[okq & a0] + 0.2 * m["area"][okq & a0]
-        self.ref_area[okq & ~a0] = m["area"][okq & ~a0]
-        el = np.maximum(m["elongation"], 1.0)
-        self.ref_elong[okq] = 0.8 * self.ref_elong[okq] + 0.2 * el[okq]
-        coast = ~good & (merged | (has & (self._lost_age < p.coast_frames)))
-        self.uv = np.where(good[:, None], uv, np.where(coast[:, None], pred, np.nan))
-        self._lost_age = np.where(good, 0, self._lost_age + 1)
-        self._predict_next(prev, coast)
-        return PointMeasurement(out_uv, np.where(found, m["area"], np.nan),
-                                np.where(found, m["peak"], np.nan), qual)
+        sat = _TYPE_MAX.get(image.dtype, np.inf)
+        prm = np.array([p.search_px, p.max_speed_px, p.max_area_factor, p.occluded_fraction,
+                        p.blur_factor, p.min_contrast, float(noise_sigma), sat, p.coherence,
+                        p.fit_tol_px])
+        m, found, good, qual, suspicious = _kp.track_points(
+            image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
+            self.ref_area, self.ref_contrast, self.ref_elong, self._sign, prm)
+        merged = qual == MERGED
+        if suspicious and good.sum() >= 5:
+            drop = good & ~self._consistent(m[:, :2], good)
+            if drop.any():
+                good &= ~drop
+                found &= ~drop
+                qual[drop] = MISSING
+        _kp.update_tracks(m, good, merged, qual, pred, self.uv, self.vel, self._vel_known,
+                          self._from_model, self._lost_age, self.ref_area, self.ref_contrast,
+                          self.ref_elong, p.velocity_gain, p.coast_frames)
+        self._predict_next()
+        f2 = found[:, None]
+        return PointMeasurement(np.where(f2, m[:, :2], np.nan), np.where(found, m[:, 2], np.nan),
+                                np.where(found, m[:, 3], np.nan), qual)
 
     def _consistent(self, uv: np.ndarray, ok: np.ndarray) -> np.ndarray:
         """(N,) bool: False for points that do not fit the target's geometry fitted to the
@@ -304,10 +279,12 @@ class PointTracker:
         fit = self._model(uv, keep)
         return None if fit is None else np.hypot(*(fit - uv).T)
 
-    def _model(self, uv: np.ndarray, keep: np.ndarray) -> np.ndarray | None:
+    def _model(self, uv: np.ndarray, keep: np.ndarray,
+               predict_only: bool = False) -> np.ndarray | None:
         """(N, 2) every point's image from the geometry fitted to the ``keep`` ones (a
-        homography with 4+, an affine map with 3, of a planar target; a pose of a non-planar
-        target with intrinsics and 4+); ``None`` when too few."""
+        homography with 4+, an affine map with 3 — and, with ``predict_only``, a similarity
+        with 2 — of a planar target; a pose of a non-planar target with intrinsics and 4+);
+        ``None`` when too few."""
         k = np.flatnonzero(keep)
         if self.planar:
             q = self.q
@@ -322,6 +299,14 @@ class PointTracker:
             if len(k) == 3:
                 a = np.linalg.lstsq(np.c_[q[k], np.ones(3)], uv[k], rcond=None)[0]
                 return np.c_[q, np.ones(len(q))] @ a
+            if len(k) == 2 and predict_only:             # a similarity: a prediction only
+                qa, qb = q[k, 0] + 1j * q[k, 1]
+                ua, ub = uv[k, 0] + 1j * uv[k, 1]
+                if abs(qb - qa) < 1e-12:
+                    return None
+                z = (ub - ua) / (qb - qa)
+                p = ua + z * (q[:, 0] + 1j * q[:, 1] - qa)
+                return np.stack([p.real, p.imag], 1)
             return None
         if self.cam is None or len(k) < 4:
             return None
@@ -332,15 +317,15 @@ class PointTracker:
             return None
         return self.cam.project(self.target.points_in_camera(pose))
 
-    def _predict_next(self, prev: np.ndarray, coast: np.ndarray | None = None) -> None:
+    def _predict_next(self) -> None:
         """Predictions for the next image: tracked points move on at their velocity; points
         lost are placed by the geometry of the tracked ones (moved on at their mean velocity)."""
         tracked = np.isfinite(self.uv[:, 0])
         nxt = self.uv + self.vel
         self._from_model = np.zeros(len(nxt), bool)
         real = tracked & (self._lost_age == 0)
-        if (~real).any() and real.sum() >= 3:
-            fit = self._model(nxt, real)
+        if (~real).any() and real.sum() >= 2:
+            fit = self._model(nxt, real, predict_only=True)
             if fit is not None:
                 lost = ~real
                 nxt[lost] = fit[lost]

@@ -233,3 +233,39 @@ def render_planar_scene(cam, target, cam_from_target: np.ndarray, rng: np.random
         img = img + rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
     uv, vis = target.image(pose, cam, 2.0)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8), uv, vis
+
+
+def planar_sequence(target, cam, rng: np.random.Generator, n_frames: int = 60,
+                    motion: str = "sweep", wall: np.ndarray | None = None,
+                    distance_m: float = 0.55, big_disc_m: tuple | None = (0.0, 0.0, 0.025)):
+    """Frames of a planar target seen by a moving camera in front of a cluttered wall.
+
+    ``motion``: ``sweep`` (lateral swings, up to ~15 px per frame, with a slight roll),
+    ``exit`` (slides out of the image and back), ``turn`` (rolls about the optical axis, ~0.7°
+    per frame), ``still``. Yields ``(frame, image, uv (N, 2), visible (N,))``.
+    """
+    from ..geometry import invert_pose, look_at
+
+    wall = lab_wall(rng, n_windows=6) if wall is None else wall
+    for k in range(n_frames):
+        if motion == "sweep":
+            x = 0.3 * np.sin(0.09 * k)
+            eye, at, up = np.array([x, -0.02, -distance_m]), np.array([0.7 * x, 0, 0]), \
+                np.array([0.1, 1.0, 0])
+        elif motion == "exit":
+            x = 0.45 * np.sin(0.03 * k)
+            eye, at, up = np.array([x, 0.0, -distance_m]), np.array([x, 0, 0]), \
+                np.array([0, 1.0, 0])
+        elif motion == "turn":
+            a = 0.012 * k
+            eye, at, up = np.array([0.0, 0.0, -distance_m]), np.zeros(3), \
+                np.array([np.sin(a), np.cos(a), 0])
+        elif motion == "still":
+            eye, at, up = np.array([0.03, -0.02, -distance_m]), np.zeros(3), \
+                np.array([0.05, 1.0, 0])
+        else:
+            raise ValueError(f"unknown motion {motion!r}")
+        cam_from_target = invert_pose(look_at(eye, at, up))
+        img, uv, vis = render_planar_scene(cam, target, cam_from_target, rng, wall,
+                                           big_disc_m=big_disc_m)
+        yield k, img, uv, vis

@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+
+from vsvision.geometry import invert_pose, look_at
+from vsvision.vision.acquire import acquire_planar
+from vsvision.vision.candidates import Candidates, find_candidates
+from vsvision.vision.synthetic import lab_wall, render_planar_scene
+
+
+def _cands(uv, area=140.0, contrast=215.0, bg=15.0):
+    uv = np.asarray(uv, float)
+    k = len(uv)
+    f = np.full(k, 1.0)
+    return Candidates(uv, f * area, f * (contrast + bg), f * contrast, f, f * bg,
+                      np.zeros(k, bool), np.zeros(k, bool))
+
+
+def _square(center, side, angle_deg):
+    a = np.radians(angle_deg)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    sq = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * side / 2
+    return sq @ rot.T + center
+
+
+def test_the_plate_is_found_in_clutter_and_labelled_upright(plate, sweep):
+    whole = [f for f in sweep if f[3].all()]
+    for _, img, uv, _ in whole[::10]:
+        c = find_candidates(img, "bright")
+        assert len(c) > 5                      # clutter
+        acq = acquire_planar(c, plate)
+        assert acq.status == "found", acq.reason
+        assert c.uv[acq.cand_of] == pytest.approx(uv, abs=0.1)
+
+
+@pytest.mark.parametrize("angle, status", [(0, "found"), (30, "found"), (44, "ambiguous"),
+                                           (46, "ambiguous"), (60, "found"), (90, "found")])
+def test_symmetric_square_rule(plate, angle, status):
+    """A square's four labellings: the most upright one, ambiguous when two are near 45°.
+    At 60° and 90° the square looks upright again: ids follow the upright rule."""
+    r = np.sqrt(140 / np.pi)
+    uv = _square([190.0, 140.0], r / 0.008 * 0.1, angle)
+    acq = acquire_planar(_cands(uv), plate)
+    assert acq.status == status
+    if status == "found":
+        got = uv[acq.cand_of]
+        assert got[0, 0] < got[1, 0] and got[0, 1] < got[3, 1]   # id 0 upper left
+
+
+def test_two_copies_of_the_target_are_ambiguous(plate):
+    r = np.sqrt(140 / np.pi)
+    side = r / 0.008 * 0.1
+    uv = np.r_[_square([100.0, 140.0], side, 5), _square([290.0, 140.0], side, 5)]
+    assert acquire_planar(_cands(uv), plate).status == "ambiguous"
+
+
+def test_appearance_rejects_lookalike_quadrilaterals(plate):
+    r = np.sqrt(140 / np.pi)
+    uv = _square([190.0, 140.0], r / 0.008 * 0.1, 5)
+    c = _cands(uv)
+    c.area[2] *= 5                             # one blob five times the others
+    assert acquire_planar(c, plate).status == "none"
+    c = _cands(uv)
+    c.background[1] += 120                     # one blob on another surround
+    assert acquire_planar(c, plate).status == "none"
+    # spacing against radius: the same four blobs, 3x too far apart for their size
+    assert acquire_planar(_cands(_square([190.0, 140.0], 3 * r / 0.008 * 0.1, 5)),
+                          plate).status == "none"
+    assert acquire_planar(_cands(uv[:3]), plate).status == "none"
+
+
+def test_intrinsics_reject_a_view_no_camera_could_take(plate, cam384):
+    pose = invert_pose(look_at(np.array([0.1, -0.05, -0.5]), np.zeros(3),
+                               np.array([0.0, 1.0, 0.0])))
+    uv, _ = plate.image(pose, cam384)
+    assert acquire_planar(_cands(uv), plate, cam384).status == "found"
+    bent = uv.copy()
+    bent[2] += [0.0, 25.0]                     # a quadrilateral no pose of the plate makes
+    assert acquire_planar(_cands(bent), plate, cam384).status == "none"
+    assert acquire_planar(_cands(bent), plate).status == "found"   # a homography fits it
+
+
+def test_nothing_in_pure_clutter(plate, cam384, rng):
+    wall = lab_wall(rng, n_spots=40)
+    pose = invert_pose(look_at(np.array([0.0, 0.0, -0.55]), np.array([3.0, 0.0, 0.0]),
+                               np.array([0.0, 1.0, 0.0])))          # looking away
+    img, _, vis = render_planar_scene(cam384, plate, pose, rng, wall)
+    assert not vis.any()
+    assert acquire_planar(find_candidates(img, "bright"), plate).status in ("none", "ambiguous")

@@ -1,0 +1,110 @@
+import numpy as np
+import pytest
+
+from vsvision.vision.detect import AMBIGUOUS, MISSING
+from vsvision.vision.point_pipeline import BlobTracks, PointPipeline
+from vsvision.vision.synthetic import draw_spots, lab_wall, planar_sequence
+
+
+def _run(pipe, frames):
+    out = []
+    for _, img, _, _ in frames:
+        out += pipe.process(img)
+    return out + pipe.flush()
+
+
+def _tally(plate, frames, results):
+    vis = found = wrong = 0
+    for (_, _, uv, v), r in zip(frames, results, strict=True):
+        vis += int(v.sum())
+        for i, p in zip(r.ids, r.blobs.uv, strict=True):
+            j = int(np.argmin(np.hypot(*(uv - p).T)))
+            if plate.ids[j] != i:
+                wrong += 1
+            elif v[j]:
+                found += 1
+    return vis, found, wrong
+
+
+def test_automatic_acquisition_and_tracking_in_clutter(plate, sweep):
+    pipe = PointPipeline(plate)
+    res = _run(pipe, sweep)
+    assert len(res) == len(sweep)
+    vis, found, wrong = _tally(plate, sweep, res)
+    assert wrong == 0 and found >= 0.98 * vis
+    assert pipe.n_searches <= 3
+
+
+@pytest.mark.parametrize("motion", ["exit", "turn"])
+def test_points_leaving_and_reentering_keep_their_ids(plate, cam384, motion):
+    frames = list(planar_sequence(plate, cam384, np.random.default_rng(5), 120, motion))
+    pipe = PointPipeline(plate)
+    res = _run(pipe, frames)
+    vis, found, wrong = _tally(plate, frames, res)
+    assert wrong == 0
+    # points leave one by one and are re-acquired once the whole target is back in view
+    assert found >= (0.99 if motion == "turn" else 0.75) * vis
+
+
+def test_failed_searches_back_off(plate, cam384):
+    """64 images of clutter without the target: a search at images 0, 2, 5, 10, 19, 36 …
+    (waits of 1, 2, 4, 8, 16, 32), not 64 searches."""
+    rng = np.random.default_rng(1)
+    wall = lab_wall(rng, (288, 384), n_spots=30)
+    pipe = PointPipeline(plate)
+    for _ in range(64):
+        img = np.clip(wall + rng.normal(0, 1.0, wall.shape), 0, 255).astype(np.uint8)
+        (r,) = pipe.process(img)
+        assert len(r.blobs) == 0 and len(r.missing) == 4
+        assert r.missing_quality in (MISSING, AMBIGUOUS)
+    assert pipe.n_searches <= 7
+
+
+def test_an_acquisition_not_confirmed_is_withdrawn(plate):
+    r = np.sqrt(140 / np.pi)
+    side = r / 0.008 * 0.1
+    uv = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * side / 2 + [190.0, 140.0]
+    rng = np.random.default_rng(0)
+    flash = draw_spots((288, 384), uv, r, 200.0, 15.0, 1.0, rng)
+    dark = draw_spots((288, 384), np.empty((0, 2)), r, 200.0, 15.0, 1.0, rng)
+    pipe = PointPipeline(plate, confirm_frames=2)
+    assert pipe.process(flash) == []             # held back until confirmed
+    out = pipe.process(dark)
+    assert len(out) == 2 and all(len(o.blobs) == 0 for o in out)
+    pipe = PointPipeline(plate, confirm_frames=2)
+    out = [pipe.process(flash) for _ in range(3)]
+    assert out[0] == [] and out[1] == [] and len(out[2]) == 3
+    assert all(len(o.blobs) == 4 for o in out[2])
+
+
+def test_seeded_tracking(plate, sweep):
+    pipe = PointPipeline(plate, init=sweep[0][2] + [1.5, -1.0])
+    res = _run(pipe, sweep)
+    _, found, wrong = _tally(plate, sweep, res)
+    assert wrong == 0 and pipe.n_searches == 0
+
+
+def test_non_planar_targets_need_intrinsics():
+    from vsvision.errors import InputError
+    from vsvision.files.target import load_target
+
+    with pytest.raises(InputError, match="not planar.*--camera"):
+        PointPipeline(load_target())
+
+
+def test_unlabelled_blobs_keep_their_track_ids():
+    rng = np.random.default_rng(2)
+    tracks = BlobTracks()
+    ids_of: dict[int, set] = {}
+    for k in range(30):
+        uv = [[40 + 3 * k, 50.0], [200.0, 60 + 2 * k], [300.0 - 4 * k, 200.0]]
+        if k >= 10:
+            uv.append([100.0, 220.0])            # a blob appears
+        img = draw_spots((288, 384), uv, 3.0, 200.0, 10.0, 1.0, rng)
+        (r,) = tracks.process(img)
+        assert (r.ids == -1).all() and len(r.track_ids) == len(uv)
+        for p, t in zip(r.blobs.uv, r.track_ids, strict=True):
+            j = int(np.argmin(np.hypot(*(np.array(uv) - p).T)))
+            ids_of.setdefault(j, set()).add(int(t))
+    assert all(len(v) == 1 for v in ids_of.values())        # one id per blob, throughout
+    assert len({next(iter(v)) for v in ids_of.values()}) == 4

@@ -1,0 +1,101 @@
+import numpy as np
+import pytest
+
+from vsvision.vision.detect import MISSING, OCCLUDED, OK, QUALITY_NAMES
+from vsvision.vision.points import PointTracker, measure_at
+from vsvision.vision.synthetic import draw_spots
+
+
+def test_a_dot_beside_a_bright_edge_is_measured_on_its_own_surround(rng):
+    """A dot 3 px from an over-exposed edge: the window's own background and threshold."""
+    errs = []
+    for _ in range(20):
+        c = np.array([100.0, 60.0]) + rng.uniform(-0.5, 0.5, 2)
+        img = draw_spots((120, 200), [c], 6.0, 200.0, 15.0, 1.0, rng).astype(np.float32)
+        img[:, int(c[0]) + 9:] = 255.0
+        m = measure_at(img, [c + [1.5, -1.5]], np.array([[14, 14]]), "bright", 5.0, 20.0, 1.0)
+        errs.append(m["uv"][0] - c)
+        assert m["background"][0] == pytest.approx(15.0, abs=3)
+        assert m["other"][0]                   # the edge is another region in the window
+    assert np.sqrt(np.mean(np.square(errs))) < 0.03
+
+
+def test_the_point_s_own_contrast_picks_the_nearest_spot_not_the_brightest(rng):
+    img = draw_spots((80, 120), [[40.0, 40.0]], 4.0, 100.0, 0.0, 1.0, rng)
+    img = np.maximum(img, draw_spots((80, 120), [[55.0, 40.0]], 4.0, 250.0, 0.0))
+    args = (img, [[42.0, 40.0]], np.array([[20, 12]]), "bright", 12.0, 20.0, 1.0)
+    assert measure_at(*args, ref_contrast=np.array([100.0]))["uv"][0] == pytest.approx(
+        [40.0, 40.0], abs=0.05)
+    # without it, half the brightest contrast in reach decides
+    assert measure_at(*args)["uv"][0] == pytest.approx([55.0, 40.0], abs=0.05)
+
+
+def test_dark_points_and_saturation(rng):
+    img = 220 - draw_spots((60, 60), [[30.0, 30.0]], 5.0, 220.0, 0.0, 0.0)
+    m = measure_at(img.astype(np.uint8), [[31.0, 29.0]], np.array([[12, 12]]), "dark", 4.0)
+    assert m["uv"][0] == pytest.approx([30.0, 30.0], abs=0.02) and m["saturated"][0]
+
+
+def test_tracking_follows_fast_motion_in_clutter_with_no_swap(plate, sweep):
+    tr = PointTracker(plate)
+    _, img0, uv0, _ = sweep[0]
+    tr.start(img0, uv0 + 2.0)                  # seeds 2.8 px off
+    speeds, errs = [], []
+    for k, img, uv, vis in sweep[1:]:
+        m = tr.step(img, 1.5)
+        speeds.append(np.abs(uv - sweep[k - 1][2]).max())
+        ok = m.quality == OK
+        assert (m.quality[vis] != MISSING).all(), (k, [QUALITY_NAMES[q] for q in m.quality])
+        errs.extend(np.hypot(*(m.uv[ok] - uv[ok]).T))
+        # ids never swapped: each reported point is its own
+        got = np.isfinite(m.uv[:, 0])
+        assert (np.hypot(*(m.uv[got] - uv[got]).T) < 5).all()
+    assert max(speeds) > 12                   # the sequence moves fast
+    assert np.sqrt(np.mean(np.square(errs))) < 0.05
+
+
+def test_an_occluded_point_is_flagged_and_a_covered_one_is_missing_then_recovered(plate,
+                                                                                  cam384, rng):
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    pose = invert_pose(look_at(np.array([0.02, -0.01, -0.55]), np.zeros(3),
+                               np.array([0.0, 1.0, 0.0])))
+    img, uv, _ = render_planar_scene(cam384, plate, pose, rng, None, big_disc_m=None)
+    tr = PointTracker(plate)
+    tr.start(img, uv)
+    r = int(np.ceil(np.sqrt(tr.ref_area[1] / np.pi)))
+    half = img.copy()
+    u, v = np.rint(uv[1]).astype(int)
+    half[v - r - 2: v + r + 3, u: u + r + 3] = 15          # right half of dot 1 covered
+    m = tr.step(half, 1.5)
+    assert m.quality[1] == OCCLUDED and (m.quality[[0, 2, 3]] == OK).all()
+    gone = img.copy()
+    gone[v - r - 2: v + r + 3, u - r - 2: u + r + 3] = 15   # dot 1 covered
+    for _ in range(2):
+        m = tr.step(gone, 1.5)
+        assert m.quality[1] == MISSING and np.isnan(m.uv[1]).all()
+    m = tr.step(img, 1.5)                      # uncovered: predicted from the others
+    assert m.quality[1] == OK and m.uv[1] == pytest.approx(uv[1], abs=0.05)
+
+
+def test_a_point_never_takes_a_neighbour_s_spot(plate, cam384, rng):
+    """Point 0's dot vanishes while a spot alike appears within its search radius: the
+    motion of the other three says it is not point 0."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    pose = invert_pose(look_at(np.array([0.0, 0.0, -0.55]), np.zeros(3),
+                               np.array([0.0, 1.0, 0.0])))
+    img, uv, _ = render_planar_scene(cam384, plate, pose, rng, None, big_disc_m=None)
+    tr = PointTracker(plate)
+    tr.start(img, uv)
+    tr.step(img, 1.5)
+    r = int(np.ceil(np.sqrt(tr.ref_area[0] / np.pi)))
+    fake = img.copy()
+    u, v = np.rint(uv[0]).astype(int)
+    patch = img[v - r - 2: v + r + 3, u - r - 2: u + r + 3].copy()
+    fake[v - r - 2: v + r + 3, u - r - 2: u + r + 3] = 15
+    fake[v - r - 2 + 9: v + r + 3 + 9, u - r - 2 - 9: u + r + 3 - 9] = patch   # 12.7 px away
+    m = tr.step(fake, 1.5)
+    assert m.quality[0] == MISSING and (m.quality[1:] == OK).all()
