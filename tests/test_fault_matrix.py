@@ -70,9 +70,10 @@ def test_bad_stacks_are_one_line_and_keep_the_earlier_frames(inputs, case, args,
 
 def test_a_small_npz_of_zeros_is_read_frame_by_frame(inputs):
     """50 MB of zeros in a ~50 kB archive: read one frame at a time (not the whole member);
-    its size is then refused as another camera's."""
+    another camera's size: unlabelled blobs (none here), said in one line."""
     r = vsvision("extract", str(inputs / "zeros.npz"), "--out", str(inputs / "z.csv"))
-    assert r.returncode == 2 and "1024x1024" in one_line(r)
+    assert r.returncode == 0 and "1024x1024 images match neither" in one_line(r)
+    assert (inputs / "z.csv").read_text().count("\n") == 1
 
 
 def test_a_huge_png_header_and_a_fifo_are_refused(tmp_path):

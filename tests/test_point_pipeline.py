@@ -80,8 +80,8 @@ def test_an_acquisition_not_confirmed_is_withdrawn(plate):
 def test_seeded_tracking(plate, sweep):
     pipe = PointPipeline(plate, init=sweep[0][2] + [1.5, -1.0])
     res = _run(pipe, sweep)
-    _, found, wrong = _tally(plate, sweep, res)
-    assert wrong == 0 and pipe.n_searches == 0
+    vis, found, wrong = _tally(plate, sweep, res)
+    assert wrong == 0 and pipe.n_searches == 0 and found >= 0.95 * vis
 
 
 def test_non_planar_targets_need_intrinsics():

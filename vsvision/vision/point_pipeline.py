@@ -241,11 +241,14 @@ class BlobTracks:
     gate_px : a blob within this distance (plus half its track's speed) of a track's
         prediction continues it.
     max_age : images a track is kept without a blob.
+    max_speed_px : a track not continued within its gate may take a blob left over within
+        this distance of its last position (plus the gate), px.
     """
 
     def __init__(self, polarity: str = "bright", candidates: CandidateParams | None = None,
-                 gate_px: float = 6.0, max_age: int = 2) -> None:
+                 gate_px: float = 6.0, max_age: int = 2, max_speed_px: float = 16.0) -> None:
         self.polarity, self.params = polarity, candidates or CandidateParams()
+        self.max_speed_px = float(max_speed_px)
         self.gate_px, self.max_age = float(gate_px), int(max_age)
         self._uv = np.empty((0, 2))
         self._vel = np.empty((0, 2))
@@ -265,6 +268,15 @@ class BlobTracks:
             gate = self.gate_px + 0.5 * float(speed.max(initial=0.0))
             blob_of = assign(pred, c.uv, gate)
             hit = blob_of >= 0
+            # tracks not continued (a new one, whose velocity is unknown, or one that turned)
+            # may take a blob left over within the largest expected motion
+            miss = np.flatnonzero(~hit)
+            left = np.setdiff1d(np.arange(len(c)), blob_of[hit])
+            if len(miss) and len(left):
+                more = assign(self._uv[miss], c.uv[left], self.gate_px + self.max_speed_px)
+                ok = more >= 0
+                blob_of[miss[ok]] = left[more[ok]]
+                hit = blob_of >= 0
             tid[blob_of[hit]] = self._ids[hit]
             new_uv = self._uv.copy()
             new_uv[hit] = c.uv[blob_of[hit]]

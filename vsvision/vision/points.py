@@ -332,8 +332,9 @@ class PointTracker:
                 self._from_model = lost & np.isfinite(fit[:, 0])
         if self._shape is not None:
             h, w = self._shape
-            out = (nxt[:, 0] < -3) | (nxt[:, 1] < -3) | (nxt[:, 0] > w + 2) | (nxt[:, 1] > h + 2)
-            nxt[out] = np.nan                            # left the image
+            out = (nxt[:, 0] < -0.5) | (nxt[:, 1] < -0.5) | (nxt[:, 0] > w - 0.5) | \
+                (nxt[:, 1] > h - 0.5)
+            nxt[out] = np.nan                            # its centre left the image
         self._pred = nxt
 
 

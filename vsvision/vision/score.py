@@ -31,6 +31,7 @@ class Score:
     missed : visible LEDs with no blob within ``match_px``.
     spurious : blobs within ``match_px`` of no visible LED.
     label_errors : blobs near a visible LED but labelled with another id (or unlabelled).
+    n_ok, rms_ok_px : matched LEDs whose row's quality is ``ok``, and their centroid error, px.
     """
 
     n_truth: int
@@ -44,6 +45,8 @@ class Score:
     missed: int
     spurious: int
     label_errors: int
+    n_ok: int = 0
+    rms_ok_px: float = float("nan")
 
     def to_dict(self) -> dict:
         """Plain mapping of the fields."""
@@ -121,18 +124,19 @@ def score_files(extracted: str | os.PathLike, truth: str | os.PathLike,
             continue
         key = (_num(r, "frame", ep, int), r["field"])
         blobs_by.setdefault(key, []).append((_num(r, "led_id", ep, int), _num(r, "u_px", ep),
-                                             _num(r, "v_px", ep)))
+                                             _num(r, "v_px", ep), r["quality"] == "ok"))
     errs: list[tuple[float, float]] = []
+    ok_flags: list[bool] = []
     n_truth = missed = spurious = label_err = 0
     for key in sorted(set(truth_by) | set(blobs_by)):
         t = truth_by.get(key, [])
         b = blobs_by.get(key, [])
         n_truth += len(t)
         tuv = np.array([(u, v) for _, u, v in t]).reshape(-1, 2)
-        buv = np.array([(u, v) for _, u, v in b]).reshape(-1, 2)
+        buv = np.array([(u, v) for _, u, v, _ in b]).reshape(-1, 2)
         d = np.linalg.norm(tuv[:, None] - buv[None], axis=2) if len(t) and len(b) else \
             np.zeros((len(t), len(b)))
-        for j, (bid, _, _) in enumerate(b):
+        for j, (bid, _, _, _) in enumerate(b):
             if not len(t) or d[:, j].min() > match_px:
                 spurious += 1
                 continue
@@ -148,6 +152,7 @@ def score_files(extracted: str | os.PathLike, truth: str | os.PathLike,
             if same:
                 j = same[0]
                 errs.append((b[j][1] - tu, b[j][2] - tv))
+                ok_flags.append(b[j][3])
     if n_truth == 0:
         raise InputError(f"{ep}: nothing to score: {tp} has no visible LED in the "
                          f"{'/'.join(sorted(parities))} fields the extraction measured")
@@ -166,4 +171,7 @@ def score_files(extracted: str | os.PathLike, truth: str | os.PathLike,
         bias_v_px=float(e[:, 1].mean()) if len(e) else nan,
         rms_u_px=float(np.sqrt(np.mean(e[:, 0] ** 2))) if len(e) else nan,
         rms_v_px=float(np.sqrt(np.mean(e[:, 1] ** 2))) if len(e) else nan,
-        missed=missed, spurious=spurious, label_errors=label_err)
+        missed=missed, spurious=spurious, label_errors=label_err,
+        n_ok=int(np.count_nonzero(ok_flags)),
+        rms_ok_px=float(np.sqrt(np.mean(dist[np.array(ok_flags, bool)] ** 2)))
+        if any(ok_flags) else nan)

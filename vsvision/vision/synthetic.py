@@ -176,7 +176,7 @@ def render_planar_scene(cam, target, cam_from_target: np.ndarray, rng: np.random
     -------
     image : (H, W) uint8.
     uv : (N, 2) projected point centres, px.
-    visible : (N,) bool (facing, in the image).
+    visible : (N,) bool (facing, centre inside the image).
     """
     import cv2
 
@@ -231,7 +231,7 @@ def render_planar_scene(cam, target, cam_from_target: np.ndarray, rng: np.random
     img = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA)
     if noise_sigma > 0:
         img = img + rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
-    uv, vis = target.image(pose, cam, 2.0)
+    uv, vis = target.image(pose, cam, 0.0)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8), uv, vis
 
 
