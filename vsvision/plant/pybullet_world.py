@@ -34,6 +34,8 @@ NEAR_M, FAR_M = 0.05, 5.0
 #: tracker's 15×11 window around a prediction up to 3 px off).
 ROI_PAD_PX = 5
 ROI_MIN_HALF_PX = (10, 8)
+#: Extra half-size (u, v) of the regions of interest in a real scene (:mod:`.scene`), px.
+SCENE_ROI_EXTRA_PX = (10, 7)
 #: Regions of at least this many pixels are split with the render helper (when parallel).
 PARALLEL_MIN_PX = 12000
 
@@ -93,14 +95,18 @@ class PyBulletWorld:
         (None: the URDF's).
     parallel : a full-fidelity field is split between this process and a forked helper
         (:mod:`.render_helper`; pixel-identical); ``None``: when two or more cores are usable.
+    scene : :class:`.scene.SceneSpec` of what surrounds the cube (None: the black world).
     """
 
     def __init__(self, urdf: Path, effector_from_cam: np.ndarray, cube: LedCube,
                  world_from_cube: np.ndarray, field_cam: CameraIntrinsics, sensor: SensorModel,
                  rng: np.random.Generator, substep_s: float = 0.005, fast: bool = False,
                  max_prismatic_m_s: float | None = None,
-                 max_revolute_rad_s: float | None = None, parallel: bool | None = None) -> None:
+                 max_revolute_rad_s: float | None = None, parallel: bool | None = None,
+                 scene=None) -> None:
         import os
+
+        from .scene import Scene
 
         self.parallel = len(os.sched_getaffinity(0)) >= 2 if parallel is None and \
             hasattr(os, "sched_getaffinity") else bool(parallel)
@@ -143,6 +149,21 @@ class PyBulletWorld:
         q = Rotation.from_matrix(self.world_from_cube[:3, :3]).as_quat()
         self.cube_body = pb.createMultiBody(0, -1, vis, self.world_from_cube[:3, 3].tolist(),
                                             q.tolist(), physicsClientId=self.cid)
+        self.scene = Scene(scene, cube) if scene is not None and scene.active else None
+        self.light = None
+        if self.scene is not None:
+            off = self.scene.second_cube_offset
+            if off is not None:
+                pos = self.world_from_cube[:3, :3] @ off + self.world_from_cube[:3, 3]
+                pb.createMultiBody(0, -1, vis, pos.tolist(), q.tolist(),
+                                   physicsClientId=self.cid)
+            if self.scene.spec.shading:
+                # a lamp above, in front and to the right of the cube's front side
+                ldir = self.world_from_cube[:3, :3] @ np.array([0.5, -0.8, -0.6])
+                self.light = {"lightDirection": (ldir / np.linalg.norm(ldir)).tolist(),
+                              "lightAmbientCoeff": 0.55, "lightDiffuseCoeff": 0.45,
+                              "lightSpecularCoeff": 0.35}
+        self._vignetting: dict[str, np.ndarray | None] = {}
         self.q = np.zeros(len(self.joint_ids))
         self.time_s = 0.0
         self._last_screw = np.zeros(6)
@@ -264,7 +285,8 @@ class PyBulletWorld:
         OpenGL ``view`` matrix into ``grey`` (grey levels) and ``depth`` (m), (H, W) float32
         (a region renders pixel-identically to the same crop of a full render)."""
         x0, y0, w, h = roi
-        rgba, buf = render_region(self.cid, view, projection_matrix(cam, roi=roi), w, h)
+        rgba, buf = render_region(self.cid, view, projection_matrix(cam, roi=roi), w, h,
+                                  self.light)
         _k.paste_scene(rgba, buf, grey, depth, x0, y0, NEAR_M, FAR_M)
 
     def _render_split(self, cam: CameraIntrinsics, view: list, roi: tuple[int, int, int, int],
@@ -278,7 +300,8 @@ class PyBulletWorld:
             return
         top, bottom = (x0, y0, w, h // 2), (x0, y0 + h // 2, w, h - h // 2)
         try:
-            helper.submit(view, projection_matrix(cam, roi=bottom), bottom[2], bottom[3])
+            helper.submit(view, projection_matrix(cam, roi=bottom), bottom[2], bottom[3],
+                          self.light)
             self._render_region(cam, view, top, grey, depth)
             rgba, buf = helper.collect()
             _k.paste_scene(rgba, buf, grey, depth, bottom[0], bottom[1], NEAR_M, FAR_M)
@@ -315,6 +338,8 @@ class PyBulletWorld:
         half = self.cube.edge_m / 2
         corners = np.array([[x, y, z] for x in (-half, half) for y in (-half, half)
                             for z in (-half, half)])
+        if self.scene is not None and self.scene.second_cube_offset is not None:
+            corners = np.r_[corners, corners + self.scene.second_cube_offset]
         pts = corners @ cam_from_cube[:3, :3].T + cam_from_cube[:3, 3]
         if (pts[:, 2] <= 2 * NEAR_M).any():
             return 0, 0, cam.width, cam.height
@@ -361,11 +386,13 @@ class PyBulletWorld:
         img = np.zeros(cam.shape, np.float32)
         depth = np.full(cam.shape, FAR_M, np.float32)
         view = view_matrix(pose)
+        rois: list[tuple[int, int, int, int]] = []
         if full or not self.fast:
             # Full fidelity: every pixel of the scene, rendered over the cube's image only.
             roi = self._cube_region(cam, cam_from_cube)
             if roi is not None:
                 self._render_split(cam, view, roi, img, depth)
+            rois.append((0, 0, cam.width, cam.height))
         else:
             # Regions of interest: the scene is rendered only around the LEDs drawn (a black
             # field elsewhere); the LEDs are then composited as in a full render.
@@ -375,14 +402,61 @@ class PyBulletWorld:
                 if len(z) else 0
             hv = max(int(np.ceil(cam.fy * r / z.min())) + ROI_PAD_PX, ROI_MIN_HALF_PX[1]) \
                 if len(z) else 0
+            if self.scene is not None:
+                # a real scene: the pipeline measures each LED in a window of its own around
+                # a prediction; rendered with margin, so that it sees what a full render shows
+                hu, hv = hu + SCENE_ROI_EXTRA_PX[0], hv + SCENE_ROI_EXTRA_PX[1]
             for cu, cv in np.rint(uv[draw]).astype(int).tolist():
                 x0, y0 = max(cu - hu, 0), max(cv - hv, 0)
                 x1, y1 = min(cu + hu + 1, cam.width), min(cv + hv + 1, cam.height)
                 if x1 <= x0 or y1 <= y0:
                     continue
                 self._render_region(cam, view, (x0, y0, x1 - x0, y1 - y0), img, depth)
+                rois.append((x0, y0, x1 - x0, y1 - y0))
+        if self.scene is not None:
+            centres = self._scene_layers(cam, cam_from_cube, cube_from_cam, pts, draw, rois,
+                                         img, depth, centres, taus if s > 1 else None)
         composite_leds(img, cam, centres, self.cube.led_radius_m, self.sensor, depth)
+        if self.scene is not None:
+            vig = self._vignetting.get(parity)
+            if vig is None and self.scene.spec.vignetting > 0:
+                vig = self._vignetting[parity] = self.scene.vignetting_map(cam)
+            if vig is not None:
+                img *= vig
         return finish(img, self.sensor, self.noise if noise is None else noise)
+
+    def _scene_layers(self, cam, cam_from_cube, cube_from_cam, pts, draw, rois, img, depth,
+                      centres, taus):
+        """The room behind the rendered scene (in every region rendered, where the scene
+        shows nothing), and the extra emitters to composite with the LEDs: (S, M', 3)."""
+        sc = self.scene
+        for x0, y0, w, h in rois:
+            bd = sc.backdrop(cam, cam_from_cube, (x0, y0, w, h))
+            if bd is None:
+                break
+            sub = img[y0:y0 + h, x0:x0 + w]
+            empty = depth[y0:y0 + h, x0:x0 + w] >= FAR_M * 0.999
+            sub[empty] = bd[empty]
+        extra = sc.emitters_cube()
+        if not len(extra):
+            return centres
+        pe = extra @ cam_from_cube[:3, :3].T + cam_from_cube[:3, 3]
+        n_near = sc.spec.near_distractors
+        n_wall = sc.spec.distractors
+        keep = pe[:, 2] > 0.05
+        # near distractors show with their LED; the second cube's LEDs as the first's do
+        near_led = np.arange(n_near) % self.cube.n_leds
+        keep[n_wall:n_wall + n_near] &= draw[near_led] if n_near else True
+        if sc.second_cube_offset is not None:
+            cube2_from_cam = cube_from_cam.copy()
+            cube2_from_cam[:3, 3] -= sc.second_cube_offset
+            keep[n_wall + n_near:] &= self.cube.facing_cos(cube2_from_cam) > -0.05
+        pe = pe[keep]
+        if taus is not None:
+            more = np.stack([move_points(pe, self._last_screw, tau) for tau in taus])
+        else:
+            more = pe[None]
+        return np.concatenate([centres, more], axis=1)
 
 
 __all__ = ["PyBulletWorld", "projection_matrix", "view_matrix"]

@@ -19,13 +19,15 @@ from ..procs import stop_child
 from ._pybullet import pb
 
 
-def render_region(cid: int, view: list, proj: list, w: int, h: int
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """RGBA (h, w, 4) uint8 and OpenGL depth buffer (h, w) float32 of one region."""
+def render_region(cid: int, view: list, proj: list, w: int, h: int,
+                  light: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """RGBA (h, w, 4) uint8 and OpenGL depth buffer (h, w) float32 of one region; ``light``:
+    TinyRenderer lighting arguments (default: flat, ambient light only)."""
+    lit = light or {"lightAmbientCoeff": 1.0, "lightDiffuseCoeff": 0.0,
+                    "lightSpecularCoeff": 0.0}
     _, _, rgb, depth, _ = pb.getCameraImage(
         w, h, view, proj, renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
-        shadow=0, lightAmbientCoeff=1.0, lightDiffuseCoeff=0.0, lightSpecularCoeff=0.0,
-        physicsClientId=cid)
+        shadow=0, physicsClientId=cid, **lit)
     return (np.asarray(rgb, dtype=np.uint8).reshape(h, w, 4),
             np.asarray(depth, dtype=np.float32).reshape(h, w))
 
@@ -46,8 +48,8 @@ def _serve(conn, name: str, cid: int, max_px: int) -> None:
             job = conn.recv()
             if job is None:
                 return
-            view, proj, w, h = job
-            rgba, depth = render_region(cid, view, proj, w, h)
+            view, proj, w, h, light = job
+            rgba, depth = render_region(cid, view, proj, w, h, light)
             np.frombuffer(shm.buf, np.uint8, w * h * 4).reshape(h, w, 4)[:] = rgba
             np.frombuffer(shm.buf, np.float32, w * h, offset=4 * max_px).reshape(h, w)[:] = depth
             conn.send((w, h))
@@ -87,12 +89,13 @@ class RegionHelper:
         finally:
             child.close()
 
-    def submit(self, view: list, proj: list, w: int, h: int) -> None:
-        """Start rendering a ``w × h`` region with OpenGL matrices ``view`` and ``proj``."""
+    def submit(self, view: list, proj: list, w: int, h: int, light: dict | None = None) -> None:
+        """Start rendering a ``w × h`` region with OpenGL matrices ``view`` and ``proj`` (and
+        TinyRenderer ``light`` arguments)."""
         if w * h > self.max_px:
             raise ValueError(f"region {w}×{h} exceeds the helper's {self.max_px} pixels")
         try:
-            self._conn.send((view, proj, int(w), int(h)))
+            self._conn.send((view, proj, int(w), int(h), light))
         except (OSError, BrokenPipeError) as exc:
             raise RuntimeError(f"render helper gone: {exc}") from None
 

@@ -66,10 +66,12 @@ class RenderedPlant:
 
         ``faults`` (:class:`vsvision.plant.faults.FrameFaults`) go into the image: hidden LEDs
         are not drawn, reflections are drawn as LED-sized spots, the noise is scaled."""
+        # a field the pipeline searches whole is rendered whole, also in fast mode
+        full = self.pipeline.mode == "windows" and self.pipeline.needs_full_field(parity)
         if faults is None:
-            img = self.world.render_field(parity)
+            img = self.world.render_field(parity, full=full)
         else:
-            img = self._faulty_field(parity, faults)
+            img = self._faulty_field(parity, faults, full)
         self.last_image = img if not self.full_images else self.world.render_field(
             parity, hidden=None if faults is None else faults.hidden, full=True,
             noise=self._image_noise)
@@ -85,7 +87,7 @@ class RenderedPlant:
         """Release PyBullet."""
         self.world.close()
 
-    def _faulty_field(self, parity: str, faults) -> np.ndarray:
+    def _faulty_field(self, parity: str, faults, full: bool = False) -> np.ndarray:
         from ..vision.synthetic import draw_spots
 
         sensor = self.world.sensor
@@ -95,7 +97,7 @@ class RenderedPlant:
             self.world.sensor = replace(sensor, read_noise=sensor.read_noise
                                         * faults.noise_factor, noise_pool=False)
         try:
-            img = self.world.render_field(parity, hidden=faults.hidden)
+            img = self.world.render_field(parity, hidden=faults.hidden, full=full)
         finally:
             self.world.sensor = sensor
         if len(faults.spurious):
@@ -118,8 +120,10 @@ def make_plant(setup: Setup, renderer: str, rng: np.random.Generator,
         plant = setup.make_analytic(rng)
     elif renderer == "pybullet":
         world = setup.make_world(rng)
+        # the black world: whole-field detection, as the paper's vision; a real scene: windows
         pipeline = VisionPipeline(setup.camera, setup.cube, field=setup.cfg.timing.field,
-                                  face=setup.cfg.start.face)
+                                  face=setup.cfg.start.face,
+                                  mode="windows" if setup.cfg.scene.active else "field")
         plant = RenderedPlant(world, pipeline, full_images)
     else:
         raise ConfigError(f"unknown renderer {renderer!r} (choose {' or '.join(RENDERERS)})")

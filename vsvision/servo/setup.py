@@ -61,7 +61,8 @@ class Setup:
         world = PyBulletWorld(self.urdf, self.effector_from_cam, self.cube, self.world_from_cube,
                               self.camera, sensor, rng, sub, fast=s.fast,
                               max_prismatic_m_s=r.max_prismatic_m_s,
-                              max_revolute_rad_s=r.max_revolute_rad_s, parallel=parallel)
+                              max_revolute_rad_s=r.max_revolute_rad_s, parallel=parallel,
+                              scene=self.scene_spec)
         try:
             world.reset(self.world_from_cam0)
         except ConfigError as exc:
@@ -69,6 +70,18 @@ class Setup:
             raise ConfigError(f"{self.path}: {exc}") from None
         return world
 
+
+    @property
+    def scene_spec(self):
+        """The :class:`vsvision.plant.scene.SceneSpec` of ``[scene]`` (None: the black world)."""
+        sc = self.cfg.scene
+        if not sc.active:
+            return None
+        from ..plant.scene import SceneSpec
+
+        d = sc.model_dump()
+        off = d.pop("second_target_offset_m")
+        return SceneSpec(**d, second_target_offset_m=None if off is None else tuple(off))
 
     def make_analytic(self, rng: np.random.Generator):
         """The analytic plant (:mod:`vsvision.plant.analytic`) with this experiment's limits."""
@@ -96,7 +109,7 @@ def build_setup(cfg: ExperimentConfig, path: Path) -> Setup:
     """Resolve files, compute the start pose, and check the cube is in view there."""
     base = path.parent
     camera = load_camera(resolve(cfg.camera.intrinsics, base, "calibration"))
-    cube = load_cube(resolve(cfg.world.cube, base, "sim"))
+    cube = load_cube(resolve(cfg.world.target_file, base, "sim"))
     hand_eye = load_hand_eye(resolve(cfg.camera.hand_eye, base, "calibration"))
     urdf = resolve(cfg.robot.urdf, base, "sim")
     world_from_cube = make_pose(rpy_to_matrix(np.array(cfg.world.cube_rpy_rad)),

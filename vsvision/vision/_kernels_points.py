@@ -21,12 +21,36 @@ N_OUT = 11
 @nb.njit(**_JIT)
 def _measure_one(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast, noise_sigma,
                  sat, out, k, mark, stack):
+    """:func:`_measure_spot` with the ring's 20 % quantile as background and half the contrast
+    as level; if the spot's region then runs out of its window, again with the 80 % quantile (a
+    spot on the brighter side of a step, e.g. an LED at the cube's silhouette against a lit
+    wall), then at three quarters of the contrast (a spot touching a thin bright line, e.g. a
+    lit side seen edge-on). The first measurement that stays in its window is kept."""
+    keep = out[k].copy()
+    for attempt in range(3):
+        q = 0.8 if attempt == 1 else 0.2
+        frac = 0.75 if attempt == 2 else 0.5
+        _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast,
+                      noise_sigma, sat, out, k, mark, stack, q, frac)
+        f = out[k, 8]
+        if attempt == 0:
+            keep[:] = out[k]
+        if np.isfinite(out[k, 0]) and not (int(f) & TOUCHES_WINDOW):
+            return
+        if attempt == 0 and not (np.isfinite(f) and (int(f) & TOUCHES_WINDOW)):
+            return                                  # no spot at all: no retry
+    out[k] = keep
+
+
+@nb.njit(**_JIT)
+def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast,
+                  noise_sigma, sat, out, k, mark, stack, bg_q, frac):
     """Measure the spot nearest ``(pu, pv)`` in the window of half-sizes ``hw``, ``hh``.
 
     The signed intensity is ``sign·I`` (bright spots: +1, dark: -1). The background is the
-    20 % quantile of the window's outer ring (a spot next to a bright edge keeps its dark
-    surround's level); the seed is found as the comments below say; the spot is the
-    8-connected region above half the seed's contrast, grown by two pixels over its skirt
+    ``bg_q`` quantile of the window's outer ring (0.2: a spot next to a bright edge keeps its
+    dark surround's level); the seed is found as the comments below say; the spot is the
+    8-connected region above ``frac`` of the seed's contrast, grown by two pixels over its skirt
     (pixels below that level, never into another region above it); its centroid and second
     moments are weighted by the excess over the background above ``4·noise_sigma``.
     """
@@ -56,7 +80,7 @@ def _measure_one(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast
         ring[i] = sign * np.float64(image[y, x0])
         ring[i + 1] = sign * np.float64(image[y, x1 - 1])
         i += 2
-    kq = int(0.2 * (nr - 1))
+    kq = int(bg_q * (nr - 1))
     bg = np.partition(ring, kq)[kq]
     # seed: the pixel nearest the prediction (within seed_r) above the seed level — half the
     # point's reference contrast, or half the brightest contrast in reach without one — then
@@ -109,7 +133,7 @@ def _measure_one(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast
         out[k, 8] = flags | NO_SIGNAL
         return
     contrast = best - bg
-    level = bg + 0.5 * contrast
+    level = bg + frac * contrast
     # region above the level: flood fill from the seed (mark 1); other regions: mark 3
     mark[:wh, :ww] = 0
     n = 0

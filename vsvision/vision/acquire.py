@@ -4,14 +4,16 @@ Geometry alone cannot verify four coplanar points (a homography fits any quadril
 hypothesis must also *look* like the target:
 
 1. Hypotheses: each ordered pair of candidates alike in appearance is put on the target's two
-   farthest-apart points; the similarity transform they define places the other points, and each
-   is matched to the nearest candidate within 30 % of the pair's distance. When the target gives
+   farthest-apart points; the similarity transform they define (in square pixels, when the
+   intrinsics give the pixels' aspect) places the other points, and each is matched to one of
+   its three nearest candidates within 30 % of the pair's distance. When the target gives
    ``radius_m``, the pair's distance must agree with its blobs' radii (the radius-to-spacing ratio).
 2. Checks: a homography fitted to all N points (residuals within ``fit_tol_px`` when N > 4) must
    keep every point in front (no fold) and not mirror the target (its seen side faces the
-   camera); areas (against the homography's local scale and ``radius_m`` when given), contrasts
-   and surround levels must agree across points; with intrinsics, the pose (OpenCV's IPPE) must
-   reproject the points and face them to the camera.
+   camera); areas (against the homography's local scale and ``radius_m`` when given) must agree
+   across points, and so must contrasts and surround levels (painted marks on one body) or peak
+   brightness (emitters, whatever lies behind them); with intrinsics, the pose (OpenCV's SQPnP)
+   must reproject the points and face them to the camera.
 3. Choice: the best-scoring set of candidates. **Symmetric targets** (a square's four rotations):
    the labelling that puts the target's +y axis most nearly down the image is taken; when two
    labellings are within ``upright_margin_deg`` of each other (the square seen turned by ~45°),
@@ -81,6 +83,10 @@ class Acquisition:
     n_hypotheses: int = 0
 
 
+def _emitters(target: PointTarget) -> bool:
+    return all(k == "emitter" for k in target.kind)
+
+
 def _basis(q: np.ndarray) -> tuple[int, int]:
     d = np.linalg.norm(q[:, None] - q[None], axis=2)
     a, b = np.unravel_index(int(np.argmax(d)), d.shape)
@@ -91,10 +97,15 @@ def _pairs(c: Candidates, target: PointTarget, d_basis_m: float) -> tuple[np.nda
     """Ordered candidate pairs (I, J) alike in appearance (and in radius-to-spacing ratio)."""
     k = len(c)
     i, j = np.nonzero(~np.eye(k, dtype=bool))
-    a, ct, bg = c.area, c.contrast, c.background
-    ok = (np.maximum(a[i], a[j]) <= 3.0 * np.minimum(a[i], a[j])) & \
-        (np.maximum(ct[i], ct[j]) <= 2.5 * np.minimum(ct[i], ct[j])) & \
-        (np.abs(bg[i] - bg[j]) <= np.maximum(25.0, 0.35 * np.minimum(ct[i], ct[j])))
+    a = c.area
+    ok = np.maximum(a[i], a[j]) <= 3.0 * np.minimum(a[i], a[j])
+    if _emitters(target):
+        pk = c.peak
+        ok &= np.maximum(pk[i], pk[j]) <= 1.5 * np.minimum(pk[i], pk[j])
+    else:
+        ct, bg = c.contrast, c.background
+        ok &= (np.maximum(ct[i], ct[j]) <= 2.5 * np.minimum(ct[i], ct[j])) & \
+            (np.abs(bg[i] - bg[j]) <= np.maximum(25.0, 0.35 * np.minimum(ct[i], ct[j])))
     dist = np.hypot(*(c.uv[j] - c.uv[i]).T)
     r_m = np.nanmedian(target.radius_m) if np.isfinite(target.radius_m).any() else np.nan
     r_px = np.sqrt(0.5 * (a[i] + a[j]) / np.pi)
@@ -128,30 +139,37 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     if len(i) == 0:
         return Acquisition("none", none, reason="no pair of blobs alike and spaced as the "
                            "target's points")
-    cu = c.uv[:, 0] + 1j * c.uv[:, 1]
+    # image coordinates with square pixels when the intrinsics say how (a field: fy = fx/2)
+    aspect = cam.fx / cam.fy if cam is not None else 1.0
+    cu = c.uv[:, 0] + 1j * c.uv[:, 1] * aspect
     z = (cu[j] - cu[i]) / (qa[b] - qa[a])                     # (P,) similarity
     others = np.array([k for k in range(n) if k not in (a, b)])
     pred = cu[i, None] + z[:, None] * (qa[others] - qa[a])[None]   # (P, N-2)
     dist = np.abs(pred[:, :, None] - cu[None, None, :])            # (P, N-2, K)
     dist[np.arange(len(i)), :, i] = np.inf
     dist[np.arange(len(i)), :, j] = np.inf
-    near = dist.argmin(axis=2)
     tol = p.match_fraction * np.abs(cu[j] - cu[i])
-    hit = np.take_along_axis(dist, near[:, :, None], 2)[:, :, 0] <= tol[:, None]
-    full = hit.all(axis=1)
+    kk = min(3, len(c))
+    near = np.argsort(dist, axis=2)[:, :, :kk]                     # up to 3 nearest
+    hit = np.take_along_axis(dist, near, 2) <= tol[:, None, None]  # (P, N-2, kk)
+    full = hit.any(axis=2).all(axis=1)
     hyps = []
     seen: set[tuple] = set()
+    from itertools import product
+
     for h in np.flatnonzero(full):
-        idx = np.empty(n, dtype=int)
-        idx[a], idx[b] = i[h], j[h]
-        idx[others] = near[h]
-        key = tuple(idx)
-        if len(set(key)) < n or key in seen:
-            continue
-        seen.add(key)
-        s = _check(idx, c, target, q, cam, p)
-        if s is not None:
-            hyps.append((s[0], s[1], idx))
+        choices = [near[h, o][hit[h, o]] for o in range(len(others))]
+        for pick in product(*choices):
+            idx = np.empty(n, dtype=int)
+            idx[a], idx[b] = i[h], j[h]
+            idx[others] = pick
+            key = tuple(idx)
+            if len(set(key)) < n or key in seen:
+                continue
+            seen.add(key)
+            s = _check(idx, c, target, q, cam, p)
+            if s is not None:
+                hyps.append((s[0], s[1], idx))
     if not hyps:
         return Acquisition("none", none, reason="no arrangement of blobs looks like the target")
     hyps.sort(key=lambda t: t[0])
@@ -176,10 +194,19 @@ def _check(idx: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray, c
     """(score, tilt from upright in degrees) of a hypothesis, or ``None`` if it fails a check."""
     uv = c.uv[idx]
     area, ct, bg = c.area[idx], c.contrast[idx], c.background[idx]
-    if area.max() > p.max_area_ratio * area.min() or ct.max() > p.max_contrast_ratio * ct.min():
+    if area.max() > p.max_area_ratio * area.min():
         return None
-    if np.ptp(bg) > max(25.0, 0.35 * float(np.median(ct))):
-        return None
+    if _emitters(target):
+        # light sources: alike in brightness, whatever lies behind them
+        ct = c.peak[idx]
+        if ct.max() > 1.5 * ct.min():
+            return None
+    else:
+        # marks on one body: alike in contrast, on alike surrounds
+        if ct.max() > p.max_contrast_ratio * ct.min():
+            return None
+        if np.ptp(bg) > max(25.0, 0.35 * float(np.median(ct))):
+            return None
     h, _ = cv2.findHomography(q, uv, 0)
     if h is None:
         return None
@@ -214,7 +241,7 @@ def _check(idx: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray, c
         obj = np.ascontiguousarray(target.points, dtype=np.float64)
         try:
             ok, rvec, tvec = cv2.solvePnP(obj, np.ascontiguousarray(uv, np.float64), cam.K,
-                                          None, flags=cv2.SOLVEPNP_IPPE)
+                                          None, flags=cv2.SOLVEPNP_SQPNP)
         except cv2.error:
             ok = False
         if not ok:

@@ -87,19 +87,37 @@ class VisionPipeline:
     detector : detection settings.
     gate_px : labelling gate, px.
     cold_start_tol_px : see :class:`.label.LedLabeller`.
+    mode : ``field``: whole-field detection in every image (the paper's black fields);
+        ``windows``: each LED measured in its own window, the whole field searched only while
+        nothing is tracked (:mod:`.cube_windows`: cluttered scenes); ``auto``: ``field`` until
+        an image holds more than 12 blobs, ``windows`` from then on.
     """
 
     def __init__(self, field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto",
                  face: str = "front", detector: DetectorParams | None = None,
-                 gate_px: float = 8.0, cold_start_tol_px: float = 2.0) -> None:
+                 gate_px: float = 8.0, cold_start_tol_px: float = 2.0,
+                 mode: str = "auto") -> None:
+        if mode not in ("auto", "field", "windows"):
+            raise ValueError(f"mode must be auto, field or windows, got {mode!r}")
         self.field_cam, self.cube, self.field = field_cam, cube, field
         self.face, self.detector, self.gate_px = face, detector or DetectorParams(), gate_px
         self.cold_start_tol_px = cold_start_tol_px
+        self.mode = mode
         self._labellers: dict[str, LedLabeller] = {}
+        self._windows: dict[str, object] = {}
 
     def reset(self) -> None:
         """Forget the labelling state (the next image is a cold start)."""
         self._labellers.clear()
+        self._windows.clear()
+
+    def needs_full_field(self, parity: str) -> bool:
+        """Whether the next image of field ``parity`` is searched whole (so that a renderer
+        rendering only around the LEDs must render it all)."""
+        if self.mode == "field":
+            return True
+        w, lab = self._windows.get(parity), self._labellers.get(parity)
+        return w is None or lab is None or w.needs_full_field(lab)
 
     def process(self, image: np.ndarray, frame: int, source: str = "image",
                 field: str | None = None) -> FieldResult:
@@ -111,11 +129,28 @@ class VisionPipeline:
             lab = self._labellers[name] = LedLabeller(cam, self.cube, self.face, self.gate_px,
                                                       cold_start_tol_px=self.cold_start_tol_px)
         expected = lab.expected()
-        try:
-            blobs = detect(img, self.detector)
-        except InputError as exc:
-            raise InputError(f"{source}: {exc}") from None
-        ids = lab.update(blobs.uv, usable_blobs(blobs, lab.predicted, self.gate_px))
+        if self.mode == "windows":
+            from .cube_windows import CubeWindows
+            from .detect import check_image
+
+            try:
+                img = check_image(img)
+            except InputError as exc:
+                raise InputError(f"{source}: {exc}") from None
+            win = self._windows.get(name)
+            if win is None:
+                win = self._windows[name] = CubeWindows(cam, self.cube, self.face)
+            blobs, ids = win.measure(img, lab)
+        else:
+            try:
+                blobs = detect(img, self.detector)
+            except InputError as exc:
+                raise InputError(f"{source}: {exc}") from None
+            if self.mode == "auto" and len(blobs) > 12:
+                self.mode = "windows"                  # a cluttered scene: from now on
+                self.reset()
+                return self.process(image, frame, source, field)
+            ids = lab.update(blobs.uv, usable_blobs(blobs, lab.predicted, self.gate_px))
         found = np.zeros(8, bool)
         found[ids[ids >= 0]] = True
         missing = np.flatnonzero(expected & ~found)

@@ -1,0 +1,169 @@
+"""The LED cube in cluttered images: windowed measurement and acquisition by a side's LEDs.
+
+On the paper's black fields the whole-field detection finds only LEDs; in a real scene it finds
+dozens of blobs (lamps, reflections, posters) and merges LEDs with bright areas behind them.
+This mode measures each LED predicted by the labeller (:class:`.label.LedLabeller`) in a window
+of its own with the window's background and threshold (:func:`.points.measure_at`), and looks
+at the whole field only when no LED is tracked: the four LEDs of the side faced (``face``; the
+four sides look alike, so which one is faced is a setting, as it was for WINDIS) are acquired
+among the field's candidate blobs as a planar target (:func:`.acquire.acquire_planar`, with the
+intrinsics' check), then labelled by the labeller's cold start; and while fewer than four are
+tracked (too few for the labeller's pose to predict the others), an acquisition that agrees with
+the LEDs tracked and predicted restarts the labelling. A whole-field search runs only in a field
+announced beforehand (:meth:`CubeWindows.needs_full_field`: a renderer of regions of interest
+renders that one whole); failed searches back off (1, 2, 4 … 32 fields).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..target import FACE_NORMALS, PointTarget
+from .acquire import AcquireParams, acquire_planar
+from .candidates import CandidateParams, find_candidates
+from .detect import (
+    BORDER,
+    OK,
+    SATURATED,
+    Blobs,
+    DetectorParams,
+    _threshold,
+    measure_windows,
+    window_origins,
+)
+from .points import measure_at
+
+#: Candidate search for LED images of a field (a few px² each).
+LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.0,
+                                 max_area_px=120.0, min_fill=0.3)
+
+
+def face_target(cube, face: str) -> PointTarget:
+    """The four LEDs of side ``face`` as a planar target (their ids kept)."""
+    ids = cube.face_leds(face)
+    n = FACE_NORMALS[face]
+    normals = np.full((4, 2, 3), np.nan)
+    normals[:, 0] = n
+    return PointTarget(f"{face} side", ids, cube.points[ids].copy(), normals,
+                       np.full(4, cube.led_radius_m), ("emitter",) * 4, ("bright",) * 4,
+                       {"kind": "none"})
+
+
+class CubeWindows:
+    """Windowed measurement of one field parity's LEDs (the labeller ``lab`` keeps the ids).
+
+    Parameters
+    ----------
+    cam : the field's intrinsics.  cube : the LED cube.  face : the side faced at acquisition.
+    max_backoff_frames : the longest wait between failed acquisitions, fields.
+    """
+
+    def __init__(self, cam, cube, face: str, max_backoff_frames: int = 32) -> None:
+        self.cam, self.cube, self.face = cam, cube, face
+        self.facet = face_target(cube, face)
+        self.max_backoff = int(max_backoff_frames)
+        self._wait = self._backoff = 0
+        self._sigma: float | None = None
+        self._n = 0
+        self._n_labelled = 0
+        self._pred_before = np.full((cube.n_leds, 2), np.nan)
+        self.n_searches = 0
+
+    def needs_full_field(self, lab) -> bool:
+        """Whether the next field is searched whole (fewer than four LEDs tracked — too few
+        for the labeller's pose to predict the others — and no back-off wait)."""
+        return (not lab.has_prior or self._n_labelled < 4) and self._wait <= 0
+
+    def measure(self, img: np.ndarray, lab) -> tuple[Blobs, np.ndarray]:
+        """Blobs measured in ``img`` and the labeller's ids for them."""
+        if self._sigma is None or self._n % 25 == 0:
+            self._sigma = float(_threshold(img, _DET)[1])
+        self._n += 1
+        # the whole field is searched only in a field announced as searched whole
+        # (:meth:`needs_full_field`, before it is measured): a renderer rendering only
+        # around the LEDs renders that one whole
+        whole = self.needs_full_field(lab)
+        if not whole and self._wait > 0:
+            self._wait -= 1
+        out = (Blobs(), np.empty(0, dtype=int))
+        if lab.has_prior:
+            out = self._track(img, lab)
+            if whole and int((out[1] >= 0).sum()) < 4:
+                out = self._acquire(img, lab, restart=True, keep=out) or out
+        elif whole:
+            out = self._acquire(img, lab, restart=False) or out
+        self._n_labelled = int((out[1] >= 0).sum())
+        return out
+
+    def _track(self, img: np.ndarray, lab) -> tuple[Blobs, np.ndarray]:
+        """Each LED the labeller predicts, measured in its own window, then labelled."""
+        pred = lab.predicted
+        self._pred_before = pred.copy()
+        idx = np.flatnonzero(np.isfinite(pred[:, 0]))
+        z = self._led_px()
+        half = np.tile([int(np.ceil(z[0] + 5)), int(np.ceil(z[1] + 4))], (len(idx), 1))
+        m = measure_at(img, pred[idx], half, "bright", 3.0 + 0.5 * z.max(), 20.0, self._sigma)
+        ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"] & \
+            (m["area"] <= 6.0 * np.pi * z[0] * z[1] + 6)
+        q = np.where(m["saturated"], SATURATED, np.where(m["clipped"], BORDER, OK))
+        sel = np.flatnonzero(ok)
+        blobs = Blobs(self._refine(img, m["uv"][sel]), m["area"][sel], m["peak"][sel],
+                      q[sel].astype(np.int8))
+        return blobs, lab.update(blobs.uv)
+
+    def _acquire(self, img: np.ndarray, lab, restart: bool,
+                 keep: tuple[Blobs, np.ndarray] | None = None
+                 ) -> tuple[Blobs, np.ndarray] | None:
+        """The side's four LEDs found among the field's candidates and labelled afresh
+        (``restart``: the labeller's tracks are replaced, if the LEDs still tracked, ``keep``,
+        are where the acquisition puts their ids); None when not found."""
+        c = find_candidates(img, "bright", LED_CANDIDATES, self._sigma)
+        self.n_searches += 1
+        acq = acquire_planar(c, self.facet, self.cam, _ACQ)
+        if acq.status != "found":
+            self._backoff = min(max(1, 2 * self._backoff), self.max_backoff)
+            self._wait = self._backoff
+            return None
+        sel = acq.cand_of
+        if keep is not None:
+            # the LEDs still tracked must be where the acquisition puts their ids, and those
+            # just lost near their predictions (a distractor beside a lost LED is no LED)
+            kb, kid = keep
+            at = dict(zip(self.facet.ids.tolist(), c.uv[sel], strict=True))
+            for i, p in zip(kid.tolist(), kb.uv, strict=True):
+                if i >= 0 and (i not in at or np.hypot(*(at[i] - p)) > 1.5):
+                    return None
+            for i, p in at.items():
+                q = self._pred_before[i]
+                if np.isfinite(q[0]) and np.hypot(*(q - p)) > 4.0:
+                    return None
+        self._backoff = self._wait = 0
+        q = np.where(c.saturated[sel], SATURATED, np.where(c.clipped[sel], BORDER, OK))
+        blobs = Blobs(self._refine(img, c.uv[sel]), c.area[sel], c.peak[sel], q.astype(np.int8))
+        if restart:
+            lab.reset()
+        ids = lab.update(blobs.uv)
+        return blobs, ids
+
+    def _refine(self, img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+        """Centroids re-measured as the black world's tracker measures them (ring background,
+        with the step model of an LED on the cube's silhouette: :func:`.detect.measure_windows`)
+        where that agrees within 1 px; the window's own measurement elsewhere."""
+        if not len(uv):
+            return uv
+        size = (11, 15)
+        org, _ = window_origins(uv, size, img.shape)
+        ref = measure_windows(img, org, size, None, self._sigma)[0]
+        ok = np.isfinite(ref[:, 0]) & (np.hypot(*(ref - uv).T) <= 1.0)
+        return np.where(ok[:, None], ref, uv)
+
+    def _led_px(self) -> np.ndarray:
+        """Rough LED image semi-axes (u, v) px at the nominal 0.675 m distance."""
+        z = 0.675
+        r = self.cube.led_radius_m
+        return np.array([self.cam.fx * r / z, self.cam.fy * r / z])
+
+
+_DET = DetectorParams()
+_ACQ = AcquireParams(fit_tol_px=1.5)
+__all__ = ["LED_CANDIDATES", "CubeWindows", "face_target"]
