@@ -238,3 +238,19 @@ def test_the_cube_by_default_only_for_the_camera_s_size(tmp_path, cam, capsys):
     np.save(tmp_path / "o.npy", np.zeros((2, 240, 320), np.uint8))
     extract([tmp_path / "o.npy"], tmp_path / "y.csv", cam, progress=False)
     assert "320x240 images match neither" in capsys.readouterr().err
+
+
+def test_extract_on_the_committed_cluttered_sequence(tmp_path, cam):
+    """Regression: the helix start in a cluttered room (data/sample_clutter): the cube found
+    among distractors by the windows mode, scored against its truth and its recorded score."""
+    import json
+
+    src = resource("data", "sample_clutter")
+    out = tmp_path / "x.csv"
+    assert extract([src], out, cam, progress=False) == 24
+    sc = score_files(out, src / "truth.csv")
+    assert sc.missed == 0 and sc.spurious == 0 and sc.label_errors == 0
+    assert sc.n_matched == sc.n_truth == 96
+    want = json.loads((src / "expected_score.json").read_text())
+    for key in ("rms_px", "max_px", "rms_u_px", "rms_v_px"):
+        assert getattr(sc, key) == pytest.approx(want[key], abs=2e-3), key

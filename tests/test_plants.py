@@ -52,3 +52,27 @@ def test_run_on_plant_closes_the_world_also_when_the_loop_fails(monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         plants.run_on_plant(setup, "pybullet", 0)
     assert made and made[0].world.cid is None
+
+
+def test_the_closed_loop_in_a_cluttered_room_acquires_from_the_image_and_tracks():
+    """backdrop = lab: the pipeline switches to windows, acquires the front side's LEDs from
+    the first (whole) field alone, and keeps all four through 2 s of the helix."""
+    import numpy as np
+
+    from vsvision.files.experiment import load_experiment
+    from vsvision.servo.plants import make_plant, run_on_plant
+    from vsvision.servo.setup import build_setup
+
+    cfg, path = load_experiment("helix", {"timing.duration_s": 2.0, "scene.backdrop": "lab"})
+    setup = build_setup(cfg, path)
+    plant = make_plant(setup, "pybullet", np.random.default_rng(0))
+    try:
+        assert plant.pipeline.mode == "windows"
+        assert plant.pipeline.needs_full_field("even")      # nothing tracked yet
+    finally:
+        plant.close()
+    log, _ = run_on_plant(setup, "pybullet", 0)
+    seen = np.isfinite(log.s_meas[..., 0])[:, :4]
+    assert seen[2:].mean() > 0.97
+    err = np.hypot(*(log.s_meas[3:, :4] - log.s_true[1:-2, :4]).transpose(2, 0, 1))
+    assert np.nanmedian(err) < 0.3                        # measured, not predicted

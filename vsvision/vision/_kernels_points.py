@@ -24,12 +24,14 @@ def _measure_one(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast
     """:func:`_measure_spot` with the ring's 20 % quantile as background and half the contrast
     as level; if the spot's region then runs out of its window, again with the 80 % quantile (a
     spot on the brighter side of a step, e.g. an LED at the cube's silhouette against a lit
-    wall), then at three quarters of the contrast (a spot touching a thin bright line, e.g. a
-    lit side seen edge-on). The first measurement that stays in its window is kept."""
+    wall), then at 75 % and 90 % of the contrast (a spot on a thin bright line, e.g. a lit side
+    seen edge-on or a window's frame behind the cube's edge; its weights then count from
+    ``2·level - peak``, above the line). The first measurement that stays in its window is
+    kept."""
     keep = out[k].copy()
-    for attempt in range(3):
+    for attempt in range(4):
         q = 0.8 if attempt == 1 else 0.2
-        frac = 0.75 if attempt == 2 else 0.5
+        frac = 0.75 if attempt == 2 else (0.9 if attempt == 3 else 0.5)
         _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast,
                       noise_sigma, sat, out, k, mark, stack, q, frac)
         f = out[k, 8]
@@ -195,6 +197,8 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
                 if mark[y, x] == 4:
                     mark[y, x] = 2
     floor = 4.0 * noise_sigma
+    if frac > 0.5:                                  # weights above whatever the spot sits on
+        floor = max(floor, 2.0 * level - best - bg)
     sw = su = sv = suu = svv = suv = 0.0
     peak_raw = image[sy, sx]
     for y in range(gy0, gy1):
