@@ -201,3 +201,25 @@ def test_the_readmes_first_steps(tmp_path):
         r = run(*args, cwd=tmp_path)
         assert r.returncode == 0, (cmd, r.stderr)
         assert "Traceback" not in r.stderr
+
+
+def test_targets_on_the_command_line(tmp_path):
+    plate = str(resource("sim", "targets/dot_plate.toml"))
+    r = run("run", "helix", "--out", str(tmp_path / "r"), "--target", plate)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "not an LED cube" in r.stderr
+    np.save(tmp_path / "s.npy", np.zeros((2, 288, 384), np.uint8))
+    r = run("extract", str(tmp_path / "s.npy"), "--target", plate, "--init", "1,2;3,4",
+            "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "2 points given, target 'dot_plate' has 4" in r.stderr
+    r = run("extract", str(tmp_path / "s.npy"), "--target", "none", "--out",
+            str(tmp_path / "y.csv"))
+    assert r.returncode == 0 and r.stderr == ""
+    assert (tmp_path / "y.csv").read_text().startswith(
+        "frame,field,t_s,led_id,track_id,u_px,v_px")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "b"\n[[points]]\nid = 0\nxyz_m = [0.0, 0.0, 0.0]\n'
+                   'normals = [[0.0, 0.0, -1.0]]\n')
+    r = run("extract", str(tmp_path / "s.npy"), "--target", str(bad), "--out",
+            str(tmp_path / "z.csv"))
+    assert r.returncode == 2 and "bad.toml" in r.stderr and "at least 4 points" in r.stderr

@@ -256,13 +256,21 @@ class PointTarget:
     @property
     def is_planar(self) -> bool:
         """Whether the points lie in one plane (within 1 mm)."""
-        c = self.points - self.points.mean(axis=0)
-        return bool(np.linalg.svd(c, compute_uv=False)[-1] / np.sqrt(self.n_points) < 1e-3)
+        cached = self.__dict__.get("_planar")
+        if cached is None:
+            c = self.points - self.points.mean(axis=0)
+            cached = bool(np.linalg.svd(c, compute_uv=False)[-1] / np.sqrt(self.n_points)
+                          < 1e-3)
+            object.__setattr__(self, "_planar", cached)
+        return cached
 
     def plane_axes(self) -> tuple[np.ndarray, np.ndarray]:
         """Two unit axes (3,) of the points' best-fit plane in the target frame: principal
         directions, the second turned towards the target frame's +y, the pair ordered so that
         the side the normals face sees them as image x (right) and y (down), unmirrored."""
+        cached = self.__dict__.get("_plane_axes")
+        if cached is not None:
+            return cached
         c = self.points - self.points.mean(axis=0)
         _, _, vt = np.linalg.svd(c)
         e1, e2 = vt[0], vt[1]
@@ -271,6 +279,9 @@ class PointTarget:
         n = np.mean(np.nan_to_num(self.normals[:, 0]), axis=0)
         if np.cross(e1, e2) @ n > 0:
             e1 = -e1
+        e1.setflags(write=False)
+        e2.setflags(write=False)
+        object.__setattr__(self, "_plane_axes", (e1, e2))
         return e1, e2
 
     def plane_coords(self) -> np.ndarray:

@@ -80,6 +80,71 @@ def _vision(repeat: int) -> Iterator[tuple[str, float]]:
         yield "vsvision extract on a .npy stack, per field", t / 200
 
 
+def _targets(repeat: int) -> Iterator[str]:
+    """Any target in clutter: point tracking, acquisition, ``extract`` per field."""
+    import tempfile
+    from pathlib import Path
+
+    from ..camera import CameraIntrinsics
+    from ..files.camera import default_camera
+    from ..files.target import load_target, parse_target
+    from ..resources import resource
+    from ..vision.acquire import acquire_planar
+    from ..vision.candidates import find_candidates
+    from ..vision.pipeline import extract
+    from ..vision.points import PointTracker
+    from ..vision.synthetic import draw_spots, lab_wall, planar_sequence, random_layout
+
+    rng = np.random.default_rng(0)
+    # 8 field-sized LEDs (3x2 px) of a planar 8-point target, tracked in place
+    grid = np.array([[x, y, 0.0] for y in (-0.05, 0.05) for x in (-0.15, -0.05, 0.05, 0.15)])
+    doc = {"name": "board", "points": [{"id": i, "xyz_m": p.tolist(),
+                                         "normals": [[0.0, 0.0, -1.0]]}
+                                        for i, p in enumerate(grid)]}
+    board = parse_target(doc, "board")
+    uv = np.c_[256 + grid[:, 0] * 1000, 128 + grid[:, 1] * 700]
+    img = draw_spots((256, 512), uv, (3.0, 2.0), 220, 0, 2.0, rng)
+    tr = PointTracker(board)
+    tr.start(img, uv)
+    tr.step(img, 2.0)
+    yield f"{'point tracking, 8 field LEDs (3x2 px)':48s} " \
+          f"{median_time(lambda: tr.step(img, 2.0), repeat) * 1e6:9.1f} us"
+    plate = load_target(resource("sim", "targets/dot_plate.toml"))
+    cam = CameraIntrinsics(fx=450.0, fy=450.0, u0=191.5, v0=143.5, width=384, height=288)
+    wall = lab_wall(rng, n_windows=6, n_spots=500)
+    frames = [f[1] for f in planar_sequence(plate, cam, rng, 180, "sweep", wall)]
+    tr4 = PointTracker(plate)
+    seq = list(planar_sequence(plate, cam, np.random.default_rng(1), 2, "still", wall))
+    tr4.start(seq[0][1], seq[0][2])
+    tr4.step(seq[1][1], 1.5)
+    yield f"{'point tracking, 4 dots in clutter (384x288)':48s} " \
+          f"{median_time(lambda: tr4.step(seq[1][1], 1.5), repeat) * 1e6:9.1f} us"
+    times, counts = [], []
+    for f in frames[:60]:
+        t0 = time.perf_counter()
+        c = find_candidates(f, "bright")
+        acquire_planar(c, plate)
+        times.append(time.perf_counter() - t0)
+        counts.append(len(c))
+    t = np.array(times[1:]) * 1e6
+    yield (f"acquisition in clutter ({min(counts)}-{max(counts)} candidate blobs, 59 fields): "
+           f"median {np.median(t):.0f} us, p99 {np.percentile(t, 99):.0f} us, "
+           f"max {t.max():.0f} us")
+    with tempfile.TemporaryDirectory() as tmp:
+        blobs = [draw_spots((256, 512), random_layout(rng, 8, (256, 512), 30), 4.0, 220, 0,
+                            2.0, rng) for _ in range(200)]
+        cases = [("non-cube blob images (cube default)", blobs, None),
+                 ("non-cube blob images, --target none", blobs, "none"),
+                 ("4-dot plate in clutter (384x288)", frames, plate)]
+        for name, imgs, tgt in cases:
+            np.save(Path(tmp) / "s.npy", np.stack(imgs))
+            n = len(imgs)
+            t = median_time(lambda tgt=tgt: extract([Path(tmp) / "s.npy"], Path(tmp) / "o.csv",
+                                                    default_camera(), progress=False,
+                                                    target=tgt), 1, rounds=3)
+            yield f"{'extract .npy, ' + name + ', per field':60s} {t / n * 1e6:9.1f} us"
+
+
 def _sim(repeat: int) -> Iterator[tuple[str, float]]:
     from ..files.experiment import load_experiment
     from ..servo.setup import build_setup
@@ -191,6 +256,8 @@ def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
         for name, t in _vision(repeat):
             yield f"{name:48s} {t * 1e6:9.1f} us"
         yield from centroid_accuracy()
+    if what in ("targets", "all"):
+        yield from _targets(repeat)
     if what in ("sim", "all"):
         for name, t in _sim(repeat):
             yield f"{name:48s} {t * 1e6:9.1f} us"

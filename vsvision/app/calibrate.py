@@ -97,7 +97,8 @@ def views_from_images(inputs: list[str], guess: CameraIntrinsics, cube: LedCube,
     from ..vision.pipeline import VisionPipeline, named_field
     from ..vision.readers import iter_images
 
-    pipe = VisionPipeline(guess, cube, field, face, cold_start_tol_px=cold_start_tol_px)
+    pipe = VisionPipeline(guess, cube, field, face, cold_start_tol_px=cold_start_tol_px,
+                          mode="field", backoff=False)
     views: list[View] = []
     sizes: set[tuple[int, int]] = set()
     for k, (source, img) in enumerate(iter_images(list(inputs))):

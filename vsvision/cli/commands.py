@@ -79,12 +79,21 @@ def parse_sets(items: list[str] | None, unsets: list[str] | None = None) -> dict
     return out
 
 
+def _with_target(args: argparse.Namespace, sets: dict) -> dict:
+    """``--target FILE`` as the override ``world.target`` (an absolute path)."""
+    if getattr(args, "target", None):
+        from pathlib import Path
+
+        sets["world.target"] = str(Path(args.target).expanduser().absolute())
+    return sets
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from ..app.render import render_sequence
     from ..files.experiment import load_experiment
     from ..servo.setup import build_setup
 
-    sets = parse_sets(args.set, args.unset)
+    sets = _with_target(args, parse_sets(args.set, args.unset))
     # a test set is rendered at full fidelity unless asked otherwise (the experiments' own
     # sensor.fast serves the closed loop, whose pipeline looks only around the LEDs)
     sets.setdefault("sensor.fast", bool(args.fast))
@@ -133,7 +142,7 @@ def _run_status(metrics) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from ..app.run import run_experiment
 
-    sets = parse_sets(args.set, args.unset)
+    sets = _with_target(args, parse_sets(args.set, args.unset))
     for key, value in parse_sets(args.fault).items():
         sets[f"faults.{key}"] = value
     res = run_experiment(args.experiment, args.out, args.renderer, args.seed, sets,

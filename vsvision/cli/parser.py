@@ -90,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--fast", action="store_true",
                    help="render the scene only around the LEDs, as the closed loop does "
                         "(default: whole fields at full fidelity)")
+    r.add_argument("--target", metavar="FILE",
+                   help="the target file the world holds (as --set world.target=FILE; the "
+                        "simulator renders LED cubes)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a setting, e.g. --set sensor.read_noise=2.0 (repeatable)")
     r.add_argument("--unset", action="append", metavar="KEY",
@@ -104,6 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pybullet: rendered fields through the vision pipeline (default); "
                         "analytic: projected LEDs with a noise model")
     x.add_argument("--seed", type=_seed, default=0, help="seed of every random draw")
+    x.add_argument("--target", metavar="FILE",
+                   help="the target file the world holds (as --set world.target=FILE; the "
+                        "simulator renders LED cubes)")
     x.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a setting, VALUE a TOML literal or a bare word, e.g. "
                         "--set controller.latency_compensation=aligned (repeatable)")
@@ -152,7 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--distortion", action="store_true", help="also estimate k1, k2")
     c.add_argument("--camera", help="initial guess / camera to perturb (default: "
                                     "calibration/camera.toml)")
-    c.add_argument("--cube", help="cube TOML (default: sim/cube.toml)")
+    c.add_argument("--target", "--cube", dest="cube", metavar="FILE",
+                   help="the LED cube's target file (default: sim/cube.toml)")
     c.add_argument("--field", default="even", choices=["even", "odd"])
     c.add_argument("--face", default="front", choices=["front", "right", "back", "left"],
                    help="the side faced in the first image")
@@ -188,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = command("bench", help="measure the speed of the pipeline's stages (medians)")
     b.add_argument("what", nargs="?", default="vision",
-                   choices=["vision", "sim", "loop", "batch", "all"])
+                   choices=["vision", "targets", "sim", "loop", "batch", "all"])
     b.add_argument("--repeat", type=_count, default=2000, help="calls per measurement")
     return p
 

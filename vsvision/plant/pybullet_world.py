@@ -406,7 +406,13 @@ class PyBulletWorld:
                 # a real scene: the pipeline measures each LED in a window of its own around
                 # a prediction; rendered with margin, so that it sees what a full render shows
                 hu, hv = hu + SCENE_ROI_EXTRA_PX[0], hv + SCENE_ROI_EXTRA_PX[1]
-            for cu, cv in np.rint(uv[draw]).astype(int).tolist():
+            around = draw
+            if self.scene is not None:
+                # also around the LEDs about to turn into view, which the pipeline predicts
+                # and measures (as -0.1 in facing cosine; here with a margin)
+                around = draw | ((pts[:, 2] > 0.05) & cam.in_image(uv, -10.0)
+                                 & (self.cube.facing_cos(cube_from_cam) > -0.3))
+            for cu, cv in np.rint(uv[around]).astype(int).tolist():
                 x0, y0 = max(cu - hu, 0), max(cv - hv, 0)
                 x1, y1 = min(cu + hu + 1, cam.width), min(cv + hv + 1, cam.height)
                 if x1 <= x0 or y1 <= y0:

@@ -123,7 +123,8 @@ def make_plant(setup: Setup, renderer: str, rng: np.random.Generator,
         # the black world: whole-field detection, as the paper's vision; a real scene: windows
         pipeline = VisionPipeline(setup.camera, setup.cube, field=setup.cfg.timing.field,
                                   face=setup.cfg.start.face,
-                                  mode="windows" if setup.cfg.scene.active else "field")
+                                  mode="windows" if setup.cfg.scene.active else "field",
+                                  backoff=False)
         plant = RenderedPlant(world, pipeline, full_images)
     else:
         raise ConfigError(f"unknown renderer {renderer!r} (choose {' or '.join(RENDERERS)})")

@@ -153,23 +153,35 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     near = np.argsort(dist, axis=2)[:, :, :kk]                     # up to 3 nearest
     hit = np.take_along_axis(dist, near, 2) <= tol[:, None, None]  # (P, N-2, kk)
     full = hit.any(axis=2).all(axis=1)
+    # every combination of the matched choices, all at once (the three nearest candidates of
+    # each point with few points, the nearest alone with many)
+    fi = np.flatnonzero(full)
+    no = len(others)
+    if kk ** no > 27:
+        kk = 1
+    combos = np.array(np.meshgrid(*[np.arange(kk)] * no, indexing="ij")).reshape(no, -1).T
+    pick = near[fi][:, np.arange(no)[None, :], combos]             # (F, C, no)
+    valid = hit[fi][:, np.arange(no)[None, :], combos].all(axis=2)  # (F, C)
+    hyp = np.empty((len(fi), len(combos), n), dtype=int)
+    hyp[:, :, a] = i[fi][:, None]
+    hyp[:, :, b] = j[fi][:, None]
+    hyp[:, :, others] = pick
+    cand = hyp[valid]
     hyps = []
-    seen: set[tuple] = set()
-    from itertools import product
-
-    for h in np.flatnonzero(full):
-        choices = [near[h, o][hit[h, o]] for o in range(len(others))]
-        for pick in product(*choices):
-            idx = np.empty(n, dtype=int)
-            idx[a], idx[b] = i[h], j[h]
-            idx[others] = pick
-            key = tuple(idx)
-            if len(set(key)) < n or key in seen:
-                continue
-            seen.add(key)
-            s = _check(idx, c, target, q, cam, p)
-            if s is not None:
-                hyps.append((s[0], s[1], idx))
+    if len(cand):
+        allh = np.unique(cand, axis=0)
+        allh = allh[_screen(allh, c, target, q, p)]
+        if n == 4 and len(allh):
+            ok, score, tilt = _check4(allh, c, target, q, p)   # all at once
+            for idx, sc, ti in zip(allh[ok], score[ok], tilt[ok], strict=True):
+                extra = 0.0 if cam is None else _pose_check(idx, c, target, cam, p)
+                if extra is not None:
+                    hyps.append((float(sc) + extra, float(ti), idx))
+        else:
+            for idx in allh:
+                s = _check(idx, c, target, q, cam, p)
+                if s is not None:
+                    hyps.append((s[0], s[1], idx))
     if not hyps:
         return Acquisition("none", none, reason="no arrangement of blobs looks like the target")
     hyps.sort(key=lambda t: t[0])
@@ -187,6 +199,127 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                            "a symmetric target seen turned between two of its labellings",
                            len(hyps))
     return Acquisition("found", same[0][2], same[0][0], "", len(hyps))
+
+
+def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
+            p: AcquireParams) -> np.ndarray:
+    """(M,) bool: the hypotheses ``hyp`` (M, N) that pass the cheap checks, all at once —
+    distinct blobs, appearance alike, the points' order around their centre turning the same
+    way in the image (not mirrored, not folded), and with ``radius_m`` the blobs' size against
+    the image scale of the target."""
+    ok = (np.sort(hyp, axis=1)[:, 1:] != np.sort(hyp, axis=1)[:, :-1]).all(axis=1)
+    a = c.area[hyp]
+    ok &= a.max(axis=1) <= p.max_area_ratio * a.min(axis=1)
+    if _emitters(target):
+        pk = c.peak[hyp]
+        ok &= pk.max(axis=1) <= 1.5 * pk.min(axis=1)
+    else:
+        ct, bg = c.contrast[hyp], c.background[hyp]
+        ok &= ct.max(axis=1) <= p.max_contrast_ratio * ct.min(axis=1)
+        ok &= np.ptp(bg, axis=1) <= np.maximum(25.0, 0.35 * np.median(ct, axis=1))
+    order = np.argsort(np.arctan2(*(q - q.mean(axis=0)).T[::-1]))
+    qq = q[order]
+    e = np.roll(qq, -1, axis=0) - qq
+    en_q = np.roll(e, -1, axis=0)
+    turn_q = np.sign(e[:, 0] * en_q[:, 1] - e[:, 1] * en_q[:, 0])
+    uv = c.uv[hyp[:, order]]                                   # (M, N, 2)
+    eu = np.roll(uv, -1, axis=1) - uv
+    en = np.roll(eu, -1, axis=1)
+    turn = eu[..., 0] * en[..., 1] - eu[..., 1] * en[..., 0]     # (M, N)
+    convex_q = turn_q != 0
+    ok &= (np.sign(turn[:, convex_q]) == turn_q[convex_q]).all(axis=1)
+    r_m = target.radius_m
+    if np.isfinite(r_m).all():
+        # radius against spacing: the blobs' mean area against the image's mean scale (the
+        # hull's area in the image over its area on the target)
+        def hull_area(pts):
+            x, y = pts[..., 0], pts[..., 1]
+            return 0.5 * np.abs((x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y)
+                                .sum(axis=-1))
+
+        scale2 = hull_area(uv) / max(float(hull_area(qq)), 1e-12)       # px² per m²
+        ratio = a.mean(axis=1) / (np.pi * float(np.mean(r_m**2)) * scale2)
+        ok &= (ratio >= 0.25) & (ratio <= 4.0)
+    return ok
+
+
+def _check4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
+            p: AcquireParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_check` of four-point hypotheses (M, 4), batched (their homographies are exact),
+    without the intrinsics' check (:func:`_pose_check`): (M,) bool passed, (M,) score, (M,)
+    tilt from upright, degrees."""
+    uv = c.uv[hyp]                                             # (M, 4, 2)
+    m = len(hyp)
+    x, y = q[:, 0], q[:, 1]
+    u, v = uv[..., 0], uv[..., 1]
+    a = np.zeros((m, 8, 8))
+    a[:, 0::2, 0] = x
+    a[:, 0::2, 1] = y
+    a[:, 0::2, 2] = 1
+    a[:, 0::2, 6] = -u * x
+    a[:, 0::2, 7] = -u * y
+    a[:, 1::2, 3] = x
+    a[:, 1::2, 4] = y
+    a[:, 1::2, 5] = 1
+    a[:, 1::2, 6] = -v * x
+    a[:, 1::2, 7] = -v * y
+    rhs = uv.reshape(m, 8)
+    ok = np.abs(np.linalg.det(a)) > 1e-12
+    h = np.zeros((m, 8))
+    if ok.any():
+        h[ok] = np.linalg.solve(a[ok], rhs[ok][..., None])[..., 0]
+    hx, hy, hw = h[:, 0:3], h[:, 3:6], np.c_[h[:, 6:8], np.ones(m)]
+    qh = np.c_[q, np.ones(4)]
+    px, py, pw = qh @ hx.T, qh @ hy.T, qh @ hw.T              # (4, M)
+    ok &= (pw > 0).all(axis=0)
+    pw = np.where(pw > 0, pw, 1.0)
+    det = ((hx[:, 0] * pw - px * hw[:, 0]) * (hy[:, 1] * pw - py * hw[:, 1])
+           - (hx[:, 1] * pw - px * hw[:, 1]) * (hy[:, 0] * pw - py * hw[:, 0])) / pw**4
+    ok &= (det > 0).all(axis=0)
+    area = c.area[hyp]
+    ct = c.peak[hyp] if _emitters(target) else c.contrast[hyp]
+    score = np.log(area).std(axis=1) + np.log(np.maximum(ct, 1e-9)).std(axis=1)
+    r_m = target.radius_m
+    if np.isfinite(r_m).all():
+        ratio = (area.T / (np.pi * r_m[:, None] ** 2 * np.maximum(det, 1e-12))).T
+        ok &= ((ratio >= 0.3) & (ratio <= 3.0)).all(axis=1)
+        lr = np.log(np.maximum(ratio, 1e-12))
+        score = score + lr.std(axis=1) + 0.5 * np.abs(np.median(lr, axis=1))
+    # uprightness: the image direction of the target's +y at its centre vs image down
+    cq = q.mean(axis=0)
+    e2 = _plane_y(target, q)
+    ends = np.array([[cq[0], cq[1], 1.0], [cq[0] + 0.01 * e2[0], cq[1] + 0.01 * e2[1], 1.0]])
+    ex, ey, ew = ends @ hx.T, ends @ hy.T, ends @ hw.T          # (2, M)
+    ew = np.where(np.abs(ew) > 1e-12, ew, 1e-12)
+    du = ex[1] / ew[1] - ex[0] / ew[0]
+    dv = ey[1] / ew[1] - ey[0] / ew[0]
+    tilt = np.degrees(np.abs(np.arctan2(du, dv)))
+    return ok, score, tilt
+
+
+def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
+                p: AcquireParams) -> float | None:
+    """The intrinsics' check of :func:`_check`: its score term, or None if it fails."""
+    uv = c.uv[idx]
+    tol = max(p.fit_tol_px, 0.02 * float(np.ptp(uv, axis=0).max()))
+    obj = np.ascontiguousarray(target.points, dtype=np.float64)
+    try:
+        ok, rvec, tvec = cv2.solvePnP(obj, np.ascontiguousarray(uv, np.float64), cam.K, None,
+                                      flags=cv2.SOLVEPNP_SQPNP)
+    except cv2.error:
+        return None
+    if not ok:
+        return None
+    rep, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, None)
+    err = np.hypot(*(rep.reshape(-1, 2) - uv).T)
+    if err.max() > tol:
+        return None
+    rot, _ = cv2.Rodrigues(rvec)
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = rot, np.ravel(tvec)
+    if not target.visible(pose).all():
+        return None
+    return float(err.mean() / tol)
 
 
 def _check(idx: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray, cam,
@@ -238,24 +371,10 @@ def _check(idx: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray, c
             return None
         score += float(np.std(np.log(ratio)) + abs(np.log(np.median(ratio))) * 0.5)
     if cam is not None:
-        obj = np.ascontiguousarray(target.points, dtype=np.float64)
-        try:
-            ok, rvec, tvec = cv2.solvePnP(obj, np.ascontiguousarray(uv, np.float64), cam.K,
-                                          None, flags=cv2.SOLVEPNP_SQPNP)
-        except cv2.error:
-            ok = False
-        if not ok:
+        extra = _pose_check(idx, c, target, cam, p)
+        if extra is None:
             return None
-        rep, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, None)
-        err = np.hypot(*(rep.reshape(-1, 2) - uv).T)
-        if err.max() > tol:
-            return None
-        rot, _ = cv2.Rodrigues(rvec)
-        pose = np.eye(4)
-        pose[:3, :3], pose[:3, 3] = rot, np.ravel(tvec)
-        if not target.visible(pose).all():
-            return None
-        score += float(err.mean() / tol)
+        score += extra
     # uprightness: the image direction of the target's +y at its centre vs image down
     cq = q.mean(axis=0)
     e2 = _plane_y(target, q)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from . import _kernels_points as _kp
 from .detect import DetectorParams, auto_threshold, check_image
 
 
@@ -34,7 +35,8 @@ class CandidateParams:
         Accepted region area above the top-hat threshold, px².
     min_fill : float
         Smallest ratio of a region's area to its bounding box's (a disc: 0.785; a sliver of
-        an edge: small).
+        an edge: small); a box more than three times (plus 2 px) longer than wide is a sliver
+        too.
     max_candidates : int
         At most this many candidates are kept (the highest-contrast ones).
     """
@@ -111,27 +113,31 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     op = cv2.MORPH_TOPHAT if polarity == "bright" else cv2.MORPH_BLACKHAT
     hat = cv2.morphologyEx(image, op, ker)
     level = max(params.min_contrast * 0.5, 6.0 * float(noise_sigma))
-    mask = (hat > level).view(np.uint8) if hat.dtype != np.bool_ else hat.view(np.uint8)
-    _, _, stats, cent = cv2.connectedComponentsWithStats(np.ascontiguousarray(mask), 8,
-                                                         cv2.CV_32S)
-    st = stats[1:]
-    area = st[:, cv2.CC_STAT_AREA].astype(float)
-    box = (st[:, cv2.CC_STAT_WIDTH] * st[:, cv2.CC_STAT_HEIGHT]).astype(float)
+    # regions of the top-hat (a compiled scan that skips empty rows and blocks)
+    st = _kp.find_regions_area(np.ascontiguousarray(hat), hat.dtype.type(level))
+    area = st[:, 4].astype(float)
+    bw, bh = st[:, 2], st[:, 3]
     keep = (area >= params.min_area_px) & (area <= params.max_area_px) & \
-        (area >= params.min_fill * box)
+        (area >= params.min_fill * bw * bh) & (np.maximum(bw, bh) <= 3 * np.minimum(bw, bh) + 2) \
+        & (st[:, 5] >= params.min_contrast)
     idx = np.flatnonzero(keep)
     if len(idx) == 0:
         return _empty()
-    # the brightest (darkest) pixel of each region seeds its measurement
-    seeds = cent[1:][idx]
-    half = np.maximum(st[idx, cv2.CC_STAT_WIDTH], st[idx, cv2.CC_STAT_HEIGHT]) // 2 + 4
-    seed_r = np.maximum(st[idx, cv2.CC_STAT_WIDTH], st[idx, cv2.CC_STAT_HEIGHT]) / 2.0 + 0.5
+    # each region's box centre seeds its measurement, searched over the whole box
+    seeds = st[idx, :2] + (st[idx, 2:4] - 1) / 2.0
+    half = np.maximum(bw[idx], bh[idx]) // 2 + 4
+    seed_r = np.maximum(bw[idx], bh[idx]) / 2.0 + 0.5
     m = measure_at(image, seeds, np.stack([half, half], 1), polarity, seed_r,
                    params.min_contrast, float(noise_sigma))
     # a spot is whole: its region in the image (not only in the top-hat) must fit its window
     # and its size — the rim of a disc wider than the element is no candidate
     ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"] & (m["area"] <= params.max_area_px)
     order = np.flatnonzero(ok)[np.argsort(-m["contrast"][ok], kind="stable")]
+    if len(order) > 1:                      # one candidate per spot (regions may share one)
+        uv = m["uv"][order]
+        d = np.hypot(*(uv[:, None] - uv[None]).transpose(2, 0, 1))
+        dup = np.triu(d < 1.0, 1).any(axis=0)
+        order = order[~dup]
     order = order[: params.max_candidates]
     return Candidates(m["uv"][order], m["area"][order], m["peak"][order],
                       m["contrast"][order], m["elongation"][order], m["background"][order],

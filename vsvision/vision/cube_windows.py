@@ -76,13 +76,15 @@ class CubeWindows:
 
     def measure(self, img: np.ndarray, lab) -> tuple[Blobs, np.ndarray]:
         """Blobs measured in ``img`` and the labeller's ids for them."""
-        if self._sigma is None or self._n % 25 == 0:
+        whole = self.needs_full_field(lab)
+        if self._sigma is None or whole:
+            # the noise, from a field seen whole (a renderer of regions of interest leaves the
+            # rest black: estimating it there would make fast mode measure otherwise)
             self._sigma = float(_threshold(img, _DET)[1])
         self._n += 1
         # the whole field is searched only in a field announced as searched whole
         # (:meth:`needs_full_field`, before it is measured): a renderer rendering only
         # around the LEDs renders that one whole
-        whole = self.needs_full_field(lab)
         if not whole and self._wait > 0:
             self._wait -= 1
         out = (Blobs(), np.empty(0, dtype=int))
@@ -109,7 +111,7 @@ class CubeWindows:
         sel = np.flatnonzero(ok)
         blobs = Blobs(self._refine(img, m["uv"][sel]), m["area"][sel], m["peak"][sel],
                       q[sel].astype(np.int8))
-        return blobs, lab.update(blobs.uv)
+        return blobs, lab.update(blobs.uv, always_model=True)
 
     def _acquire(self, img: np.ndarray, lab, restart: bool,
                  keep: tuple[Blobs, np.ndarray] | None = None

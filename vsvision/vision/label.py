@@ -238,7 +238,8 @@ class LedLabeller:
         for a few more, about to appear, but their absence is no loss)."""
         return self._expected.copy()
 
-    def update(self, uv: np.ndarray, usable: np.ndarray | None = None) -> np.ndarray:
+    def update(self, uv: np.ndarray, usable: np.ndarray | None = None,
+               always_model: bool = False) -> np.ndarray:
         """Label one frame's blobs and predict the next frame.
 
         Tracked LEDs are assigned to their predictions; when blobs are left over or expected
@@ -249,6 +250,8 @@ class LedLabeller:
         ----------
         uv : (K, 2) blob positions, px.
         usable : (K,) bool, blobs that may be labelled (e.g. not merged); default all.
+        always_model : fit the pose in every frame (a windowed measurement has no leftover
+            blobs to announce the LEDs about to appear; the pose predicts them).
 
         Returns
         -------
@@ -269,7 +272,7 @@ class LedLabeller:
             n_left, lost = int(np.count_nonzero(usable & (ids < 0))), False
         cand = np.flatnonzero(usable)
         model = None
-        if n_left or lost or not has_prior:
+        if n_left or lost or not has_prior or always_model:
             model = self._model()
             left = cand[ids[cand] < 0]
             if model is not None and len(left):
@@ -300,6 +303,12 @@ class LedLabeller:
         from itertools import combinations
 
         k = len(uv)
+        if k < 2:
+            return np.full(k, -1, dtype=int)
+        # each blob dropped removes at most one column: with more columns than 3 plus the
+        # blobs that may be dropped, no subset can be one or two sides of the cube
+        if len(_columns(uv)) > 3 + max(0, min(2, k - 4)):
+            return np.full(k, -1, dtype=int)
         for drop in range(0, min(2, k - 4) + 1):
             best, best_err = None, np.inf
             for gone in combinations(range(k), drop):

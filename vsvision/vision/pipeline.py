@@ -87,6 +87,9 @@ class VisionPipeline:
     detector : detection settings.
     gate_px : labelling gate, px.
     cold_start_tol_px : see :class:`.label.LedLabeller`.
+    backoff : after a cold start that labels nothing, the next ones wait 1, 2, 4 … 32 images
+        unless the number of blobs changes (``False``: a cold start in every image, as the
+        closed loop of the paper's experiments does).
     mode : ``field``: whole-field detection in every image (the paper's black fields);
         ``windows``: each LED measured in its own window, the whole field searched only while
         nothing is tracked (:mod:`.cube_windows`: cluttered scenes); ``auto``: ``field`` until
@@ -96,13 +99,14 @@ class VisionPipeline:
     def __init__(self, field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto",
                  face: str = "front", detector: DetectorParams | None = None,
                  gate_px: float = 8.0, cold_start_tol_px: float = 2.0,
-                 mode: str = "auto") -> None:
+                 mode: str = "auto", backoff: bool = True) -> None:
         if mode not in ("auto", "field", "windows"):
             raise ValueError(f"mode must be auto, field or windows, got {mode!r}")
         self.field_cam, self.cube, self.field = field_cam, cube, field
         self.face, self.detector, self.gate_px = face, detector or DetectorParams(), gate_px
         self.cold_start_tol_px = cold_start_tol_px
-        self.mode = mode
+        self.mode, self.backoff = mode, bool(backoff)
+        self._cold: dict[str, list[int]] = {}          # parity -> [wait, backoff, n_blobs]
         self._labellers: dict[str, LedLabeller] = {}
         self._windows: dict[str, object] = {}
 
@@ -110,6 +114,7 @@ class VisionPipeline:
         """Forget the labelling state (the next image is a cold start)."""
         self._labellers.clear()
         self._windows.clear()
+        self._cold.clear()
 
     def needs_full_field(self, parity: str) -> bool:
         """Whether the next image of field ``parity`` is searched whole (so that a renderer
@@ -150,7 +155,18 @@ class VisionPipeline:
                 self.mode = "windows"                  # a cluttered scene: from now on
                 self.reset()
                 return self.process(image, frame, source, field)
-            ids = lab.update(blobs.uv, usable_blobs(blobs, lab.predicted, self.gate_px))
+            cold = not lab.has_prior
+            st = self._cold.setdefault(name, [0, 0, -1])
+            if cold and self.backoff and st[0] > 0 and len(blobs) == st[2]:
+                st[0] -= 1                             # backing off: the same blobs again
+                ids = np.full(len(blobs), -1, dtype=int)
+            else:
+                ids = lab.update(blobs.uv, usable_blobs(blobs, lab.predicted, self.gate_px))
+                if cold and not (ids >= 0).any():
+                    st[1] = min(max(1, 2 * st[1]), 32)
+                    st[0], st[2] = st[1], len(blobs)
+                elif (ids >= 0).any():
+                    st[0] = st[1] = 0
         found = np.zeros(8, bool)
         found[ids[ids >= 0]] = True
         missing = np.flatnonzero(expected & ~found)
