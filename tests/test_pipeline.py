@@ -254,3 +254,25 @@ def test_extract_on_the_committed_cluttered_sequence(tmp_path, cam):
     want = json.loads((src / "expected_score.json").read_text())
     for key in ("rms_px", "max_px", "rms_u_px", "rms_v_px"):
         assert getattr(sc, key) == pytest.approx(want[key], abs=2e-3), key
+
+
+@settings(max_examples=60, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.floats(-1e4, 1e4), st.floats(-1e4, 1e4)), min_size=0,
+                max_size=6), st.text(max_size=20))
+def test_init_strings_parse_or_fail_in_one_line(plate, pts, junk):
+    """Property: a well-formed "u,v;..." of the target's size round-trips; any other string is
+    an InputError of one line, never another exception."""
+    from vsvision.vision.pipeline import parse_init
+
+    text = ";".join(f"{u!r},{v!r}" for u, v in pts)
+    if len(pts) == plate.n_points:
+        assert parse_init(text, plate) == pytest.approx(np.array(pts, float))
+    for t in (text, junk, text + ";" + junk):
+        if t.lower().endswith(".csv"):
+            continue
+        try:
+            out = parse_init(t, plate)
+        except InputError as exc:
+            assert "\n" not in str(exc)
+        else:
+            assert out.shape == (plate.n_points, 2) and np.isfinite(out).all()

@@ -299,7 +299,11 @@ def parse_init(text: str, target: PointTarget) -> np.ndarray:
     (a subset of the ids)."""
     n = target.n_points
     out = np.full((n, 2), np.nan)
-    if text.lower().endswith(".csv") or Path(text).is_file():
+    try:
+        is_file = Path(text).is_file()
+    except (OSError, ValueError):                  # too long, or a NUL: not a file name
+        is_file = False
+    if text.lower().endswith(".csv") or is_file:
         path = Path(text)
         try:
             with path.open(newline="") as fh:
