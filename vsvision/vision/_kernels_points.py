@@ -20,8 +20,33 @@ N_OUT = 11
 
 
 @nb.njit(**_JIT)
+def _select(a, k):
+    """The ``k``-th smallest of ``a`` (reordered in place): Hoare's quickselect."""
+    lo, hi = 0, len(a) - 1
+    while lo < hi:
+        pivot = a[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return a[k]
+
+
+@nb.njit(**_JIT)
 def _measure_one(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast, noise_sigma,
-                 sat, out, k, mark, stack):
+                 sat, out, k, mark, stack, ringbuf):
     """:func:`_measure_spot` with the ring's 20 % quantile as background and half the contrast
     as level; if the spot's region then runs out of its window, again with the 80 % quantile (a
     spot on the brighter side of a step, e.g. an LED at the cube's silhouette against a lit
@@ -29,12 +54,12 @@ def _measure_one(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast
     seen edge-on or a window's frame behind the cube's edge; its weights then count from
     ``2·level - peak``, above the line). The first measurement that stays in its window is
     kept."""
-    keep = out[k].copy()
+    keep = ringbuf[-N_OUT:]                 # scratch: the first attempt's measurement
     for attempt in range(4):
         q = 0.8 if attempt == 1 else 0.2
         frac = 0.75 if attempt == 2 else (0.9 if attempt == 3 else 0.5)
         _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast,
-                      noise_sigma, sat, out, k, mark, stack, q, frac)
+                      noise_sigma, sat, out, k, mark, stack, q, frac, ringbuf[:-N_OUT])
         f = out[k, 8]
         if attempt == 0:
             keep[:] = out[k]
@@ -47,7 +72,7 @@ def _measure_one(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast
 
 @nb.njit(**_JIT)
 def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast,
-                  noise_sigma, sat, out, k, mark, stack, bg_q, frac):
+                  noise_sigma, sat, out, k, mark, stack, bg_q, frac, ringbuf):
     """Measure the spot nearest ``(pu, pv)`` in the window of half-sizes ``hw``, ``hh``.
 
     The signed intensity is ``sign·I`` (bright spots: +1, dark: -1). The background is the
@@ -73,7 +98,7 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
         return
     # background: 20 % quantile of the ring
     nr = 2 * (ww + wh) - 4
-    ring = np.empty(nr)
+    ring = ringbuf[:nr]
     i = 0
     for x in range(x0, x1):
         ring[i] = sign * np.float64(image[y0, x])
@@ -84,7 +109,7 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
         ring[i + 1] = sign * np.float64(image[y, x1 - 1])
         i += 2
     kq = int(bg_q * (nr - 1))
-    bg = np.partition(ring, kq)[kq]
+    bg = _select(ring, kq)
     # seed: the pixel nearest the prediction (within seed_r) above the seed level — half the
     # point's reference contrast, or half the brightest contrast in reach without one — then
     # climbed to its spot's brightest pixel
@@ -262,6 +287,7 @@ def measure_points(image, pred, half, sign, seed_r, ref_contrast, min_contrast, 
         wmax = max(wmax, 2 * half[k, 0] + 1)
     mark = np.empty((hmax, wmax), np.int8)
     stack = np.empty((hmax * wmax, 2), np.int64)
+    ringbuf = np.empty(2 * (hmax + wmax) + N_OUT)
     for k in range(m):
         if not (np.isfinite(pred[k, 0]) and np.isfinite(pred[k, 1])):
             for j in range(N_OUT):
@@ -270,7 +296,7 @@ def measure_points(image, pred, half, sign, seed_r, ref_contrast, min_contrast, 
             continue
         _measure_one(image, pred[k, 0], pred[k, 1], half[k, 0], half[k, 1], sign[k],
                      seed_r[k], ref_contrast[k], min_contrast, noise_sigma, sat, out, k,
-                     mark, stack)
+                     mark, stack, ringbuf)
     return out
 
 
@@ -385,7 +411,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         speed = np.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2)
         seed_r[i] = search + 0.5 * speed + 0.5 * r_px[i] + (2.0 if from_model[i] else 0.0) \
             + 2.0 * min(lost_age[i], 3) + (0.0 if vel_known[i] else vmax)
-        hw = int(np.ceil(r_px[i] + seed_r[i] + 4))
+        hw = int(np.ceil(r_px[i] + seed_r[i] + 2))         # the spot, and a ring beyond
         half[i, 0] = hw
         half[i, 1] = hw
         hmax = max(hmax, 2 * hw + 1)
@@ -393,6 +419,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
     m = np.empty((n, N_OUT))
     mark = np.empty((hmax, wmax), np.int8)
     stack = np.empty((hmax * wmax, 2), np.int64)
+    ringbuf = np.empty(2 * (hmax + wmax) + N_OUT)
     has = np.zeros(n, np.bool_)
     for i in range(n):
         has[i] = np.isfinite(pred[i, 0]) and np.isfinite(pred[i, 1])
@@ -403,7 +430,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
             continue
         rc = ref_contrast[i] if np.isfinite(ref_contrast[i]) else 0.0
         _measure_one(image, pred[i, 0], pred[i, 1], half[i, 0], half[i, 1], sign[i],
-                     seed_r[i], rc, min_c, sigma, sat, m, i, mark, stack)
+                     seed_r[i], rc, min_c, sigma, sat, m, i, mark, stack, ringbuf)
     found = np.zeros(n, np.bool_)
     big = np.zeros(n, np.bool_)
     merged = np.zeros(n, np.bool_)
@@ -478,9 +505,12 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
 
 @nb.njit(**_JIT)
 def update_tracks(m, good, merged, quality, pred, uv, vel, vel_known, from_model, lost_age,
-                  ref_area, ref_contrast, ref_elong, gain, coast_frames):
+                  ref_area, ref_contrast, ref_elong, gain, coast_frames, nxt, h, w):
     """The tracks after one image (in place): accepted positions, velocities, reference
-    appearance (from ``ok`` measurements only), coasting of points just lost."""
+    appearance (from ``ok`` measurements only), coasting of points just lost; ``nxt`` (N, 2)
+    gets the next image's predictions (position + velocity; NaN where the centre leaves an
+    ``h`` × ``w`` image). Returns whether some point lacks a measurement of its own now while
+    two or more have one (the caller then predicts it from the others' geometry)."""
     n = len(good)
     for i in range(n):
         has = np.isfinite(pred[i, 0])
@@ -515,6 +545,18 @@ def update_tracks(m, good, merged, quality, pred, uv, vel, vel_known, from_model
             else:
                 uv[i, 0] = uv[i, 1] = np.nan
             lost_age[i] += 1
+    n_real = 0
+    for i in range(n):
+        from_model[i] = False
+        nxt[i, 0] = uv[i, 0] + vel[i, 0]
+        nxt[i, 1] = uv[i, 1] + vel[i, 1]
+        if np.isfinite(uv[i, 0]) and lost_age[i] == 0:
+            n_real += 1
+    for i in range(n):
+        x, y = nxt[i, 0], nxt[i, 1]
+        if x < -0.5 or y < -0.5 or x > w - 0.5 or y > h - 0.5:
+            nxt[i, 0] = nxt[i, 1] = np.nan              # its centre left the image
+    return n_real < n and n_real >= 2
 
 
 @nb.njit(**_JIT)

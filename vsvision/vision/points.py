@@ -251,10 +251,15 @@ class PointTracker:
                 good &= ~drop
                 found &= ~drop
                 qual[drop] = MISSING
-        _kp.update_tracks(m, good, merged, qual, pred, self.uv, self.vel, self._vel_known,
-                          self._from_model, self._lost_age, self.ref_area, self.ref_contrast,
-                          self.ref_elong, p.velocity_gain, p.coast_frames)
-        self._predict_next()
+        nxt = np.empty_like(pred)
+        h, w = image.shape
+        if _kp.update_tracks(m, good, merged, qual, pred, self.uv, self.vel, self._vel_known,
+                             self._from_model, self._lost_age, self.ref_area,
+                             self.ref_contrast, self.ref_elong, p.velocity_gain,
+                             p.coast_frames, nxt, h, w):
+            self._predict_next()                       # some predicted from the geometry
+        else:
+            self._pred = nxt
         f2 = found[:, None]
         return PointMeasurement(np.where(f2, m[:, :2], np.nan), np.where(found, m[:, 2], np.nan),
                                 np.where(found, m[:, 3], np.nan), qual)
