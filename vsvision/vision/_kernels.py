@@ -89,10 +89,12 @@ def _find(parent, i):
 
 
 @nb.njit(**_JIT)
-def find_regions(image, t, rowmax):
-    """Bounding boxes ``(K, 4)`` ``(x, y, w, h)`` of the 8-connected regions of pixels above
-    ``t``: runs of each row linked to the overlapping runs of the row above (union-find); rows
-    whose maximum is not above ``t`` are skipped without a scan."""
+def find_regions_area(image, t, rowmax):
+    """Bounding boxes, areas and peaks ``(K, 6)`` ``(x, y, w, h, area, peak)`` of the
+    8-connected regions of pixels above ``t``: runs of each row linked to the overlapping runs
+    of the row above (union-find); rows whose maximum (``rowmax`` (H,)) is not above ``t`` are
+    skipped without a scan, and blocks of 32 pixels below it too. Boxes in order of their
+    first pixel (row-major)."""
     h, w = image.shape
     cap = 0                        # the most runs the candidate rows can hold
     for y in range(h):
@@ -101,6 +103,7 @@ def find_regions(image, t, rowmax):
     rx0 = np.empty(cap, np.int64)
     rx1 = np.empty(cap, np.int64)
     ry = np.empty(cap, np.int64)
+    rmax = np.empty(cap, np.float64)
     parent = np.empty(cap, np.int64)
     n = 0
     prev_a, prev_b = 0, 0          # runs of the previous row: [prev_a, prev_b)
@@ -110,6 +113,7 @@ def find_regions(image, t, rowmax):
             continue
         a = n
         x = 0
+        jstart = prev_a
         row = image[y]
         while x < w:
             if x % 32 == 0 and x + 32 <= w:
@@ -123,18 +127,25 @@ def find_regions(image, t, rowmax):
                     continue
             if row[x] > t:
                 x0 = x
+                pk = np.float64(row[x])
                 while x < w and row[x] > t:
+                    pk = max(pk, np.float64(row[x]))
                     x += 1
+                rmax[n] = pk
                 rx0[n] = x0
                 rx1[n] = x - 1
                 ry[n] = y
                 parent[n] = n
                 if prev_y == y - 1:
-                    for j in range(prev_a, prev_b):
-                        if rx0[j] <= x and rx1[j] >= x0 - 1:
-                            ri, rj = _find(parent, n), _find(parent, j)
-                            if ri != rj:
-                                parent[max(ri, rj)] = min(ri, rj)
+                    # the previous row's runs are sorted: skip those ending left of this one
+                    while jstart < prev_b and rx1[jstart] < x0 - 1:
+                        jstart += 1
+                    j = jstart
+                    while j < prev_b and rx0[j] <= x:
+                        ri, rj = _find(parent, n), _find(parent, j)
+                        if ri != rj:
+                            parent[max(ri, rj)] = min(ri, rj)
+                        j += 1
                 n += 1
             else:
                 x += 1
@@ -143,7 +154,7 @@ def find_regions(image, t, rowmax):
     box_of = np.empty(n, np.int64)
     for i in range(n):
         box_of[i] = -1
-    boxes = np.empty((n, 4), np.int64)
+    boxes = np.empty((n, 6), np.int64)
     k = 0
     for i in range(n):
         r = _find(parent, i)
@@ -151,16 +162,29 @@ def find_regions(image, t, rowmax):
         if b < 0:
             b = box_of[r] = k
             boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = rx0[i], ry[i], rx1[i], ry[i]
+            boxes[k, 4] = rx1[i] - rx0[i] + 1
+            boxes[k, 5] = np.int64(rmax[i])
             k += 1
         else:
             boxes[b, 0] = min(boxes[b, 0], rx0[i])
             boxes[b, 2] = max(boxes[b, 2], rx1[i])
             boxes[b, 3] = max(boxes[b, 3], ry[i])
-    out = np.empty((k, 4), np.int64)
+            boxes[b, 4] += rx1[i] - rx0[i] + 1
+            boxes[b, 5] = max(boxes[b, 5], np.int64(rmax[i]))
+    out = np.empty((k, 6), np.int64)
     for i in range(k):
         out[i, 0], out[i, 1] = boxes[i, 0], boxes[i, 1]
         out[i, 2], out[i, 3] = boxes[i, 2] - boxes[i, 0] + 1, boxes[i, 3] - boxes[i, 1] + 1
+        out[i, 4] = boxes[i, 4]
+        out[i, 5] = boxes[i, 5]
     return out
+
+
+@nb.njit(**_JIT)
+def find_regions(image, t, rowmax):
+    """Bounding boxes ``(K, 4)`` ``(x, y, w, h)`` of the 8-connected regions of pixels above
+    ``t`` (:func:`find_regions_area` without the areas and peaks)."""
+    return find_regions_area(image, t, rowmax)[:, :4].copy()
 
 
 @nb.njit(**_JIT)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._kernels import _find
+from ._kernels import find_regions_area  # noqa: F401 (used by .candidates)
 from ._kernels_windows import sort_inplace
 
 _JIT = {"cache": True, "nogil": True}
@@ -557,95 +557,3 @@ def update_tracks(m, good, merged, quality, pred, uv, vel, vel_known, from_model
         if x < -0.5 or y < -0.5 or x > w - 0.5 or y > h - 0.5:
             nxt[i, 0] = nxt[i, 1] = np.nan              # its centre left the image
     return n_real < n and n_real >= 2
-
-
-@nb.njit(**_JIT)
-def find_regions_area(image, t):
-    """Bounding boxes, areas and peaks ``(K, 6)`` ``(x, y, w, h, area, peak)`` of the
-    8-connected regions of pixels above ``t`` (as :func:`._kernels.find_regions`, with each
-    region's pixel count and largest value)."""
-    h, w = image.shape
-    rowmax = np.empty(h, image.dtype)
-    for y in range(h):
-        m = image[y, 0]
-        for x in range(1, w):
-            v = image[y, x]
-            m = v if v > m else m
-        rowmax[y] = m
-    cap = 0                        # the most runs the candidate rows can hold
-    for y in range(h):
-        if rowmax[y] > t:
-            cap += w // 2 + 1
-    rx0 = np.empty(cap, np.int64)
-    rx1 = np.empty(cap, np.int64)
-    ry = np.empty(cap, np.int64)
-    rmax = np.empty(cap, np.float64)
-    parent = np.empty(cap, np.int64)
-    n = 0
-    prev_a, prev_b = 0, 0          # runs of the previous row: [prev_a, prev_b)
-    prev_y = -2
-    for y in range(h):
-        if rowmax[y] <= t:
-            continue
-        a = n
-        x = 0
-        row = image[y]
-        while x < w:
-            if x % 32 == 0 and x + 32 <= w:
-                # skip a block of 32 pixels at once when none is above the threshold
-                m = row[x]
-                for j in range(x + 1, x + 32):
-                    v = row[j]
-                    m = v if v > m else m
-                if not m > t:
-                    x += 32
-                    continue
-            if row[x] > t:
-                x0 = x
-                pk = np.float64(row[x])
-                while x < w and row[x] > t:
-                    pk = max(pk, np.float64(row[x]))
-                    x += 1
-                rmax[n] = pk
-                rx0[n] = x0
-                rx1[n] = x - 1
-                ry[n] = y
-                parent[n] = n
-                if prev_y == y - 1:
-                    for j in range(prev_a, prev_b):
-                        if rx0[j] <= x and rx1[j] >= x0 - 1:
-                            ri, rj = _find(parent, n), _find(parent, j)
-                            if ri != rj:
-                                parent[max(ri, rj)] = min(ri, rj)
-                n += 1
-            else:
-                x += 1
-        prev_a, prev_b, prev_y = a, n, y
-    # One box per root, in order of first pixel (row-major).
-    box_of = np.empty(n, np.int64)
-    for i in range(n):
-        box_of[i] = -1
-    boxes = np.empty((n, 6), np.int64)
-    k = 0
-    for i in range(n):
-        r = _find(parent, i)
-        b = box_of[r]
-        if b < 0:
-            b = box_of[r] = k
-            boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = rx0[i], ry[i], rx1[i], ry[i]
-            boxes[k, 4] = rx1[i] - rx0[i] + 1
-            boxes[k, 5] = np.int64(rmax[i])
-            k += 1
-        else:
-            boxes[b, 0] = min(boxes[b, 0], rx0[i])
-            boxes[b, 2] = max(boxes[b, 2], rx1[i])
-            boxes[b, 3] = max(boxes[b, 3], ry[i])
-            boxes[b, 4] += rx1[i] - rx0[i] + 1
-            boxes[b, 5] = max(boxes[b, 5], np.int64(rmax[i]))
-    out = np.empty((k, 6), np.int64)
-    for i in range(k):
-        out[i, 0], out[i, 1] = boxes[i, 0], boxes[i, 1]
-        out[i, 2], out[i, 3] = boxes[i, 2] - boxes[i, 0] + 1, boxes[i, 3] - boxes[i, 1] + 1
-        out[i, 4] = boxes[i, 4]
-        out[i, 5] = boxes[i, 5]
-    return out

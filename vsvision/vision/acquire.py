@@ -150,7 +150,8 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     dist[np.arange(len(i)), :, j] = np.inf
     tol = p.match_fraction * np.abs(cu[j] - cu[i])
     kk = min(3, len(c))
-    near = np.argsort(dist, axis=2)[:, :, :kk]                     # up to 3 nearest
+    near = np.argpartition(dist, kk - 1, axis=2)[:, :, :kk] if len(c) > kk else \
+        np.argsort(dist, axis=2)[:, :, :kk]                        # up to 3 nearest
     hit = np.take_along_axis(dist, near, 2) <= tol[:, None, None]  # (P, N-2, kk)
     full = hit.any(axis=2).all(axis=1)
     # every combination of the matched choices, all at once (the three nearest candidates of
@@ -207,7 +208,8 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
     distinct blobs, appearance alike, the points' order around their centre turning the same
     way in the image (not mirrored, not folded), and with ``radius_m`` the blobs' size against
     the image scale of the target."""
-    ok = (np.sort(hyp, axis=1)[:, 1:] != np.sort(hyp, axis=1)[:, :-1]).all(axis=1)
+    sh = np.sort(hyp, axis=1)
+    ok = (sh[:, 1:] != sh[:, :-1]).all(axis=1)
     a = c.area[hyp]
     ok &= a.max(axis=1) <= p.max_area_ratio * a.min(axis=1)
     if _emitters(target):
@@ -219,12 +221,13 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
         ok &= np.ptp(bg, axis=1) <= np.maximum(25.0, 0.35 * np.median(ct, axis=1))
     order = np.argsort(np.arctan2(*(q - q.mean(axis=0)).T[::-1]))
     qq = q[order]
-    e = np.roll(qq, -1, axis=0) - qq
-    en_q = np.roll(e, -1, axis=0)
+    nxt = np.r_[np.arange(1, len(q)), 0]                       # the next point around
+    e = qq[nxt] - qq
+    en_q = e[nxt]
     turn_q = np.sign(e[:, 0] * en_q[:, 1] - e[:, 1] * en_q[:, 0])
     uv = c.uv[hyp[:, order]]                                   # (M, N, 2)
-    eu = np.roll(uv, -1, axis=1) - uv
-    en = np.roll(eu, -1, axis=1)
+    eu = uv[:, nxt] - uv
+    en = eu[:, nxt]
     turn = eu[..., 0] * en[..., 1] - eu[..., 1] * en[..., 0]     # (M, N)
     convex_q = turn_q != 0
     ok &= (np.sign(turn[:, convex_q]) == turn_q[convex_q]).all(axis=1)
@@ -234,8 +237,7 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
         # hull's area in the image over its area on the target)
         def hull_area(pts):
             x, y = pts[..., 0], pts[..., 1]
-            return 0.5 * np.abs((x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y)
-                                .sum(axis=-1))
+            return 0.5 * np.abs((x * y[..., nxt] - x[..., nxt] * y).sum(axis=-1))
 
         scale2 = hull_area(uv) / max(float(hull_area(qq)), 1e-12)       # px² per m²
         ratio = a.mean(axis=1) / (np.pi * float(np.mean(r_m**2)) * scale2)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from . import _kernels_points as _kp
+from . import _kernels as _k
 from .detect import DetectorParams, auto_threshold, check_image
 
 
@@ -114,7 +114,8 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     hat = cv2.morphologyEx(image, op, ker)
     level = max(params.min_contrast * 0.5, 6.0 * float(noise_sigma))
     # regions of the top-hat (a compiled scan that skips empty rows and blocks)
-    st = _kp.find_regions_area(np.ascontiguousarray(hat), hat.dtype.type(level))
+    hat = np.ascontiguousarray(hat)
+    st = _k.find_regions_area(hat, hat.dtype.type(level), _k._row_maxima(hat))
     area = st[:, 4].astype(float)
     bw, bh = st[:, 2], st[:, 3]
     keep = (area >= params.min_area_px) & (area <= params.max_area_px) & \
