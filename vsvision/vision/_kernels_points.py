@@ -46,16 +46,16 @@ def _select(a, k):
 
 @nb.njit(**_JIT)
 def _measure_one(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast, noise_sigma,
-                 sat, out, k, mark, stack, ringbuf):
+                 sat, out, k, mark, stack, ringbuf, attempts=4):
     """:func:`_measure_spot` with the ring's 20 % quantile as background and half the contrast
     as level; if the spot's region then runs out of its window, again with the 80 % quantile (a
     spot on the brighter side of a step, e.g. an LED at the cube's silhouette against a lit
     wall), then at 75 % and 90 % of the contrast (a spot on a thin bright line, e.g. a lit side
     seen edge-on or a window's frame behind the cube's edge; its weights then count from
-    ``2·level - peak``, above the line). The first measurement that stays in its window is
-    kept."""
+    ``2·level - peak``, above the line), up to ``attempts`` of them. The first measurement that
+    stays in its window is kept."""
     keep = ringbuf[-N_OUT:]                 # scratch: the first attempt's measurement
-    for attempt in range(4):
+    for attempt in range(attempts):
         q = 0.8 if attempt == 1 else 0.2
         frac = 0.75 if attempt == 2 else (0.9 if attempt == 3 else 0.5)
         _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast,
@@ -261,7 +261,8 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
 
 
 @nb.njit(**_JIT)
-def measure_points(image, pred, half, sign, seed_r, ref_contrast, min_contrast, noise_sigma, sat):
+def measure_points(image, pred, half, sign, seed_r, ref_contrast, min_contrast, noise_sigma, sat,
+                   attempts=4):
     """Measure one spot per prediction.
 
     Parameters
@@ -272,6 +273,7 @@ def measure_points(image, pred, half, sign, seed_r, ref_contrast, min_contrast, 
     sign : (M,) +1.0 for bright spots, -1.0 for dark ones.
     seed_r : (M,) search radius of each spot's seed around its prediction, px.
     ref_contrast : (M,) each spot's expected contrast, grey levels (0: unknown).
+    attempts : how many of :func:`_measure_one`'s measurements may be tried (1–4).
     min_contrast, noise_sigma, sat : grey levels.
 
     Returns
@@ -296,7 +298,7 @@ def measure_points(image, pred, half, sign, seed_r, ref_contrast, min_contrast, 
             continue
         _measure_one(image, pred[k, 0], pred[k, 1], half[k, 0], half[k, 1], sign[k],
                      seed_r[k], ref_contrast[k], min_contrast, noise_sigma, sat, out, k,
-                     mark, stack, ringbuf)
+                     mark, stack, ringbuf, attempts)
     return out
 
 

@@ -39,6 +39,9 @@ class CandidateParams:
         too.
     max_candidates : int
         At most this many candidates are kept (the highest-contrast ones).
+    attempts : int
+        Measurements tried per candidate whose region runs out of its window (see
+        :func:`.points.measure_at`: 2 for dots, 4 for LEDs on the cube's silhouette).
     """
 
     tophat_px: int = 41
@@ -47,6 +50,7 @@ class CandidateParams:
     max_area_px: float = 900.0
     min_fill: float = 0.35
     max_candidates: int = 150
+    attempts: int = 2
 
     def __post_init__(self) -> None:
         if self.tophat_px < 3:
@@ -129,7 +133,7 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     half = np.maximum(bw[idx], bh[idx]) // 2 + 4
     seed_r = np.maximum(bw[idx], bh[idx]) / 2.0 + 0.5
     m = measure_at(image, seeds, np.stack([half, half], 1), polarity, seed_r,
-                   params.min_contrast, float(noise_sigma))
+                   params.min_contrast, float(noise_sigma), attempts=params.attempts)
     # a spot is whole: its region in the image (not only in the top-hat) must fit its window
     # and its size — the rim of a disc wider than the element is no candidate
     ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"] & (m["area"] <= params.max_area_px)

@@ -35,7 +35,7 @@ from .points import measure_at
 
 #: Candidate search for LED images of a field (a few px² each).
 LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.0,
-                                 max_area_px=120.0, min_fill=0.3)
+                                 max_area_px=120.0, min_fill=0.3, attempts=4)
 
 
 def face_target(cube, face: str) -> PointTarget:

@@ -33,7 +33,7 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
                polarity: str | np.ndarray, seed_r: np.ndarray | float,
                min_contrast: float = 20.0, noise_sigma: float = 0.0,
                saturation: float | None = None,
-               ref_contrast: np.ndarray | None = None) -> dict:
+               ref_contrast: np.ndarray | None = None, attempts: int = 4) -> dict:
     """Measure one spot near each prediction, each in its own window.
 
     Parameters
@@ -47,6 +47,8 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
         within reach), climbed to its spot's brightest pixel.
     min_contrast, noise_sigma : grey levels.
     ref_contrast : (M,) the spots' expected contrasts, grey levels (NaN or 0: unknown).
+    attempts : measurements tried when a spot's region runs out of its window (1–4: the dark
+        side's background, the bright side's, then 75 % and 90 % of the contrast as level).
     saturation : grey level of a saturated peak (default: the image type's maximum).
 
     Returns
@@ -67,7 +69,7 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
     out = _kp.measure_points(image, pred, np.ascontiguousarray(half, dtype=np.int64).reshape(
         -1, 2), sign, np.broadcast_to(np.asarray(seed_r, float), (m,)).copy(),
         np.zeros(m) if ref_contrast is None else np.nan_to_num(np.asarray(ref_contrast, float)),
-        float(min_contrast), float(noise_sigma), sat)
+        float(min_contrast), float(noise_sigma), sat, int(attempts))
     flags = np.nan_to_num(out[:, 8]).astype(np.int64)
     cov = out[:, 5:8]
     return {
