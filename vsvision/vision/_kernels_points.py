@@ -506,7 +506,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
 
 
 @nb.njit(**_JIT)
-def update_tracks(m, good, merged, quality, pred, uv, vel, vel_known, from_model, lost_age,
+def update_tracks(m, good, quality, pred, uv, vel, vel_known, from_model, lost_age,
                   ref_area, ref_contrast, ref_elong, gain, coast_frames, nxt, h, w):
     """The tracks after one image (in place): accepted positions, velocities, reference
     appearance (from ``ok`` measurements only), coasting of points just lost; ``nxt`` (N, 2)
@@ -541,7 +541,7 @@ def update_tracks(m, good, merged, quality, pred, uv, vel, vel_known, from_model
             uv[i, 0], uv[i, 1] = m[i, 0], m[i, 1]
             lost_age[i] = 0
         else:
-            coast = merged[i] or (has and lost_age[i] < coast_frames)
+            coast = quality[i] == _MERGED or (has and lost_age[i] < coast_frames)
             if coast:
                 uv[i, 0], uv[i, 1] = pred[i, 0], pred[i, 1]
             else:

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..target import PointTarget
 from . import _kernels_points as _kp
-from .detect import _TYPE_MAX, BORDER, MERGED, MISSING, OK, SATURATED
+from .detect import _TYPE_MAX, BORDER, MISSING, OK, SATURATED
 
 
 def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
@@ -175,6 +175,10 @@ class PointTracker:
         self.q = target.plane_coords() if self.planar else None
         self.polarity = np.array(target.polarity)
         self._sign = np.where(self.polarity == "dark", -1.0, 1.0)
+        p = self.params
+        self._prm = np.array([p.search_px, p.max_speed_px, p.max_area_factor,
+                              p.occluded_fraction, p.blur_factor, p.min_contrast, 0.0, 0.0,
+                              p.coherence, p.fit_tol_px])     # as _kernels_points.PARAM_NAMES
         self.reset()
 
     def reset(self) -> None:
@@ -239,14 +243,12 @@ class PointTracker:
         p = self.params
         self._shape = image.shape
         pred = self._pred
-        sat = _TYPE_MAX.get(image.dtype, np.inf)
-        prm = np.array([p.search_px, p.max_speed_px, p.max_area_factor, p.occluded_fraction,
-                        p.blur_factor, p.min_contrast, float(noise_sigma), sat, p.coherence,
-                        p.fit_tol_px])
+        prm = self._prm
+        prm[6] = noise_sigma
+        prm[7] = _TYPE_MAX.get(image.dtype, np.inf)
         m, found, good, qual, suspicious = _kp.track_points(
             image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
             self.ref_area, self.ref_contrast, self.ref_elong, self._sign, prm)
-        merged = qual == MERGED
         if suspicious and good.sum() >= 5:
             drop = good & ~self._consistent(m[:, :2], good)
             if drop.any():
@@ -255,16 +257,16 @@ class PointTracker:
                 qual[drop] = MISSING
         nxt = np.empty_like(pred)
         h, w = image.shape
-        if _kp.update_tracks(m, good, merged, qual, pred, self.uv, self.vel, self._vel_known,
+        if _kp.update_tracks(m, good, qual, pred, self.uv, self.vel, self._vel_known,
                              self._from_model, self._lost_age, self.ref_area,
                              self.ref_contrast, self.ref_elong, p.velocity_gain,
                              p.coast_frames, nxt, h, w):
             self._predict_next()                       # some predicted from the geometry
         else:
             self._pred = nxt
-        f2 = found[:, None]
-        return PointMeasurement(np.where(f2, m[:, :2], np.nan), np.where(found, m[:, 2], np.nan),
-                                np.where(found, m[:, 3], np.nan), qual)
+        # rows of points not found: NaN (the kernel's own array, returned as it is)
+        m[~found, :4] = np.nan
+        return PointMeasurement(m[:, :2], m[:, 2], m[:, 3], qual)
 
     def _consistent(self, uv: np.ndarray, ok: np.ndarray) -> np.ndarray:
         """(N,) bool: False for points that do not fit the target's geometry fitted to the
