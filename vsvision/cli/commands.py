@@ -256,10 +256,23 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _on_sigterm(signum, frame):
+    """SIGTERM as Ctrl-C; once an interruption is unwinding (a first SIGTERM or a Ctrl-C), a
+    further signal is ignored: raised inside the unwinding's cleanup (a progress bar's
+    ``__del__``), it would only print an ignored exception."""
     from ..errors import Terminated
 
+    if getattr(_on_sigterm, "hit", False) or getattr(_on_sigint, "hit", False):
+        return
     _on_sigterm.hit = True
     raise Terminated()
+
+
+def _on_sigint(signum, frame):
+    """Ctrl-C: a KeyboardInterrupt, once (see :func:`_on_sigterm`)."""
+    if getattr(_on_sigint, "hit", False) or getattr(_on_sigterm, "hit", False):
+        return
+    _on_sigint.hit = True
+    raise KeyboardInterrupt
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -271,10 +284,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    _on_sigterm.hit = _on_sigint.hit = False
     try:
         old = signal.signal(signal.SIGTERM, _on_sigterm)   # SIGTERM as Ctrl-C: outputs kept
+        old_int = signal.signal(signal.SIGINT, _on_sigint)
     except ValueError:                                     # not the main thread
-        old = None
+        old = old_int = None
     try:
         code = int(COMMANDS[args.command](args) or EXIT_OK)
         if code == EXIT_INTERRUPTED and getattr(_on_sigterm, "hit", False):
@@ -296,6 +311,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if old is not None:
             signal.signal(signal.SIGTERM, old)
+            signal.signal(signal.SIGINT, old_int)
 
 
 if __name__ == "__main__":
