@@ -240,6 +240,7 @@ class _Adapter:
                  field_cam: CameraIntrinsics | None, field: str) -> None:
         self.make, self.field_cam, self.field = make, field_cam, field
         self.pipes: dict[str, object] = {}
+        self.queues: dict[str, list] = {}
 
     def process(self, image: np.ndarray, frame: int, source: str, parity: str | None,
                 stamp: float | None = None, stamps: dict | None = None) -> list[FieldResult]:
@@ -266,9 +267,9 @@ class _Adapter:
         return out
 
     def _wrap(self, pipe, results, frame, name, img) -> list[FieldResult]:
-        q = getattr(pipe, "_queue", None)
-        if q is None:
-            q = pipe._queue = []
+        """The pipe's final results as FieldResults: each takes the frame number and image of
+        the oldest image of its field still waiting (a pipe may hold images back)."""
+        q = self.queues.setdefault(name, [])
         if frame is not None:
             q.append((frame, img))
         out = []

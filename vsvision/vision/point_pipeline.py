@@ -104,7 +104,7 @@ class PointPipeline:
         if self.init is not None:
             meas = tr.start(image, self.init, noise_sigma=sigma)
             self.init = None
-            return self._emit(self._result(meas), confirmed=True)
+            return self._emit(self._result(meas))
         meas = tr.step(image, sigma) if tr.n_tracked else _nothing(n)
         if self._tentative:
             good = np.count_nonzero(np.isfinite(meas.uv[:, 0]))
@@ -113,7 +113,7 @@ class PointPipeline:
             self._tentative -= 1
             res = self._result(meas)
             if self._tentative == 0:
-                return self._emit(res, confirmed=True)
+                return self._emit(res)
             self._pending.append(res)
             return []
         lost = ~np.isfinite(meas.uv[:, 0])
@@ -123,7 +123,7 @@ class PointPipeline:
                 if acq is not None:
                     return acq
             # partial loss: the tracker's geometry already predicts the lost points
-        return self._emit(self._result(meas), confirmed=True)
+        return self._emit(self._result(meas))
 
     def flush(self) -> list[PointResult]:
         """At the end of the input: a tentative acquisition still held back stands as it is."""
@@ -147,12 +147,12 @@ class PointPipeline:
             res = self._result(meas)
             if acq.status == "ambiguous":
                 res.missing_quality = AMBIGUOUS
-            return self._emit(res, confirmed=True)
+            return self._emit(res)
         self._backoff, self._wait = 0, 0
         meas = self.tracker.start(image, c.uv[acq.cand_of], search_px=2.0, noise_sigma=sigma)
         res = self._result(meas)
         if self.confirm_frames <= 0:
-            return self._emit(res, confirmed=True)
+            return self._emit(res)
         self._tentative = self.confirm_frames
         self._pending = [res]
         return []
@@ -168,7 +168,7 @@ class PointPipeline:
         self._fail_count()
         return out
 
-    def _emit(self, res: PointResult, confirmed: bool) -> list[PointResult]:
+    def _emit(self, res: PointResult) -> list[PointResult]:
         out, self._pending = self._pending + [res], []
         if len(res.ids) and (res.ids >= 0).any():
             self.ever_found = True
