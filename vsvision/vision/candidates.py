@@ -42,6 +42,10 @@ class CandidateParams:
     attempts : int
         Measurements tried per candidate whose region runs out of its window (see
         :func:`.points.measure_at`: 2 for dots, 4 for LEDs on the cube's silhouette).
+    split : bool
+        Cut regions that are not spot-like again at 50 % and 75 % of their peak (an LED
+        touching a bright panel or strip; more clutter candidates too, so only where the
+        intrinsics' check follows).
     """
 
     tophat_px: int = 41
@@ -51,6 +55,7 @@ class CandidateParams:
     min_fill: float = 0.35
     max_candidates: int = 150
     attempts: int = 2
+    split: bool = False
 
     def __post_init__(self) -> None:
         if self.tophat_px < 3:
@@ -120,14 +125,27 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     # regions of the top-hat (a compiled scan that skips empty rows and blocks)
     hat = np.ascontiguousarray(hat)
     st = _k.find_regions_area(hat, hat.dtype.type(level), _k._row_maxima(hat))
-    area = st[:, 4].astype(float)
-    bw, bh = st[:, 2], st[:, 3]
-    keep = (area >= params.min_area_px) & (area <= params.max_area_px) & \
-        (area >= params.min_fill * bw * bh) & (np.maximum(bw, bh) <= 3 * np.minimum(bw, bh) + 2) \
-        & (st[:, 5] >= params.min_contrast)
-    idx = np.flatnonzero(keep)
-    if len(idx) == 0:
+    ok = _spot_like(st, params)
+    # a spot joined to a narrow bright structure (a strip of the wall beside an LED, a panel it
+    # touches) makes one region too large or too thin: such a region is cut again at half and
+    # at three quarters of its peak (duplicates go after the measurement)
+    redo = np.flatnonzero(~ok & (st[:, 5] >= 2 * level)) if params.split else np.empty(0, int)
+    more = []
+    for r in redo[:50]:
+        x0, y0, bw, bh = st[r, :4]
+        crop = np.ascontiguousarray(hat[y0:y0 + bh, x0:x0 + bw])
+        rowmax = _k._row_maxima(crop)
+        for frac in (0.5, 0.75):
+            sub = _k.find_regions_area(crop, hat.dtype.type(max(level, frac * st[r, 5])),
+                                       rowmax)
+            sub[:, 0] += x0
+            sub[:, 1] += y0
+            more.append(sub[_spot_like(sub, params)])
+    st = np.concatenate([st[ok], *more]) if more else st[ok]
+    if len(st) == 0:
         return _empty()
+    idx = np.arange(len(st))
+    bw, bh = st[:, 2], st[:, 3]
     # each region's box centre seeds its measurement, searched over the whole box
     seeds = st[idx, :2] + (st[idx, 2:4] - 1) / 2.0
     half = np.maximum(bw[idx], bh[idx]) // 2 + 4
@@ -147,6 +165,15 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     return Candidates(m["uv"][order], m["area"][order], m["peak"][order],
                       m["contrast"][order], m["elongation"][order], m["background"][order],
                       m["saturated"][order], m["clipped"][order])
+
+
+def _spot_like(st: np.ndarray, params: CandidateParams) -> np.ndarray:
+    """(K,) bool: regions (K, 6) of a spot's size and compactness, and contrast."""
+    area = st[:, 4].astype(float)
+    bw, bh = st[:, 2], st[:, 3]
+    return (area >= params.min_area_px) & (area <= params.max_area_px) & \
+        (area >= params.min_fill * bw * bh) & \
+        (np.maximum(bw, bh) <= 3 * np.minimum(bw, bh) + 2) & (st[:, 5] >= params.min_contrast)
 
 
 def _empty() -> Candidates:

@@ -7,11 +7,12 @@ of its own with the window's background and threshold (:func:`.points.measure_at
 at the whole field only when no LED is tracked: the four LEDs of the side faced (``face``; the
 four sides look alike, so which one is faced is a setting, as it was for WINDIS) are acquired
 among the field's candidate blobs as a planar target (:func:`.acquire.acquire_planar`, with the
-intrinsics' check), then labelled by the labeller's cold start; and while fewer than four are
-tracked (too few for the labeller's pose to predict the others), an acquisition that agrees with
-the LEDs tracked and predicted restarts the labelling. A whole-field search runs only in a field
-announced beforehand (:meth:`CubeWindows.needs_full_field`: a renderer of regions of interest
-renders that one whole); failed searches back off (1, 2, 4 … 32 fields).
+intrinsics' check), then labelled by the labeller's cold start — once the LEDs were tracked,
+the side acquired is the one that faced the camera best at the last pose fitted; and while fewer
+than four are tracked (too few for the labeller's pose to predict the others), an acquisition
+that agrees with the LEDs tracked and predicted restarts the labelling. A whole-field search
+runs only in a field announced beforehand (:meth:`CubeWindows.needs_full_field`: a renderer of
+regions of interest renders that one whole); failed searches back off (1, 2, 4 … 32 fields).
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ from .points import measure_at
 
 #: Candidate search for LED images of a field (a few px² each).
 LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.0,
-                                 max_area_px=120.0, min_fill=0.3, attempts=4)
+                                 max_area_px=120.0, min_fill=0.3, attempts=4,
+                                 split=True)
 
 
 def face_target(cube, face: str) -> PointTarget:
@@ -66,6 +68,7 @@ class CubeWindows:
         self._sigma: float | None = None
         self._n = 0
         self._n_labelled = 0
+        self._last_pose: np.ndarray | None = None
         self._pred_before = np.full((cube.n_leds, 2), np.nan)
         self.n_searches = 0
 
@@ -105,6 +108,8 @@ class CubeWindows:
         z = self._led_px()
         half = np.tile([int(np.ceil(z[0] + 5)), int(np.ceil(z[1] + 4))], (len(idx), 1))
         m = measure_at(img, pred[idx], half, "bright", 3.0 + 0.5 * z.max(), 20.0, self._sigma)
+        if lab.cam_from_cube is not None:
+            self._last_pose = lab.cam_from_cube.copy()
         ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"] & \
             (m["area"] <= 6.0 * np.pi * z[0] * z[1] + 6)
         q = np.where(m["saturated"], SATURATED, np.where(m["clipped"], BORDER, OK))
@@ -121,7 +126,9 @@ class CubeWindows:
         are where the acquisition puts their ids); None when not found."""
         c = find_candidates(img, "bright", LED_CANDIDATES, self._sigma)
         self.n_searches += 1
-        acq = acquire_planar(c, self.facet, self.cam, _ACQ)
+        face = self._face_now()
+        facet = self.facet if face == self.face else face_target(self.cube, face)
+        acq = acquire_planar(c, facet, self.cam, _ACQ)
         if acq.status != "found":
             self._backoff = min(max(1, 2 * self._backoff), self.max_backoff)
             self._wait = self._backoff
@@ -131,7 +138,7 @@ class CubeWindows:
             # the LEDs still tracked must be where the acquisition puts their ids, and those
             # just lost near their predictions (a distractor beside a lost LED is no LED)
             kb, kid = keep
-            at = dict(zip(self.facet.ids.tolist(), c.uv[sel], strict=True))
+            at = dict(zip(facet.ids.tolist(), c.uv[sel], strict=True))
             for i, p in zip(kid.tolist(), kb.uv, strict=True):
                 if i >= 0 and (i not in at or np.hypot(*(at[i] - p)) > 1.5):
                     return None
@@ -144,8 +151,32 @@ class CubeWindows:
         blobs = Blobs(self._refine(img, c.uv[sel]), c.area[sel], c.peak[sel], q.astype(np.int8))
         if restart:
             lab.reset()
-        ids = lab.update(blobs.uv)
+        lab.face = face                        # the cold start labels the side acquired
+        try:
+            ids = lab.update(blobs.uv)
+        finally:
+            lab.face = self.face
         return blobs, ids
+
+    def _face_now(self) -> str:
+        """The side to acquire: the one set (``face``) until the LEDs were tracked, then the one
+        that faced the camera best at the last pose the labeller fitted (after losing the cube
+        around an edge, the side then in view)."""
+        pose = self._last_pose
+        if pose is None:
+            return self.face
+        from ..geometry import invert_pose
+        from ..target import FACE_NORMALS
+
+        cam_in_cube = invert_pose(pose)[:3, 3]
+        half = self.cube.edge_m / 2
+        best, best_cos = self.face, -np.inf
+        for name, n in FACE_NORMALS.items():
+            d = cam_in_cube - n * half
+            cos = float(n @ d / max(np.linalg.norm(d), 1e-12))
+            if cos > best_cos:
+                best, best_cos = name, cos
+        return best
 
     def _refine(self, img: np.ndarray, uv: np.ndarray) -> np.ndarray:
         """Centroids re-measured as the black world's tracker measures them (ring background,

@@ -181,7 +181,7 @@ class PointPipeline:
 
     def _search_due(self, image: np.ndarray, sigma: float) -> bool:
         """Whether a whole-field search runs now: not while backing off, unless the image's
-        blob set changed (a quarter of the target's number of blobs, or more, new or gone)."""
+        blob set changed (half the target's number of blobs, at least 2, new or gone)."""
         self._cands = None
         if self._wait <= 0:
             return True
@@ -195,7 +195,7 @@ class PointPipeline:
             changed = int((d.min(axis=1) > 4.0).sum() + (d.min(axis=0) > 4.0).sum())
         else:
             changed = len(c) + len(old)
-        if changed >= max(1, self.target.n_points // 4):
+        if changed >= max(2, self.target.n_points // 2):
             self._cands = c
             return True
         return False

@@ -1,0 +1,50 @@
+import numpy as np
+
+from vsvision.geometry import invert_pose
+from vsvision.vision.cube_windows import CubeWindows, face_target
+from vsvision.vision.label import LedLabeller
+from vsvision.vision.synthetic import lab_wall, render_cube_view
+
+
+def _view(cam, cube, face, rng, clutter=True):
+    pose = invert_pose(cube.nominal_view(face))
+    img, uv, vis = render_cube_view(cam, cube, pose, rng)
+    if clutter:                      # LEDs over a cluttered wall, the wall dimmer than them
+        wall = lab_wall(rng, cam.shape, n_windows=0, n_spots=25).astype(float) * 0.6
+        img = np.maximum(img, wall).astype(np.uint8)
+    return pose, img, uv, vis
+
+
+def test_the_faced_side_is_acquired_in_clutter_and_then_tracked(cam, cube, rng):
+    pose, img, uv, vis = _view(cam, cube, "front", rng)
+    win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+    assert win.needs_full_field(lab)
+    blobs, ids = win.measure(img, lab)
+    assert sorted(ids[ids >= 0].tolist()) == [0, 1, 2, 3]
+    for i, p in zip(ids, blobs.uv, strict=True):
+        assert np.hypot(*(p - uv[i])) < 0.3
+    assert not win.needs_full_field(lab)              # tracked: windows only
+    blobs, ids = win.measure(img, lab)
+    assert sorted(ids.tolist()) == [0, 1, 2, 3]
+
+
+def test_after_losing_the_cube_the_side_last_faced_is_acquired(cam, cube, rng):
+    win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+    pose, img, uv, vis = _view(cam, cube, "right", rng)
+    assert win._face_now() == "front"                  # no pose yet: the setting
+    win._last_pose = pose                             # tracked until the right side faced
+    assert win._face_now() == "right"
+    blobs, ids = win.measure(img, lab)
+    assert sorted(ids[ids >= 0].tolist()) == sorted(face_target(cube, "right").ids.tolist())
+    for i, p in zip(ids, blobs.uv, strict=True):
+        assert np.hypot(*(p - uv[i])) < 0.3
+    assert lab.face == "front"                        # the setting is kept
+
+
+def test_failed_searches_back_off(cam, cube, rng):
+    win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+    empty = (lab_wall(rng, cam.shape, n_windows=0, n_spots=0) * 0.6).astype(np.uint8)
+    for _ in range(64):
+        blobs, ids = win.measure(empty, lab)
+        assert len(blobs) == 0
+    assert win.n_searches <= 7                        # 1, 2, 4 ... 32 fields apart
