@@ -16,7 +16,7 @@ def _view(cam, cube, face, rng, clutter=True):
 
 
 def test_the_faced_side_is_acquired_in_clutter_and_then_tracked(cam, cube, rng):
-    pose, img, uv, vis = _view(cam, cube, "front", rng)
+    _, img, uv, _ = _view(cam, cube, "front", rng)
     win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
     assert win.needs_full_field(lab)
     blobs, ids = win.measure(img, lab)
@@ -30,7 +30,7 @@ def test_the_faced_side_is_acquired_in_clutter_and_then_tracked(cam, cube, rng):
 
 def test_after_losing_the_cube_the_side_last_faced_is_acquired(cam, cube, rng):
     win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
-    pose, img, uv, vis = _view(cam, cube, "right", rng)
+    pose, img, uv, _ = _view(cam, cube, "right", rng)
     assert win._face_now() == "front"                  # no pose yet: the setting
     win._last_pose = pose                             # tracked until the right side faced
     assert win._face_now() == "right"
@@ -45,6 +45,6 @@ def test_failed_searches_back_off(cam, cube, rng):
     win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
     empty = (lab_wall(rng, cam.shape, n_windows=0, n_spots=0) * 0.6).astype(np.uint8)
     for _ in range(64):
-        blobs, ids = win.measure(empty, lab)
+        blobs, _ = win.measure(empty, lab)
         assert len(blobs) == 0
     assert win.n_searches <= 7                        # 1, 2, 4 ... 32 fields apart
