@@ -86,3 +86,27 @@ def test_nothing_in_pure_clutter(plate, cam384, rng):
     img, _, vis = render_planar_scene(cam384, plate, pose, rng, wall)
     assert not vis.any()
     assert acquire_planar(find_candidates(img, "bright"), plate).status in ("none", "ambiguous")
+
+
+def test_a_five_point_target_is_found_by_its_least_squares_homography(cam384):
+    """More than four points: the homography is fitted by least squares and its residuals
+    must stay within tolerance; a blob moved off the plate's layout is refused."""
+    from vsvision.files.target import parse_target
+
+    pts = [(-0.05, -0.05), (0.05, -0.05), (0.05, 0.05), (-0.05, 0.05), (0.0, -0.02)]
+    plate5 = parse_target({"name": "five", "points": [
+        {"id": i, "xyz_m": [x, y, 0.0], "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.008}
+        for i, (x, y) in enumerate(pts)]}, "five.toml")
+    pose = invert_pose(look_at(np.array([0.05, -0.03, -0.5]), np.zeros(3),
+                               np.array([0.1, 1.0, 0.0])))
+    uv, _ = plate5.image(pose, cam384)
+    r = np.sqrt(140 / np.pi)
+    scale = r / 0.008
+    clutter = np.array([[40.0, 40.0], [330.0, 60.0], [300.0, 250.0], [60.0, 230.0]])
+    c = _cands(np.r_[uv, clutter], area=np.pi * (0.008 * scale) ** 2)
+    acq = acquire_planar(c, plate5)
+    assert acq.status == "found" and (acq.cand_of == np.arange(5)).all()
+    moved = uv.copy()
+    moved[4] += [0.0, 12.0]                   # off the layout by far more than the tolerance
+    assert acquire_planar(_cands(np.r_[moved, clutter], area=np.pi * (0.008 * scale) ** 2),
+                          plate5).status == "none"

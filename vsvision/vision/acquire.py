@@ -172,17 +172,13 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     if len(cand):
         allh = np.unique(cand, axis=0)
         allh = allh[_screen(allh, c, target, q, p)]
-        if n == 4 and len(allh):
-            ok, score, tilt = _check4(allh, c, target, q, p)   # all at once
-            for idx, sc, ti in zip(allh[ok], score[ok], tilt[ok], strict=True):
+        if len(allh):
+            ok, h, fit = _homographies(allh, c, q, p)
+            ok, score, tilt = _grade(allh, h, ok, c, target, q)      # all at once
+            for idx, sc, ti in zip(allh[ok], (score + fit)[ok], tilt[ok], strict=True):
                 extra = 0.0 if cam is None else _pose_check(idx, c, target, cam, p)
                 if extra is not None:
                     hyps.append((float(sc) + extra, float(ti), idx))
-        else:
-            for idx in allh:
-                s = _check(idx, c, target, q, cam, p)
-                if s is not None:
-                    hyps.append((s[0], s[1], idx))
     if not hyps:
         return Acquisition("none", none, reason="no arrangement of blobs looks like the target")
     hyps.sort(key=lambda t: t[0])
@@ -245,39 +241,65 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
     return ok
 
 
-def _check4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
-            p: AcquireParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_check` of four-point hypotheses (M, 4), batched (their homographies are exact),
-    without the intrinsics' check (:func:`_pose_check`): (M,) bool passed, (M,) score, (M,)
-    tilt from upright, degrees."""
-    uv = c.uv[hyp]                                             # (M, 4, 2)
-    m = len(hyp)
-    x, y = q[:, 0], q[:, 1]
-    u, v = uv[..., 0], uv[..., 1]
-    a = np.zeros((m, 8, 8))
-    a[:, 0::2, 0] = x
-    a[:, 0::2, 1] = y
-    a[:, 0::2, 2] = 1
-    a[:, 0::2, 6] = -u * x
-    a[:, 0::2, 7] = -u * y
-    a[:, 1::2, 3] = x
-    a[:, 1::2, 4] = y
-    a[:, 1::2, 5] = 1
-    a[:, 1::2, 6] = -v * x
-    a[:, 1::2, 7] = -v * y
-    rhs = uv.reshape(m, 8)
-    ok = np.abs(np.linalg.det(a)) > 1e-12
-    h = np.zeros((m, 8))
-    if ok.any():
-        h[ok] = np.linalg.solve(a[ok], rhs[ok][..., None])[..., 0]
-    hx, hy, hw = h[:, 0:3], h[:, 3:6], np.c_[h[:, 6:8], np.ones(m)]
-    qh = np.c_[q, np.ones(4)]
-    px, py, pw = qh @ hx.T, qh @ hy.T, qh @ hw.T              # (4, M)
-    ok &= (pw > 0).all(axis=0)
+def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParams
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The homographies (M, 3, 3) from the target's plane to the hypotheses' blobs (M, N):
+    exact for four points (solved all at once), least squares for more (OpenCV), whose
+    residuals must stay within ``fit_tol_px`` (or 2 % of the image span). Returns (M,) bool
+    fitted, the homographies, and (M,) the mean residual over its tolerance (a score term)."""
+    uv = c.uv[hyp]                                             # (M, N, 2)
+    m, n = hyp.shape
+    h = np.zeros((m, 3, 3))
+    fit = np.zeros(m)
+    if n == 4:
+        x, y = q[:, 0], q[:, 1]
+        u, v = uv[..., 0], uv[..., 1]
+        a = np.zeros((m, 8, 8))
+        a[:, 0::2, 0] = x
+        a[:, 0::2, 1] = y
+        a[:, 0::2, 2] = 1
+        a[:, 0::2, 6] = -u * x
+        a[:, 0::2, 7] = -u * y
+        a[:, 1::2, 3] = x
+        a[:, 1::2, 4] = y
+        a[:, 1::2, 5] = 1
+        a[:, 1::2, 6] = -v * x
+        a[:, 1::2, 7] = -v * y
+        ok = np.abs(np.linalg.det(a)) > 1e-12
+        if ok.any():
+            sol = np.linalg.solve(a[ok], uv.reshape(m, 8)[ok][..., None])[..., 0]
+            h[ok] = np.c_[sol, np.ones(len(sol))].reshape(-1, 3, 3)
+        return ok, h, fit
+    ok = np.zeros(m, bool)
+    qh = np.c_[q, np.ones(n)]
+    for k in range(m):
+        hk, _ = cv2.findHomography(q, uv[k], 0)
+        if hk is None:
+            continue
+        w = qh @ hk.T
+        if (w[:, 2] <= 0).any():
+            continue
+        tol = max(p.fit_tol_px, 0.02 * float(np.ptp(uv[k], axis=0).max()))
+        res = np.hypot(*(w[:, :2] / w[:, 2:] - uv[k]).T)
+        if res.max() <= tol:
+            ok[k], h[k], fit[k] = True, hk, res.mean() / tol
+    return ok, h, fit
+
+
+def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,
+           target: PointTarget, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The homography checks of hypotheses (M, N) with homographies ``h`` (M, 3, 3), all at
+    once: every point in front, unmirrored (the local Jacobian's determinant > 0) and, with
+    ``radius_m``, each blob's area within [0.3, 3] of the disc's image there. Returns (M,) bool
+    passed (and ``ok``), (M,) appearance score (lower is better), (M,) tilt from upright, deg."""
+    qh = np.c_[q, np.ones(len(q))]
+    hx, hy, hw = h[:, 0], h[:, 1], h[:, 2]
+    px, py, pw = qh @ hx.T, qh @ hy.T, qh @ hw.T              # (N, M)
+    ok = ok & (pw > 0).all(axis=0)
     pw = np.where(pw > 0, pw, 1.0)
     det = ((hx[:, 0] * pw - px * hw[:, 0]) * (hy[:, 1] * pw - py * hw[:, 1])
            - (hx[:, 1] * pw - px * hw[:, 1]) * (hy[:, 0] * pw - py * hw[:, 0])) / pw**4
-    ok &= (det > 0).all(axis=0)
+    ok &= (det > 0).all(axis=0)                                # px² per m², per point
     area = c.area[hyp]
     ct = c.peak[hyp] if _emitters(target) else c.contrast[hyp]
     score = np.log(area).std(axis=1) + np.log(np.maximum(ct, 1e-9)).std(axis=1)
@@ -301,7 +323,9 @@ def _check4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
 
 def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
                 p: AcquireParams) -> float | None:
-    """The intrinsics' check of :func:`_check`: its score term, or None if it fails."""
+    """The intrinsics' check of a hypothesis (N,): the pose (SQPnP) must reproject its blobs
+    within the fit tolerance and face every point to the camera; its score term (the mean
+    reprojection error over the tolerance), or None if it fails."""
     uv = c.uv[idx]
     tol = max(p.fit_tol_px, 0.02 * float(np.ptp(uv, axis=0).max()))
     obj = np.ascontiguousarray(target.points, dtype=np.float64)
@@ -324,80 +348,12 @@ def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
     return float(err.mean() / tol)
 
 
-def _check(idx: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray, cam,
-           p: AcquireParams) -> tuple[float, float] | None:
-    """(score, tilt from upright in degrees) of a hypothesis, or ``None`` if it fails a check."""
-    uv = c.uv[idx]
-    area, ct, bg = c.area[idx], c.contrast[idx], c.background[idx]
-    if area.max() > p.max_area_ratio * area.min():
-        return None
-    if _emitters(target):
-        # light sources: alike in brightness, whatever lies behind them
-        ct = c.peak[idx]
-        if ct.max() > 1.5 * ct.min():
-            return None
-    else:
-        # marks on one body: alike in contrast, on alike surrounds
-        if ct.max() > p.max_contrast_ratio * ct.min():
-            return None
-        if np.ptp(bg) > max(25.0, 0.35 * float(np.median(ct))):
-            return None
-    h, _ = cv2.findHomography(q, uv, 0)
-    if h is None:
-        return None
-    w = np.c_[q, np.ones(len(q))] @ h.T
-    if (w[:, 2] <= 0).any():
-        return None
-    proj = w[:, :2] / w[:, 2:]
-    span = float(np.ptp(uv, axis=0).max())
-    tol = max(p.fit_tol_px, 0.02 * span)
-    res = np.hypot(*(proj - uv).T)
-    if res.max() > tol:
-        return None
-    # local Jacobian of the homography at each point: det > 0 (not mirrored), area scale
-    hx, hy, hw_ = h[0], h[1], h[2]
-    x, y, ww = w[:, 0], w[:, 1], w[:, 2]
-    j11 = (hx[0] * ww - x * hw_[0]) / ww**2
-    j12 = (hx[1] * ww - x * hw_[1]) / ww**2
-    j21 = (hy[0] * ww - y * hw_[0]) / ww**2
-    j22 = (hy[1] * ww - y * hw_[1]) / ww**2
-    det = j11 * j22 - j12 * j21                       # px² per m²
-    if (det <= 0).any():
-        return None
-    score = float(np.std(np.log(area)) + np.std(np.log(ct)) + res.mean() / tol)
-    r_m = target.radius_m
-    if np.isfinite(r_m).all():
-        expect = np.pi * r_m**2 * det
-        ratio = area / expect
-        if (ratio < 0.3).any() or (ratio > 3.0).any():
-            return None
-        score += float(np.std(np.log(ratio)) + abs(np.log(np.median(ratio))) * 0.5)
-    if cam is not None:
-        extra = _pose_check(idx, c, target, cam, p)
-        if extra is None:
-            return None
-        score += extra
-    # uprightness: the image direction of the target's +y at its centre vs image down
-    cq = q.mean(axis=0)
-    e2 = _plane_y(target, q)
-    p0 = _apply(h, cq)
-    p1 = _apply(h, cq + 0.01 * e2)
-    d = p1 - p0
-    tilt = float(np.degrees(abs(np.arctan2(d[0], d[1]))))
-    return score, tilt
-
-
 def _plane_y(target: PointTarget, q: np.ndarray) -> np.ndarray:
     """The target frame's +y in the plane coordinates (2,), unit."""
     e1, e2 = target.plane_axes()
     v = np.array([e1[1], e2[1]])
     nv = np.linalg.norm(v)
     return v / nv if nv > 1e-9 else np.array([0.0, 1.0])
-
-
-def _apply(h: np.ndarray, p: np.ndarray) -> np.ndarray:
-    w = h @ np.array([p[0], p[1], 1.0])
-    return w[:2] / w[2]
 
 
 __all__ = ["AcquireParams", "Acquisition", "acquire_planar"]

@@ -66,7 +66,6 @@ class CubeWindows:
         self.max_backoff = int(max_backoff_frames)
         self._wait = self._backoff = 0
         self._sigma: float | None = None
-        self._n = 0
         self._n_labelled = 0
         self._last_pose: np.ndarray | None = None
         self._pred_before = np.full((cube.n_leds, 2), np.nan)
@@ -84,7 +83,6 @@ class CubeWindows:
             # the noise, from a field seen whole (a renderer of regions of interest leaves the
             # rest black: estimating it there would make fast mode measure otherwise)
             self._sigma = float(_threshold(img, _DET)[1])
-        self._n += 1
         # the whole field is searched only in a field announced as searched whole
         # (:meth:`needs_full_field`, before it is measured): a renderer rendering only
         # around the LEDs renders that one whole

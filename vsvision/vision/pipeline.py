@@ -21,7 +21,8 @@ from ..camera import CameraIntrinsics
 from ..errors import InputError
 from ..io import write_bytes_atomic, write_csv_atomic
 from ..target import LedCube, PointTarget
-from .detect import MERGED, MISSING, QUALITY_NAMES, Blobs, DetectorParams, detect
+from .cube_windows import CubeWindows
+from .detect import MERGED, MISSING, QUALITY_NAMES, Blobs, DetectorParams, check_image, detect
 from .fields import select_field
 from .label import LedLabeller
 from .readers import count_images, iter_frames
@@ -135,9 +136,6 @@ class VisionPipeline:
                                                       cold_start_tol_px=self.cold_start_tol_px)
         expected = lab.expected()
         if self.mode == "windows":
-            from .cube_windows import CubeWindows
-            from .detect import check_image
-
             try:
                 img = check_image(img)
             except InputError as exc:

@@ -26,7 +26,8 @@ import numpy as np
 
 from ..target import PointTarget
 from . import _kernels_points as _kp
-from .detect import _TYPE_MAX, BORDER, MISSING, OK, SATURATED
+from . import _kernels_track as _kt
+from .detect import _TYPE_MAX, BORDER, MISSING, OK, SATURATED, elongation
 
 
 def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
@@ -74,19 +75,11 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
     cov = out[:, 5:8]
     return {
         "uv": out[:, :2], "area": out[:, 2], "peak": out[:, 3], "contrast": out[:, 4],
-        "cov": cov, "elongation": _elongation(cov), "background": out[:, 9],
+        "cov": cov, "elongation": elongation(cov), "background": out[:, 9],
         "saturated": (flags & _kp.SATURATED) > 0, "clipped": (flags & _kp.CLIPPED) > 0,
         "touches": (flags & _kp.TOUCHES_WINDOW) > 0, "other": (flags & _kp.OTHER_BLOB) > 0,
         "seed_dist": out[:, 10],
     }
-
-
-def _elongation(cov: np.ndarray) -> np.ndarray:
-    suu, svv, suv = cov[:, 0], cov[:, 1], cov[:, 2]
-    tr = suu + svv
-    disc = np.sqrt((suu - svv) ** 2 + 4 * suv**2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.sqrt(np.maximum(tr + disc, 0.0) / np.maximum(tr - disc, 1e-9))
 
 
 @dataclass(frozen=True)
@@ -178,7 +171,7 @@ class PointTracker:
         p = self.params
         self._prm = np.array([p.search_px, p.max_speed_px, p.max_area_factor,
                               p.occluded_fraction, p.blur_factor, p.min_contrast, 0.0, 0.0,
-                              p.coherence, p.fit_tol_px])     # as _kernels_points.PARAM_NAMES
+                              p.coherence, p.fit_tol_px])     # as _kernels_track.PARAM_NAMES
         self.reset()
 
     def reset(self) -> None:
@@ -238,7 +231,7 @@ class PointTracker:
         prediction (merged with clutter), when another point nearer its prediction has it, when
         the point's motion departs from the others' common similarity motion, and — with five
         or more points, when some innovation is large — when it does not fit the target's
-        geometry with the others. All in one compiled call (:mod:`._kernels_points`).
+        geometry with the others. Compiled (:mod:`._kernels_track`).
         """
         p = self.params
         self._shape = image.shape
@@ -246,7 +239,7 @@ class PointTracker:
         prm = self._prm
         prm[6] = noise_sigma
         prm[7] = _TYPE_MAX.get(image.dtype, np.inf)
-        m, found, good, qual, suspicious = _kp.track_points(
+        m, found, good, qual, suspicious = _kt.track_points(
             image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
             self.ref_area, self.ref_contrast, self.ref_elong, self._sign, prm)
         if suspicious and good.sum() >= 5:
@@ -257,7 +250,7 @@ class PointTracker:
                 qual[drop] = MISSING
         nxt = np.empty_like(pred)
         h, w = image.shape
-        if _kp.update_tracks(m, good, qual, pred, self.uv, self.vel, self._vel_known,
+        if _kt.update_tracks(m, good, qual, pred, self.uv, self.vel, self._vel_known,
                              self._from_model, self._lost_age, self.ref_area,
                              self.ref_contrast, self.ref_elong, p.velocity_gain,
                              p.coast_frames, nxt, h, w):

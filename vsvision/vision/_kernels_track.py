@@ -1,0 +1,272 @@
+"""Compiled tracking step of the point tracker (numba): accept, grade and update each point's
+track from its spot's measurement (:mod:`._kernels_points`). Definitions in
+:meth:`.points.PointTracker.step`."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ._kernels import _elongation
+from ._kernels_points import (
+    CLIPPED,
+    N_OUT,
+    NO_SIGNAL,
+    SATURATED,
+    TOUCHES_WINDOW,
+    _measure_one,
+)
+from ._kernels_windows import sort_inplace
+
+_JIT = {"cache": True, "nogil": True}
+
+# Quality codes (as in :mod:`.detect`).
+_OK, _MERGED, _BORDER, _SATURATED, _MISSING, _OCCLUDED, _BLURRED = 0, 1, 2, 3, 4, 5, 6
+#: Order of the settings vector of :func:`track_points` (:class:`.points.PointTrackerParams`).
+PARAM_NAMES = ("search_px", "max_speed_px", "max_area_factor", "occluded_fraction",
+               "blur_factor", "min_contrast", "noise_sigma", "saturation", "coherence",
+               "fit_tol_px")
+
+
+@nb.njit(**_JIT)
+def _coherent(prev, uv, ok, coherence, fit_tol):
+    """Drop, worst first, the points whose motion from ``prev`` departs from the similarity
+    the others moved by (see :meth:`.points.PointTracker._coherent`); in place on ``ok``."""
+    n = len(ok)
+    k = np.zeros(n, np.bool_)
+    for i in range(n):
+        k[i] = ok[i] and np.isfinite(prev[i, 0])
+    keep = k.copy()
+    nk0 = 0
+    for i in range(n):
+        nk0 += k[i]
+    while True:
+        nk = 0
+        for i in range(n):
+            nk += keep[i]
+        if nk < 3:
+            break
+        ax = ay = bx = by = 0.0
+        for i in range(n):
+            if keep[i]:
+                ax += prev[i, 0]
+                ay += prev[i, 1]
+                bx += uv[i, 0]
+                by += uv[i, 1]
+        ax /= nk
+        ay /= nk
+        bx /= nk
+        by /= nk
+        # least-squares similarity z = conj(a)·b / |a|² on centred coordinates
+        zr = zi = den = 0.0
+        sp = np.empty(nk)
+        j = 0
+        for i in range(n):
+            if keep[i]:
+                pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
+                qa, qb = uv[i, 0] - bx, uv[i, 1] - by
+                zr += pa * qa + pb * qb
+                zi += pa * qb - pb * qa
+                den += pa * pa + pb * pb
+                sp[j] = np.sqrt(pa * pa + pb * pb)
+                j += 1
+        den = max(den, 1e-12)
+        zr /= den
+        zi /= den
+        sort_inplace(sp)
+        spacing = sp[nk // 2] if nk % 2 else 0.5 * (sp[nk // 2 - 1] + sp[nk // 2])
+        tol = max(fit_tol + 1.0, coherence * spacing)
+        worst, wres = -1, -1.0
+        for i in range(n):
+            if keep[i]:
+                pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
+                fx = pa * zr - pb * zi + bx
+                fy = pa * zi + pb * zr + by
+                r = np.sqrt((fx - uv[i, 0]) ** 2 + (fy - uv[i, 1]) ** 2)
+                if r > wres:
+                    worst, wres = i, r
+        if wres <= tol:
+            break
+        keep[worst] = False
+    nk = 0
+    for i in range(n):
+        nk += keep[i]
+    for i in range(n):
+        if k[i]:
+            ok[i] = keep[i] if (nk >= 3 or nk0 < 3) else False
+
+
+@nb.njit(**_JIT)
+def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_area,
+                 ref_contrast, ref_elong, sign, prm):
+    """One image of point tracking: measure each predicted point, accept or reject it, and
+    grade it (:meth:`.points.PointTracker.step` describes the rules).
+
+    Returns
+    -------
+    m : (N, N_OUT) the raw measurements.
+    found : (N,) bool, a spot reported for the point (its own or a merged one).
+    good : (N,) bool, the point's own spot, accepted.
+    quality : (N,) int8 codes.
+    suspicious : bool, some innovation is large (the caller checks the geometry).
+    """
+    n = len(pred)
+    search, vmax, area_f, occl_f, blur_f = prm[0], prm[1], prm[2], prm[3], prm[4]
+    min_c, sigma, sat, coh, ftol = prm[5], prm[6], prm[7], prm[8], prm[9]
+    h, w = image.shape
+    seed_r = np.empty(n)
+    r_px = np.empty(n)
+    half = np.empty((n, 2), np.int64)
+    hmax = wmax = 3
+    for i in range(n):
+        a = ref_area[i] if np.isfinite(ref_area[i]) else 12.0
+        r_px[i] = np.sqrt(a / np.pi)
+        speed = np.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2)
+        seed_r[i] = search + 0.5 * speed + 0.5 * r_px[i] + (2.0 if from_model[i] else 0.0) \
+            + 2.0 * min(lost_age[i], 3) + (0.0 if vel_known[i] else vmax)
+        hw = int(np.ceil(r_px[i] + seed_r[i] + 2))         # the spot, and a ring beyond
+        half[i, 0] = hw
+        half[i, 1] = hw
+        hmax = max(hmax, 2 * hw + 1)
+        wmax = max(wmax, 2 * hw + 1)
+    m = np.empty((n, N_OUT))
+    mark = np.empty((hmax, wmax), np.int8)
+    stack = np.empty((hmax * wmax, 2), np.int64)
+    ringbuf = np.empty(2 * (hmax + wmax) + N_OUT)
+    has = np.zeros(n, np.bool_)
+    for i in range(n):
+        has[i] = np.isfinite(pred[i, 0]) and np.isfinite(pred[i, 1])
+        if not has[i]:
+            for j in range(N_OUT):
+                m[i, j] = np.nan
+            m[i, 8] = NO_SIGNAL
+            continue
+        rc = ref_contrast[i] if np.isfinite(ref_contrast[i]) else 0.0
+        _measure_one(image, pred[i, 0], pred[i, 1], half[i, 0], half[i, 1], sign[i],
+                     seed_r[i], rc, min_c, sigma, sat, m, i, mark, stack, ringbuf)
+    found = np.zeros(n, np.bool_)
+    big = np.zeros(n, np.bool_)
+    merged = np.zeros(n, np.bool_)
+    d = np.full(n, np.inf)
+    ref = np.empty(n)
+    suspicious = False
+    for i in range(n):
+        if not has[i] or not np.isfinite(m[i, 0]):
+            continue
+        d[i] = np.sqrt((m[i, 0] - pred[i, 0]) ** 2 + (m[i, 1] - pred[i, 1]) ** 2)
+        if d[i] > seed_r[i] + r_px[i]:
+            continue                                    # a jump: not this point
+        found[i] = True
+        if d[i] > 0.5 * seed_r[i] or from_model[i] or lost_age[i] > 0:
+            suspicious = True
+        ref[i] = ref_area[i] if np.isfinite(ref_area[i]) else m[i, 2]
+        touches = (int(m[i, 8]) & TOUCHES_WINDOW) > 0
+        big[i] = m[i, 2] > area_f * ref[i] or touches
+    for i in range(n):
+        if not big[i]:
+            continue
+        touches = (int(m[i, 8]) & TOUCHES_WINDOW) > 0
+        rad = np.sqrt(m[i, 2] / np.pi) + 1.0
+        for j in range(n):
+            if j != i and has[j] and not touches and \
+                    (pred[j, 0] - m[i, 0]) ** 2 + (pred[j, 1] - m[i, 1]) ** 2 <= rad * rad:
+                merged[i] = True
+        if not merged[i]:
+            found[i] = False                            # merged with clutter: missing
+    for i in range(n):                                  # two points on one spot
+        if not found[i] or merged[i]:
+            continue
+        for j in range(i + 1, n):
+            if found[j] and not merged[j] and \
+                    (m[i, 0] - m[j, 0]) ** 2 + (m[i, 1] - m[j, 1]) ** 2 < 1.0:
+                if d[j] > d[i]:
+                    found[j] = False
+                else:
+                    found[i] = False
+    good = np.zeros(n, np.bool_)
+    for i in range(n):
+        good[i] = found[i] and not merged[i]
+    _coherent(prev, m[:, :2], good, coh, ftol)
+    quality = np.full(n, _MISSING, np.int8)
+    for i in range(n):
+        if merged[i]:
+            quality[i] = _MERGED
+            continue
+        if not good[i]:
+            found[i] = False
+            continue
+        f = int(m[i, 8])
+        el = _elongation(m[i, 5], m[i, 6], m[i, 7])
+        edge = min(m[i, 0] + 0.5, m[i, 1] + 0.5, w - 0.5 - m[i, 0], h - 0.5 - m[i, 1])
+        at_edge = (f & CLIPPED) and edge < r_px[i] + 1.5
+        if m[i, 2] < occl_f * ref[i] and at_edge:
+            good[i] = False                             # leaving the image: missing
+            found[i] = False
+            continue
+        if m[i, 2] < occl_f * ref[i]:
+            quality[i] = _OCCLUDED
+        elif f & SATURATED:
+            quality[i] = _SATURATED
+        elif el > blur_f * ref_elong[i]:
+            quality[i] = _BLURRED
+        elif at_edge:
+            quality[i] = _BORDER
+        else:
+            quality[i] = _OK
+    return m, found, good, quality, suspicious
+
+
+@nb.njit(**_JIT)
+def update_tracks(m, good, quality, pred, uv, vel, vel_known, from_model, lost_age,
+                  ref_area, ref_contrast, ref_elong, gain, coast_frames, nxt, h, w):
+    """The tracks after one image (in place): accepted positions, velocities, reference
+    appearance (from ``ok`` measurements only), coasting of points just lost; ``nxt`` (N, 2)
+    gets the next image's predictions (position + velocity; NaN where the centre leaves an
+    ``h`` × ``w`` image). Returns whether some point lacks a measurement of its own now while
+    two or more have one (the caller then predicts it from the others' geometry)."""
+    n = len(good)
+    for i in range(n):
+        has = np.isfinite(pred[i, 0])
+        if good[i]:
+            px = uv[i, 0] if np.isfinite(uv[i, 0]) else pred[i, 0]
+            py = uv[i, 1] if np.isfinite(uv[i, 1]) else pred[i, 1]
+            sx, sy = m[i, 0] - px, m[i, 1] - py
+            if np.isfinite(sx) and not from_model[i]:
+                if vel_known[i]:
+                    vel[i, 0] = gain * sx + (1 - gain) * vel[i, 0]
+                    vel[i, 1] = gain * sy + (1 - gain) * vel[i, 1]
+                else:
+                    vel[i, 0], vel[i, 1] = sx, sy
+                vel_known[i] = True
+            if quality[i] == _OK:
+                if np.isfinite(ref_area[i]):
+                    ref_area[i] = 0.8 * ref_area[i] + 0.2 * m[i, 2]
+                else:
+                    ref_area[i] = m[i, 2]
+                if np.isfinite(ref_contrast[i]):
+                    ref_contrast[i] = 0.8 * ref_contrast[i] + 0.2 * m[i, 4]
+                else:
+                    ref_contrast[i] = m[i, 4]
+                ref_elong[i] = 0.8 * ref_elong[i] + 0.2 * max(
+                    _elongation(m[i, 5], m[i, 6], m[i, 7]), 1.0)
+            uv[i, 0], uv[i, 1] = m[i, 0], m[i, 1]
+            lost_age[i] = 0
+        else:
+            coast = quality[i] == _MERGED or (has and lost_age[i] < coast_frames)
+            if coast:
+                uv[i, 0], uv[i, 1] = pred[i, 0], pred[i, 1]
+            else:
+                uv[i, 0] = uv[i, 1] = np.nan
+            lost_age[i] += 1
+    n_real = 0
+    for i in range(n):
+        from_model[i] = False
+        nxt[i, 0] = uv[i, 0] + vel[i, 0]
+        nxt[i, 1] = uv[i, 1] + vel[i, 1]
+        if np.isfinite(uv[i, 0]) and lost_age[i] == 0:
+            n_real += 1
+    for i in range(n):
+        x, y = nxt[i, 0], nxt[i, 1]
+        if x < -0.5 or y < -0.5 or x > w - 0.5 or y > h - 0.5:
+            nxt[i, 0] = nxt[i, 1] = np.nan              # its centre left the image
+    return n_real < n and n_real >= 2
