@@ -7,7 +7,7 @@ from vsvision.app.render import POSE_COLUMNS, TRUTH_COLUMNS, render_sequence
 from vsvision.cli import main
 from vsvision.files.experiment import load_experiment
 from vsvision.servo.setup import build_setup
-from vsvision.vision.pipeline import extract
+from vsvision.vision.extract import extract
 from vsvision.vision.readers import read_image
 from vsvision.vision.score import score_files
 

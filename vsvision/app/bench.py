@@ -30,8 +30,8 @@ def _vision(repeat: int) -> Iterator[tuple[str, float]]:
     from ..files.camera import default_camera
     from ..files.target import load_cube
     from ..vision.detect import detect
+    from ..vision.extract import extract
     from ..vision.label import LedLabeller
-    from ..vision.pipeline import extract
     from ..vision.synthetic import draw_spots, random_layout
     from ..vision.track import track_windows
 
@@ -91,7 +91,7 @@ def _targets(repeat: int) -> Iterator[str]:
     from ..resources import resource
     from ..vision.acquire import acquire_planar
     from ..vision.candidates import find_candidates
-    from ..vision.pipeline import extract
+    from ..vision.extract import extract
     from ..vision.points import PointTracker
     from ..vision.synthetic import draw_spots, lab_wall, planar_sequence, random_layout
 

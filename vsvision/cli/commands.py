@@ -36,7 +36,7 @@ def cmd_extract(args: argparse.Namespace) -> int:
     from ..files.target import load_target
     from ..io import check_output_file
     from ..resources import resource
-    from ..vision.pipeline import extract
+    from ..vision.extract import extract
 
     inputs = args.inputs or [str(resource("data", "sample"))]
     check_output_file(args.out, tuple(inputs))
