@@ -163,7 +163,6 @@ class PyBulletWorld:
                 self.light = {"lightDirection": (ldir / np.linalg.norm(ldir)).tolist(),
                               "lightAmbientCoeff": 0.55, "lightDiffuseCoeff": 0.45,
                               "lightSpecularCoeff": 0.35}
-        self._vignetting: dict[str, np.ndarray | None] = {}
         self.q = np.zeros(len(self.joint_ids))
         self.time_s = 0.0
         self._last_screw = np.zeros(6)
@@ -420,49 +419,20 @@ class PyBulletWorld:
                 self._render_region(cam, view, (x0, y0, x1 - x0, y1 - y0), img, depth)
                 rois.append((x0, y0, x1 - x0, y1 - y0))
         if self.scene is not None:
-            centres = self._scene_layers(cam, cam_from_cube, cube_from_cam, pts, draw, rois,
-                                         img, depth, centres, taus if s > 1 else None)
+            # the room where the rendered scene shows nothing, and the extra emitters (over the
+            # exposure, as the LEDs) composited with the LEDs
+            self.scene.paint_backdrop(img, depth, cam, cam_from_cube, rois, FAR_M * 0.999)
+            pe = self.scene.emitters_in_camera(cam_from_cube, cube_from_cam, draw)
+            if len(pe):
+                more = np.stack([move_points(pe, self._last_screw, tau) for tau in taus]) \
+                    if s > 1 else pe[None]
+                centres = np.concatenate([centres, more], axis=1)
         composite_leds(img, cam, centres, self.cube.led_radius_m, self.sensor, depth)
         if self.scene is not None:
-            vig = self._vignetting.get(parity)
-            if vig is None and self.scene.spec.vignetting > 0:
-                vig = self._vignetting[parity] = self.scene.vignetting_map(cam)
+            vig = self.scene.vignetting_map(cam)
             if vig is not None:
                 img *= vig
         return finish(img, self.sensor, self.noise if noise is None else noise)
-
-    def _scene_layers(self, cam, cam_from_cube, cube_from_cam, pts, draw, rois, img, depth,
-                      centres, taus):
-        """The room behind the rendered scene (in every region rendered, where the scene
-        shows nothing), and the extra emitters to composite with the LEDs: (S, M', 3)."""
-        sc = self.scene
-        for x0, y0, w, h in rois:
-            bd = sc.backdrop(cam, cam_from_cube, (x0, y0, w, h))
-            if bd is None:
-                break
-            sub = img[y0:y0 + h, x0:x0 + w]
-            empty = depth[y0:y0 + h, x0:x0 + w] >= FAR_M * 0.999
-            sub[empty] = bd[empty]
-        extra = sc.emitters_cube()
-        if not len(extra):
-            return centres
-        pe = extra @ cam_from_cube[:3, :3].T + cam_from_cube[:3, 3]
-        n_near = sc.spec.near_distractors
-        n_wall = sc.spec.distractors
-        keep = pe[:, 2] > 0.05
-        # near distractors show with their LED; the second cube's LEDs as the first's do
-        near_led = np.arange(n_near) % self.cube.n_leds
-        keep[n_wall:n_wall + n_near] &= draw[near_led] if n_near else True
-        if sc.second_cube_offset is not None:
-            cube2_from_cam = cube_from_cam.copy()
-            cube2_from_cam[:3, 3] -= sc.second_cube_offset
-            keep[n_wall + n_near:] &= self.cube.facing_cos(cube2_from_cam) > -0.05
-        pe = pe[keep]
-        if taus is not None:
-            more = np.stack([move_points(pe, self._last_screw, tau) for tau in taus])
-        else:
-            more = pe[None]
-        return np.concatenate([centres, more], axis=1)
 
 
 __all__ = ["PyBulletWorld", "projection_matrix", "view_matrix"]

@@ -111,6 +111,7 @@ class Scene:
         self.distractors_cube = np.array(pts).reshape(-1, 3)
         off = spec.second_target_offset_m
         self.second_cube_offset = None if off is None else np.asarray(off, dtype=float)
+        self._vignetting: dict[tuple, np.ndarray] = {}
 
     def emitters_cube(self) -> np.ndarray:
         """Every extra emitter in the cube frame (M, 3), m: distractors, then the second cube's
@@ -119,6 +120,38 @@ class Scene:
         if self.second_cube_offset is not None:
             pts.append(self.cube.points + self.second_cube_offset)
         return np.concatenate(pts).reshape(-1, 3)
+
+    def emitters_in_camera(self, cam_from_cube: np.ndarray, cube_from_cam: np.ndarray,
+                           drawn: np.ndarray) -> np.ndarray:
+        """The extra emitters drawn in a view, camera frame (M', 3), m: in front of the camera;
+        a near distractor only with its LED (``drawn`` (8,) bool: the LEDs drawn); the second
+        cube's LEDs as the first's are (their sides facing the camera)."""
+        extra = self.emitters_cube()
+        if not len(extra):
+            return extra
+        pe = extra @ cam_from_cube[:3, :3].T + cam_from_cube[:3, 3]
+        n_wall, n_near = self.spec.distractors, self.spec.near_distractors
+        keep = pe[:, 2] > 0.05
+        if n_near:
+            keep[n_wall:n_wall + n_near] &= drawn[np.arange(n_near) % self.cube.n_leds]
+        if self.second_cube_offset is not None:
+            cube2_from_cam = cube_from_cam.copy()
+            cube2_from_cam[:3, 3] -= self.second_cube_offset
+            keep[n_wall + n_near:] &= self.cube.facing_cos(cube2_from_cam) > -0.05
+        return pe[keep]
+
+    def paint_backdrop(self, image: np.ndarray, depth: np.ndarray, cam: CameraIntrinsics,
+                       cam_from_cube: np.ndarray, rois: list[tuple[int, int, int, int]],
+                       empty_depth_m: float) -> None:
+        """Paint the room into ``image`` (H, W) float32, in place, in each region of ``rois``
+        (x0, y0, w, h) where the rendered ``depth`` (H, W) m is ``empty_depth_m`` or more."""
+        if self.atlas is None:
+            return
+        for x0, y0, w, h in rois:
+            bd = self.backdrop(cam, cam_from_cube, (x0, y0, w, h))
+            sub = image[y0:y0 + h, x0:x0 + w]
+            empty = depth[y0:y0 + h, x0:x0 + w] >= empty_depth_m
+            sub[empty] = bd[empty]
 
     def backdrop(self, cam: CameraIntrinsics, cam_from_cube: np.ndarray,
                  roi: tuple[int, int, int, int]) -> np.ndarray | None:
@@ -157,16 +190,22 @@ class Scene:
         return cv2.remap(self.atlas, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
     def vignetting_map(self, cam: CameraIntrinsics) -> np.ndarray | None:
-        """(H, W) float32 gain ``1 - vignetting·(r/r_corner)²`` about the principal point;
-        None without vignetting."""
+        """(H, W) float32 gain ``1 - vignetting·(r/r_corner)²`` about the principal point
+        (computed once per camera); None without vignetting."""
         if self.spec.vignetting <= 0:
             return None
+        key = (cam.fx, cam.fy, cam.u0, cam.v0, cam.width, cam.height)
+        cached = self._vignetting.get(key)
+        if cached is not None:
+            return cached
         v, u = np.mgrid[0:cam.height, 0:cam.width].astype(np.float64)
         # a field's rows are twice as far apart as its columns' pixels (fy ≈ fx/2)
         r2 = ((u - cam.u0) / cam.fx) ** 2 + ((v - cam.v0) / cam.fy) ** 2
         corners = [((x - cam.u0) / cam.fx) ** 2 + ((y - cam.v0) / cam.fy) ** 2
                    for x in (0, cam.width - 1) for y in (0, cam.height - 1)]
-        return (1.0 - self.spec.vignetting * r2 / max(corners)).astype(np.float32)
+        gain = (1.0 - self.spec.vignetting * r2 / max(corners)).astype(np.float32)
+        self._vignetting[key] = gain
+        return gain
 
 
 __all__ = ["BACKDROPS", "Scene", "SceneSpec"]
