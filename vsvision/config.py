@@ -7,13 +7,15 @@ naming the file and the dotted key at fault.
 
 from __future__ import annotations
 
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .errors import ConfigError
 
 M = TypeVar("M", bound=BaseModel)
+#: Three floats (a point, a vector, roll-pitch-yaw), as config files write them.
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
 class Strict(BaseModel):

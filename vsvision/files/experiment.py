@@ -14,11 +14,11 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from ..config import Strict, validate
+from ..config import Strict, Vec3, validate
 from ..errors import ConfigError
 from ..io import read_toml
+from .scene import SceneSection
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
 
 
@@ -36,29 +36,6 @@ class WorldSection(Strict):
     def target_file(self) -> str:
         """The target file named (``target``, else ``cube``)."""
         return self.target if self.target is not None else self.cube
-
-
-class SceneSection(Strict):
-    """What surrounds the cube (see :mod:`vsvision.plant.scene`): ``backdrop`` (``none``: the
-    paper's black world; ``lab``, ``windows``, ``posters``: a textured room of half-side
-    ``room_half_m``, m), ``distractors`` (LED-like spots on the walls), ``near_distractors``
-    (spots on the cube's sides two LED radii from LEDs), ``second_target_offset_m`` (a second
-    cube, its centre in the cube frame, m), ``shading`` (lit sides, specular), ``vignetting``
-    (fractional loss at the corners), ``seed`` (textures and positions)."""
-
-    backdrop: Literal["none", "lab", "windows", "posters"] = "none"
-    room_half_m: float = Field(default=1.6, ge=0.8, le=20.0)
-    distractors: int = Field(default=0, ge=0, le=500)
-    near_distractors: int = Field(default=0, ge=0, le=32)
-    second_target_offset_m: Vec3 | None = None
-    shading: bool = False
-    vignetting: float = Field(default=0.0, ge=0.0, le=0.9)
-    seed: int = Field(default=0, ge=0)
-
-    @property
-    def active(self) -> bool:
-        """Whether anything is added to the black world."""
-        return self != SceneSection()
 
 
 class RobotSection(Strict):

@@ -28,12 +28,10 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field
 
-from ..config import Strict, validate
+from ..config import Strict, Vec3, validate
 from ..errors import ConfigError
 from ..io import read_toml
 from ..target import LedCube, PointTarget, cube_from_target, cube_target
-
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
 class CubeFile(Strict):
