@@ -87,7 +87,15 @@ def iter_dask(run_one: Callable, specs: list, address: str, timeout_s: float = 3
                 time.sleep(0.2)
             for f in done:
                 if f.status not in ("finished", "error"):     # cancelled, or lost with its
-                    raise ExecutorError(                      # worker: not coming back
+                    # worker or with the scheduler: a client that stops running within a
+                    # second has lost its scheduler (a failure path: the wait is bounded)
+                    t_end = time.monotonic() + 1.0
+                    while client.status == "running" and time.monotonic() < t_end:
+                        time.sleep(0.1)
+                    if client.status != "running":
+                        raise _lost(address, f"run '{f.key}' {f.status}, client "
+                                             f"{client.status}")
+                    raise ExecutorError(
                         f"--dask {address}: run '{f.key}' was {f.status} (its worker gone?); "
                         f"the finished rows are kept, a rerun resumes")
                 try:
