@@ -100,3 +100,5 @@ def test_unsupported_settings():
     # the batch path injects no faults: a faulty run must go the serial way
     with pytest.raises(ConfigError, match="faults"):
         check_supported(_setup(**{"faults.dropout": 0.2}))
+    with pytest.raises(ConfigError, match="distortion"):
+        check_supported(_setup(**{"camera.intrinsics": "camera_lens.toml"}))

@@ -11,6 +11,7 @@ from vsvision.app.calibrate import calibrate, load_truth, read_poses, simulate_v
 from vsvision.errors import InputError
 from vsvision.files.camera import default_camera, load_camera
 from vsvision.files.handeye import load_hand_eye
+from vsvision.resources import resource
 
 
 @pytest.fixture(scope="module")
@@ -89,3 +90,23 @@ def test_small_simulated_calibrations_work_or_say_why(tmp_path):
                         "--seed", "1", "--out", str(out4)], capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "6 or more views" in r.stderr and out4.exists()
+
+
+def test_a_distorting_lens_is_calibrated_with_distortion(tmp_path, cube):
+    """Views rendered through a barrel lens (k1 = -0.12, k2 = 0.06): calibrating with
+    ``distortion`` recovers k1 within 0.01 and the intrinsics to the usual bounds; without it
+    the views' poses disagree with the robot's, and the calibration says so."""
+    lens = load_camera(resource("calibration", "camera_lens.toml"))
+    folder = tmp_path / "views"
+    simulate_views(folder, 16, seed=5, camera=lens)
+    truth = load_truth(folder)
+    assert truth[0].distortion == lens.distortion
+    rep = calibrate([str(folder)], tmp_path / "cam.toml", folder / "poses.csv",
+                    default_camera(), cube, distortion=True, max_views=16, truth=truth)
+    c = load_camera(tmp_path / "cam.toml")
+    assert abs(c.distortion.k1 - lens.distortion.k1) < 0.01
+    assert abs(c.fx / truth[0].fx - 1) < 0.005 and abs(c.u0 - truth[0].u0) < 1.0
+    assert any("k1" in line for line in rep.lines())
+    with pytest.raises(InputError, match="disagree with the robot poses"):
+        calibrate([str(folder)], tmp_path / "p.toml", folder / "poses.csv",
+                  default_camera(), cube, distortion=False, max_views=16)

@@ -53,7 +53,8 @@ def test_field_geometry_matches_frame_rows(x, y, z):
 def test_camera_file_round_trip(tmp_path, cam):
     path = tmp_path / "c.toml"
     save_camera(cam, path, distortion={"k1": 0.01}, provenance={"source": "test"})
-    assert load_camera(path) == cam
+    back = load_camera(path)
+    assert back.pinhole() == cam and back.distortion.k1 == 0.01
 
 
 def test_coarse_calibration_offsets(cam):
@@ -95,3 +96,68 @@ def test_intrinsics_validate():
         CameraIntrinsics(math.inf, 1, 0, 0, 10, 10)
     with pytest.raises(ConfigError):
         CameraIntrinsics(1, 1, 0, 0, 10.5, 10)
+
+
+# ---- lens distortion ---------------------------------------------------------------------
+from vsvision.camera import LensDistortion  # noqa: E402
+
+LENS = LensDistortion(-0.12, 0.06, 0.0015, -0.001)
+
+
+def test_distortion_follows_opencv_projectpoints(cam):
+    """distort_pixels ∘ project is OpenCV's projectPoints with the same coefficients."""
+    import cv2
+
+    c = CameraIntrinsics(cam.fx, cam.fy, cam.u0, cam.v0, cam.width, cam.height, LENS)
+    pts = np.random.default_rng(0).uniform([-0.3, -0.15, 0.6], [0.3, 0.15, 1.0], (50, 3))
+    ref, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), c.K, c.dist_coeffs)
+    assert c.project_image(pts) == pytest.approx(ref.reshape(-1, 2), abs=1e-9)
+    assert c.project(pts) == pytest.approx(cam.project(pts), abs=1e-12)   # still eq. 7
+
+
+@given(st.floats(-0.5, 511.5), st.floats(-0.5, 255.5), st.floats(-0.3, 0.05),
+       st.floats(-0.05, 0.1), st.floats(-0.003, 0.003), st.floats(-0.003, 0.003))
+def test_undistort_inverts_distort_over_the_image(u, v, k1, k2, p1, p2):
+    c = CameraIntrinsics(495.0, 330.0, 256.0, 128.0, 512, 256, LensDistortion(k1, k2, p1, p2))
+    uv = np.array([[u, v]])
+    assert c.distort_pixels(c.undistort_pixels(uv)) == pytest.approx(uv, abs=1e-7)
+
+
+def test_a_lens_without_distortion_is_the_pinhole_camera(cam):
+    c = CameraIntrinsics(cam.fx, cam.fy, cam.u0, cam.v0, cam.width, cam.height,
+                         LensDistortion())
+    assert c.distortion is None and c == cam and c.dist_coeffs is None
+    uv = np.array([[3.0, 4.0]])
+    assert np.array_equal(c.undistort_pixels(uv), uv)
+
+
+def test_fields_and_frame_share_the_lens(cam):
+    """The coefficients act on normalised coordinates: a point's distortion is the same
+    whether seen in the frame or in a field."""
+    c = CameraIntrinsics(cam.fx, cam.fy, cam.u0, cam.v0, cam.width, cam.height, LENS)
+    frame, odd = c.frame_from_field("even"), c.other_field("even")
+    assert frame.distortion == odd.distortion == LENS
+    pts = np.array([[0.2, 0.1, 0.7], [-0.25, -0.1, 0.8]])
+    for k in (c, frame, odd):
+        assert k.pixels_to_normalized(k.project_image(pts)) == pytest.approx(
+            LENS.distort(project_normalized(pts)), abs=1e-12)
+
+
+def test_distortion_folding_inside_the_image_is_refused(cam):
+    with pytest.raises(ConfigError, match="folds back inside the image"):
+        CameraIntrinsics(cam.fx, cam.fy, cam.u0, cam.v0, cam.width, cam.height,
+                         LensDistortion(-1.5))
+    with pytest.raises(ConfigError, match="distortion 'k2'"):
+        LensDistortion(0.0, float("nan"))
+
+
+def test_camera_file_distortion_is_loaded_and_saved(tmp_path):
+    c = load_camera(resource("calibration", "camera_lens.toml"))
+    assert c.distortion == LensDistortion(-0.12, 0.06)
+    save_camera(c, tmp_path / "c.toml")
+    assert load_camera(tmp_path / "c.toml") == c
+    (tmp_path / "bad.toml").write_text(
+        "fx = 495.0\nfy = 330.0\nu0 = 256.0\nv0 = 128.0\nwidth = 512\nheight = 256\n"
+        "[distortion]\nk1 = -2.0\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml.*folds back"):
+        load_camera(tmp_path / "bad.toml")

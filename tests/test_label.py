@@ -66,3 +66,24 @@ def test_expected_and_reset(cube, cam):
     assert lab.cam_from_cube[2, 3] == pytest.approx(0.675 + 0.125, abs=1e-3)
     lab.reset()
     assert not lab.has_prior
+
+
+def test_pose_from_distorted_pixels_with_the_lens_model(cube, cam):
+    """Measured pixels carry the lens' distortion: the pose fitted with the camera's lens model
+    is the true one; ignoring the lens, it is off."""
+    from dataclasses import replace
+
+    from vsvision.camera import LensDistortion
+    from vsvision.geometry import se3_exp
+    from vsvision.vision.label import solve_pose
+
+    lens = replace(cam, distortion=LensDistortion(-0.12, 0.06))
+    cam_from_cube = invert_pose(cube.nominal_view("front", 0.6, 0.4)) @ \
+        se3_exp(np.array([0.1, 0.05, 0.0, 0.0, 0.1, 0.0]), 1.0)
+    uv, vis = cube.image(cam_from_cube, lens)
+    ids = np.flatnonzero(vis)
+    uv_img = lens.distort_pixels(uv[ids])
+    pose = solve_pose(ids, uv_img, cube, lens, refine=True)
+    assert pose == pytest.approx(cam_from_cube, abs=1e-6)
+    naive = solve_pose(ids, uv_img, cube, cam, refine=True)
+    assert np.abs(naive[:3, 3] - cam_from_cube[:3, 3]).max() > 1e-3

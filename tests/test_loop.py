@@ -42,6 +42,22 @@ def test_noise_free_perfect_calibration_tracks_at_the_noise_floor():
     assert noisy["image_rms_px"] == pytest.approx(0.05 * np.sqrt(2), rel=0.15)
 
 
+@pytest.mark.parametrize("renderer", ["analytic", "pybullet"])
+def test_a_distorting_lens_is_undone_by_a_controller_that_models_it(renderer):
+    """A barrel lens on the camera: a controller whose camera file models it undistorts the
+    measured points and tracks as well as through a pinhole lens (orientation error within
+    0.1°, position within 1 mm of it); one that ignores it is off by about 1°."""
+    lens = {"camera.intrinsics": "camera_lens.toml"}
+    _, pin = run("helix", renderer, **PERFECT)
+    _, fixed = run("helix", renderer, **lens, **{"controller.intrinsics": "camera_lens.toml"})
+    _, naive = run("helix", renderer, **lens, **PERFECT)
+    assert pin["status"] == fixed["status"] == naive["status"] == "completed"
+    o = [m["orientation_error_deg"]["rms"] for m in (pin, fixed, naive)]
+    p = [m["position_error_mm"]["rms"] for m in (pin, fixed, naive)]
+    assert abs(o[1] - o[0]) < 0.1 and abs(p[1] - p[0]) < 1.0
+    assert o[2] > 0.5 and o[2] > 10 * abs(o[1] - o[0]) and p[2] > p[0] + 3.0
+
+
 def test_rendered_helix_with_perfect_calibration_sits_at_the_vision_noise_floor():
     log, m = run("helix", "pybullet", **PERFECT, **ALIGNED)
     # the centroid noise of the rendered pipeline is ~0.01 px per coordinate (README)

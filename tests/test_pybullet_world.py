@@ -191,3 +191,35 @@ def test_full_render_split_with_the_helper_process_is_pixel_identical(setup):
     finally:
         a.close()
         b.close()
+
+
+@pytest.fixture(scope="module")
+def lens_setup():
+    cfg, path = load_experiment("helix", {"sensor.read_noise": 0.0,
+                                          "camera.intrinsics": "camera_lens.toml"})
+    return build_setup(cfg, path)
+
+
+def test_lens_distortion_is_rendered_where_the_truth_says(lens_setup):
+    """A barrel lens (k1 < 0): the LEDs are found where the distorted projection puts them
+    (mean bias <= 0.02 px, RMS <= 0.05 px), up to several px away from the pinhole image; the
+    fast mode sees the same pixels around the LEDs as a full render."""
+    world = lens_setup.make_world(np.random.default_rng(0))
+    try:
+        cam = world.field_cams["even"]
+        assert cam.distortion is not None and world.render_cams["even"].width > cam.width
+        poses = list(poses_around_start(lens_setup, np.random.default_rng(1), 25))
+        e = rendered_errors(world, poses)
+        assert len(e) > 60
+        assert np.abs(e.mean(axis=0)).max() <= 0.02
+        assert np.sqrt((e**2).sum(axis=1).mean()) <= 0.05
+        shift = []
+        for pose in poses:
+            uv, vis = world.led_truth("even", pose)
+            pin = world.cube.image(invert_pose(pose) @ world.world_from_cube, cam.pinhole())[0]
+            shift += np.linalg.norm(uv - pin, axis=1)[vis].tolist()
+        assert max(shift) > 2.0                     # the lens moves them measurably
+        ef = rendered_errors(world, poses, fast=True)
+        assert ef == pytest.approx(e, abs=1e-9)
+    finally:
+        world.close()

@@ -41,8 +41,10 @@ def test_a_cluttered_scene_renders_a_room_distractors_and_keeps_the_leds():
         w.close()
 
 
-def test_fast_mode_sees_the_full_render_around_the_leds():
-    _, fast = _world({**CLUTTER, "sensor.fast": True})
+@pytest.mark.parametrize("lens", [{}, {"camera.intrinsics": "camera_lens.toml"}])
+def test_fast_mode_sees_the_full_render_around_the_leds(lens):
+    """Also through a distorting lens (rendered on a wider canvas, resampled)."""
+    _, fast = _world({**CLUTTER, "sensor.fast": True, **lens})
     try:
         a = fast.render_field("even").astype(float)
         b = fast.render_field("even", full=True).astype(float)

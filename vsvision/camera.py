@@ -3,6 +3,12 @@
 Conventions (README): camera frame x right, y down, z forward; pixel u right, v down; pixel
 centres at integer coordinates. ``u = u0 + fx·x/z``, ``v = v0 + fy·y/z``.
 
+A lens may add distortion (:class:`LensDistortion`, OpenCV's model on normalised coordinates:
+radial ``k1, k2, k3``, tangential ``p1, p2``). :meth:`CameraIntrinsics.project` stays the
+pinhole model of eq. 7 (the features the control law uses); the pixels an image shows are
+``distort_pixels`` of those, and measured pixels go back by ``undistort_pixels``. The
+coefficients act on normalised coordinates, so both fields and the frame share them.
+
 An interlaced frame of height 2H has two fields of height H. The even field holds frame rows
 0, 2, …: ``fy_field = fy_frame/2``, ``v0_even = v0_frame/2``; the odd field holds rows 1, 3, …:
 ``v0_odd = (v0_frame - 1)/2 = v0_even - 1/2``.
@@ -20,6 +26,78 @@ from .errors import ConfigError
 
 Parity = Literal["even", "odd"]
 
+#: Newton iterations of :meth:`LensDistortion.undistort` (converged to 1e-12 well before).
+UNDISTORT_ITERATIONS = 12
+
+
+@dataclass(frozen=True)
+class LensDistortion:
+    """Lens distortion in OpenCV's model (dimensionless coefficients on normalised
+    coordinates ``x = X/Z, y = Y/Z``)::
+
+        r² = x² + y²,  g = 1 + k1·r² + k2·r⁴ + k3·r⁶
+        x_d = x·g + 2·p1·x·y + p2·(r² + 2x²),  y_d = y·g + p1·(r² + 2y²) + 2·p2·x·y
+
+    The model is inverted (:meth:`undistort`) where it is monotone, i.e. inside the radius
+    where a barrel distortion folds back; a lens used within its field of view always is.
+    """
+
+    k1: float = 0.0
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+    k3: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "p1", "p2", "k3"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
+                raise ConfigError(f"distortion '{name}' must be a finite number, got {val!r}")
+            object.__setattr__(self, name, float(val))
+
+    @property
+    def coeffs(self) -> np.ndarray:
+        """OpenCV's ``distCoeffs`` (k1, k2, p1, p2, k3), (5,)."""
+        return np.array([self.k1, self.k2, self.p1, self.p2, self.k3])
+
+    @property
+    def is_zero(self) -> bool:
+        """All coefficients zero: the pinhole model."""
+        return not any((self.k1, self.k2, self.p1, self.p2, self.k3))
+
+    def distort(self, xy: np.ndarray) -> np.ndarray:
+        """Normalised pinhole coordinates ``(..., 2)`` → distorted ``(..., 2)``."""
+        xy = np.asarray(xy, dtype=float)
+        x, y = xy[..., 0], xy[..., 1]
+        r2 = x * x + y * y
+        g = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3))
+        xd = x * g + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x)
+        yd = y * g + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y
+        return np.stack([xd, yd], axis=-1)
+
+    def undistort(self, xy_d: np.ndarray) -> np.ndarray:
+        """Distorted normalised coordinates ``(..., 2)`` → pinhole ``(..., 2)`` (Newton's
+        method on :meth:`distort`, from the distorted point; NaN stays NaN)."""
+        xy_d = np.asarray(xy_d, dtype=float)
+        xd, yd = xy_d[..., 0], xy_d[..., 1]
+        x, y = xd.copy(), yd.copy()
+        k1, k2, k3, p1, p2 = self.k1, self.k2, self.k3, self.p1, self.p2
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            for _ in range(UNDISTORT_ITERATIONS):
+                r2 = x * x + y * y
+                g = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                dg = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)           # dg/d(r²)
+                fx = x * g + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+                fy = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+                a = g + 2.0 * x * x * dg + 2.0 * p1 * y + 6.0 * p2 * x
+                b = 2.0 * x * y * dg + 2.0 * p1 * x + 2.0 * p2 * y
+                c = 2.0 * x * y * dg + 2.0 * p1 * x + 2.0 * p2 * y
+                d = g + 2.0 * y * y * dg + 6.0 * p1 * y + 2.0 * p2 * x
+                det = a * d - b * c
+                x = x - (d * fx - b * fy) / det
+                y = y - (a * fy - c * fx) / det
+        return np.stack([x, y], axis=-1)
+
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
@@ -33,6 +111,8 @@ class CameraIntrinsics:
         Principal point in px (pixel centres at integer coordinates).
     width, height : int
         Image size in px.
+    distortion : LensDistortion or None
+        The lens' distortion (``None``: a pinhole camera; all-zero coefficients become None).
     """
 
     fx: float
@@ -41,6 +121,7 @@ class CameraIntrinsics:
     v0: float
     width: int
     height: int
+    distortion: LensDistortion | None = None
 
     def __post_init__(self) -> None:
         for name in ("fx", "fy", "u0", "v0"):
@@ -56,12 +137,36 @@ class CameraIntrinsics:
             if isinstance(val, bool) or not isinstance(val, int) or not 0 < val <= 100_000:
                 raise ConfigError(f"camera '{name}' must be a whole number of px in 1..100000, "
                                   f"got {val!r}")
+        if self.distortion is not None:
+            if not isinstance(self.distortion, LensDistortion):
+                raise ConfigError(f"camera 'distortion' must be a LensDistortion, got "
+                                  f"{self.distortion!r}")
+            if self.distortion.is_zero:
+                object.__setattr__(self, "distortion", None)
+            else:
+                self._check_monotone()
         # arrays used on every projection (not fields: replace() recomputes them)
         for name, val in (("_f", (self.fx, self.fy)), ("_c", (self.u0, self.v0)),
                           ("_hi", (self.width - 0.5, self.height - 0.5))):
             arr = np.array(val)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+
+    def _check_monotone(self) -> None:
+        """The radial model must not fold back before the image's corners (it would have no
+        inverse there): ``d(r·g)/dr > 0`` up to the pinhole radius the corners show."""
+        d = self.distortion
+        corner = max(math.hypot((x - self.u0) / self.fx, (y - self.v0) / self.fy)
+                     for x in (-0.5, self.width - 0.5) for y in (-0.5, self.height - 0.5))
+        r = np.linspace(0.0, 3.0 * corner + 1e-9, 3001)
+        r2 = r * r
+        rho = r * (1.0 + r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3)))
+        slope = np.diff(rho)
+        fold = np.flatnonzero(slope <= 0)
+        if len(fold) and rho[fold[0]] < 1.02 * corner:
+            raise ConfigError(f"camera distortion (k1={d.k1:g}, k2={d.k2:g}, k3={d.k3:g}) folds "
+                              f"back inside the image (at normalised radius {r[fold[0]]:.3f} "
+                              f"< the corners' {corner:.3f}): not a lens' model")
 
     @property
     def K(self) -> np.ndarray:
@@ -95,6 +200,37 @@ class CameraIntrinsics:
             if (z > 0).all():
                 return p[:, :2] / z * self._f + self._c
         return self.normalized_to_pixels(project_normalized(points_cam))
+
+    @property
+    def dist_coeffs(self) -> np.ndarray | None:
+        """OpenCV's ``distCoeffs`` (5,), or None for a pinhole camera."""
+        return None if self.distortion is None else self.distortion.coeffs
+
+    def pinhole(self) -> CameraIntrinsics:
+        """The same intrinsics without the lens' distortion."""
+        return self if self.distortion is None else replace(self, distortion=None)
+
+    def distort_pixels(self, uv: np.ndarray) -> np.ndarray:
+        """Pinhole pixels ``(..., 2)`` (eq. 7) → the pixels the image shows ``(..., 2)``
+        (a copy when there is no distortion)."""
+        if self.distortion is None:
+            return np.array(uv, dtype=float)
+        return self.normalized_to_pixels(
+            self.distortion.distort(self.pixels_to_normalized(uv)))
+
+    def undistort_pixels(self, uv: np.ndarray) -> np.ndarray:
+        """Image pixels ``(..., 2)`` → pinhole pixels ``(..., 2)`` (the inverse of
+        :meth:`distort_pixels`; a copy when there is no distortion)."""
+        if self.distortion is None:
+            return np.array(uv, dtype=float)
+        return self.normalized_to_pixels(
+            self.distortion.undistort(self.pixels_to_normalized(uv)))
+
+    def project_image(self, points_cam: np.ndarray) -> np.ndarray:
+        """Camera-frame points ``(..., 3)`` m → the pixels the image shows them at ``(..., 2)``
+        (eq. 7 then the lens' distortion)."""
+        uv = self.project(points_cam)
+        return uv if self.distortion is None else self.distort_pixels(uv)
 
     @property
     def principal_point(self) -> np.ndarray:
@@ -162,8 +298,12 @@ class CameraIntrinsics:
                        u0=self.u0 + du0_px, v0=self.v0 + dv0_px)
 
     def to_dict(self) -> dict:
-        """Mapping with the camera-file keys ``fx, fy, u0, v0, width, height``."""
-        return asdict(self)
+        """Mapping with the camera-file keys ``fx, fy, u0, v0, width, height`` (and
+        ``distortion``, a mapping of its coefficients, when there is one)."""
+        out = {k: getattr(self, k) for k in ("fx", "fy", "u0", "v0", "width", "height")}
+        if self.distortion is not None:
+            out["distortion"] = asdict(self.distortion)
+        return out
 
 
 def project_normalized(points_cam: np.ndarray) -> np.ndarray:

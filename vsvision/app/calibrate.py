@@ -19,7 +19,7 @@ import numpy as np
 from ..calib.handeye import estimate_hand_eye, hand_eye_error, hand_eye_residual
 from ..calib.intrinsics import IntrinsicsResult, View, calibrate_intrinsics, usable_view
 from ..calib.perturb import perturbed_camera
-from ..camera import CameraIntrinsics
+from ..camera import CameraIntrinsics, LensDistortion
 from ..errors import ConfigError, InputError
 from ..files.camera import load_camera, save_camera
 from ..files.handeye import load_hand_eye, save_hand_eye
@@ -46,11 +46,18 @@ class CalibrationReport:
         out = [f"{len(r.frames)} views, reprojection RMS {r.rms_px:.4f} px",
                f"fx {c.fx:.3f} ± {r.std['fx']:.3f}  fy {c.fy:.3f} ± {r.std['fy']:.3f}  "
                f"u0 {c.u0:.3f} ± {r.std['u0']:.3f}  v0 {c.v0:.3f} ± {r.std['v0']:.3f} px"]
+        if "k1" in r.std:
+            out.append(f"k1 {r.distortion['k1']:.4f} ± {r.std['k1']:.4f}  "
+                       f"k2 {r.distortion['k2']:.4f} ± {r.std['k2']:.4f}")
         if self.truth_camera is not None:
             t = self.truth_camera
-            out.append(f"vs truth: fx {100 * (c.fx / t.fx - 1):+.3f} %  fy "
-                       f"{100 * (c.fy / t.fy - 1):+.3f} %  u0 {c.u0 - t.u0:+.3f} px  v0 "
-                       f"{c.v0 - t.v0:+.3f} px")
+            line = (f"vs truth: fx {100 * (c.fx / t.fx - 1):+.3f} %  fy "
+                    f"{100 * (c.fy / t.fy - 1):+.3f} %  u0 {c.u0 - t.u0:+.3f} px  v0 "
+                    f"{c.v0 - t.v0:+.3f} px")
+            if c.distortion is not None or t.distortion is not None:
+                ec, et = (x.distortion or LensDistortion() for x in (c, t))
+                line += f"  k1 {ec.k1 - et.k1:+.4f}  k2 {ec.k2 - et.k2:+.4f}"
+            out.append(line)
         if self.effector_from_cam is not None:
             t = self.effector_from_cam[:3, 3] * 1e3
             out.append(f"hand-eye translation [{t[0]:.2f}, {t[1]:.2f}, {t[2]:.2f}] mm")
@@ -221,13 +228,15 @@ def simulated_orbit(cube: LedCube, n: int) -> np.ndarray:
 
 
 def simulate_views(out_dir: str | os.PathLike, n_views: int, seed: int = 0,
-                   experiment: str = "helix", frames_per_view: int = 8
+                   experiment: str = "helix", frames_per_view: int = 8,
+                   camera: CameraIntrinsics | None = None
                    ) -> tuple[CameraIntrinsics, np.ndarray, int]:
     """Render a smooth tour of ``n_views · frames_per_view`` (at least :data:`MIN_TOUR_FIELDS`)
     even fields with a camera whose
     intrinsics are drawn from ``seed`` (fx, fy with sd 2 %, u0, v0 with sd 4 px around
-    ``calibration/camera.toml``), writing ``fNNNNNN_even.png``, ``poses.csv``, and the truth
-    (``truth_camera.toml``, ``truth_hand_eye.toml``).
+    ``camera``, default ``calibration/camera.toml``; its lens' distortion rendered as it is),
+    writing ``fNNNNNN_even.png``, ``poses.csv``, and the truth (``truth_camera.toml``,
+    ``truth_hand_eye.toml``).
 
     Returns
     -------
@@ -243,7 +252,7 @@ def simulate_views(out_dir: str | os.PathLike, n_views: int, seed: int = 0,
                                              "world.cube_position_m": [-0.1, 0.6, 1.0]})
     setup = build_setup(cfg, path)
     rng = np.random.default_rng(seed)
-    true_cam, _ = perturbed_camera(setup.camera, rng, 0.02, 4.0)
+    true_cam, _ = perturbed_camera(setup.camera if camera is None else camera, rng, 0.02, 4.0)
     setup = replace(setup, camera=true_cam)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from ..camera import CameraIntrinsics
-from ..errors import InputError
+from ..camera import CameraIntrinsics, LensDistortion
+from ..errors import ConfigError, InputError
 from ..geometry import make_pose
 from ..target import FACES, LedCube
 
@@ -161,12 +161,16 @@ def calibrate_intrinsics(views: list[View], cube: LedCube, size: tuple[int, int]
     if not (np.isfinite(k).all() and k[0, 0] > 0 and k[1, 1] > 0):
         raise InputError(f"{source}: calibration diverged (fx = {k[0, 0]:.4g}, "
                          f"fy = {k[1, 1]:.4g})")
-    cam = CameraIntrinsics(float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]),
-                           int(size[0]), int(size[1]))
-    s = np.asarray(std_in).ravel()
-    std = {"fx": float(s[0]), "fy": float(s[1]), "u0": float(s[2]), "v0": float(s[3])}
     d = np.asarray(d).ravel()
     dist = {"k1": float(d[0]), "k2": float(d[1]), "p1": 0.0, "p2": 0.0, "k3": 0.0}
+    try:
+        cam = CameraIntrinsics(float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]),
+                               int(size[0]), int(size[1]),
+                               LensDistortion(**dist) if distortion else None)
+    except ConfigError as exc:
+        raise InputError(f"{source}: the calibration is not a camera: {exc}") from None
+    s = np.asarray(std_in).ravel()
+    std = {"fx": float(s[0]), "fy": float(s[1]), "u0": float(s[2]), "v0": float(s[3])}
     if distortion:
         std |= {"k1": float(s[4]), "k2": float(s[5])}
     poses = np.stack([make_pose(cv2.Rodrigues(r)[0], np.asarray(t).ravel())

@@ -199,7 +199,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         if inputs or poses:
             raise ConfigError("--simulate renders its own views: give no IMAGES or --poses")
         folder = Path(args.out).with_name(Path(args.out).stem + "_views")
-        simulate_views(folder, args.simulate, args.seed)
+        simulate_views(folder, args.simulate, args.seed,
+                       camera=None if args.camera is None else _camera(args.camera))
         inputs, poses = [str(folder)], str(folder / "poses.csv")
         max_views = args.views or args.simulate
     else:

@@ -156,8 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=_seed, default=0)
     c.add_argument("--views", type=int, help="use at most N views, spread over the sequence")
     c.add_argument("--distortion", action="store_true", help="also estimate k1, k2")
-    c.add_argument("--camera", help="initial guess / camera to perturb (default: "
-                                    "calibration/camera.toml)")
+    c.add_argument("--camera", help="initial guess / camera to perturb / with --simulate, "
+                                    "the nominal simulated camera, its [distortion] rendered "
+                                    "(default: calibration/camera.toml)")
     c.add_argument("--target", "--cube", dest="cube", metavar="FILE",
                    help="the LED cube's target file (default: sim/cube.toml)")
     c.add_argument("--field", default="even", choices=["even", "odd"])

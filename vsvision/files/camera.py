@@ -1,7 +1,8 @@
 """Camera files (``calibration/camera.toml``): one field's intrinsics, TOML.
 
 Top level ``fx, fy, u0, v0`` (px) and ``width, height`` (px); optional ``[distortion]``
-(``k1, k2, p1, p2, k3``, validated, not applied by the pinhole model) and ``[provenance]``.
+(``k1, k2, p1, p2, k3``, dimensionless, OpenCV's model on normalised coordinates: the simulator
+renders it, the pipeline and the loop undo it on measured points) and ``[provenance]``.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from pathlib import Path
 
 from pydantic import Field
 
-from ..camera import CameraIntrinsics
+from ..camera import CameraIntrinsics, LensDistortion
 from ..config import Strict, validate
 from ..errors import ConfigError
 from ..io import read_toml, write_toml_atomic
@@ -47,14 +48,16 @@ def load_camera(path: str | Path) -> CameraIntrinsics:
     path = Path(path)
     doc = validate(CameraFile, read_toml(path), str(path))
     try:
-        return CameraIntrinsics(doc.fx, doc.fy, doc.u0, doc.v0, doc.width, doc.height)
+        lens = None if doc.distortion is None else LensDistortion(**doc.distortion.model_dump())
+        return CameraIntrinsics(doc.fx, doc.fy, doc.u0, doc.v0, doc.width, doc.height, lens)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
 
 
 def save_camera(cam: CameraIntrinsics, path: str | Path, *, distortion: dict | None = None,
                 provenance: dict | None = None) -> None:
-    """Write ``cam`` as a camera TOML file (atomically)."""
+    """Write ``cam`` as a camera TOML file (atomically); ``distortion`` (coefficients by
+    name) replaces the camera's own."""
     data: dict = cam.to_dict()
     if distortion:
         data["distortion"] = {k: float(v) for k, v in distortion.items()}

@@ -6,7 +6,8 @@ each linear component of the camera's velocity in the world frame (the prismatic
 ``max_linear_m_s``, each angular component at most ``max_angular_rad_s``, the screw scaled
 uniformly. A measurement is the exact projection (eq. 7) of the LEDs in view (on a side facing
 the camera, inside the image by ``margin_px``) plus independent Gaussian noise of standard
-deviation ``noise_px = (σu, σv)`` per coordinate, drawn from the seeded generator.
+deviation ``noise_px = (σu, σv)`` per coordinate, drawn from the seeded generator; with a
+camera file's ``[distortion]``, the projection is distorted as the lens shows it.
 """
 
 from __future__ import annotations
@@ -117,8 +118,14 @@ class AnalyticPlant:
         noise is scaled, and a reflection within ``gate_px`` of an LED's image replaces it.
         """
         cam = self.field_cams[parity]
-        uv, vis = self.cube.image(self._cam_from_cube, cam, self.margin_px,
-                                  cube_from_cam=self._cube_from_cam)
+        if cam.distortion is None:
+            uv, vis = self.cube.image(self._cam_from_cube, cam, self.margin_px,
+                                      cube_from_cam=self._cube_from_cam)
+        else:                                   # where the lens shows them
+            uv, vis = self.cube.image(self._cam_from_cube, cam, -1e6,
+                                      cube_from_cam=self._cube_from_cam)
+            uv = cam.distort_pixels(uv)
+            vis = vis & cam.in_image(uv, self.margin_px)
         noise = self._noise()
         if faults is not None:
             noise = noise * faults.noise_factor

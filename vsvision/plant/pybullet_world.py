@@ -25,6 +25,7 @@ from . import StepReport
 from . import _kernels as _k
 from ._pybullet import connect_direct, pb
 from .kinematics import Chain, gantry_ik
+from .lens import CANVAS_PAD_PX, LensWarp
 from .render_helper import render_region
 from .sensor import NoiseSource, SensorModel, composite_leds, finish
 
@@ -114,6 +115,11 @@ class PyBulletWorld:
         self.cube, self.world_from_cube = cube, np.asarray(world_from_cube, dtype=float)
         self.cube_from_world = invert_pose(self.world_from_cube)
         self.field_cams = {"even": field_cam, "odd": field_cam.other_field("even")}
+        # with a lens' distortion, each field is rendered on a wider pinhole canvas, resampled
+        self.lenses = {p: LensWarp(c) if c.distortion is not None else None
+                       for p, c in self.field_cams.items()}
+        self.render_cams = {p: c if self.lenses[p] is None else self.lenses[p].canvas
+                            for p, c in self.field_cams.items()}
         self.sensor, self.rng, self.fast = sensor, rng, fast
         self.substep_s = float(substep_s)
         self.effector_from_cam = np.asarray(effector_from_cam, dtype=float)
@@ -272,11 +278,16 @@ class PyBulletWorld:
     # ---- camera ---------------------------------------------------------------------------
     def led_truth(self, parity: str = "even",
                   world_from_cam: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Analytic LED projections (8, 2) px in the field's grid and visibility (8,) bool."""
+        """Analytic LED images (8, 2) px in the field's grid (with the lens' distortion) and
+        visibility (8,) bool."""
         cam = self.field_cams[parity]
         pose = self.world_from_cam if world_from_cam is None else world_from_cam
         cam_from_cube = invert_pose(pose) @ self.world_from_cube
-        return self.cube.image(cam_from_cube, cam)
+        if cam.distortion is None:
+            return self.cube.image(cam_from_cube, cam)
+        uv, vis = self.cube.image(cam_from_cube, self.render_cams[parity])
+        uv = cam.distort_pixels(uv - self.lenses[parity].offset)
+        return uv, vis & cam.in_image(uv)
 
     def _render_region(self, cam: CameraIntrinsics, view: list, roi: tuple[int, int, int, int],
                        grey: np.ndarray, depth: np.ndarray) -> None:
@@ -317,8 +328,8 @@ class PyBulletWorld:
             from .render_helper import RegionHelper
 
             try:
-                h, w = self.field_cams["even"].shape
-                self._helper = RegionHelper(self.cid, h * w)
+                size = max(c.width * c.height for c in self.render_cams.values())
+                self._helper = RegionHelper(self.cid, size)
             except Exception:       # no fork, no shared memory, or a daemonic process
                 self.parallel = False
         return self._helper
@@ -365,7 +376,8 @@ class PyBulletWorld:
         -------
         (H, W) uint8 (or uint16) image in the field's grid.
         """
-        cam = self.field_cams[parity]
+        lens = self.lenses[parity]
+        cam = self.render_cams[parity]             # pinhole; the lens resamples it at the end
         pose = self.world_from_cam if world_from_cam is None else world_from_cam
         cube_from_cam = self.cube_from_world @ pose
         cam_from_cube = invert_pose(cube_from_cam)
@@ -405,6 +417,11 @@ class PyBulletWorld:
                 # a real scene: the pipeline measures each LED in a window of its own around
                 # a prediction; rendered with margin, so that it sees what a full render shows
                 hu, hv = hu + SCENE_ROI_EXTRA_PX[0], hv + SCENE_ROI_EXTRA_PX[1]
+            if lens is not None:
+                # a field window spans up to lens.scale canvas pixels per pixel, and the
+                # resampling reads one pixel beyond
+                hu = int(np.ceil(hu * lens.scale)) + CANVAS_PAD_PX
+                hv = int(np.ceil(hv * lens.scale)) + CANVAS_PAD_PX
             around = draw
             if self.scene is not None:
                 # also around the LEDs about to turn into view, which the pipeline predicts
@@ -428,6 +445,9 @@ class PyBulletWorld:
                     if s > 1 else pe[None]
                 centres = np.concatenate([centres, more], axis=1)
         composite_leds(img, cam, centres, self.cube.led_radius_m, self.sensor, depth)
+        if lens is not None:
+            img = lens.apply(img)
+            cam = self.field_cams[parity]
         if self.scene is not None:
             vig = self.scene.vignetting_map(cam)
             if vig is not None:

@@ -91,6 +91,10 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: Progress =
     parity = tm.field
     off = tm.field_offset_s if parity == "odd" else 0.0
     line = DelayLine(tm.latency_s)
+    # measured pixels are where the lens shows the LEDs: the features are their pinhole
+    # positions, as the controller's camera file models its lens (none: used as measured)
+    cam_ctrl = field_camera(setup.ctrl_camera or setup.camera, parity)
+    lens = cam_ctrl.undistort_pixels if cam_ctrl.distortion is not None else None
     plant.reset(setup.world_from_cam0)
     # Pre-roll: the camera rests at the start pose, fields exposed before t = 0 enter the line.
     times_pre = preroll_times(tm)
@@ -99,7 +103,7 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: Progress =
     for _ in range(100 * n_pre):              # fields lost to a fault are not delivered
         uv0 = plant.measure(parity)
         if uv0 is not None:
-            pre.append(uv0)
+            pre.append(uv0 if lens is None else lens(uv0))
         if len(pre) == n_pre:
             break
     if not pre:
@@ -136,6 +140,8 @@ def run_loop(setup: Setup, plant, plan: Plan | None = None, progress: Progress =
         # None: the field was lost; bitwise the same as the last: a frozen image (centroid
         # noise makes real repeats impossible) — neither is a new measurement
         if uv is not None:
+            if lens is not None:
+                uv = lens(uv)
             key = uv.tobytes()
             if key != last_uv[0]:
                 line.push(t, uv, plant.extra_delay_s)

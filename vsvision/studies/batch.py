@@ -90,6 +90,9 @@ def check_supported(setup: Setup) -> None:
         bad.append("[faults] (fault injection)")
     if c.stop_on_divergence:
         bad.append("controller.stop_on_divergence")
+    ctrl = setup.ctrl_camera if setup.ctrl_camera is not None else setup.camera
+    if setup.camera.distortion is not None or ctrl.distortion is not None:
+        bad.append("a camera file with [distortion]")
     if bad:
         raise ConfigError(f"{setup.path}: the batch path does not support {bad[0]}")
 

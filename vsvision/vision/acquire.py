@@ -330,13 +330,14 @@ def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
     tol = max(p.fit_tol_px, 0.02 * float(np.ptp(uv, axis=0).max()))
     obj = np.ascontiguousarray(target.points, dtype=np.float64)
     try:
-        ok, rvec, tvec = cv2.solvePnP(obj, np.ascontiguousarray(uv, np.float64), cam.K, None,
+        ok, rvec, tvec = cv2.solvePnP(obj, np.ascontiguousarray(uv, np.float64), cam.K,
+                                      cam.dist_coeffs,
                                       flags=cv2.SOLVEPNP_SQPNP)
     except cv2.error:
         return None
     if not ok:
         return None
-    rep, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, None)
+    rep, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, cam.dist_coeffs)
     err = np.hypot(*(rep.reshape(-1, 2) - uv).T)
     if err.max() > tol:
         return None

@@ -159,21 +159,23 @@ def solve_pose_points(obj: np.ndarray, uv: np.ndarray, cam: CameraIntrinsics,
                       ) -> np.ndarray | None:
     """The pose ``cam_from_target`` (4, 4) of points ``obj`` (M, 3) m (target frame) seen at
     ``uv`` (M, 2) px, M >= 4, as :func:`solve_pose` fits it; ``None`` if the fit fails or puts
-    the target behind the camera."""
+    the target behind the camera. With a lens' distortion in ``cam``, ``uv`` are image pixels
+    (as measured)."""
     obj = np.ascontiguousarray(obj, dtype=np.float64)
     img = np.ascontiguousarray(uv, dtype=np.float64)
     if len(obj) < 4:
         return None
+    dist = cam.dist_coeffs                      # measured pixels carry the lens' distortion
     try:
         if guess is not None:
             rvec0, _ = cv2.Rodrigues(np.asarray(guess, dtype=np.float64)[:3, :3])
             tvec0 = np.asarray(guess, dtype=np.float64)[:3, 3].reshape(3, 1).copy()
-            ok, rvec, tvec = cv2.solvePnP(obj, img, cam.K, None, rvec0, tvec0, True,
+            ok, rvec, tvec = cv2.solvePnP(obj, img, cam.K, dist, rvec0, tvec0, True,
                                           flags=cv2.SOLVEPNP_ITERATIVE)
         else:
-            ok, rvec, tvec = cv2.solvePnP(obj, img, cam.K, None, flags=cv2.SOLVEPNP_SQPNP)
+            ok, rvec, tvec = cv2.solvePnP(obj, img, cam.K, dist, flags=cv2.SOLVEPNP_SQPNP)
         if ok and refine:
-            rvec, tvec = cv2.solvePnPRefineLM(obj, img, cam.K, None, rvec, tvec)
+            rvec, tvec = cv2.solvePnPRefineLM(obj, img, cam.K, dist, rvec, tvec)
     except cv2.error:
         return None
     if not ok:
@@ -321,7 +323,7 @@ class LedLabeller:
                 pose = self._solve_pose(ids[lab], uv[lab])
                 if pose is None:
                     continue
-                err = np.linalg.norm(self.cam.project(transform_points(
+                err = np.linalg.norm(self.cam.project_image(transform_points(
                     pose, self.cube.points[ids[lab]])) - uv[lab], axis=1).max()
                 # of the labellings that fit, the best-fitting one (a reflection may fit a
                 # wrong labelling within the tolerance, never as well as the LEDs themselves)
@@ -349,7 +351,7 @@ class LedLabeller:
         if pose is None:
             return None
         pts = transform_points(pose, self.cube.points)
-        proj = self.cam.project(pts)
+        proj = self.cam.project_image(pts)
         inside = self.cam.in_image(proj, 1.0) & (pts[:, 2] > 0)
         cos = self.cube.facing_cos(invert_pose(pose))
         self._expected_model = inside & (cos > self.min_facing_cos)

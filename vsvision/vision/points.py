@@ -317,7 +317,7 @@ class PointTracker:
         pose = solve_pose_points(self.target.points[k], uv[k], self.cam)
         if pose is None:
             return None
-        return self.cam.project(self.target.points_in_camera(pose))
+        return self.cam.project_image(self.target.points_in_camera(pose))
 
     def _predict_next(self) -> None:
         """Predictions for the next image: tracked points move on at their velocity; points
