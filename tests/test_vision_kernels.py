@@ -122,3 +122,78 @@ def test_kernel_quality_codes_are_the_pipelines():
 
     assert (k._OK, k._MERGED, k._BORDER, k._SATURATED, k._MISSING) == \
         (d.OK, d.MERGED, d.BORDER, d.SATURATED, d.MISSING)
+
+
+# ---- the LED kernel (an LED over a structured background) --------------------------------
+from vsvision.vision._kernels_led import led_centroids  # noqa: E402
+
+
+def _led_over(background: np.ndarray, centre, radii, peak=230.0, ss=8):
+    """An opaque elliptic LED (semi-axes ``radii`` px, level ``peak``) over ``background``
+    (H, W): each pixel's coverage by ``ss``² subsamples, as the simulator composites it."""
+    h, w = background.shape
+    off = (np.arange(ss) + 0.5) / ss - 0.5
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    cov = np.zeros((h, w))
+    for dy in off:
+        for dx in off:
+            q = ((xx + dx - centre[0]) / radii[0]) ** 2 + ((yy + dy - centre[1]) / radii[1]) ** 2
+            cov += q <= 1.0
+    cov /= ss * ss
+    return background + cov * (peak - background)
+
+
+GROWS = np.array([2.0, 1.2, 0.6])
+
+
+def _measure(img, centre, radii, start_off=(0.4, -0.3)):
+    org = np.array([[int(round(centre[0])) - 7, int(round(centre[1])) - 5]])
+    start = np.array([[centre[0] + start_off[0], centre[1] + start_off[1]]])
+    return led_centroids(img, org, 11, 15, start, np.array([radii]), 0.04, GROWS)[0]
+
+
+@given(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-0.6, 0.6), st.floats(0, 120),
+       st.floats(0, 200))
+def test_led_on_a_silhouette_over_a_straight_step(du, dv, angle, low, high):
+    """The LED half over the cube's side and half over what is behind (a straight step
+    through it, tilted up to 34° from the vertical, either side brighter, up to 30 levels below
+    the LED): within 0.025 px while the step is within 6° of the vertical, 0.05 px within 17°,
+    0.08 px beyond (measured: 0.022, 0.040, 0.058)."""
+    c = (20.0 + du, 12.0 + dv)
+    yy, xx = np.mgrid[0:25, 0:40].astype(float)
+    side = (xx - c[0]) * np.cos(angle) + (yy - c[1]) * np.sin(angle) > 0.3
+    img = _led_over(np.where(side, high, low), c, (2.9, 1.95))
+    err = np.hypot(*(_measure(img, c, (2.9, 1.95)) - c))
+    assert err < (0.025 if abs(angle) <= 0.1 else 0.05 if abs(angle) <= 0.3 else 0.08)
+
+
+def test_led_over_a_textured_room_behind_the_silhouette():
+    """Behind the silhouette a room whose texture varies along rows and columns, edges under
+    the LED included: the background interpolated under it, or the LED's shape fitted where
+    it cannot be — 0.05 px RMS over 200 placements (the ring's mean or a step model: 0.2 px)."""
+    rng = np.random.default_rng(4)
+    errs, naive = [], []
+    for _ in range(200):
+        c = (20.0 + rng.uniform(-0.5, 0.5), 12.0 + rng.uniform(-0.5, 0.5))
+        _, xx = np.mgrid[0:25, 0:40].astype(float)
+        # a room of rectangles (levels 10–190) right of a vertical silhouette at the LED
+        room = np.full((25, 40), rng.uniform(10, 190))
+        for _ in range(4):
+            y0, x0 = rng.integers(0, 25), rng.integers(15, 40)
+            room[y0:y0 + rng.integers(2, 12), x0:x0 + rng.integers(2, 20)] = rng.uniform(10, 190)
+        bg = np.where(xx < c[0] + rng.uniform(-0.4, 0.4), 50.0, room)
+        img = _led_over(bg, c, (2.9, 1.95))
+        errs.append(_measure(img, c, (2.9, 1.95)) - c)
+        org = np.array([[int(round(c[0])) - 7, int(round(c[1])) - 5]])
+        naive.append(measure_windows(img, org, (11, 15), None, 0.5)[0][0] - c)
+    errs, naive = np.array(errs), np.array(naive)
+    rms = np.sqrt(np.nanmean((errs ** 2).sum(1)))
+    assert np.isfinite(errs).all() and rms < 0.05
+    assert np.sqrt(np.nanmean((naive ** 2).sum(1))) > 3 * rms
+
+
+def test_led_in_the_black_world_is_its_centroid():
+    """Nothing behind the LED: the coverage centroid (within 0.01 px)."""
+    c = (20.3, 11.8)
+    img = _led_over(np.zeros((25, 40)), c, (2.9, 1.95))
+    assert np.hypot(*(_measure(img, c, (2.9, 1.95)) - c)) < 0.01

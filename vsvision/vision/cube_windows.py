@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..target import FACE_NORMALS, PointTarget
+from ._kernels_led import led_centroids
 from .acquire import AcquireParams, acquire_planar
 from .candidates import CandidateParams, find_candidates
 from .detect import (
@@ -34,6 +35,12 @@ from .detect import (
 )
 from .points import measure_at
 
+#: Largest coverage error a background interpolation may leave on an LED pixel before the
+#: pixel's mirror image stands in for it (:mod:`._kernels_led`).
+LED_COVERAGE_TOL = 0.04
+#: Largest move of a refined centroid from the one it starts from, px (a window measurement
+#: pulled by a lit side next to the LED is off by about an LED radius).
+REFINE_GATE_PX = 2.0
 #: Candidate search for LED images of a field (a few px² each).
 LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.0,
                                  max_area_px=120.0, min_fill=0.3, attempts=4,
@@ -112,8 +119,9 @@ class CubeWindows:
             (m["area"] <= 6.0 * np.pi * z[0] * z[1] + 6)
         q = np.where(m["saturated"], SATURATED, np.where(m["clipped"], BORDER, OK))
         sel = np.flatnonzero(ok)
-        blobs = Blobs(self._refine(img, m["uv"][sel]), m["area"][sel], m["peak"][sel],
-                      q[sel].astype(np.int8))
+        blobs = Blobs(self._refine(img, m["uv"][sel], self._radii(idx[sel], lab),
+                                   pred[idx[sel]]),
+                      m["area"][sel], m["peak"][sel], q[sel].astype(np.int8))
         return blobs, lab.update(blobs.uv, always_model=True)
 
     def _acquire(self, img: np.ndarray, lab, restart: bool,
@@ -146,7 +154,8 @@ class CubeWindows:
                     return None
         self._backoff = self._wait = 0
         q = np.where(c.saturated[sel], SATURATED, np.where(c.clipped[sel], BORDER, OK))
-        blobs = Blobs(self._refine(img, c.uv[sel]), c.area[sel], c.peak[sel], q.astype(np.int8))
+        blobs = Blobs(self._refine(img, c.uv[sel], self._radii(facet.ids, None)), c.area[sel],
+                      c.peak[sel], q.astype(np.int8))
         if restart:
             lab.reset()
         lab.face = face                        # the cold start labels the side acquired
@@ -176,17 +185,44 @@ class CubeWindows:
                 best, best_cos = name, cos
         return best
 
-    def _refine(self, img: np.ndarray, uv: np.ndarray) -> np.ndarray:
-        """Centroids re-measured as the black world's tracker measures them (ring background,
-        with the step model of an LED on the cube's silhouette: :func:`.detect.measure_windows`)
-        where that agrees within 1 px; the window's own measurement elsewhere."""
+    def _refine(self, img: np.ndarray, uv: np.ndarray, radii: np.ndarray,
+                pred: np.ndarray | None = None) -> np.ndarray:
+        """Centroids (M, 2) px re-measured from ``uv`` (M, 2) px, LED image semi-axes ``radii``
+        (M, 2) px: first as the black world's tracker measures them (ring background, with the
+        step model of an LED on the cube's silhouette: :func:`.detect.measure_windows`) where
+        that agrees within :data:`REFINE_GATE_PX`, then with the background interpolated pixel
+        by pixel under the LED (:func:`._kernels_led.led_centroids`: a room behind the
+        silhouette is no step) where that agrees as well. With predictions ``pred`` (M, 2) px,
+        the latter starts from them instead where it stays within the gate of them (a
+        window's measurement merges an LED with a bright background next to it)."""
         if not len(uv):
             return uv
         size = (11, 15)
         org, _ = window_origins(uv, size, img.shape)
         ref = measure_windows(img, org, size, None, self._sigma)[0]
-        ok = np.isfinite(ref[:, 0]) & (np.hypot(*(ref - uv).T) <= 1.0)
-        return np.where(ok[:, None], ref, uv)
+        ok = np.isfinite(ref[:, 0]) & (np.hypot(*(ref - uv).T) <= REFINE_GATE_PX)
+        first = np.where(ok[:, None], ref, uv)
+        fine = led_centroids(img, org, size[0], size[1], first, radii, LED_COVERAGE_TOL,
+                             _GROWS)
+        ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine - first).T) <= REFINE_GATE_PX)
+        out = np.where(ok[:, None], fine, first)
+        if pred is not None:
+            org_p, _ = window_origins(pred, size, img.shape)
+            fine_p = led_centroids(img, org_p, size[0], size[1], pred, radii,
+                                   LED_COVERAGE_TOL, _GROWS_FROM_PREDICTION)
+            ok = np.isfinite(fine_p[:, 0]) & (np.hypot(*(fine_p - pred).T) <= REFINE_GATE_PX)
+            out = np.where(ok[:, None], fine_p, out)
+        return out
+
+    def _radii(self, ids: np.ndarray, lab) -> np.ndarray:
+        """Image semi-axes (M, 2) px of LEDs ``ids``: at their depths in the labeller's last
+        pose, or at the nominal distance without one."""
+        pose = None if lab is None else lab.cam_from_cube
+        if pose is None:
+            return np.tile(self._led_px(), (len(ids), 1))
+        z = np.maximum(self.cube.points_in_camera(pose)[np.asarray(ids, dtype=int), 2], 0.05)
+        r = self.cube.led_radius_m
+        return np.stack([self.cam.fx * r / z, self.cam.fy * r / z], axis=1)
 
     def _led_px(self) -> np.ndarray:
         """Rough LED image semi-axes (u, v) px at the nominal 0.675 m distance."""
@@ -195,6 +231,10 @@ class CubeWindows:
         return np.array([self.cam.fx * r / z, self.cam.fy * r / z])
 
 
+#: Support margins of the passes of :func:`._kernels_led.led_centroids`, px: from a measured
+#: centroid, and from a prediction (up to ~2 px off).
+_GROWS = np.array([1.2, 0.6])
+_GROWS_FROM_PREDICTION = np.array([2.0, 1.2, 0.6])
 _DET = DetectorParams()
 _ACQ = AcquireParams(fit_tol_px=1.5)
 __all__ = ["LED_CANDIDATES", "CubeWindows", "face_target"]

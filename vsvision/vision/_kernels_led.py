@@ -1,0 +1,201 @@
+"""Compiled kernel (numba): the centre of an LED image over a structured background, in a
+window of a real scene (used by :class:`vsvision.vision.cube_windows.CubeWindows`).
+
+An LED hides what lies behind it: a pixel it covers by a fraction ``c`` reads
+``b + c·(peak - b)`` over a background ``b``. Where ``b`` is known, ``c`` is recovered, and the
+centroid of ``c`` is the LED's centre. The background under a pixel of the LED's support (its
+ellipse grown by a margin) is interpolated along the pixel's column, between the nearest pixels
+outside the support above and below it, or along its row — whichever pair of ends agrees better
+(a background constant along one direction, a vertical silhouette, a gradient: exact). A pixel
+whose two ends disagree by more than its coverage can bear is of unknown coverage; when there
+are such pixels, the LED's ellipse (its image semi-axes given) is fitted to the coverage of the
+others instead (Gauss-Newton on the centre), the pixels just outside it, known to be uncovered,
+included. The support then shrinks around the estimate, pass after pass.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+_JIT = {"cache": True, "nogil": True}
+
+
+@nb.njit(**_JIT)
+def _line_background(win, sup, y, x, vertical):
+    """Background at (y, x) interpolated between the nearest pixels outside ``sup`` along the
+    column (``vertical``) or the row; returns (value, |difference of the two ends|) — the
+    difference is inf when one end is missing (then the value is the other end's)."""
+    wh, ww = win.shape
+    n = wh if vertical else ww
+    i = y if vertical else x
+    a = i - 1
+    while a >= 0 and (sup[a, x] if vertical else sup[y, a]):
+        a -= 1
+    b = i + 1
+    while b < n and (sup[b, x] if vertical else sup[y, b]):
+        b += 1
+    if a < 0 and b >= n:
+        return np.nan, np.inf
+    if a < 0:
+        return (win[b, x] if vertical else win[y, b]), np.inf
+    if b >= n:
+        return (win[a, x] if vertical else win[y, a]), np.inf
+    va = win[a, x] if vertical else win[y, a]
+    vb = win[b, x] if vertical else win[y, b]
+    return va + (vb - va) * (i - a) / (b - a), abs(vb - va)
+
+
+@nb.njit(**_JIT)
+def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup):
+    """The support (``sup``: the ellipse grown by ``grow`` px around (cu, cv)), each support
+    pixel's coverage ``cov`` and whether it is ``known``; pixels outside the support are known
+    with coverage 0. Returns the number of support pixels of unknown coverage."""
+    wh, ww = win.shape
+    ax, ay = rx + grow, ry + grow
+    for y in range(wh):
+        for x in range(ww):
+            dx, dy = (x - cu) / ax, (y - cv) / ay
+            sup[y, x] = dx * dx + dy * dy <= 1.0
+    n_unknown = 0
+    for y in range(wh):
+        for x in range(ww):
+            cov[y, x] = 0.0
+            known[y, x] = True
+            if not sup[y, x]:
+                continue
+            p = win[y, x]
+            if p >= peak - 0.5:
+                cov[y, x] = 1.0
+                continue
+            bv, dv = _line_background(win, sup, y, x, True)
+            bh, dh = _line_background(win, sup, y, x, False)
+            if dv <= dh:
+                b, d = bv, dv
+            else:
+                b, d = bh, dh
+            if np.isnan(b):
+                known[y, x] = False
+                n_unknown += 1
+                continue
+            con = max(peak - b, 1e-6)
+            c = min(max((p - b) / con, 0.0), 1.0)
+            cov[y, x] = c
+            # the coverage's possible error from the background's (half the ends' difference)
+            if 0.5 * d * (1.0 - c) / con > tol:
+                known[y, x] = False
+                n_unknown += 1
+    return n_unknown
+
+
+@nb.njit(**_JIT)
+def _centroid(cov, sup):
+    """The centroid (u, v) px (window frame) of the coverage over the support; NaN if none."""
+    wh, ww = cov.shape
+    m0 = m1 = m2 = 0.0
+    for y in range(wh):
+        for x in range(ww):
+            if sup[y, x]:
+                c = cov[y, x]
+                m0 += c
+                m1 += c * x
+                m2 += c * y
+    if m0 <= 0:
+        return np.nan, np.nan
+    return m1 / m0, m2 / m0
+
+
+@nb.njit(**_JIT)
+def _fit(cov, known, sup, u, v, rx, ry, iters=10):
+    """The centre (u, v) of an ellipse of semi-axes (rx, ry) px whose pixel coverage best fits
+    the coverage ``cov`` of the ``known`` pixels within the support ``sup`` (Gauss-Newton; a
+    pixel's coverage modelled as a linear ramp across the boundary, one pixel's extent along the
+    boundary's normal wide); NaN when the known pixels do not constrain both coordinates."""
+    wh, ww = cov.shape
+    for _ in range(iters):
+        a11 = a12 = a22 = b1 = b2 = 0.0
+        for y in range(wh):
+            for x in range(ww):
+                if not (sup[y, x] and known[y, x]):
+                    continue
+                qx, qy = (x - u) / rx, (y - v) / ry
+                rho = np.sqrt(qx * qx + qy * qy)
+                if rho < 1e-9:
+                    model, jx, jy = 1.0, 0.0, 0.0
+                else:
+                    gx, gy = qx / (rho * rx), qy / (rho * ry)          # ∇ρ at the pixel
+                    g = np.sqrt(gx * gx + gy * gy)
+                    nx, ny = gx / g, gy / g
+                    ext = abs(nx) + abs(ny)
+                    d = (rho - 1.0) / g                                 # signed distance, px
+                    t = 0.5 - d / ext
+                    if t <= 0.0:
+                        model, jx, jy = 0.0, 0.0, 0.0
+                    elif t >= 1.0:
+                        model, jx, jy = 1.0, 0.0, 0.0
+                    else:
+                        model, jx, jy = t, nx / ext, ny / ext           # ∂model/∂(u, v)
+                r = cov[y, x] - model
+                a11 += jx * jx
+                a12 += jx * jy
+                a22 += jy * jy
+                b1 += jx * r
+                b2 += jy * r
+        det = a11 * a22 - a12 * a12
+        if a11 < 0.5 or a22 < 0.5 or det < 0.1 * a11 * a22:
+            return np.nan, np.nan
+        du = (a22 * b1 - a12 * b2) / det
+        dv = (a11 * b2 - a12 * b1) / det
+        du, dv = max(min(du, 1.0), -1.0), max(min(dv, 1.0), -1.0)
+        u += du
+        v += dv
+        if abs(du) < 1e-4 and abs(dv) < 1e-4:
+            break
+    return u, v
+
+
+@nb.njit(**_JIT)
+def led_centroids(image, origins, wh, ww, start, radii, tol, grows, fit=True):
+    """Centroids (K, 2) px (image frame) of K LEDs in windows ``origins`` (K, 2) of size
+    (wh, ww), from ``start`` (K, 2) px with image semi-axes ``radii`` (K, 2) px; NaN where none.
+    One pass per margin of ``grows`` (px, e.g. 1.2 then 0.6): the support is the ellipse grown
+    by it around the previous estimate (the first: ``start``)."""
+    k = origins.shape[0]
+    out = np.full((k, 2), np.nan)
+    win = np.empty((wh, ww))
+    cov = np.empty((wh, ww))
+    known = np.empty((wh, ww), np.bool_)
+    sup = np.empty((wh, ww), np.bool_)
+    fitset = np.empty((wh, ww), np.bool_)
+    for n in range(k):
+        x0, y0 = origins[n, 0], origins[n, 1]
+        peak = -np.inf
+        for y in range(wh):
+            for x in range(ww):
+                p = np.float64(image[y0 + y, x0 + x])
+                win[y, x] = p
+                peak = max(peak, p)
+        u, v = start[n, 0] - x0, start[n, 1] - y0
+        rx, ry = radii[n, 0], radii[n, 1]
+        for g in grows:
+            if not (np.isfinite(u) and np.isfinite(v)):
+                break
+            n_unknown = _coverage(win, u, v, rx, ry, peak, tol, g, cov, known, sup)
+            if n_unknown == 0 or not fit:
+                u, v = _centroid(cov, sup)
+                continue
+            # pixels of unknown coverage: the LED's shape, fitted to the others, places it
+            # (pixels just outside the support, known to be uncovered, bound it too)
+            ax, ay = rx + g + 1.0, ry + g + 1.0
+            for y in range(wh):
+                for x in range(ww):
+                    dx, dy = (x - u) / ax, (y - v) / ay
+                    fitset[y, x] = dx * dx + dy * dy <= 1.0
+            fu, fv = _fit(cov, known, fitset, u, v, rx, ry)
+            if np.isfinite(fu) and abs(fu - u) < 2.0 and abs(fv - v) < 2.0:
+                u, v = fu, fv
+            else:
+                u, v = _centroid(cov, sup)
+        if np.isfinite(u) and np.isfinite(v):
+            out[n, 0], out[n, 1] = x0 + u, y0 + v
+    return out
