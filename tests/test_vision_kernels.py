@@ -149,7 +149,7 @@ GROWS = np.array([2.0, 1.2, 0.6])
 def _measure(img, centre, radii, start_off=(0.4, -0.3)):
     org = np.array([[int(round(centre[0])) - 7, int(round(centre[1])) - 5]])
     start = np.array([[centre[0] + start_off[0], centre[1] + start_off[1]]])
-    return led_centroids(img, org, 11, 15, start, np.array([radii]), 0.04, GROWS)[0]
+    return led_centroids(img, org, 11, 15, start, np.array([radii]), 0.04, GROWS)[0, :2]
 
 
 @given(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-0.6, 0.6), st.floats(0, 120),

@@ -156,12 +156,13 @@ def _fit(cov, known, sup, u, v, rx, ry, iters=10):
 
 @nb.njit(**_JIT)
 def led_centroids(image, origins, wh, ww, start, radii, tol, grows, fit=True):
-    """Centroids (K, 2) px (image frame) of K LEDs in windows ``origins`` (K, 2) of size
-    (wh, ww), from ``start`` (K, 2) px with image semi-axes ``radii`` (K, 2) px; NaN where none.
+    """Centres (K, 2) px (image frame) of K LEDs in windows ``origins`` (K, 2) of size
+    (wh, ww), from ``start`` (K, 2) px with image semi-axes ``radii`` (K, 2) px, and in column 2
+    the coverage's sum over the last support (the LED's area, px²); NaN where none.
     One pass per margin of ``grows`` (px, e.g. 1.2 then 0.6): the support is the ellipse grown
     by it around the previous estimate (the first: ``start``)."""
     k = origins.shape[0]
-    out = np.full((k, 2), np.nan)
+    out = np.full((k, 3), np.nan)
     win = np.empty((wh, ww))
     cov = np.empty((wh, ww))
     known = np.empty((wh, ww), np.bool_)
@@ -198,4 +199,10 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, fit=True):
                 u, v = _centroid(cov, sup)
         if np.isfinite(u) and np.isfinite(v):
             out[n, 0], out[n, 1] = x0 + u, y0 + v
+            area = 0.0
+            for y in range(wh):
+                for x in range(ww):
+                    if sup[y, x]:
+                        area += cov[y, x]
+            out[n, 2] = area
     return out

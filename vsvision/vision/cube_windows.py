@@ -132,6 +132,10 @@ class CubeWindows:
         are where the acquisition puts their ids); None when not found."""
         c = find_candidates(img, "bright", LED_CANDIDATES, self._sigma)
         self.n_searches += 1
+        if len(c):
+            # a candidate's centroid and area are pulled off an LED by a bright area it
+            # touches (a poster's, a lit side's): re-measured by the LED's coverage, as tracked
+            self._refine_candidates(img, c)
         face = self._face_now()
         facet = self.facet if face == self.face else face_target(self.cube, face)
         acq = acquire_planar(c, facet, self.cam, _ACQ)
@@ -203,16 +207,28 @@ class CubeWindows:
         ok = np.isfinite(ref[:, 0]) & (np.hypot(*(ref - uv).T) <= REFINE_GATE_PX)
         first = np.where(ok[:, None], ref, uv)
         fine = led_centroids(img, org, size[0], size[1], first, radii, LED_COVERAGE_TOL,
-                             _GROWS)
+                             _GROWS)[:, :2]
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine - first).T) <= REFINE_GATE_PX)
         out = np.where(ok[:, None], fine, first)
         if pred is not None:
             org_p, _ = window_origins(pred, size, img.shape)
             fine_p = led_centroids(img, org_p, size[0], size[1], pred, radii,
-                                   LED_COVERAGE_TOL, _GROWS_FROM_PREDICTION)
+                                   LED_COVERAGE_TOL, _GROWS_FROM_PREDICTION)[:, :2]
             ok = np.isfinite(fine_p[:, 0]) & (np.hypot(*(fine_p - pred).T) <= REFINE_GATE_PX)
             out = np.where(ok[:, None], fine_p, out)
         return out
+
+    def _refine_candidates(self, img: np.ndarray, c) -> None:
+        """Candidates' centroids and areas re-measured in place as LEDs at the nominal distance
+        (:func:`._kernels_led.led_centroids` from each), where that stays within the gate."""
+        size = (11, 15)
+        org, _ = window_origins(c.uv, size, img.shape)
+        radii = np.tile(self._led_px(), (len(c.uv), 1))
+        fine = led_centroids(img, org, size[0], size[1], c.uv, radii, LED_COVERAGE_TOL,
+                             _GROWS_FROM_PREDICTION)
+        ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine[:, :2] - c.uv).T) <= REFINE_GATE_PX + 1)
+        c.uv = np.where(ok[:, None], fine[:, :2], c.uv)
+        c.area = np.where(ok, np.maximum(fine[:, 2], 1.0), c.area)
 
     def _radii(self, ids: np.ndarray, lab) -> np.ndarray:
         """Image semi-axes (M, 2) px of LEDs ``ids``: at their depths in the labeller's last
