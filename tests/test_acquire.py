@@ -110,3 +110,81 @@ def test_a_five_point_target_is_found_by_its_least_squares_homography(cam384):
     moved[4] += [0.0, 12.0]                   # off the layout by far more than the tolerance
     assert acquire_planar(_cands(np.r_[moved, clutter], area=np.pi * (0.008 * scale) ** 2),
                           plate5).status == "none"
+
+
+# ---- the compiled search against plain numpy -----------------------------------------------
+from vsvision.vision import acquire as _acq  # noqa: E402
+from vsvision.vision import _kernels_acquire as _ka  # noqa: E402
+
+
+def _numpy_hypotheses(c, target, aspect=1.0, match_fraction=0.3):
+    """Every hypothesis by brute force: each ordered pair alike, its similarity, then every
+    choice among the (up to 3) nearest candidates within tolerance of each other point."""
+    from itertools import product
+
+    q = target.plane_coords()
+    a, b = _acq._basis(q)
+    qa = q[:, 0] + 1j * q[:, 1]
+    cu = c.uv[:, 0] + 1j * c.uv[:, 1] * aspect
+    r_m = float(np.nanmedian(target.radius_m))
+    others = [k for k in range(len(q)) if k not in (a, b)]
+    out = set()
+    for i in range(len(c)):
+        for j in range(len(c)):
+            ai, aj = c.area[i], c.area[j]
+            pi, pj = c.contrast[i], c.contrast[j]
+            if i == j or max(ai, aj) > 3 * min(ai, aj) or max(pi, pj) > 2.5 * min(pi, pj) or \
+                    abs(c.background[i] - c.background[j]) > max(25.0, 0.35 * min(pi, pj)):
+                continue
+            dist = np.hypot(*(c.uv[j] - c.uv[i]))
+            r_px = np.sqrt(0.5 * (ai + aj) / np.pi)
+            expect = r_px / r_m * abs(qa[b] - qa[a])
+            if dist <= 3 * r_px or not 0.3 * expect <= dist <= 1.8 * expect:
+                continue
+            z = (cu[j] - cu[i]) / (qa[b] - qa[a])
+            tol = match_fraction * abs(cu[j] - cu[i])
+            choices = []
+            for o in others:
+                d = np.abs(cu[i] + z * (qa[o] - qa[a]) - cu)
+                d[[i, j]] = np.inf
+                near = [s for s in np.argsort(d, kind="stable")[:3] if d[s] <= tol]
+                choices.append(near)
+            for pick in product(*choices):
+                h = np.empty(len(q), int)
+                h[a], h[b], h[others] = i, j, pick
+                out.add(tuple(h))
+    return out
+
+
+def test_compiled_hypotheses_are_the_brute_force_ones(plate, sweep):
+    for _, img, _, _ in sweep[::15]:
+        c = find_candidates(img, "bright")
+        q = plate.plane_coords()
+        a, b = _acq._basis(q)
+        others = np.array([k for k in range(4) if k not in (a, b)])
+        got = _ka.pair_hypotheses(
+            np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), 1.0, c.area,
+            c.contrast, c.background, False, q, a, b, others, 0.3,
+            float(np.nanmedian(plate.radius_m)), float(np.hypot(*(q[b] - q[a]))), 3)
+        assert {tuple(h) for h in got.tolist()} == _numpy_hypotheses(c, plate)
+        assert len(got) == len({tuple(h) for h in got.tolist()})       # each made once
+
+
+def test_compiled_grading_is_the_general_paths(plate, sweep):
+    """Four points: the closed-form homographies and the compiled checks give what the
+    general path (8x8 solves, numpy) gives, hypothesis for hypothesis."""
+    p = _acq.AcquireParams()
+    q = plate.plane_coords()
+    n_ok = 0
+    for _, img, _, _ in sweep[::15]:
+        c = find_candidates(img, "bright")
+        hyp = np.array(sorted(_numpy_hypotheses(c, plate)))
+        ok, h, fit = _acq._homographies(hyp, c, q, p)
+        ok, score, tilt = _acq._grade(hyp, h, ok, c, plate, q)
+        ok4, score4, tilt4, h4 = _acq._grade4(hyp, c, plate, q)
+        assert np.array_equal(ok, ok4)
+        assert score4[ok] == pytest.approx(score[ok], abs=1e-9)
+        assert tilt4[ok] == pytest.approx(tilt[ok], abs=1e-6)
+        assert h4[ok] == pytest.approx(h[ok], rel=1e-7, abs=1e-7)
+        n_ok += int(ok.sum())
+    assert n_ok > 5

@@ -119,17 +119,24 @@ def _targets(repeat: int) -> Iterator[str]:
     tr4.step(seq[1][1], 1.5)
     yield f"{'point tracking, 4 dots in clutter (384x288)':48s} " \
           f"{median_time(lambda: tr4.step(seq[1][1], 1.5), repeat) * 1e6:9.1f} us"
-    times, counts = [], []
-    for f in frames[:60]:
-        t0 = time.perf_counter()
-        c = find_candidates(f, "bright")
-        acquire_planar(c, plate)
-        times.append(time.perf_counter() - t0)
-        counts.append(len(c))
-    t = np.array(times[1:]) * 1e6
-    yield (f"acquisition in clutter ({min(counts)}-{max(counts)} candidate blobs, 59 fields): "
-           f"median {np.median(t):.0f} us, p99 {np.percentile(t, 99):.0f} us, "
-           f"max {t.max():.0f} us")
+    busy = lab_wall(np.random.default_rng(7), n_windows=6, n_spots=600)
+    crowded = [f[1] for f in planar_sequence(plate, cam, np.random.default_rng(8), 41,
+                                             "sweep", busy)]
+    for label, seq_ in (("", frames[:60]), ("busy wall, ", crowded)):
+        times, search, counts = [], [], []
+        for f in seq_:
+            t0 = time.perf_counter()
+            c = find_candidates(f, "bright")
+            t1 = time.perf_counter()
+            acquire_planar(c, plate)
+            times.append(time.perf_counter() - t0)
+            search.append(time.perf_counter() - t1)
+            counts.append(len(c))
+        t, ts = np.array(times[1:]) * 1e6, np.array(search[1:]) * 1e6
+        yield (f"acquisition in clutter ({label}{min(counts)}-{max(counts)} candidate blobs, "
+               f"{len(t)} fields): median {np.median(t):.0f} us (the search alone "
+               f"{np.median(ts):.0f} us), p99 {np.percentile(t, 99):.0f} us, "
+               f"max {t.max():.0f} us")
     with tempfile.TemporaryDirectory() as tmp:
         blobs = [draw_spots((256, 512), random_layout(rng, 8, (256, 512), 30), 4.0, 220, 0,
                             2.0, rng) for _ in range(200)]

@@ -298,3 +298,4 @@ def measure_points(image, pred, half, sign, seed_r, ref_contrast, min_contrast, 
                      seed_r[k], ref_contrast[k], min_contrast, noise_sigma, sat, out, k,
                      mark, stack, ringbuf, attempts)
     return out
+

@@ -21,7 +21,9 @@ hypothesis must also *look* like the target:
    next to a point), the result is ``ambiguous``, never a guess.
 
 The pipeline then confirms an acquisition by tracking it over the next frames
-(:mod:`.point_pipeline`).
+(:mod:`.point_pipeline`). Steps 1 and 2's cheap checks, and for four points the homographies
+(closed form) and their checks, are compiled (:mod:`._kernels_acquire`); more points take the
+least-squares path with OpenCV.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import cv2
 import numpy as np
 
 from ..target import PointTarget
+from . import _kernels_acquire as _ka
 from .candidates import Candidates
 
 
@@ -93,29 +96,6 @@ def _basis(q: np.ndarray) -> tuple[int, int]:
     return int(a), int(b)
 
 
-def _pairs(c: Candidates, target: PointTarget, d_basis_m: float) -> tuple[np.ndarray, ...]:
-    """Ordered candidate pairs (I, J) alike in appearance (and in radius-to-spacing ratio)."""
-    k = len(c)
-    i, j = np.nonzero(~np.eye(k, dtype=bool))
-    a = c.area
-    ok = np.maximum(a[i], a[j]) <= 3.0 * np.minimum(a[i], a[j])
-    if _emitters(target):
-        pk = c.peak
-        ok &= np.maximum(pk[i], pk[j]) <= 1.5 * np.minimum(pk[i], pk[j])
-    else:
-        ct, bg = c.contrast, c.background
-        ok &= (np.maximum(ct[i], ct[j]) <= 2.5 * np.minimum(ct[i], ct[j])) & \
-            (np.abs(bg[i] - bg[j]) <= np.maximum(25.0, 0.35 * np.minimum(ct[i], ct[j])))
-    dist = np.hypot(*(c.uv[j] - c.uv[i]).T)
-    r_m = np.nanmedian(target.radius_m) if np.isfinite(target.radius_m).any() else np.nan
-    r_px = np.sqrt(0.5 * (a[i] + a[j]) / np.pi)
-    ok &= dist > 3.0 * r_px
-    if np.isfinite(r_m):
-        expect = r_px / r_m * d_basis_m
-        ok &= (dist >= 0.3 * expect) & (dist <= 1.8 * expect)
-    return i[ok], j[ok]
-
-
 def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                    params: AcquireParams | None = None) -> Acquisition:
     """Find a planar target's N points among candidates.
@@ -134,47 +114,31 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
         return Acquisition("none", none, reason=f"{len(c)} candidate blobs for {n} points")
     q = target.plane_coords()
     a, b = _basis(q)
-    qa = q[:, 0] + 1j * q[:, 1]
-    i, j = _pairs(c, target, abs(qa[b] - qa[a]))
-    if len(i) == 0:
-        return Acquisition("none", none, reason="no pair of blobs alike and spaced as the "
-                           "target's points")
     # image coordinates with square pixels when the intrinsics say how (a field: fy = fx/2)
     aspect = cam.fx / cam.fy if cam is not None else 1.0
-    cu = c.uv[:, 0] + 1j * c.uv[:, 1] * aspect
-    z = (cu[j] - cu[i]) / (qa[b] - qa[a])                     # (P,) similarity
     others = np.array([k for k in range(n) if k not in (a, b)])
-    pred = cu[i, None] + z[:, None] * (qa[others] - qa[a])[None]   # (P, N-2)
-    dist = np.abs(pred[:, :, None] - cu[None, None, :])            # (P, N-2, K)
-    dist[np.arange(len(i)), :, i] = np.inf
-    dist[np.arange(len(i)), :, j] = np.inf
-    tol = p.match_fraction * np.abs(cu[j] - cu[i])
+    emit = _emitters(target)
+    r_m = np.nanmedian(target.radius_m) if np.isfinite(target.radius_m).any() else np.nan
     kk = min(3, len(c))
-    near = np.argpartition(dist, kk - 1, axis=2)[:, :, :kk] if len(c) > kk else \
-        np.argsort(dist, axis=2)[:, :, :kk]                        # up to 3 nearest
-    hit = np.take_along_axis(dist, near, 2) <= tol[:, None, None]  # (P, N-2, kk)
-    full = hit.any(axis=2).all(axis=1)
-    # every combination of the matched choices, all at once (the three nearest candidates of
-    # each point with few points, the nearest alone with many)
-    fi = np.flatnonzero(full)
-    no = len(others)
-    if kk ** no > 27:
+    if kk ** len(others) > 27:          # with many points, the nearest candidate alone
         kk = 1
-    combos = np.array(np.meshgrid(*[np.arange(kk)] * no, indexing="ij")).reshape(no, -1).T
-    pick = near[fi][:, np.arange(no)[None, :], combos]             # (F, C, no)
-    valid = hit[fi][:, np.arange(no)[None, :], combos].all(axis=2)  # (F, C)
-    hyp = np.empty((len(fi), len(combos), n), dtype=int)
-    hyp[:, :, a] = i[fi][:, None]
-    hyp[:, :, b] = j[fi][:, None]
-    hyp[:, :, others] = pick
-    cand = hyp[valid]
+    cand = _ka.pair_hypotheses(
+        np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), float(aspect),
+        c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
+        c.background.astype(float), emit, np.ascontiguousarray(q, dtype=float), a, b,
+        others, float(p.match_fraction), float(r_m), float(np.hypot(*(q[b] - q[a]))), kk)
     hyps = []
     if len(cand):
-        allh = np.unique(cand, axis=0)
-        allh = allh[_screen(allh, c, target, q, p)]
-        if len(allh):
+        # screened first, then in a canonical order (each hypothesis is made once: its basis
+        # pair is its own)
+        allh = np.unique(cand[_screen(cand, c, target, q, p)], axis=0)
+        if len(allh) and n == 4:                # exact homographies, compiled
+            ok, score, tilt, _ = _grade4(allh, c, target, q)
+            fit = np.zeros(len(allh))
+        elif len(allh):
             ok, h, fit = _homographies(allh, c, q, p)
             ok, score, tilt = _grade(allh, h, ok, c, target, q)      # all at once
+        if len(allh):
             for idx, sc, ti in zip(allh[ok], (score + fit)[ok], tilt[ok], strict=True):
                 extra = 0.0 if cam is None else _pose_check(idx, c, target, cam, p)
                 if extra is not None:
@@ -203,42 +167,25 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
     """(M,) bool: the hypotheses ``hyp`` (M, N) that pass the cheap checks, all at once —
     distinct blobs, appearance alike, the points' order around their centre turning the same
     way in the image (not mirrored, not folded), and with ``radius_m`` the blobs' size against
-    the image scale of the target."""
-    sh = np.sort(hyp, axis=1)
-    ok = (sh[:, 1:] != sh[:, :-1]).all(axis=1)
-    a = c.area[hyp]
-    ok &= a.max(axis=1) <= p.max_area_ratio * a.min(axis=1)
-    if _emitters(target):
-        pk = c.peak[hyp]
-        ok &= pk.max(axis=1) <= 1.5 * pk.min(axis=1)
-    else:
-        ct, bg = c.contrast[hyp], c.background[hyp]
-        ok &= ct.max(axis=1) <= p.max_contrast_ratio * ct.min(axis=1)
-        ok &= np.ptp(bg, axis=1) <= np.maximum(25.0, 0.35 * np.median(ct, axis=1))
+    the image scale of the target (the blobs' mean area against the image's mean scale: the
+    hull's area in the image over its area on the target). Compiled:
+    :func:`._kernels_acquire.screen_hypotheses`."""
     order = np.argsort(np.arctan2(*(q - q.mean(axis=0)).T[::-1]))
     qq = q[order]
     nxt = np.r_[np.arange(1, len(q)), 0]                       # the next point around
     e = qq[nxt] - qq
     en_q = e[nxt]
     turn_q = np.sign(e[:, 0] * en_q[:, 1] - e[:, 1] * en_q[:, 0])
-    uv = c.uv[hyp[:, order]]                                   # (M, N, 2)
-    eu = uv[:, nxt] - uv
-    en = eu[:, nxt]
-    turn = eu[..., 0] * en[..., 1] - eu[..., 1] * en[..., 0]     # (M, N)
-    convex_q = turn_q != 0
-    ok &= (np.sign(turn[:, convex_q]) == turn_q[convex_q]).all(axis=1)
+    hull_q = 0.5 * abs(float((qq[:, 0] * qq[nxt, 1] - qq[nxt, 0] * qq[:, 1]).sum()))
     r_m = target.radius_m
-    if np.isfinite(r_m).all():
-        # radius against spacing: the blobs' mean area against the image's mean scale (the
-        # hull's area in the image over its area on the target)
-        def hull_area(pts):
-            x, y = pts[..., 0], pts[..., 1]
-            return 0.5 * np.abs((x * y[..., nxt] - x[..., nxt] * y).sum(axis=-1))
-
-        scale2 = hull_area(uv) / max(float(hull_area(qq)), 1e-12)       # px² per m²
-        ratio = a.mean(axis=1) / (np.pi * float(np.mean(r_m**2)) * scale2)
-        ok &= (ratio >= 0.25) & (ratio <= 4.0)
-    return ok
+    r2 = float(np.mean(r_m**2)) if np.isfinite(r_m).all() else np.nan
+    emit = _emitters(target)
+    return _ka.screen_hypotheses(
+        np.ascontiguousarray(hyp, dtype=np.int64), np.ascontiguousarray(c.uv[:, 0]),
+        np.ascontiguousarray(c.uv[:, 1]), c.area.astype(float),
+        (c.peak if emit else c.contrast).astype(float), c.background.astype(float), emit,
+        order.astype(np.int64), turn_q.astype(float), r2, hull_q, float(p.max_area_ratio),
+        float(p.max_contrast_ratio))
 
 
 def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParams
@@ -284,6 +231,24 @@ def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParam
         if res.max() <= tol:
             ok[k], h[k], fit[k] = True, hk, res.mean() / tol
     return ok, h, fit
+
+
+def _grade4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_homographies` and :func:`_grade` of four-point hypotheses (M, 4), compiled
+    (:func:`._kernels_acquire.grade4`): (M,) passed, score, tilt (deg), and the (M, 3, 3)
+    homographies."""
+    sq = np.empty((3, 3))
+    if not _ka._square_to_quad(q[:, 0].copy(), q[:, 1].copy(), sq):
+        m = len(hyp)
+        return np.zeros(m, bool), np.zeros(m), np.zeros(m), np.zeros((m, 3, 3))
+    emit = _emitters(target)
+    return _ka.grade4(np.ascontiguousarray(hyp, dtype=np.int64),
+                      np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]),
+                      c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
+                      np.ascontiguousarray(q, dtype=float), np.linalg.inv(sq),
+                      np.asarray(target.radius_m, dtype=float), q.mean(axis=0),
+                      _plane_y(target, q))
 
 
 def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,

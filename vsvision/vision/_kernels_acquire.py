@@ -1,0 +1,289 @@
+"""Compiled kernel (numba) of the acquisition's search (:mod:`.acquire`): candidate pairs alike
+in appearance, the similarity each pair defines with the target's basis points, and the
+candidates matching the other points' predictions — every hypothesis at once."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+_JIT = {"cache": True, "nogil": True}
+
+
+@nb.njit(**_JIT)
+def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, match_fraction,
+                    r_m, d_basis_m, kk):
+    """Hypotheses (M, N) int: candidate indices of the target's N points.
+
+    Parameters
+    ----------
+    u, v : (K,) candidate positions, px.  aspect : ``fx / fy`` (rows scaled by it make
+        square pixels; 1 without intrinsics).
+    area, app, bg : (K,) areas px², appearance (peak for emitters, else contrast) and
+        surround level, grey levels.
+    emitters : whether the points are emitters (peaks compared) or painted (contrast and
+        surround compared).
+    qa : (N, 2) the points' plane coordinates, m.  a, b : the basis points' indices.
+    others : (N-2,) the other points' indices.
+    match_fraction : a prediction's tolerance over the pair's distance.
+    r_m : the points' median radius, m (NaN: unknown).  d_basis_m : |q_b - q_a|, m.
+    kk : the nearest candidates considered per predicted point (1–3).
+    """
+    k = len(u)
+    n = len(qa)
+    cu, cv = u, v * aspect
+    no = len(others)
+    dqr, dqi = qa[b, 0] - qa[a, 0], qa[b, 1] - qa[a, 1]
+    den = dqr * dqr + dqi * dqi
+    cap = 4096
+    out = np.empty((cap, n), np.int64)
+    m = 0
+    near = np.empty((no, kk), np.int64)
+    nd = np.empty((no, kk))
+    cnt = np.empty(no, np.int64)
+    for i in range(k):
+        for j in range(k):
+            if i == j:
+                continue
+            ai, aj = area[i], area[j]
+            if max(ai, aj) > 3.0 * min(ai, aj):
+                continue
+            pi, pj = app[i], app[j]
+            if emitters:
+                if max(pi, pj) > 1.5 * min(pi, pj):
+                    continue
+            else:
+                if max(pi, pj) > 2.5 * min(pi, pj):
+                    continue
+                if abs(bg[i] - bg[j]) > max(25.0, 0.35 * min(pi, pj)):
+                    continue
+            # the pair's distance in the image's pixels, then in square pixels
+            dist = np.hypot(u[j] - u[i], v[j] - v[i])
+            du, dv = cu[j] - cu[i], cv[j] - cv[i]
+            r_px = np.sqrt(0.5 * (ai + aj) / np.pi)
+            if dist <= 3.0 * r_px:
+                continue
+            if np.isfinite(r_m):
+                expect = r_px / r_m * d_basis_m
+                if dist < 0.3 * expect or dist > 1.8 * expect:
+                    continue
+            # the similarity z = (c_j - c_i) / (q_b - q_a), complex
+            zr = (du * dqr + dv * dqi) / den
+            zi = (dv * dqr - du * dqi) / den
+            tol2 = match_fraction * match_fraction * (du * du + dv * dv)
+            full = True
+            for o in range(no):
+                ox, oy = qa[others[o], 0] - qa[a, 0], qa[others[o], 1] - qa[a, 1]
+                pu = cu[i] + zr * ox - zi * oy
+                pv = cv[i] + zr * oy + zi * ox
+                c = 0
+                for t in range(kk):
+                    nd[o, t] = np.inf
+                # the kk nearest candidates (not i, j), kept sorted
+                worst = np.inf
+                for s in range(k):
+                    eu, ev = cu[s] - pu, cv[s] - pv
+                    d = eu * eu + ev * ev                       # squared distance
+                    if d > tol2 or d >= worst or s == i or s == j:
+                        continue
+                    t = kk - 1
+                    while t > 0 and nd[o, t - 1] > d:
+                        nd[o, t] = nd[o, t - 1]
+                        near[o, t] = near[o, t - 1]
+                        t -= 1
+                    nd[o, t] = d
+                    near[o, t] = s
+                    c = min(c + 1, kk)
+                    worst = nd[o, kk - 1]
+                cnt[o] = c
+                if c == 0:
+                    full = False
+                    break
+            if not full:
+                continue
+            # every combination of the matches
+            total = 1
+            for o in range(no):
+                total *= cnt[o]
+            for comb in range(total):
+                if m >= cap:
+                    grown = np.empty((2 * cap, n), np.int64)
+                    grown[:cap] = out
+                    out = grown
+                    cap *= 2
+                out[m, a] = i
+                out[m, b] = j
+                r = comb
+                for o in range(no):
+                    out[m, others[o]] = near[o, r % cnt[o]]
+                    r //= cnt[o]
+                m += 1
+    return out[:m]
+
+
+@nb.njit(**_JIT)
+def screen_hypotheses(hyp, u, v, area, app, bg, emitters, order, turn_q, r2_mean, hull_q,
+                      max_area_ratio, max_contrast_ratio):
+    """(M,) bool: the hypotheses (M, N) that pass the cheap checks (see
+    :func:`vsvision.vision.acquire._screen`, whose definitions these are).
+
+    ``order`` (N,): the points in turning order around their centre; ``turn_q`` (N,): the sign
+    of the target's turn at each (0 where collinear); ``r2_mean``: the mean squared radius, m²
+    (NaN: not every point has one); ``hull_q``: the target's hull area in that order, m².
+    """
+    m, n = hyp.shape
+    ok = np.ones(m, np.bool_)
+    ctv = np.empty(n)
+    for h in range(m):
+        row = hyp[h]
+        dup = False
+        for x in range(n):
+            for y in range(x + 1, n):
+                if row[x] == row[y]:
+                    dup = True
+        if dup:
+            ok[h] = False
+            continue
+        amin, amax, asum = np.inf, -np.inf, 0.0
+        pmin, pmax = np.inf, -np.inf
+        bmin, bmax = np.inf, -np.inf
+        for x in range(n):
+            aa = area[row[x]]
+            amin, amax, asum = min(amin, aa), max(amax, aa), asum + aa
+            pp = app[row[x]]
+            pmin, pmax = min(pmin, pp), max(pmax, pp)
+            bb = bg[row[x]]
+            bmin, bmax = min(bmin, bb), max(bmax, bb)
+            ctv[x] = pp
+        if amax > max_area_ratio * amin:
+            ok[h] = False
+            continue
+        if emitters:
+            if pmax > 1.5 * pmin:
+                ok[h] = False
+                continue
+        else:
+            if pmax > max_contrast_ratio * pmin:
+                ok[h] = False
+                continue
+            if bmax - bmin > max(25.0, 0.35 * np.median(ctv)):
+                ok[h] = False
+                continue
+        # the image points' turning in the target's order: never mirrored nor folded
+        hull = 0.0
+        for x in range(n):
+            p0, p1, p2 = row[order[x]], row[order[(x + 1) % n]], row[order[(x + 2) % n]]
+            e0u, e0v = u[p1] - u[p0], v[p1] - v[p0]
+            e1u, e1v = u[p2] - u[p1], v[p2] - v[p1]
+            t = e0u * e1v - e0v * e1u
+            if turn_q[x] != 0 and (t > 0) != (turn_q[x] > 0):
+                ok[h] = False
+                break
+            if t == 0 and turn_q[x] != 0:
+                ok[h] = False
+                break
+            hull += u[p0] * v[p1] - u[p1] * v[p0]
+        if not ok[h]:
+            continue
+        if np.isfinite(r2_mean):
+            scale2 = 0.5 * abs(hull) / max(hull_q, 1e-12)
+            ratio = (asum / n) / (np.pi * r2_mean * scale2)
+            if ratio < 0.25 or ratio > 4.0:
+                ok[h] = False
+    return ok
+
+
+@nb.njit(**_JIT)
+def _square_to_quad(x, y, h):
+    """The homography (3, 3) into ``h`` taking the unit square's corners (0,0), (1,0), (1,1),
+    (0,1) to the points (x[k], y[k]) (Heckbert's closed form); False when degenerate."""
+    dx1, dx2, dx3 = x[1] - x[2], x[3] - x[2], x[0] - x[1] + x[2] - x[3]
+    dy1, dy2, dy3 = y[1] - y[2], y[3] - y[2], y[0] - y[1] + y[2] - y[3]
+    den = dx1 * dy2 - dx2 * dy1
+    if abs(den) < 1e-12:
+        return False
+    g = (dx3 * dy2 - dx2 * dy3) / den
+    hh = (dx1 * dy3 - dx3 * dy1) / den
+    h[0, 0], h[0, 1], h[0, 2] = x[1] - x[0] + g * x[1], x[3] - x[0] + hh * x[3], x[0]
+    h[1, 0], h[1, 1], h[1, 2] = y[1] - y[0] + g * y[1], y[3] - y[0] + hh * y[3], y[0]
+    h[2, 0], h[2, 1], h[2, 2] = g, hh, 1.0
+    return True
+
+
+@nb.njit(**_JIT)
+def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2):
+    """The homography checks of four-point hypotheses (M, 4), all at once (see
+    :func:`vsvision.vision.acquire._grade`, whose definitions these are): each hypothesis'
+    homography (M, 3, 3) from the target's plane (closed form through the unit square;
+    ``q_from_square_inv`` (3, 3) undoes the square's map onto the target's points ``q``
+    (4, 2)), then (M,) passed, appearance score and tilt from upright (deg). ``r_m`` (4,)
+    radii, m (NaN: unknown); ``cq``, ``e2`` (2,): the target's centre and +y in its plane."""
+    m = hyp.shape[0]
+    hs = np.zeros((m, 3, 3))
+    ok = np.zeros(m, np.bool_)
+    score = np.zeros(m)
+    tilt = np.zeros(m)
+    hi = np.empty((3, 3))
+    x = np.empty(4)
+    y = np.empty(4)
+    la = np.empty(4)
+    lc = np.empty(4)
+    lr = np.empty(4)
+    radius = True
+    for k in range(4):
+        if not np.isfinite(r_m[k]):
+            radius = False
+    for n in range(m):
+        for k in range(4):
+            x[k], y[k] = u[hyp[n, k]], v[hyp[n, k]]
+        if not _square_to_quad(x, y, hi):
+            continue
+        h = hi @ q_from_square_inv
+        if abs(h[2, 2]) < 1e-15:
+            continue
+        h = h / h[2, 2]
+        hs[n] = h
+        good = True
+        for k in range(4):
+            qx, qy = q[k, 0], q[k, 1]
+            px = h[0, 0] * qx + h[0, 1] * qy + h[0, 2]
+            py = h[1, 0] * qx + h[1, 1] * qy + h[1, 2]
+            pw = h[2, 0] * qx + h[2, 1] * qy + h[2, 2]
+            if pw <= 0:
+                good = False
+                break
+            det = ((h[0, 0] * pw - px * h[2, 0]) * (h[1, 1] * pw - py * h[2, 1])
+                   - (h[0, 1] * pw - px * h[2, 1]) * (h[1, 0] * pw - py * h[2, 0])) / pw ** 4
+            if det <= 0:
+                good = False
+                break
+            a = area[hyp[n, k]]
+            la[k] = np.log(a)
+            lc[k] = np.log(max(app[hyp[n, k]], 1e-9))
+            if radius:
+                ratio = a / (np.pi * r_m[k] ** 2 * max(det, 1e-12))
+                if ratio < 0.3 or ratio > 3.0:
+                    good = False
+                    break
+                lr[k] = np.log(max(ratio, 1e-12))
+        if not good:
+            continue
+        sc = np.std(la) + np.std(lc)
+        if radius:
+            sc += np.std(lr) + 0.5 * abs(np.median(lr))
+        ok[n] = True
+        score[n] = sc
+        # uprightness: the image direction of the target's +y at its centre vs image down
+        ex0 = h[0, 0] * cq[0] + h[0, 1] * cq[1] + h[0, 2]
+        ey0 = h[1, 0] * cq[0] + h[1, 1] * cq[1] + h[1, 2]
+        ew0 = h[2, 0] * cq[0] + h[2, 1] * cq[1] + h[2, 2]
+        c1x, c1y = cq[0] + 0.01 * e2[0], cq[1] + 0.01 * e2[1]
+        ex1 = h[0, 0] * c1x + h[0, 1] * c1y + h[0, 2]
+        ey1 = h[1, 0] * c1x + h[1, 1] * c1y + h[1, 2]
+        ew1 = h[2, 0] * c1x + h[2, 1] * c1y + h[2, 2]
+        ew0 = ew0 if abs(ew0) > 1e-12 else 1e-12
+        ew1 = ew1 if abs(ew1) > 1e-12 else 1e-12
+        du = ex1 / ew1 - ex0 / ew0
+        dv = ey1 / ew1 - ey0 / ew0
+        tilt[n] = np.degrees(abs(np.arctan2(du, dv)))
+    return ok, score, tilt, hs
