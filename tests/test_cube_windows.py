@@ -20,12 +20,26 @@ def test_the_faced_side_is_acquired_in_clutter_and_then_tracked(cam, cube, rng):
     win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
     assert win.needs_full_field(lab)
     blobs, ids = win.measure(img, lab)
+    assert len(blobs) == 0                            # acquired: reported once confirmed
+    assert not win.needs_full_field(lab)              # tracked: windows only
+    blobs, ids = win.measure(img, lab)
     assert sorted(ids[ids >= 0].tolist()) == [0, 1, 2, 3]
     for i, p in zip(ids, blobs.uv, strict=True):
         assert np.hypot(*(p - uv[i])) < 0.3
-    assert not win.needs_full_field(lab)              # tracked: windows only
     blobs, ids = win.measure(img, lab)
     assert sorted(ids.tolist()) == [0, 1, 2, 3]
+
+
+def test_an_acquisition_not_seen_again_is_withdrawn(cam, cube, rng):
+    """A side acquired in one field only (a look-alike of a moment) is never reported: the
+    next field does not show its LEDs where the labeller predicts them, the search backs off."""
+    _, img, _, _ = _view(cam, cube, "front", rng)
+    empty = (lab_wall(rng, cam.shape, n_windows=0, n_spots=25) * 0.6).astype(np.uint8)
+    win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+    assert len(win.measure(img, lab)[0]) == 0 and lab.has_prior
+    blobs, ids = win.measure(empty, lab)
+    assert len(blobs) == 0 and not lab.has_prior
+    assert not win.needs_full_field(lab)              # backing off
 
 
 def test_after_losing_the_cube_the_side_last_faced_is_acquired(cam, cube, rng):
@@ -34,6 +48,7 @@ def test_after_losing_the_cube_the_side_last_faced_is_acquired(cam, cube, rng):
     assert win._face_now() == "front"                  # no pose yet: the setting
     win._last_pose = pose                             # tracked until the right side faced
     assert win._face_now() == "right"
+    win.measure(img, lab)                             # acquired, confirmed next field
     blobs, ids = win.measure(img, lab)
     assert sorted(ids[ids >= 0].tolist()) == sorted(face_target(cube, "right").ids.tolist())
     for i, p in zip(ids, blobs.uv, strict=True):

@@ -7,7 +7,9 @@ of its own with the window's background and threshold (:func:`.points.measure_at
 at the whole field only when no LED is tracked: the four LEDs of the side faced (``face``; the
 four sides look alike, so which one is faced is a setting, as it was for WINDIS) are acquired
 among the field's candidate blobs as a planar target (:func:`.acquire.acquire_planar`, with the
-intrinsics' check), then labelled by the labeller's cold start — once the LEDs were tracked,
+intrinsics' check), then labelled by the labeller's cold start and reported from the next field
+on, once its four LEDs are found again where the labeller predicts them (an acquisition not seen
+again is withdrawn, and the search backs off) — once the LEDs were tracked,
 the side acquired is the one that faced the camera best at the last pose fitted; and while fewer
 than four are tracked (too few for the labeller's pose to predict the others), an acquisition
 that agrees with the LEDs tracked and predicted restarts the labelling. A whole-field search
@@ -76,6 +78,9 @@ class CubeWindows:
         self._n_labelled = 0
         self._last_pose: np.ndarray | None = None
         self._pred_before = np.full((cube.n_leds, 2), np.nan)
+        self._pending = False
+        self._held: tuple[Blobs, np.ndarray] | None = None
+        self.confirmed: tuple[Blobs, np.ndarray] | None = None
         self.n_searches = 0
 
     def needs_full_field(self, lab) -> bool:
@@ -83,8 +88,16 @@ class CubeWindows:
         for the labeller's pose to predict the others — and no back-off wait)."""
         return (not lab.has_prior or self._n_labelled < 4) and self._wait <= 0
 
+    @property
+    def pending(self) -> bool:
+        """Whether the last field measured holds an acquisition to confirm in the next one."""
+        return self._pending
+
     def measure(self, img: np.ndarray, lab) -> tuple[Blobs, np.ndarray]:
-        """Blobs measured in ``img`` and the labeller's ids for them."""
+        """Blobs measured in ``img`` and the labeller's ids for them (none in a field that
+        acquires the cube: :attr:`confirmed` then holds its blobs and ids once the next field
+        confirms them, for a reader that may report them late)."""
+        self.confirmed: tuple[Blobs, np.ndarray] | None = None
         whole = self.needs_full_field(lab)
         if self._sigma is None or whole:
             # the noise, from a field seen whole (a renderer of regions of interest leaves the
@@ -95,14 +108,28 @@ class CubeWindows:
         # around the LEDs renders that one whole
         if not whole and self._wait > 0:
             self._wait -= 1
-        out = (Blobs(), np.empty(0, dtype=int))
+        none = (Blobs(), np.empty(0, dtype=int))
+        out = none
         if lab.has_prior:
             out = self._track(img, lab)
-            if whole and int((out[1] >= 0).sum()) < 4:
+            if self._pending:
+                # a fresh acquisition is reported once its four LEDs are found again, where
+                # the labeller predicts them, in the next field
+                self._pending = False
+                if int((out[1] >= 0).sum()) < 4:
+                    lab.reset()
+                    self._fail()
+                    out = none
+                else:
+                    self.confirmed = self._held
+            elif whole and int((out[1] >= 0).sum()) < 4:
                 out = self._acquire(img, lab, restart=True, keep=out) or out
         elif whole:
-            out = self._acquire(img, lab, restart=False) or out
-        self._n_labelled = int((out[1] >= 0).sum())
+            got = self._acquire(img, lab, restart=False)
+            if got is not None and int((got[1] >= 0).sum()) >= 4:
+                self._pending = True               # confirmed (and reported) next field
+                self._held = got
+        self._n_labelled = 4 if self._pending else int((out[1] >= 0).sum())
         return out
 
     def _track(self, img: np.ndarray, lab) -> tuple[Blobs, np.ndarray]:
@@ -140,8 +167,7 @@ class CubeWindows:
         facet = self.facet if face == self.face else face_target(self.cube, face)
         acq = acquire_planar(c, facet, self.cam, _ACQ)
         if acq.status != "found":
-            self._backoff = min(max(1, 2 * self._backoff), self.max_backoff)
-            self._wait = self._backoff
+            self._fail()
             return None
         sel = acq.cand_of
         if keep is not None:
@@ -168,6 +194,11 @@ class CubeWindows:
         finally:
             lab.face = self.face
         return blobs, ids
+
+    def _fail(self) -> None:
+        """A failed search (or an acquisition not confirmed): back off (1, 2, 4 … fields)."""
+        self._backoff = min(max(1, 2 * self._backoff), self.max_backoff)
+        self._wait = self._backoff
 
     def _face_now(self) -> str:
         """The side to acquire: the one set (``face``) until the LEDs were tracked, then the one

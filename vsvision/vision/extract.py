@@ -90,12 +90,28 @@ class _CubeStep:
     def __init__(self, cam: CameraIntrinsics, cube: LedCube, face: str,
                  detector: DetectorParams | None) -> None:
         self.pipe = VisionPipeline(cam, cube, "even", face, detector)
+        self._held = None
 
     def process(self, img: np.ndarray, source: str = "image") -> list:
-        return [self.pipe.process(img, 0, source, "even")]
+        """Results ready after ``img``: an image that acquires the cube waits for the next
+        one's confirmation, then is reported with its LEDs (or without, if not confirmed)."""
+        res = self.pipe.process(img, 0, source, "even")
+        out = []
+        if self._held is not None:
+            if res.confirmed_previous is not None:
+                self._held.blobs, self._held.ids = res.confirmed_previous
+                self._held.missing = np.empty(0, dtype=int)
+            out.append(self._held)
+            self._held = None
+        if res.pending:
+            self._held = res
+        else:
+            out.append(res)
+        return out
 
     def flush(self) -> list:
-        return []
+        held, self._held = self._held, None
+        return [] if held is None else [held]
 
 
 def parse_init(text: str, target: PointTarget) -> np.ndarray:

@@ -56,6 +56,10 @@ class FieldResult:
     track_ids : (K,) persistent track id per blob (default: the point id, -1 unlabelled).
     missing_quality : quality code written for the missing points (``missing`` or
         ``ambiguous``).
+    pending : the image acquired the target, to be confirmed by the next one of its field
+        (nothing reported yet).
+    confirmed_previous : (blobs, ids) of the previous image of this field, its acquisition
+        now confirmed (for a reader that reports it late).
     """
 
     frame: int
@@ -66,6 +70,8 @@ class FieldResult:
     image: np.ndarray | None = None
     track_ids: np.ndarray | None = None
     missing_quality: int = MISSING
+    pending: bool = False
+    confirmed_previous: tuple | None = None
 
     def led_uv(self) -> np.ndarray:
         """(8, 2) positions by LED id, px (NaN where not measured)."""
@@ -143,6 +149,10 @@ class VisionPipeline:
             if win is None:
                 win = self._windows[name] = CubeWindows(cam, self.cube, self.face)
             blobs, ids = win.measure(img, lab)
+            found = np.zeros(8, bool)
+            found[ids[ids >= 0]] = True
+            return FieldResult(frame, name, blobs, ids, np.flatnonzero(expected & ~found), img,
+                               pending=win.pending, confirmed_previous=win.confirmed)
         else:
             try:
                 blobs = detect(img, self.detector)
