@@ -149,3 +149,39 @@ def led_layout(centres, fx, fy, u0, v0, radius_m, pad_px):
         origins[i, 0] = int(np.rint(uv[i, 0])) - hu
         origins[i, 1] = int(np.rint(uv[i, 1])) - hv
     return origins, uv, radii, 2 * hv + 1, 2 * hu + 1
+
+
+@nb.njit(**_JIT)
+def room_maps(x0, y0, w, h, fx, fy, u0, v0, rot, p, half_m, walls, tex_px):
+    """Texture coordinates (h, w) float32 ``mx``, ``my`` of the room's walls seen in the field
+    region (x0, y0, w, h): each pixel's ray (camera frame ``((u - u0)/fx, (v - v0)/fy, 1)``,
+    turned into the cube frame by ``rot``ᵀ, from the camera centre ``p``) meets the nearest
+    wall of the cube ``|x_axis| = half_m`` (``walls`` (K, 2): axis, sign), whose texture is
+    tile ``k`` of an atlas of ``tex_px``-pixel tiles (see :meth:`.scene.Scene.backdrop`)."""
+    mx = np.empty((h, w), np.float32)
+    my = np.empty((h, w), np.float32)
+    scale = (tex_px - 1) / (2 * half_m)
+    dirs = np.empty(3)
+    for yy in range(h):
+        ry = (y0 + yy - v0) / fy
+        for xx in range(w):
+            rx = (x0 + xx - u0) / fx
+            for j in range(3):
+                dirs[j] = rx * rot[0, j] + ry * rot[1, j] + rot[2, j]
+            best = np.inf
+            wall = 0
+            for k in range(walls.shape[0]):
+                axis = walls[k, 0]
+                sign = np.float64(walls[k, 1])
+                den = sign * dirs[axis]
+                if den > 1e-9:
+                    s = (half_m - sign * p[axis]) / den
+                    if s < best:
+                        best = s
+                        wall = k
+            axis = walls[wall, 0]
+            a = 1 if axis == 0 else 0
+            b = 1 if axis == 2 else 2
+            mx[yy, xx] = (p[a] + dirs[a] * best + half_m) * scale + wall * tex_px
+            my[yy, xx] = (p[b] + dirs[b] * best + half_m) * scale
+    return mx, my

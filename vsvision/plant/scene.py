@@ -22,6 +22,7 @@ BACKDROPS = ("none", "lab", "windows", "posters")
 #: The six walls: outward axis (index, sign) in the cube frame.
 _WALLS = [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)]
 _TEX_PX = 768                               # texture side per wall, px
+_WALLS_ARR = np.array([(a, int(sg)) for a, sg in _WALLS], dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -161,32 +162,14 @@ class Scene:
             return None
         import cv2
 
+        from . import _kernels as _k
+
         x0, y0, w, h = roi
         rot, t = cam_from_cube[:3, :3], cam_from_cube[:3, 3]
         p = -rot.T @ t                                     # camera centre, cube frame
-        u, v = np.meshgrid(np.arange(x0, x0 + w, dtype=np.float64),
-                           np.arange(y0, y0 + h, dtype=np.float64))
-        rays = np.stack([(u - cam.u0) / cam.fx, (v - cam.v0) / cam.fy, np.ones_like(u)], -1)
-        dirs = rays @ rot                                  # cube-frame directions (R^T r)
-        d = self.spec.room_half_m
-        best = np.full(u.shape, np.inf)
-        wall = np.zeros(u.shape, np.int64)
-        for k, (axis, sign) in enumerate(_WALLS):
-            den = sign * dirs[..., axis]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                s = np.where(den > 1e-9, (d - sign * p[axis]) / den, np.inf)
-            closer = s < best
-            best = np.where(closer, s, best)
-            wall = np.where(closer, k, wall)
-        hit = p + dirs * best[..., None]
-        mx = np.empty(u.shape, np.float32)
-        my = np.empty(u.shape, np.float32)
-        scale = (_TEX_PX - 1) / (2 * d)
-        for k, (axis, _) in enumerate(_WALLS):
-            a, b = [i for i in range(3) if i != axis]
-            sel = wall == k
-            mx[sel] = (hit[..., a][sel] + d) * scale + k * _TEX_PX
-            my[sel] = (hit[..., b][sel] + d) * scale
+        mx, my = _k.room_maps(int(x0), int(y0), int(w), int(h), cam.fx, cam.fy, cam.u0,
+                              cam.v0, np.ascontiguousarray(rot), p, self.spec.room_half_m,
+                              _WALLS_ARR, _TEX_PX)
         return cv2.remap(self.atlas, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
     def vignetting_map(self, cam: CameraIntrinsics) -> np.ndarray | None:
