@@ -113,8 +113,8 @@ def test_a_five_point_target_is_found_by_its_least_squares_homography(cam384):
 
 
 # ---- the compiled search against plain numpy -----------------------------------------------
-from vsvision.vision import acquire as _acq  # noqa: E402
 from vsvision.vision import _kernels_acquire as _ka  # noqa: E402
+from vsvision.vision import acquire as _acq  # noqa: E402
 
 
 def _numpy_hypotheses(c, target, aspect=1.0, match_fraction=0.3):
@@ -179,7 +179,7 @@ def test_compiled_grading_is_the_general_paths(plate, sweep):
     for _, img, _, _ in sweep[::15]:
         c = find_candidates(img, "bright")
         hyp = np.array(sorted(_numpy_hypotheses(c, plate)))
-        ok, h, fit = _acq._homographies(hyp, c, q, p)
+        ok, h, _ = _acq._homographies(hyp, c, q, p)
         ok, score, tilt = _acq._grade(hyp, h, ok, c, plate, q)
         ok4, score4, tilt4, h4 = _acq._grade4(hyp, c, plate, q)
         assert np.array_equal(ok, ok4)

@@ -37,7 +37,7 @@ def test_an_acquisition_not_seen_again_is_withdrawn(cam, cube, rng):
     empty = (lab_wall(rng, cam.shape, n_windows=0, n_spots=25) * 0.6).astype(np.uint8)
     win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
     assert len(win.measure(img, lab)[0]) == 0 and lab.has_prior
-    blobs, ids = win.measure(empty, lab)
+    blobs, _ = win.measure(empty, lab)
     assert len(blobs) == 0 and not lab.has_prior
     assert not win.needs_full_field(lab)              # backing off
 

@@ -125,3 +125,39 @@ def test_led_layout_rejects_leds_behind_the_camera():
     with pytest.raises(ValueError, match="in front of the camera"):
         led_windows(cam, np.array([[0.0, 0.0, -0.5]]), 0.004)
     assert led_windows(cam, np.empty((0, 3)), 0.004)[3:] == (0, 0)
+
+
+def test_room_maps_are_the_numpy_ray_wall_formula():
+    """Each pixel's ray meets the nearest wall of the room; its texture coordinates, compiled,
+    are those of the plain numpy formula (to 1e-3 texels: the order of a sum aside)."""
+    from vsvision.geometry import se3_exp
+    from vsvision.plant import scene as sc
+
+    rng = np.random.default_rng(2)
+    d, tex = 1.5, sc._TEX_PX
+    for _ in range(20):
+        pose = se3_exp(rng.uniform(-0.3, 0.3, 6), 1.0)
+        pose[:3, 3] += [0.0, 0.0, 0.7]
+        rot, t = pose[:3, :3], pose[:3, 3]
+        p = -rot.T @ t
+        x0, y0, w, h = int(rng.integers(0, 400)), int(rng.integers(0, 200)), 37, 23
+        mx, my = k.room_maps(x0, y0, w, h, 495.0, 330.0, 256.0, 128.0, rot.copy(), p, d,
+                              sc._WALLS_ARR, tex)
+        u, v = np.meshgrid(np.arange(x0, x0 + w, dtype=float),
+                           np.arange(y0, y0 + h, dtype=float))
+        rays = np.stack([(u - 256.0) / 495.0, (v - 128.0) / 330.0, np.ones_like(u)], -1)
+        dirs = np.einsum("...i,ij->...j", rays, rot)
+        best, wall = np.full(u.shape, np.inf), np.zeros(u.shape, int)
+        for kw, (axis, sign) in enumerate(sc._WALLS):
+            den = sign * dirs[..., axis]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = np.where(den > 1e-9, (d - sign * p[axis]) / den, np.inf)
+            wall, best = np.where(s < best, kw, wall), np.minimum(s, best)
+        hit = p + dirs * best[..., None]
+        ex, ey = np.empty(u.shape, np.float32), np.empty(u.shape, np.float32)
+        for kw, (axis, _) in enumerate(sc._WALLS):
+            a, b = [i for i in range(3) if i != axis]
+            sel = wall == kw
+            ex[sel] = (hit[..., a][sel] + d) * ((tex - 1) / (2 * d)) + kw * tex
+            ey[sel] = (hit[..., b][sel] + d) * ((tex - 1) / (2 * d))
+        assert np.allclose(mx, ex, rtol=0, atol=1e-3) and np.allclose(my, ey, rtol=0, atol=1e-3)
