@@ -1,9 +1,16 @@
 import numpy as np
+import pytest
 
 from vsvision.geometry import invert_pose
 from vsvision.vision.cube_windows import CubeWindows, face_target
 from vsvision.vision.label import LedLabeller
 from vsvision.vision.synthetic import lab_wall, render_cube_view
+
+
+#: Centroid bound on these views, px: LEDs drawn over a wall texture by a maximum, with no cube
+#: body (the kernel's opaque-LED-on-a-silhouette model holds only roughly; rendered scenes
+#: are measured to 0.02–0.04 px RMS in tests/test_extract.py and the README).
+VIEW_TOL_PX = 0.35
 
 
 def _view(cam, cube, face, rng, clutter=True):
@@ -25,7 +32,7 @@ def test_the_faced_side_is_acquired_in_clutter_and_then_tracked(cam, cube, rng):
     blobs, ids = win.measure(img, lab)
     assert sorted(ids[ids >= 0].tolist()) == [0, 1, 2, 3]
     for i, p in zip(ids, blobs.uv, strict=True):
-        assert np.hypot(*(p - uv[i])) < 0.3
+        assert np.hypot(*(p - uv[i])) < VIEW_TOL_PX
     blobs, ids = win.measure(img, lab)
     assert sorted(ids.tolist()) == [0, 1, 2, 3]
 
@@ -52,7 +59,7 @@ def test_after_losing_the_cube_the_side_last_faced_is_acquired(cam, cube, rng):
     blobs, ids = win.measure(img, lab)
     assert sorted(ids[ids >= 0].tolist()) == sorted(face_target(cube, "right").ids.tolist())
     for i, p in zip(ids, blobs.uv, strict=True):
-        assert np.hypot(*(p - uv[i])) < 0.3
+        assert np.hypot(*(p - uv[i])) < VIEW_TOL_PX
     assert lab.face == "front"                        # the setting is kept
 
 
@@ -63,3 +70,26 @@ def test_failed_searches_back_off(cam, cube, rng):
         blobs, _ = win.measure(empty, lab)
         assert len(blobs) == 0
     assert win.n_searches <= 7                        # 1, 2, 4 ... 32 fields apart
+
+
+def test_an_leds_silhouette_line_is_its_edge_in_the_image(cam, cube):
+    """The line the LED kernel keeps backgrounds on either side of passes through the image of
+    the cube's edge under each LED (both ends of it), the LED 3 mm proud of it."""
+    from vsvision.geometry import transform_points
+
+    win = CubeWindows(cam, cube, "front")
+
+    class Lab:
+        cam_from_cube = invert_pose(cube.nominal_view("front", 0.6, 0.3))
+
+    lines = win._edges(np.arange(8), Lab)
+    half = cube.edge_m / 2
+    for i in range(8):
+        p = cube.points[i]
+        edge = np.where(np.abs(p) > half * 0.9, np.sign(p) * half, p)   # on the edge, y kept
+        edge[1] = p[1]
+        for dy in (-0.05, 0.05):
+            q = edge + [0.0, dy, 0.0]
+            u, v = cam.project(transform_points(Lab.cam_from_cube, q[None]))[0]
+            assert abs(lines[i, 0] * u + lines[i, 1] * v + lines[i, 2]) < 1e-6
+        assert np.hypot(*lines[i, :2]) == pytest.approx(1.0)

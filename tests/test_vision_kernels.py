@@ -149,7 +149,8 @@ GROWS = np.array([2.0, 1.2, 0.6])
 def _measure(img, centre, radii, start_off=(0.4, -0.3)):
     org = np.array([[int(round(centre[0])) - 7, int(round(centre[1])) - 5]])
     start = np.array([[centre[0] + start_off[0], centre[1] + start_off[1]]])
-    return led_centroids(img, org, 11, 15, start, np.array([radii]), 0.04, GROWS)[0, :2]
+    return led_centroids(img, org, 11, 15, start, np.array([radii]), 0.04, GROWS,
+                         np.full((1, 3), np.nan))[0, :2]
 
 
 @given(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-0.6, 0.6), st.floats(0, 120),
@@ -197,3 +198,29 @@ def test_led_in_the_black_world_is_its_centroid():
     c = (20.3, 11.8)
     img = _led_over(np.zeros((25, 40)), c, (2.9, 1.95))
     assert np.hypot(*(_measure(img, c, (2.9, 1.95)) - c)) < 0.01
+
+
+
+
+def test_with_a_silhouette_line_pixels_take_their_own_sides_background():
+    """Behind the silhouette a bright vertical strip (shaded downwards) under the LED's right
+    half, the room beyond it as dark as the cube's side: a row's ends (the side, the room)
+    agree better than a column's and put the side's level under the strip; given the
+    silhouette's line, the rows end on their own side only, and the strip's columns give its
+    level."""
+    errs = {"line": [], "none": []}
+    for du in np.linspace(-0.4, 0.4, 9):
+        c = (20.0 + du, 11.9)
+        yy, xx = np.mgrid[0:25, 0:40].astype(float)
+        strip = (xx > c[0] + 0.5) & (xx < c[0] + 2.5)          # lit, shaded downwards
+        room = np.where(strip, 150.0 + 3.0 * (yy - c[1]), 50.0)
+        img = _led_over(np.where(xx < c[0], 50.0, room), c, (2.9, 1.95))
+        org = np.array([[int(round(c[0])) - 7, 7]])
+        start = np.array([[c[0] + 0.3, c[1] - 0.2]])
+        for name, lines in (("line", np.array([[1.0, 0.0, -c[0]]])),
+                            ("none", np.full((1, 3), np.nan))):
+            got = led_centroids(img, org, 11, 15, start, np.array([[2.9, 1.95]]), 0.04, GROWS,
+                                lines)[0, :2]
+            errs[name].append(np.hypot(*(got - c)))
+    assert max(errs["line"]) < 0.05
+    assert max(errs["none"]) > 3 * max(errs["line"])

@@ -22,32 +22,49 @@ _JIT = {"cache": True, "nogil": True}
 
 
 @nb.njit(**_JIT)
-def _line_background(win, sup, y, x, vertical):
+def _side(line, x, y):
+    """Signed distance (px) of pixel (x, y) from ``line`` (a, b, c: a·x + b·y + c, unit
+    normal); 0 without a line (NaN)."""
+    if np.isnan(line[0]):
+        return 0.0
+    return line[0] * x + line[1] * y + line[2]
+
+
+@nb.njit(**_JIT)
+def _line_background(win, sup, y, x, vertical, line):
     """Background at (y, x) interpolated between the nearest pixels outside ``sup`` along the
-    column (``vertical``) or the row; returns (value, |difference of the two ends|) — the
-    difference is inf when one end is missing (then the value is the other end's)."""
+    column (``vertical``) or the row; returns (value, its possible error — the two ends'
+    difference —, whether both ends were found). With one end, its value is held and its error
+    unbounded (an edge may lie under the LED). An end across ``line`` (the silhouette: another
+    surface) from the pixel is missing, unless the pixel straddles it."""
     wh, ww = win.shape
     n = wh if vertical else ww
     i = y if vertical else x
+    s0 = _side(line, x, y)
     a = i - 1
     while a >= 0 and (sup[a, x] if vertical else sup[y, a]):
         a -= 1
     b = i + 1
     while b < n and (sup[b, x] if vertical else sup[y, b]):
         b += 1
+    if abs(s0) > 0.7:
+        if a >= 0 and s0 * (_side(line, x, a) if vertical else _side(line, a, y)) < 0:
+            a = -1
+        if b < n and s0 * (_side(line, x, b) if vertical else _side(line, b, y)) < 0:
+            b = n
     if a < 0 and b >= n:
-        return np.nan, np.inf
-    if a < 0:
-        return (win[b, x] if vertical else win[y, b]), np.inf
-    if b >= n:
-        return (win[a, x] if vertical else win[y, a]), np.inf
+        return np.nan, np.inf, False
+    if a < 0 or b >= n:
+        # one end: its value held, its error unbounded (an edge may lie under the LED)
+        e = b if a < 0 else a
+        return (win[e, x] if vertical else win[y, e]), np.inf, False
     va = win[a, x] if vertical else win[y, a]
     vb = win[b, x] if vertical else win[y, b]
-    return va + (vb - va) * (i - a) / (b - a), abs(vb - va)
+    return va + (vb - va) * (i - a) / (b - a), abs(vb - va), True
 
 
 @nb.njit(**_JIT)
-def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup):
+def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup, line):
     """The support (``sup``: the ellipse grown by ``grow`` px around (cu, cv)), each support
     pixel's coverage ``cov`` and whether it is ``known``; pixels outside the support are known
     with coverage 0. Returns the number of support pixels of unknown coverage."""
@@ -68,12 +85,22 @@ def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup):
             if p >= peak - 0.5:
                 cov[y, x] = 1.0
                 continue
-            bv, dv = _line_background(win, sup, y, x, True)
-            bh, dh = _line_background(win, sup, y, x, False)
-            if dv <= dh:
-                b, d = bv, dv
-            else:
-                b, d = bh, dh
+            bv, dv, two_v = _line_background(win, sup, y, x, True, line)
+            bh, dh, two_h = _line_background(win, sup, y, x, False, line)
+            # a direction with both ends, the better of them if it is good enough; else one
+            # with a single end (or the two single ends' agreement)
+            b, d = np.nan, np.inf
+            for pass_ in range(2):
+                for bb, dd, two in ((bv, dv, two_v), (bh, dh, two_h)):
+                    if two == (pass_ == 0) and dd < d:
+                        b, d = bb, dd
+                if pass_ == 0 and np.isfinite(b):
+                    c = min(max((p - b) / max(peak - b, 1e-6), 0.0), 1.0)
+                    if 0.5 * d * (1.0 - c) / max(peak - b, 1e-6) <= tol:
+                        break
+                    b, d = np.nan, np.inf
+            if np.isinf(d) and not two_v and not two_h and np.isfinite(bv) and np.isfinite(bh):
+                b, d = 0.5 * (bv + bh), abs(bv - bh)     # one end each way: they must agree
             if np.isnan(b):
                 known[y, x] = False
                 n_unknown += 1
@@ -155,10 +182,12 @@ def _fit(cov, known, sup, u, v, rx, ry, iters=10):
 
 
 @nb.njit(**_JIT)
-def led_centroids(image, origins, wh, ww, start, radii, tol, grows, fit=True):
+def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines, fit=True):
     """Centres (K, 2) px (image frame) of K LEDs in windows ``origins`` (K, 2) of size
     (wh, ww), from ``start`` (K, 2) px with image semi-axes ``radii`` (K, 2) px, and in column 2
-    the coverage's sum over the last support (the LED's area, px²); NaN where none.
+    the coverage's sum over the last support (the LED's area, px²); NaN where none. ``lines``
+    (K, 3): each LED's silhouette in the image, ``a·u + b·v + c`` px with a unit normal (the
+    cube's edge the LED sits on: the background differs across it), NaN rows where unknown.
     One pass per margin of ``grows`` (px, e.g. 1.2 then 0.6): the support is the ellipse grown
     by it around the previous estimate (the first: ``start``)."""
     k = origins.shape[0]
@@ -168,6 +197,7 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, fit=True):
     known = np.empty((wh, ww), np.bool_)
     sup = np.empty((wh, ww), np.bool_)
     fitset = np.empty((wh, ww), np.bool_)
+    line = np.empty(3)
     for n in range(k):
         x0, y0 = origins[n, 0], origins[n, 1]
         peak = -np.inf
@@ -178,10 +208,12 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, fit=True):
                 peak = max(peak, p)
         u, v = start[n, 0] - x0, start[n, 1] - y0
         rx, ry = radii[n, 0], radii[n, 1]
+        line[0], line[1] = lines[n, 0], lines[n, 1]
+        line[2] = lines[n, 2] + lines[n, 0] * x0 + lines[n, 1] * y0     # window frame
         for g in grows:
             if not (np.isfinite(u) and np.isfinite(v)):
                 break
-            n_unknown = _coverage(win, u, v, rx, ry, peak, tol, g, cov, known, sup)
+            n_unknown = _coverage(win, u, v, rx, ry, peak, tol, g, cov, known, sup, line)
             if n_unknown == 0 or not fit:
                 u, v = _centroid(cov, sup)
                 continue

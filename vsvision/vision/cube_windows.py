@@ -80,6 +80,9 @@ class CubeWindows:
         self._pred_before = np.full((cube.n_leds, 2), np.nan)
         self._pending = False
         self._held: tuple[Blobs, np.ndarray] | None = None
+        n1, n2 = cube.led_faces()[:, 0], cube.led_faces()[:, 1]
+        self._edge_dir = np.cross(n1, n2)
+        self._edge_axes = (np.abs(n1) + np.abs(n2) > 0.5).astype(float)
         self.confirmed: tuple[Blobs, np.ndarray] | None = None
         self.n_searches = 0
 
@@ -147,7 +150,7 @@ class CubeWindows:
         q = np.where(m["saturated"], SATURATED, np.where(m["clipped"], BORDER, OK))
         sel = np.flatnonzero(ok)
         blobs = Blobs(self._refine(img, m["uv"][sel], self._radii(idx[sel], lab),
-                                   pred[idx[sel]]),
+                                   pred[idx[sel]], self._edges(idx[sel], lab)),
                       m["area"][sel], m["peak"][sel], q[sel].astype(np.int8))
         return blobs, lab.update(blobs.uv, always_model=True)
 
@@ -221,7 +224,8 @@ class CubeWindows:
         return best
 
     def _refine(self, img: np.ndarray, uv: np.ndarray, radii: np.ndarray,
-                pred: np.ndarray | None = None) -> np.ndarray:
+                pred: np.ndarray | None = None, edges: np.ndarray | None = None
+                ) -> np.ndarray:
         """Centroids (M, 2) px re-measured from ``uv`` (M, 2) px, LED image semi-axes ``radii``
         (M, 2) px: first as the black world's tracker measures them (ring background, with the
         step model of an LED on the cube's silhouette: :func:`.detect.measure_windows`) where
@@ -229,22 +233,25 @@ class CubeWindows:
         by pixel under the LED (:func:`._kernels_led.led_centroids`: a room behind the
         silhouette is no step) where that agrees as well. With predictions ``pred`` (M, 2) px,
         the latter starts from them instead where it stays within the gate of them (a
-        window's measurement merges an LED with a bright background next to it)."""
+        window's measurement merges an LED with a bright background next to it). ``edges``
+        (M, 3): the image lines of the cube's edges the LEDs sit on (see :meth:`_edges`)."""
         if not len(uv):
             return uv
+        if edges is None:
+            edges = np.full((len(uv), 3), np.nan)
         size = (11, 15)
         org, _ = window_origins(uv, size, img.shape)
         ref = measure_windows(img, org, size, None, self._sigma)[0]
         ok = np.isfinite(ref[:, 0]) & (np.hypot(*(ref - uv).T) <= REFINE_GATE_PX)
         first = np.where(ok[:, None], ref, uv)
         fine = led_centroids(img, org, size[0], size[1], first, radii, LED_COVERAGE_TOL,
-                             _GROWS)[:, :2]
+                             _GROWS, edges)[:, :2]
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine - first).T) <= REFINE_GATE_PX)
         out = np.where(ok[:, None], fine, first)
         if pred is not None:
             org_p, _ = window_origins(pred, size, img.shape)
             fine_p = led_centroids(img, org_p, size[0], size[1], pred, radii,
-                                   LED_COVERAGE_TOL, _GROWS_FROM_PREDICTION)[:, :2]
+                                   LED_COVERAGE_TOL, _GROWS_FROM_PREDICTION, edges)[:, :2]
             ok = np.isfinite(fine_p[:, 0]) & (np.hypot(*(fine_p - pred).T) <= REFINE_GATE_PX)
             out = np.where(ok[:, None], fine_p, out)
         return out
@@ -256,10 +263,33 @@ class CubeWindows:
         org, _ = window_origins(c.uv, size, img.shape)
         radii = np.tile(self._led_px(), (len(c.uv), 1))
         fine = led_centroids(img, org, size[0], size[1], c.uv, radii, LED_COVERAGE_TOL,
-                             _GROWS_FROM_PREDICTION)
+                             _GROWS_FROM_PREDICTION, np.full((len(c.uv), 3), np.nan))
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine[:, :2] - c.uv).T) <= REFINE_GATE_PX + 1)
         c.uv = np.where(ok[:, None], fine[:, :2], c.uv)
         c.area = np.where(ok, np.maximum(fine[:, 2], 1.0), c.area)
+
+    def _edges(self, ids: np.ndarray, lab) -> np.ndarray:
+        """Image lines (M, 3) ``a·u + b·v + c`` (px, unit normal) of the cube's edges LEDs
+        ``ids`` sit on, at the labeller's last pose (NaN rows without one): the background
+        changes across an edge (a side and the room behind it, or two sides lit otherwise)."""
+        out = np.full((len(ids), 3), np.nan)
+        pose = None if lab is None else lab.cam_from_cube
+        if pose is None or not len(ids):
+            return out
+        ids = np.asarray(ids, dtype=int)
+        e = self._edge_dir[ids]                             # (M, 3) along each LED's edge
+        on = self._edge_axes[ids]          # the two axes its edge is at ±half the side along
+        edge = self.cube.points[ids] * (1 - on) + \
+            on * np.sign(self.cube.points[ids]) * (self.cube.edge_m / 2)
+        pts = np.stack([edge - 0.02 * e, edge + 0.02 * e]) @ pose[:3, :3].T + pose[:3, 3]
+        front = (pts[..., 2] > 0.05).all(axis=0)
+        uv = self.cam.project_image(np.where(front[None, :, None], pts, 1.0))   # (2, M, 2)
+        du, dv = (uv[1] - uv[0]).T
+        norm = np.hypot(du, dv)
+        ok = front & (norm > 1e-6)
+        a, b = dv / np.where(ok, norm, 1.0), -du / np.where(ok, norm, 1.0)
+        out[ok] = np.stack([a, b, -(a * uv[0, :, 0] + b * uv[0, :, 1])], axis=1)[ok]
+        return out
 
     def _radii(self, ids: np.ndarray, lab) -> np.ndarray:
         """Image semi-axes (M, 2) px of LEDs ``ids``: at their depths in the labeller's last
