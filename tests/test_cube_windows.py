@@ -6,7 +6,6 @@ from vsvision.vision.cube_windows import CubeWindows, face_target
 from vsvision.vision.label import LedLabeller
 from vsvision.vision.synthetic import lab_wall, render_cube_view
 
-
 #: Centroid bound on these views, px: LEDs drawn over a wall texture by a maximum, with no cube
 #: body (the kernel's opaque-LED-on-a-silhouette model holds only roughly; rendered scenes
 #: are measured to 0.02–0.04 px RMS in tests/test_extract.py and the README).

@@ -43,6 +43,9 @@ LED_COVERAGE_TOL = 0.04
 #: Largest move of a refined centroid from the one it starts from, px (a window measurement
 #: pulled by a lit side next to the LED is off by about an LED radius).
 REFINE_GATE_PX = 2.0
+#: Largest move of a candidate's centroid re-measured as an LED, px (one merged with a bright
+#: area beside the LED is off by up to an LED's width).
+CANDIDATE_GATE_PX = 4.0
 #: Candidate search for LED images of a field (a few px² each).
 LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.0,
                                  max_area_px=120.0, min_fill=0.3, attempts=4,
@@ -264,7 +267,7 @@ class CubeWindows:
         radii = np.tile(self._led_px(), (len(c.uv), 1))
         fine = led_centroids(img, org, size[0], size[1], c.uv, radii, LED_COVERAGE_TOL,
                              _GROWS_FROM_PREDICTION, np.full((len(c.uv), 3), np.nan))
-        ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine[:, :2] - c.uv).T) <= REFINE_GATE_PX + 1)
+        ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine[:, :2] - c.uv).T) <= CANDIDATE_GATE_PX)
         c.uv = np.where(ok[:, None], fine[:, :2], c.uv)
         c.area = np.where(ok, np.maximum(fine[:, 2], 1.0), c.area)
 
