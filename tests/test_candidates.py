@@ -31,3 +31,22 @@ def test_settings_are_checked():
         CandidateParams(tophat_px=1)
     with pytest.raises(ValueError, match="polarity"):
         find_candidates(np.zeros((10, 10), np.uint8), "grey")
+
+
+def test_two_leds_on_a_lit_strip_are_cut_apart_at_their_own_levels():
+    """Two LEDs on a narrow lit strip (one region of the top-hat): cut at half and three
+    quarters of the region's peak, the dimmer LED stays joined to the strip or is lost; a cut
+    at 60 % of the peak separates it too."""
+    img = np.full((120, 80), 50.0)
+    img[10:110, 37:43] = 150.0                                 # the strip, 6 px wide
+    yy, xx = np.mgrid[0:120, 0:80]
+    for (u, v), level in (((40.0, 30.0), 230.0), ((40.0, 80.0), 170.0)):
+        img[((xx - u) / 3.0) ** 2 + ((yy - v) / 2.0) ** 2 <= 1.0] = level
+    img = img.astype(np.uint8)
+    base = dict(tophat_px=15, min_contrast=25.0, min_area_px=1.0, max_area_px=120.0,
+                min_fill=0.3, attempts=4, split=True)
+    for fracs, want in (((0.5, 0.75), 1), ((0.5, 0.6, 0.75, 0.9), 2)):
+        c = find_candidates(img, "bright", CandidateParams(**base, split_fractions=fracs), 1.0)
+        found = [p for p in ((40.0, 30.0), (40.0, 80.0))
+                 if len(c) and np.hypot(*(c.uv - p).T).min() < 1.0]
+        assert len(found) == want, fracs

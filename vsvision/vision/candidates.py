@@ -43,9 +43,11 @@ class CandidateParams:
         Measurements tried per candidate whose region runs out of its window (see
         :func:`.points.measure_at`: 2 for dots, 4 for LEDs on the cube's silhouette).
     split : bool
-        Cut regions that are not spot-like again at 50 % and 75 % of their peak (an LED
-        touching a bright panel or strip; more clutter candidates too, so only where the
-        intrinsics' check follows).
+        Cut regions that are not spot-like again at each of ``split_fractions`` of their peak
+        (an LED touching a bright panel or strip; more clutter candidates too, so only where
+        the intrinsics' check follows).
+    split_fractions : tuple of float
+        The levels of those cuts, fractions of the region's peak.
     """
 
     tophat_px: int = 41
@@ -56,6 +58,7 @@ class CandidateParams:
     max_candidates: int = 150
     attempts: int = 2
     split: bool = False
+    split_fractions: tuple[float, ...] = (0.5, 0.75)
 
     def __post_init__(self) -> None:
         if self.tophat_px < 3:
@@ -127,15 +130,15 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     st = _k.find_regions_area(hat, hat.dtype.type(level), _k._row_maxima(hat))
     ok = _spot_like(st, params)
     # a spot joined to a narrow bright structure (a strip of the wall beside an LED, a panel it
-    # touches) makes one region too large or too thin: such a region is cut again at half and
-    # at three quarters of its peak (duplicates go after the measurement)
+    # touches) makes one region too large or too thin: such a region is cut again at fractions
+    # of its peak (duplicates go after the measurement)
     redo = np.flatnonzero(~ok & (st[:, 5] >= 2 * level)) if params.split else np.empty(0, int)
     more = []
     for r in redo[:50]:
         x0, y0, bw, bh = st[r, :4]
         crop = np.ascontiguousarray(hat[y0:y0 + bh, x0:x0 + bw])
         rowmax = _k._row_maxima(crop)
-        for frac in (0.5, 0.75):
+        for frac in params.split_fractions:
             sub = _k.find_regions_area(crop, hat.dtype.type(max(level, frac * st[r, 5])),
                                        rowmax)
             sub[:, 0] += x0

@@ -49,7 +49,7 @@ CANDIDATE_GATE_PX = 4.0
 #: Candidate search for LED images of a field (a few px² each).
 LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.0,
                                  max_area_px=120.0, min_fill=0.3, attempts=4,
-                                 split=True)
+                                 split=True, split_fractions=(0.5, 0.6, 0.75, 0.9))
 
 
 def face_target(cube, face: str) -> PointTarget:
