@@ -50,3 +50,26 @@ def test_two_leds_on_a_lit_strip_are_cut_apart_at_their_own_levels():
         found = [p for p in ((40.0, 30.0), (40.0, 80.0))
                  if len(c) and np.hypot(*(c.uv - p).T).min() < 1.0]
         assert len(found) == want, fracs
+
+
+def test_emitters_are_ranked_by_brightness_when_candidates_are_capped():
+    """Many high-contrast dim spots and a few bright LEDs on a bright panel (low contrast):
+    capped by contrast, the LEDs are cut; ranked by peak, they are kept."""
+    rng = np.random.default_rng(3)
+    img = np.full((200, 300), 20.0)
+    img[120:180, 20:280] = 170.0                               # a lit panel
+    yy, xx = np.mgrid[0:200, 0:300]
+    dim = [(float(u), float(v)) for u in range(15, 290, 12) for v in range(12, 100, 12)]
+    for u, v in dim:
+        img[((xx - u) / 2.0) ** 2 + ((yy - v) / 2.0) ** 2 <= 1.0] = 120.0   # contrast 100
+    leds = [(60.0, 150.0), (150.0, 150.0), (240.0, 150.0)]
+    for u, v in leds:
+        img[((xx - u) / 2.5) ** 2 + ((yy - v) / 2.0) ** 2 <= 1.0] = 230.0   # contrast 60
+    img = (img + rng.normal(0, 1, img.shape)).clip(0, 255).astype(np.uint8)
+    base = dict(tophat_px=15, min_contrast=25.0, min_area_px=1.0, max_area_px=120.0,
+                min_fill=0.3, max_candidates=len(dim) // 2)
+    for rank, want in (("contrast", 0), ("peak", 3)):
+        c = find_candidates(img, "bright", CandidateParams(**base, rank_by=rank), 1.0)
+        assert sum(np.hypot(*(c.uv - p).T).min() < 1.0 for p in leds) == want, rank
+    with pytest.raises(ValueError, match="rank_by"):
+        CandidateParams(rank_by="size")

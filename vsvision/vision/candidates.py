@@ -12,7 +12,7 @@ elongation and the background of its surround.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import cv2
 import numpy as np
@@ -38,7 +38,10 @@ class CandidateParams:
         an edge: small); a box more than three times (plus 2 px) longer than wide is a sliver
         too.
     max_candidates : int
-        At most this many candidates are kept (the highest-contrast ones).
+        At most this many candidates are kept (the first by ``rank_by``).
+    rank_by : str
+        ``contrast`` (over the surround: painted marks) or ``peak`` (the brightest or darkest:
+        emitters, whatever lies behind them).
     attempts : int
         Measurements tried per candidate whose region runs out of its window (see
         :func:`.points.measure_at`: 2 for dots, 4 for LEDs on the cube's silhouette).
@@ -59,12 +62,15 @@ class CandidateParams:
     attempts: int = 2
     split: bool = False
     split_fractions: tuple[float, ...] = (0.5, 0.75)
+    rank_by: str = "contrast"
 
     def __post_init__(self) -> None:
         if self.tophat_px < 3:
             raise ValueError(f"tophat_px must be >= 3, got {self.tophat_px}")
         if not 0 < self.min_area_px <= self.max_area_px:
             raise ValueError("need 0 < min_area_px <= max_area_px")
+        if self.rank_by not in ("contrast", "peak"):
+            raise ValueError(f"rank_by must be contrast or peak, got {self.rank_by!r}")
 
 
 @dataclass
@@ -95,6 +101,10 @@ class Candidates:
     def __len__(self) -> int:
         return len(self.uv)
 
+    def subset(self, keep: np.ndarray) -> Candidates:
+        """The candidates ``keep`` (an index or bool array), in its order."""
+        return Candidates(*(getattr(self, f.name)[keep] for f in fields(self)))
+
 
 def find_candidates(image: np.ndarray, polarity: str = "bright",
                     params: CandidateParams | None = None,
@@ -110,7 +120,7 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
 
     Returns
     -------
-    Candidates, highest contrast first.
+    Candidates, highest contrast (or peak, see ``rank_by``) first.
     """
     from .points import measure_at
 
@@ -158,7 +168,9 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     # a spot is whole: its region in the image (not only in the top-hat) must fit its window
     # and its size — the rim of a disc wider than the element is no candidate
     ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"] & (m["area"] <= params.max_area_px)
-    order = np.flatnonzero(ok)[np.argsort(-m["contrast"][ok], kind="stable")]
+    key = m["contrast"] if params.rank_by == "contrast" else \
+        (m["peak"] if polarity == "bright" else -m["peak"])
+    order = np.flatnonzero(ok)[np.argsort(-key[ok], kind="stable")]
     if len(order) > 1:                      # one candidate per spot (regions may share one)
         uv = m["uv"][order]
         d = np.hypot(*(uv[:, None] - uv[None]).transpose(2, 0, 1))

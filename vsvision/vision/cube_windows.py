@@ -49,7 +49,8 @@ CANDIDATE_GATE_PX = 4.0
 #: Candidate search for LED images of a field (a few px² each).
 LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.0,
                                  max_area_px=120.0, min_fill=0.3, attempts=4,
-                                 split=True, split_fractions=(0.5, 0.6, 0.75, 0.9))
+                                 split=True, split_fractions=(0.5, 0.6, 0.75, 0.9),
+                                 rank_by="peak")
 
 
 def face_target(cube, face: str) -> PointTarget:
@@ -168,7 +169,7 @@ class CubeWindows:
         if len(c):
             # a candidate's centroid and area are pulled off an LED by a bright area it
             # touches (a poster's, a lit side's): re-measured by the LED's coverage, as tracked
-            self._refine_candidates(img, c)
+            c = self._refine_candidates(img, c)
         face = self._face_now()
         facet = self.facet if face == self.face else face_target(self.cube, face)
         acq = acquire_planar(c, facet, self.cam, _ACQ)
@@ -259,9 +260,10 @@ class CubeWindows:
             out = np.where(ok[:, None], fine_p, out)
         return out
 
-    def _refine_candidates(self, img: np.ndarray, c) -> None:
-        """Candidates' centroids and areas re-measured in place as LEDs at the nominal distance
-        (:func:`._kernels_led.led_centroids` from each), where that stays within the gate."""
+    def _refine_candidates(self, img: np.ndarray, c):
+        """Candidates with centroids and areas re-measured as LEDs at the nominal distance
+        (:func:`._kernels_led.led_centroids` from each), where that stays within the gate;
+        two that then fall within 1 px of each other (pieces of one LED) are one, the first."""
         size = (11, 15)
         org, _ = window_origins(c.uv, size, img.shape)
         radii = np.tile(self._led_px(), (len(c.uv), 1))
@@ -270,6 +272,9 @@ class CubeWindows:
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine[:, :2] - c.uv).T) <= CANDIDATE_GATE_PX)
         c.uv = np.where(ok[:, None], fine[:, :2], c.uv)
         c.area = np.where(ok, np.maximum(fine[:, 2], 1.0), c.area)
+        d = np.hypot(*(c.uv[:, None] - c.uv[None]).transpose(2, 0, 1))
+        dup = np.triu(d < 1.0, 1).any(axis=0)
+        return c.subset(~dup) if dup.any() else c
 
     def _edges(self, ids: np.ndarray, lab) -> np.ndarray:
         """Image lines (M, 3) ``a·u + b·v + c`` (px, unit normal) of the cube's edges LEDs
