@@ -298,8 +298,11 @@ class PointTracker:
                 if (w[:, 2] <= 1e-9).any() or (w[k, 2] <= 0).any():
                     return None
                 return w[:, :2] / w[:, 2:]
-            if len(k) == 3:
-                a = np.linalg.lstsq(np.c_[q[k], np.ones(3)], uv[k], rcond=None)[0]
+            if len(k) == 3:                              # the affine map, exactly
+                try:
+                    a = np.linalg.solve(np.c_[q[k], np.ones(3)], uv[k])
+                except np.linalg.LinAlgError:
+                    return None
                 return np.c_[q, np.ones(len(q))] @ a
             if len(k) == 2 and predict_only:             # a similarity: a prediction only
                 qa, qb = q[k, 0] + 1j * q[k, 1]
