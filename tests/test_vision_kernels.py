@@ -224,3 +224,15 @@ def test_with_a_silhouette_line_pixels_take_their_own_sides_background():
             errs[name].append(np.hypot(*(got - c)))
     assert max(errs["line"]) < 0.05
     assert max(errs["none"]) > 3 * max(errs["line"])
+
+
+@given(arrays(np.float64, st.tuples(st.integers(0, 30), st.just(2)),
+              elements=st.floats(0, 20).map(lambda x: round(x * 2) / 2)))
+def test_later_duplicates_are_numpys_pairwise_check(uv):
+    """A point within the radius of an earlier one (duplicate or not) is a duplicate."""
+    got = k.later_duplicates(np.ascontiguousarray(uv), 1.0)
+    if len(uv) < 2:
+        assert not got.any()
+        return
+    d = np.hypot(*(uv[:, None] - uv[None]).transpose(2, 0, 1))
+    assert np.array_equal(got, np.triu(d < 1.0, 1).any(axis=0))

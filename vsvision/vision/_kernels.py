@@ -321,3 +321,18 @@ def track_kernel(image, predicted, wh, ww, noise_sigma, min_contrast, max_offset
     for i in range(mm):
         area[i], peak[i] = out[i, 2], out[i, 3]
     return uv, area, peak, quality
+
+
+@nb.njit(**_JIT)
+def later_duplicates(uv, radius):
+    """(K,) bool: the points of ``uv`` (K, 2) px within ``radius`` px of an earlier one."""
+    k = uv.shape[0]
+    dup = np.zeros(k, np.bool_)
+    r2 = radius * radius
+    for j in range(k):
+        for i in range(j):
+            du, dv = uv[j, 0] - uv[i, 0], uv[j, 1] - uv[i, 1]
+            if du * du + dv * dv < r2:
+                dup[j] = True
+                break
+    return dup

@@ -172,10 +172,7 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
         (m["peak"] if polarity == "bright" else -m["peak"])
     order = np.flatnonzero(ok)[np.argsort(-key[ok], kind="stable")]
     if len(order) > 1:                      # one candidate per spot (regions may share one)
-        uv = m["uv"][order]
-        d = np.hypot(*(uv[:, None] - uv[None]).transpose(2, 0, 1))
-        dup = np.triu(d < 1.0, 1).any(axis=0)
-        order = order[~dup]
+        order = order[~_k.later_duplicates(np.ascontiguousarray(m["uv"][order]), 1.0)]
     order = order[: params.max_candidates]
     return Candidates(m["uv"][order], m["area"][order], m["peak"][order],
                       m["contrast"][order], m["elongation"][order], m["background"][order],

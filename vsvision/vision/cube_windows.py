@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..target import FACE_NORMALS, PointTarget
+from ._kernels import later_duplicates
 from ._kernels_led import led_centroids
 from .acquire import AcquireParams, acquire_planar
 from .candidates import CandidateParams, find_candidates
@@ -272,8 +273,7 @@ class CubeWindows:
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine[:, :2] - c.uv).T) <= CANDIDATE_GATE_PX)
         c.uv = np.where(ok[:, None], fine[:, :2], c.uv)
         c.area = np.where(ok, np.maximum(fine[:, 2], 1.0), c.area)
-        d = np.hypot(*(c.uv[:, None] - c.uv[None]).transpose(2, 0, 1))
-        dup = np.triu(d < 1.0, 1).any(axis=0)
+        dup = later_duplicates(np.ascontiguousarray(c.uv), 1.0)
         return c.subset(~dup) if dup.any() else c
 
     def _edges(self, ids: np.ndarray, lab) -> np.ndarray:
