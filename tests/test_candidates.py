@@ -73,3 +73,21 @@ def test_emitters_are_ranked_by_brightness_when_candidates_are_capped():
         assert sum(np.hypot(*(c.uv - p).T).min() < 1.0 for p in leds) == want, rank
     with pytest.raises(ValueError, match="rank_by"):
         CandidateParams(rank_by="size")
+
+
+def test_a_spot_run_into_a_wider_area_is_kept_flagged_when_asked():
+    """An LED half on a bright panel: its region runs out of its window, so it is no candidate
+    — unless ``keep_touching``, where it is kept at its region's centre, flagged."""
+    img = np.full((60, 80), 40.0)
+    img[:, 42:] = 250.0                                          # a saturating panel
+    yy, xx = np.mgrid[0:60, 0:80]
+    img[((xx - 41.0) / 3.0) ** 2 + ((yy - 30.0) / 2.0) ** 2 <= 1.0] = 230.0
+    img = img.astype(np.uint8)
+    base = dict(tophat_px=15, min_contrast=25.0, min_area_px=1.0, max_area_px=120.0,
+                min_fill=0.3, attempts=4, split=True)
+    plain = find_candidates(img, "bright", CandidateParams(**base), 1.0)
+    assert not len(plain) or np.hypot(*(plain.uv - (41.0, 30.0)).T).min() > 3
+    kept = find_candidates(img, "bright", CandidateParams(**base, keep_touching=True), 1.0)
+    j = int(np.argmin(np.hypot(*(kept.uv - (41.0, 30.0)).T)))
+    assert np.hypot(*(kept.uv[j] - (41.0, 30.0))) < 3 and kept.touching[j]
+    assert plain.touching is None

@@ -236,3 +236,27 @@ def test_later_duplicates_are_numpys_pairwise_check(uv):
         return
     d = np.hypot(*(uv[:, None] - uv[None]).transpose(2, 0, 1))
     assert np.array_equal(got, np.triu(d < 1.0, 1).any(axis=0))
+
+
+def test_an_led_half_in_front_of_an_over_exposed_window():
+    """The LED (230) half over the cube's side (50), half over a saturated window (255): on the
+    window's side it darkens the pixels it covers; its level is its core's plateau, not the
+    window's. Over 40 placements (read noise 1): median error 0.046 px, 90 % within 0.11 px
+    (bounds 0.06, 0.15), levels within 10 of the LED's, coverage an ellipse's (RMS ≤ 0.15)."""
+    rng = np.random.default_rng(11)
+    errs, levels, rms = [], [], []
+    for _ in range(40):
+        c = (20.0 + rng.uniform(-0.5, 0.5), 12.0 + rng.uniform(-0.5, 0.5))
+        xx = np.mgrid[0:25, 0:40][1].astype(float)
+        edge = c[0] + rng.uniform(-0.3, 0.3)
+        img = _led_over(np.where(xx < edge, 50.0, 255.0), c, (2.9, 1.95), peak=230.0)
+        img = np.clip(img + rng.normal(0, 1.0, img.shape), 0, 255).round().astype(np.uint8)
+        org = np.array([[int(round(c[0])) - 7, int(round(c[1])) - 5]])
+        start = np.array([[c[0] + 0.3, c[1] - 0.2]])
+        out = led_centroids(img, org, 11, 15, start, np.array([[2.9, 1.95]]), 0.04, GROWS,
+                            np.array([[1.0, 0.0, -edge]]))[0]
+        errs.append(np.hypot(*(out[:2] - c)))
+        levels.append(out[3])
+        rms.append(out[4])
+    assert np.median(errs) < 0.06 and np.percentile(errs, 90) < 0.15
+    assert np.all(np.abs(np.array(levels) - 230.0) <= 10.0) and max(rms) <= 0.15

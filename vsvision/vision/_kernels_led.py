@@ -63,6 +63,21 @@ def _line_background(win, sup, y, x, vertical, line):
     return va + (vb - va) * (i - a) / (b - a), abs(vb - va), True
 
 
+#: Least difference between the LED's level and the background under a pixel for its coverage
+#: to be read, grey levels.
+MIN_CONTRAST = 8.0
+
+
+@nb.njit(**_JIT)
+def _contrast(peak, b):
+    """``peak - b``, kept away from 0 (a background brighter than the LED — an over-exposed
+    window behind it — gives a negative one: the LED darkens it)."""
+    con = peak - b
+    if abs(con) < 1e-6:
+        return 1e-6
+    return con
+
+
 @nb.njit(**_JIT)
 def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup, line):
     """The support (``sup``: the ellipse grown by ``grow`` px around (cu, cv)), each support
@@ -82,7 +97,7 @@ def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup, line):
             if not sup[y, x]:
                 continue
             p = win[y, x]
-            if p >= peak - 0.5:
+            if abs(p - peak) <= 0.5:
                 cov[y, x] = 1.0
                 continue
             bv, dv, two_v = _line_background(win, sup, y, x, True, line)
@@ -95,8 +110,9 @@ def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup, line):
                     if two == (pass_ == 0) and dd < d:
                         b, d = bb, dd
                 if pass_ == 0 and np.isfinite(b):
-                    c = min(max((p - b) / max(peak - b, 1e-6), 0.0), 1.0)
-                    if 0.5 * d * (1.0 - c) / max(peak - b, 1e-6) <= tol:
+                    con = _contrast(peak, b)
+                    c = min(max((p - b) / con, 0.0), 1.0)
+                    if 0.5 * d * (1.0 - c) / abs(con) <= tol:
                         break
                     b, d = np.nan, np.inf
             if np.isinf(d) and not two_v and not two_h and np.isfinite(bv) and np.isfinite(bh):
@@ -105,11 +121,12 @@ def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup, line):
                 known[y, x] = False
                 n_unknown += 1
                 continue
-            con = max(peak - b, 1e-6)
+            con = _contrast(peak, b)
             c = min(max((p - b) / con, 0.0), 1.0)
             cov[y, x] = c
-            # the coverage's possible error from the background's (half the ends' difference)
-            if 0.5 * d * (1.0 - c) / con > tol:
+            # the coverage's possible error from the background's (half the ends' difference;
+            # a background as bright as the LED leaves it unknown)
+            if abs(peak - b) < MIN_CONTRAST or 0.5 * d * (1.0 - c) / abs(con) > tol:
                 known[y, x] = False
                 n_unknown += 1
     return n_unknown
@@ -182,30 +199,101 @@ def _fit(cov, known, sup, u, v, rx, ry, iters=10):
 
 
 @nb.njit(**_JIT)
+def _model_cov(x, y, u, v, rx, ry):
+    """The coverage of pixel (x, y) by the ellipse (u, v, rx, ry) as :func:`_fit` models it."""
+    qx, qy = (x - u) / rx, (y - v) / ry
+    rho = np.sqrt(qx * qx + qy * qy)
+    if rho < 1e-9:
+        return 1.0
+    gx, gy = qx / (rho * rx), qy / (rho * ry)
+    g = np.sqrt(gx * gx + gy * gy)
+    ext = (abs(gx) + abs(gy)) / g
+    t = 0.5 - (rho - 1.0) / g / ext
+    return min(max(t, 0.0), 1.0)
+
+
+@nb.njit(**_JIT)
+def _residual(cov, known, sup, u, v, rx, ry):
+    """RMS of the known support pixels' coverage minus the ellipse's (see :func:`_fit`)."""
+    wh, ww = cov.shape
+    s = 0.0
+    n = 0
+    for y in range(wh):
+        for x in range(ww):
+            if sup[y, x] and known[y, x]:
+                r = cov[y, x] - _model_cov(x, y, u, v, rx, ry)
+                s += r * r
+                n += 1
+    return np.sqrt(s / n) if n else np.nan
+
+
+@nb.njit(**_JIT)
 def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines, fit=True):
     """Centres (K, 2) px (image frame) of K LEDs in windows ``origins`` (K, 2) of size
     (wh, ww), from ``start`` (K, 2) px with image semi-axes ``radii`` (K, 2) px, and in column 2
-    the coverage's sum over the last support (the LED's area, px²); NaN where none. ``lines``
+    the coverage's sum over the last support (the LED's area, px²), in column 3 the LED's level
+    (its core's brightest pixel, grey levels), in column 4 the RMS difference between the
+    known pixels' coverage and an ellipse's there (how much the spot looks like the LED);
+    NaN where none. ``lines``
     (K, 3): each LED's silhouette in the image, ``a·u + b·v + c`` px with a unit normal (the
     cube's edge the LED sits on: the background differs across it), NaN rows where unknown.
     One pass per margin of ``grows`` (px, e.g. 1.2 then 0.6): the support is the ellipse grown
     by it around the previous estimate (the first: ``start``)."""
     k = origins.shape[0]
-    out = np.full((k, 3), np.nan)
+    out = np.full((k, 5), np.nan)
     win = np.empty((wh, ww))
     cov = np.empty((wh, ww))
     known = np.empty((wh, ww), np.bool_)
     sup = np.empty((wh, ww), np.bool_)
     fitset = np.empty((wh, ww), np.bool_)
     line = np.empty(3)
+    ring = np.empty(2 * (wh + ww))
+    core = np.empty(wh * ww)
     for n in range(k):
         x0, y0 = origins[n, 0], origins[n, 1]
-        peak = -np.inf
         for y in range(wh):
             for x in range(ww):
-                p = np.float64(image[y0 + y, x0 + x])
-                win[y, x] = p
+                win[y, x] = np.float64(image[y0 + y, x0 + x])
+        nr = 0
+        for x in range(ww):
+            ring[nr], ring[nr + 1] = win[0, x], win[wh - 1, x]
+            nr += 2
+        for y in range(1, wh - 1):
+            ring[nr], ring[nr + 1] = win[y, 0], win[y, ww - 1]
+            nr += 2
+        # the LED's own level: its core's plateau — the brightest core pixel with two others
+        # within 3 levels, at a level the window's outer ring does not show (what lies around
+        # the LED may be brighter: an over-exposed window behind part of it)
+        cu0, cv0 = start[n, 0] - x0, start[n, 1] - y0
+        ax, ay = 0.6 * radii[n, 0] + 0.7, 0.6 * radii[n, 1] + 0.7
+        nc = 0
+        for y in range(wh):
+            for x in range(ww):
+                dx, dy = (x - cu0) / ax, (y - cv0) / ay
+                if dx * dx + dy * dy <= 1.0:
+                    core[nc] = win[y, x]
+                    nc += 1
+        peak, loose, any_peak = -np.inf, -np.inf, -np.inf
+        for j in range(nc):
+            p = core[j]
+            any_peak = max(any_peak, p)
+            seen = 0
+            for i in range(nr):
+                if abs(ring[i] - p) <= 4.0:
+                    seen += 1
+            if seen > 1:
+                continue
+            loose = max(loose, p)
+            near = 0
+            for i in range(nc):
+                if i != j and abs(core[i] - p) <= 3.0:
+                    near += 1
+            if near >= 2:
                 peak = max(peak, p)
+        if not np.isfinite(peak):
+            peak = loose if np.isfinite(loose) else any_peak
+        if not np.isfinite(peak):
+            continue
         u, v = start[n, 0] - x0, start[n, 1] - y0
         rx, ry = radii[n, 0], radii[n, 1]
         line[0], line[1] = lines[n, 0], lines[n, 1]
@@ -237,4 +325,6 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines, fit=T
                     if sup[y, x]:
                         area += cov[y, x]
             out[n, 2] = area
+            out[n, 3] = peak
+            out[n, 4] = _residual(cov, known, sup, u, v, rx, ry)
     return out

@@ -42,6 +42,10 @@ class CandidateParams:
     rank_by : str
         ``contrast`` (over the surround: painted marks) or ``peak`` (the brightest or darkest:
         emitters, whatever lies behind them).
+    keep_touching : bool
+        Also keep the spots whose region runs into something wider (an LED half in front of an
+        over-exposed window), at their region's centre and flagged ``touching``, for a caller
+        that measures them otherwise.
     attempts : int
         Measurements tried per candidate whose region runs out of its window (see
         :func:`.points.measure_at`: 2 for dots, 4 for LEDs on the cube's silhouette).
@@ -63,6 +67,7 @@ class CandidateParams:
     split: bool = False
     split_fractions: tuple[float, ...] = (0.5, 0.75)
     rank_by: str = "contrast"
+    keep_touching: bool = False
 
     def __post_init__(self) -> None:
         if self.tophat_px < 3:
@@ -87,6 +92,8 @@ class Candidates:
     background : (K,) grey level of the surround.
     saturated : (K,) bool.
     clipped : (K,) bool, at the image border.
+    touching : (K,) bool, a spot run into something wider, measured at its region's centre
+        only (``keep_touching``; None otherwise).
     """
 
     uv: np.ndarray
@@ -97,13 +104,15 @@ class Candidates:
     background: np.ndarray
     saturated: np.ndarray
     clipped: np.ndarray
+    touching: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.uv)
 
     def subset(self, keep: np.ndarray) -> Candidates:
         """The candidates ``keep`` (an index or bool array), in its order."""
-        return Candidates(*(getattr(self, f.name)[keep] for f in fields(self)))
+        return Candidates(*(None if getattr(self, f.name) is None else getattr(self, f.name)[keep]
+                            for f in fields(self)))
 
 
 def find_candidates(image: np.ndarray, polarity: str = "bright",
@@ -168,15 +177,23 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     # a spot is whole: its region in the image (not only in the top-hat) must fit its window
     # and its size — the rim of a disc wider than the element is no candidate
     ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"] & (m["area"] <= params.max_area_px)
+    touching = np.zeros(len(ok), bool)
+    if params.keep_touching:
+        touching = ~ok & (m["touches"] | ~np.isfinite(m["uv"][:, 0]))
+        m["uv"] = np.where(touching[:, None], seeds, m["uv"])
+        m["area"] = np.where(touching, st[:, 4].astype(float), m["area"])
+        ok = ok | touching
     key = m["contrast"] if params.rank_by == "contrast" else \
         (m["peak"] if polarity == "bright" else -m["peak"])
+    key = np.where(touching | ~np.isfinite(key), -np.inf, key)     # measured ones first
     order = np.flatnonzero(ok)[np.argsort(-key[ok], kind="stable")]
     if len(order) > 1:                      # one candidate per spot (regions may share one)
         order = order[~_k.later_duplicates(np.ascontiguousarray(m["uv"][order]), 1.0)]
     order = order[: params.max_candidates]
     return Candidates(m["uv"][order], m["area"][order], m["peak"][order],
                       m["contrast"][order], m["elongation"][order], m["background"][order],
-                      m["saturated"][order], m["clipped"][order])
+                      m["saturated"][order], m["clipped"][order],
+                      touching[order] if params.keep_touching else None)
 
 
 def _spot_like(st: np.ndarray, params: CandidateParams) -> np.ndarray:

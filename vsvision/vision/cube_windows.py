@@ -47,11 +47,18 @@ REFINE_GATE_PX = 2.0
 #: Largest move of a candidate's centroid re-measured as an LED, px (one merged with a bright
 #: area beside the LED is off by up to an LED's width).
 CANDIDATE_GATE_PX = 4.0
+#: A spot that runs into something wider (an LED half in front of an over-exposed window) is an
+#: LED only if its coverage's area is within these factors of the LED's image and an ellipse of
+#: that size explains its coverage to this RMS.
+LED_AREA_RANGE = (0.5, 2.0)
+LED_SHAPE_RMS = 0.12
+#: The same for an LED tracked (measured within the gate of the labeller's prediction).
+LED_TRACKED_SHAPE_RMS = 0.2
 #: Candidate search for LED images of a field (a few px² each).
 LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.0,
                                  max_area_px=120.0, min_fill=0.3, attempts=4,
                                  split=True, split_fractions=(0.5, 0.6, 0.75, 0.9),
-                                 rank_by="peak")
+                                 rank_by="peak", keep_touching=True)
 
 
 def face_target(cube, face: str) -> PointTarget:
@@ -153,6 +160,20 @@ class CubeWindows:
         ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"] & \
             (m["area"] <= 6.0 * np.pi * z[0] * z[1] + 6)
         q = np.where(m["saturated"], SATURATED, np.where(m["clipped"], BORDER, OK))
+        # an LED whose window runs into something wider (half in front of an over-exposed
+        # window) is measured by its coverage alone, from its prediction, if it looks like one
+        rest = np.flatnonzero(~ok)
+        if len(rest):
+            radii = self._radii(idx[rest], lab)
+            at = pred[idx[rest]]
+            org, _ = window_origins(at, (11, 15), img.shape)
+            fine = led_centroids(img, org, 11, 15, at, radii, LED_COVERAGE_TOL,
+                                 _GROWS_FROM_PREDICTION, self._edges(idx[rest], lab))
+            good = np.isfinite(fine[:, 0]) & _led_like(fine, radii, LED_TRACKED_SHAPE_RMS) & \
+                (np.hypot(*(fine[:, :2] - at).T) <= REFINE_GATE_PX)
+            m["uv"][rest[good]] = fine[good, :2]
+            m["peak"][rest[good]] = fine[good, 3]
+            ok[rest[good]] = True
         sel = np.flatnonzero(ok)
         blobs = Blobs(self._refine(img, m["uv"][sel], self._radii(idx[sel], lab),
                                    pred[idx[sel]], self._edges(idx[sel], lab)),
@@ -273,6 +294,10 @@ class CubeWindows:
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine[:, :2] - c.uv).T) <= CANDIDATE_GATE_PX)
         c.uv = np.where(ok[:, None], fine[:, :2], c.uv)
         c.area = np.where(ok, np.maximum(fine[:, 2], 1.0), c.area)
+        c.peak = np.where(ok, fine[:, 3], c.peak)             # the LED's own level
+        if c.touching is not None and c.touching.any():
+            # a spot run into something wider is a candidate only as an LED measured so
+            c = c.subset(~c.touching | (ok & _led_like(fine, radii)))
         dup = later_duplicates(np.ascontiguousarray(c.uv), 1.0)
         return c.subset(~dup) if dup.any() else c
 
@@ -320,6 +345,17 @@ class CubeWindows:
 #: centroid, and from a prediction (up to ~2 px off).
 _GROWS = np.array([1.2, 0.6])
 _GROWS_FROM_PREDICTION = np.array([2.0, 1.2, 0.6])
+def _led_like(fine: np.ndarray, radii: np.ndarray, max_rms: float = LED_SHAPE_RMS
+              ) -> np.ndarray:
+    """(M,) bool: measurements (M, 5) of :func:`._kernels_led.led_centroids` whose coverage
+    has an LED's area (radii (M, 2) px; :data:`LED_AREA_RANGE`) and shape (an ellipse's
+    within ``max_rms``)."""
+    ratio = fine[:, 2] / (np.pi * radii[:, 0] * radii[:, 1])
+    with np.errstate(invalid="ignore"):
+        return (ratio >= LED_AREA_RANGE[0]) & (ratio <= LED_AREA_RANGE[1]) & \
+            (fine[:, 4] <= max_rms)
+
+
 _DET = DetectorParams()
 _ACQ = AcquireParams(fit_tol_px=1.5)
 __all__ = ["LED_CANDIDATES", "CubeWindows", "face_target"]
