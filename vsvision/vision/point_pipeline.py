@@ -117,12 +117,16 @@ class PointPipeline:
             self._pending.append(res)
             return []
         lost = ~np.isfinite(meas.uv[:, 0])
-        if lost.any() and self._search_due(image, sigma):
+        if lost.any():
             if tr.n_tracked < 3:
-                acq = self._acquire(image, sigma, meas)
-                if acq is not None:
-                    return acq
-            # partial loss: the tracker's geometry already predicts the lost points
+                if self._search_due(image, sigma):
+                    acq = self._acquire(image, sigma, meas)
+                    if acq is not None:
+                        return acq
+            elif self._wait > 0:
+                # partial loss: the tracker's geometry already predicts the lost points, no
+                # search (nor the blob set's check) is needed; the back-off counts on
+                self._wait -= 1
         return self._emit(self._result(meas))
 
     def flush(self) -> list[PointResult]:
