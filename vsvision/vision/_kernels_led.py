@@ -2,15 +2,18 @@
 window of a real scene (used by :class:`vsvision.vision.cube_windows.CubeWindows`).
 
 An LED hides what lies behind it: a pixel it covers by a fraction ``c`` reads
-``b + c·(peak - b)`` over a background ``b``. Where ``b`` is known, ``c`` is recovered, and the
-centroid of ``c`` is the LED's centre. The background under a pixel of the LED's support (its
+``b + c·(peak - b)`` over a background ``b``, ``peak`` the LED's own level (its core's plateau,
+at a level the window's outer ring does not show: a window behind the LED may be brighter, and
+then the LED darkens it). Where ``b`` is known, ``c`` is recovered, and the centroid of ``c`` is
+the LED's centre. The background under a pixel of the LED's support (its
 ellipse grown by a margin) is interpolated along the pixel's column, between the nearest pixels
 outside the support above and below it, or along its row — whichever pair of ends agrees better
 (a background constant along one direction, a vertical silhouette, a gradient: exact). A pixel
 whose two ends disagree by more than its coverage can bear is of unknown coverage; when there
 are such pixels, the LED's ellipse (its image semi-axes given) is fitted to the coverage of the
 others instead (Gauss-Newton on the centre), the pixels just outside it, known to be uncovered,
-included. The support then shrinks around the estimate, pass after pass.
+included. The support then shrinks around the estimate, pass after pass; the RMS difference
+between the known coverage and the ellipse's tells how much the spot looks like an LED.
 """
 
 from __future__ import annotations

@@ -3,7 +3,9 @@
 On the paper's black fields the whole-field detection finds only LEDs; in a real scene it finds
 dozens of blobs (lamps, reflections, posters) and merges LEDs with bright areas behind them.
 This mode measures each LED predicted by the labeller (:class:`.label.LedLabeller`) in a window
-of its own with the window's background and threshold (:func:`.points.measure_at`), and looks
+of its own with the window's background and threshold (:func:`.points.measure_at`), then by its
+coverage over the background under it (:mod:`._kernels_led`; also an LED half in front of an
+over-exposed window, if its coverage has an LED's area and shape), and looks
 at the whole field only when no LED is tracked: the four LEDs of the side faced (``face``; the
 four sides look alike, so which one is faced is a setting, as it was for WINDIS) are acquired
 among the field's candidate blobs as a planar target (:func:`.acquire.acquire_planar`, with the
