@@ -180,6 +180,15 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     touching = np.zeros(len(ok), bool)
     if params.keep_touching:
         touching = ~ok & (m["touches"] | ~np.isfinite(m["uv"][:, 0]))
+        # such a spot is placed at the centroid of its region's top quarter in the top-hat
+        # (its box centre may lie on the wider area it runs into)
+        for r in np.flatnonzero(touching):
+            x0, y0, bw, bh = (int(v) for v in st[r, :4])
+            crop = hat[y0:y0 + bh, x0:x0 + bw].astype(float)
+            top = crop >= 0.75 * float(st[r, 5])
+            if top.any():
+                yy, xx = np.nonzero(top)
+                seeds[r] = (x0 + xx.mean(), y0 + yy.mean())
         m["uv"] = np.where(touching[:, None], seeds, m["uv"])
         m["area"] = np.where(touching, st[:, 4].astype(float), m["area"])
         ok = ok | touching
