@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import invert_pose
 from ..target import FACE_NORMALS, PointTarget
 from ._kernels import later_duplicates
 from ._kernels_led import led_centroids
@@ -41,7 +42,7 @@ from .detect import (
 from .points import measure_at
 
 #: Largest coverage error a background interpolation may leave on an LED pixel before the
-#: pixel's mirror image stands in for it (:mod:`._kernels_led`).
+#: pixel's coverage counts as unknown (and the LED's shape is fitted: :mod:`._kernels_led`).
 LED_COVERAGE_TOL = 0.04
 #: Largest move of a refined centroid from the one it starts from, px (a window measurement
 #: pulled by a lit side next to the LED is off by about an LED radius).
@@ -162,24 +163,24 @@ class CubeWindows:
         ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"] & \
             (m["area"] <= 6.0 * np.pi * z[0] * z[1] + 6)
         q = np.where(m["saturated"], SATURATED, np.where(m["clipped"], BORDER, OK))
+        # every LED measured by its coverage from its prediction (once, for both uses below)
+        radii, edges = self._radii(idx, lab), self._edges(idx, lab)
+        at = pred[idx]
+        org, _ = window_origins(at, _WIN, img.shape)
+        from_pred = led_centroids(img, org, _WIN[0], _WIN[1], at, radii, LED_COVERAGE_TOL,
+                                  _GROWS_FROM_PREDICTION, edges)
+        near = np.isfinite(from_pred[:, 0]) & \
+            (np.hypot(*(from_pred[:, :2] - at).T) <= REFINE_GATE_PX)
         # an LED whose window runs into something wider (half in front of an over-exposed
-        # window) is measured by its coverage alone, from its prediction, if it looks like one
-        rest = np.flatnonzero(~ok)
-        if len(rest):
-            radii = self._radii(idx[rest], lab)
-            at = pred[idx[rest]]
-            org, _ = window_origins(at, (11, 15), img.shape)
-            fine = led_centroids(img, org, 11, 15, at, radii, LED_COVERAGE_TOL,
-                                 _GROWS_FROM_PREDICTION, self._edges(idx[rest], lab))
-            good = np.isfinite(fine[:, 0]) & _led_like(fine, radii, LED_TRACKED_SHAPE_RMS) & \
-                (np.hypot(*(fine[:, :2] - at).T) <= REFINE_GATE_PX)
-            m["uv"][rest[good]] = fine[good, :2]
-            m["peak"][rest[good]] = fine[good, 3]
-            ok[rest[good]] = True
+        # window) is measured by its coverage alone, if it looks like one
+        good = ~ok & near & _led_like(from_pred, radii, LED_TRACKED_SHAPE_RMS)
+        m["uv"][good] = from_pred[good, :2]
+        m["peak"][good] = from_pred[good, 3]
+        ok |= good
         sel = np.flatnonzero(ok)
-        blobs = Blobs(self._refine(img, m["uv"][sel], self._radii(idx[sel], lab),
-                                   pred[idx[sel]], self._edges(idx[sel], lab)),
-                      m["area"][sel], m["peak"][sel], q[sel].astype(np.int8))
+        uv = self._refine(img, m["uv"][sel], radii[sel], edges[sel])
+        uv = np.where(near[sel, None], from_pred[sel, :2], uv)
+        blobs = Blobs(uv, m["area"][sel], m["peak"][sel], q[sel].astype(np.int8))
         return blobs, lab.update(blobs.uv, always_model=True)
 
     def _acquire(self, img: np.ndarray, lab, restart: bool,
@@ -238,9 +239,6 @@ class CubeWindows:
         pose = self._last_pose
         if pose is None:
             return self.face
-        from ..geometry import invert_pose
-        from ..target import FACE_NORMALS
-
         cam_in_cube = invert_pose(pose)[:3, 3]
         half = self.cube.edge_m / 2
         best, best_cos = self.face, -np.inf
@@ -252,46 +250,35 @@ class CubeWindows:
         return best
 
     def _refine(self, img: np.ndarray, uv: np.ndarray, radii: np.ndarray,
-                pred: np.ndarray | None = None, edges: np.ndarray | None = None
-                ) -> np.ndarray:
+                edges: np.ndarray | None = None) -> np.ndarray:
         """Centroids (M, 2) px re-measured from ``uv`` (M, 2) px, LED image semi-axes ``radii``
         (M, 2) px: first as the black world's tracker measures them (ring background, with the
         step model of an LED on the cube's silhouette: :func:`.detect.measure_windows`) where
         that agrees within :data:`REFINE_GATE_PX`, then with the background interpolated pixel
         by pixel under the LED (:func:`._kernels_led.led_centroids`: a room behind the
-        silhouette is no step) where that agrees as well. With predictions ``pred`` (M, 2) px,
-        the latter starts from them instead where it stays within the gate of them (a
-        window's measurement merges an LED with a bright background next to it). ``edges``
-        (M, 3): the image lines of the cube's edges the LEDs sit on (see :meth:`_edges`)."""
+        silhouette is no step) where that agrees as well. ``edges`` (M, 3): the image lines of
+        the cube's edges the LEDs sit on (see :meth:`_edges`). (A tracked LED's measurement
+        from its prediction, where within the gate, then stands in: :meth:`_track`.)"""
         if not len(uv):
             return uv
         if edges is None:
             edges = np.full((len(uv), 3), np.nan)
-        size = (11, 15)
-        org, _ = window_origins(uv, size, img.shape)
-        ref = measure_windows(img, org, size, None, self._sigma)[0]
+        org, _ = window_origins(uv, _WIN, img.shape)
+        ref = measure_windows(img, org, _WIN, None, self._sigma)[0]
         ok = np.isfinite(ref[:, 0]) & (np.hypot(*(ref - uv).T) <= REFINE_GATE_PX)
         first = np.where(ok[:, None], ref, uv)
-        fine = led_centroids(img, org, size[0], size[1], first, radii, LED_COVERAGE_TOL,
+        fine = led_centroids(img, org, _WIN[0], _WIN[1], first, radii, LED_COVERAGE_TOL,
                              _GROWS, edges)[:, :2]
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine - first).T) <= REFINE_GATE_PX)
-        out = np.where(ok[:, None], fine, first)
-        if pred is not None:
-            org_p, _ = window_origins(pred, size, img.shape)
-            fine_p = led_centroids(img, org_p, size[0], size[1], pred, radii,
-                                   LED_COVERAGE_TOL, _GROWS_FROM_PREDICTION, edges)[:, :2]
-            ok = np.isfinite(fine_p[:, 0]) & (np.hypot(*(fine_p - pred).T) <= REFINE_GATE_PX)
-            out = np.where(ok[:, None], fine_p, out)
-        return out
+        return np.where(ok[:, None], fine, first)
 
     def _refine_candidates(self, img: np.ndarray, c):
         """Candidates with centroids and areas re-measured as LEDs at the nominal distance
         (:func:`._kernels_led.led_centroids` from each), where that stays within the gate;
         two that then fall within 1 px of each other (pieces of one LED) are one, the first."""
-        size = (11, 15)
-        org, _ = window_origins(c.uv, size, img.shape)
+        org, _ = window_origins(c.uv, _WIN, img.shape)
         radii = np.tile(self._led_px(), (len(c.uv), 1))
-        fine = led_centroids(img, org, size[0], size[1], c.uv, radii, LED_COVERAGE_TOL,
+        fine = led_centroids(img, org, _WIN[0], _WIN[1], c.uv, radii, LED_COVERAGE_TOL,
                              _GROWS_FROM_PREDICTION, np.full((len(c.uv), 3), np.nan))
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine[:, :2] - c.uv).T) <= CANDIDATE_GATE_PX)
         c.uv = np.where(ok[:, None], fine[:, :2], c.uv)
@@ -347,6 +334,10 @@ class CubeWindows:
 #: centroid, and from a prediction (up to ~2 px off).
 _GROWS = np.array([1.2, 0.6])
 _GROWS_FROM_PREDICTION = np.array([2.0, 1.2, 0.6])
+#: The window (rows, columns) an LED is measured in, px.
+_WIN = (11, 15)
+
+
 def _led_like(fine: np.ndarray, radii: np.ndarray, max_rms: float = LED_SHAPE_RMS
               ) -> np.ndarray:
     """(M,) bool: measurements (M, 5) of :func:`._kernels_led.led_centroids` whose coverage
