@@ -105,27 +105,27 @@ def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup, line):
                 continue
             bv, dv, two_v = _line_background(win, sup, y, x, True, line)
             bh, dh, two_h = _line_background(win, sup, y, x, False, line)
-            # a direction with both ends, the better of them if it is good enough; else one
-            # with a single end (or the two single ends' agreement)
-            b, d = np.nan, np.inf
-            for pass_ in range(2):
-                for bb, dd, two in ((bv, dv, two_v), (bh, dh, two_h)):
-                    if two == (pass_ == 0) and dd < d:
-                        b, d = bb, dd
-                if pass_ == 0 and np.isfinite(b):
-                    con = _contrast(peak, b)
-                    c = min(max((p - b) / con, 0.0), 1.0)
-                    if 0.5 * d * (1.0 - c) / abs(con) <= tol:
-                        break
-                    b, d = np.nan, np.inf
-            if np.isinf(d) and not two_v and not two_h and np.isfinite(bv) and np.isfinite(bh):
-                b, d = 0.5 * (bv + bh), abs(bv - bh)     # one end each way: they must agree
+            # the direction with both ends that agree better (the column on a tie); without
+            # one, a single end each way, which must agree
+            two = two_v or two_h
+            if two_v and (not two_h or dv <= dh):
+                b, d = bv, dv
+            elif two_h:
+                b, d = bh, dh
+            elif np.isfinite(bv) and np.isfinite(bh):
+                b, d = 0.5 * (bv + bh), abs(bv - bh)
+            else:
+                b, d = np.nan, np.inf
             if np.isnan(b):
                 known[y, x] = False
                 n_unknown += 1
                 continue
             con = _contrast(peak, b)
             c = min(max((p - b) / con, 0.0), 1.0)
+            if two and 0.5 * d * (1.0 - c) / abs(con) > tol:
+                known[y, x] = False                      # both ends, too far apart to tell
+                n_unknown += 1
+                continue
             cov[y, x] = c
             # the coverage's possible error from the background's (half the ends' difference;
             # a background as bright as the LED leaves it unknown)
@@ -153,11 +153,31 @@ def _centroid(cov, sup):
 
 
 @nb.njit(**_JIT)
+def _model(x, y, u, v, rx, ry):
+    """The coverage of pixel (x, y) by the ellipse of centre (u, v) and semi-axes (rx, ry) px —
+    a linear ramp across the boundary, one pixel's extent along its normal wide — and its
+    derivatives with respect to (u, v)."""
+    qx, qy = (x - u) / rx, (y - v) / ry
+    rho = np.sqrt(qx * qx + qy * qy)
+    if rho < 1e-9:
+        return 1.0, 0.0, 0.0
+    gx, gy = qx / (rho * rx), qy / (rho * ry)                  # ∇ρ at the pixel
+    g = np.sqrt(gx * gx + gy * gy)
+    nx, ny = gx / g, gy / g
+    ext = abs(nx) + abs(ny)
+    t = 0.5 - (rho - 1.0) / g / ext                            # (rho - 1)/g: distance, px
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0
+    if t >= 1.0:
+        return 1.0, 0.0, 0.0
+    return t, nx / ext, ny / ext
+
+
+@nb.njit(**_JIT)
 def _fit(cov, known, sup, u, v, rx, ry, iters=10):
-    """The centre (u, v) of an ellipse of semi-axes (rx, ry) px whose pixel coverage best fits
-    the coverage ``cov`` of the ``known`` pixels within the support ``sup`` (Gauss-Newton; a
-    pixel's coverage modelled as a linear ramp across the boundary, one pixel's extent along the
-    boundary's normal wide); NaN when the known pixels do not constrain both coordinates."""
+    """The centre (u, v) of an ellipse of semi-axes (rx, ry) px whose pixel coverage
+    (:func:`_model`) best fits the coverage ``cov`` of the ``known`` pixels within the support
+    ``sup`` (Gauss-Newton); NaN when the known pixels do not constrain both coordinates."""
     wh, ww = cov.shape
     for _ in range(iters):
         a11 = a12 = a22 = b1 = b2 = 0.0
@@ -165,23 +185,7 @@ def _fit(cov, known, sup, u, v, rx, ry, iters=10):
             for x in range(ww):
                 if not (sup[y, x] and known[y, x]):
                     continue
-                qx, qy = (x - u) / rx, (y - v) / ry
-                rho = np.sqrt(qx * qx + qy * qy)
-                if rho < 1e-9:
-                    model, jx, jy = 1.0, 0.0, 0.0
-                else:
-                    gx, gy = qx / (rho * rx), qy / (rho * ry)          # ∇ρ at the pixel
-                    g = np.sqrt(gx * gx + gy * gy)
-                    nx, ny = gx / g, gy / g
-                    ext = abs(nx) + abs(ny)
-                    d = (rho - 1.0) / g                                 # signed distance, px
-                    t = 0.5 - d / ext
-                    if t <= 0.0:
-                        model, jx, jy = 0.0, 0.0, 0.0
-                    elif t >= 1.0:
-                        model, jx, jy = 1.0, 0.0, 0.0
-                    else:
-                        model, jx, jy = t, nx / ext, ny / ext           # ∂model/∂(u, v)
+                model, jx, jy = _model(x, y, u, v, rx, ry)
                 r = cov[y, x] - model
                 a11 += jx * jx
                 a12 += jx * jy
@@ -202,44 +206,30 @@ def _fit(cov, known, sup, u, v, rx, ry, iters=10):
 
 
 @nb.njit(**_JIT)
-def _model_cov(x, y, u, v, rx, ry):
-    """The coverage of pixel (x, y) by the ellipse (u, v, rx, ry) as :func:`_fit` models it."""
-    qx, qy = (x - u) / rx, (y - v) / ry
-    rho = np.sqrt(qx * qx + qy * qy)
-    if rho < 1e-9:
-        return 1.0
-    gx, gy = qx / (rho * rx), qy / (rho * ry)
-    g = np.sqrt(gx * gx + gy * gy)
-    ext = (abs(gx) + abs(gy)) / g
-    t = 0.5 - (rho - 1.0) / g / ext
-    return min(max(t, 0.0), 1.0)
-
-
-@nb.njit(**_JIT)
 def _residual(cov, known, sup, u, v, rx, ry):
-    """RMS of the known support pixels' coverage minus the ellipse's (see :func:`_fit`)."""
+    """RMS of the known support pixels' coverage minus the ellipse's (:func:`_model`)."""
     wh, ww = cov.shape
     s = 0.0
     n = 0
     for y in range(wh):
         for x in range(ww):
             if sup[y, x] and known[y, x]:
-                r = cov[y, x] - _model_cov(x, y, u, v, rx, ry)
+                r = cov[y, x] - _model(x, y, u, v, rx, ry)[0]
                 s += r * r
                 n += 1
     return np.sqrt(s / n) if n else np.nan
 
 
 @nb.njit(**_JIT)
-def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines, fit=True):
+def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines):
     """Centres (K, 2) px (image frame) of K LEDs in windows ``origins`` (K, 2) of size
     (wh, ww), from ``start`` (K, 2) px with image semi-axes ``radii`` (K, 2) px, and in column 2
     the coverage's sum over the last support (the LED's area, px²), in column 3 the LED's level
     (its core's brightest pixel, grey levels), in column 4 the RMS difference between the
     known pixels' coverage and an ellipse's there (how much the spot looks like the LED);
-    NaN where none. ``lines``
-    (K, 3): each LED's silhouette in the image, ``a·u + b·v + c`` px with a unit normal (the
-    cube's edge the LED sits on: the background differs across it), NaN rows where unknown.
+    NaN where none. ``lines`` (K, 3): each LED's silhouette in the image, ``a·u + b·v + c``
+    px with a unit normal (the cube's edge the LED sits on: the background differs across it),
+    NaN rows where unknown.
     One pass per margin of ``grows`` (px, e.g. 1.2 then 0.6): the support is the ellipse grown
     by it around the previous estimate (the first: ``start``)."""
     k = origins.shape[0]
@@ -305,7 +295,7 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines, fit=T
             if not (np.isfinite(u) and np.isfinite(v)):
                 break
             n_unknown = _coverage(win, u, v, rx, ry, peak, tol, g, cov, known, sup, line)
-            if n_unknown == 0 or not fit:
+            if n_unknown == 0:
                 u, v = _centroid(cov, sup)
                 continue
             # pixels of unknown coverage: the LED's shape, fitted to the others, places it
