@@ -170,16 +170,34 @@ def test_compiled_hypotheses_are_the_brute_force_ones(plate, sweep):
         assert len(got) == len({tuple(h) for h in got.tolist()})       # each made once
 
 
+def _numpy_homographies4(hyp, c, q):
+    """Four-point homographies (M, 3, 3), each the solution of its 8x8 linear system (numpy,
+    all at once); (M,) bool where the system is not singular."""
+    uv = c.uv[hyp]
+    m = len(hyp)
+    x, y = q[:, 0], q[:, 1]
+    u, v = uv[..., 0], uv[..., 1]
+    a = np.zeros((m, 8, 8))
+    a[:, 0::2, 0], a[:, 0::2, 1], a[:, 0::2, 2] = x, y, 1
+    a[:, 0::2, 6], a[:, 0::2, 7] = -u * x, -u * y
+    a[:, 1::2, 3], a[:, 1::2, 4], a[:, 1::2, 5] = x, y, 1
+    a[:, 1::2, 6], a[:, 1::2, 7] = -v * x, -v * y
+    ok = np.abs(np.linalg.det(a)) > 1e-12
+    h = np.zeros((m, 3, 3))
+    sol = np.linalg.solve(a[ok], uv.reshape(m, 8)[ok][..., None])[..., 0]
+    h[ok] = np.c_[sol, np.ones(len(sol))].reshape(-1, 3, 3)
+    return ok, h
+
+
 def test_compiled_grading_is_the_general_paths(plate, sweep):
     """Four points: the closed-form homographies and the compiled checks give what the
-    general path (8x8 solves, numpy) gives, hypothesis for hypothesis."""
-    p = _acq.AcquireParams()
+    general path (8x8 solves, numpy, then the numpy checks) gives, hypothesis for hypothesis."""
     q = plate.plane_coords()
     n_ok = 0
     for _, img, _, _ in sweep[::15]:
         c = find_candidates(img, "bright")
         hyp = np.array(sorted(_numpy_hypotheses(c, plate)))
-        ok, h, _ = _acq._homographies(hyp, c, q, p)
+        ok, h = _numpy_homographies4(hyp, c, q)
         ok, score, tilt = _acq._grade(hyp, h, ok, c, plate, q)
         ok4, score4, tilt4, h4 = _acq._grade4(hyp, c, plate, q)
         assert np.array_equal(ok, ok4)

@@ -132,13 +132,13 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
         # screened first, then in a canonical order (each hypothesis is made once: its basis
         # pair is its own)
         allh = np.unique(cand[_screen(cand, c, target, q, p)], axis=0)
-        if len(allh) and n == 4:                # exact homographies, compiled
-            ok, score, tilt, _ = _grade4(allh, c, target, q)
-            fit = np.zeros(len(allh))
-        elif len(allh):
-            ok, h, fit = _homographies(allh, c, q, p)
-            ok, score, tilt = _grade(allh, h, ok, c, target, q)      # all at once
         if len(allh):
+            if n == 4:                            # exact homographies, compiled
+                ok, score, tilt, _ = _grade4(allh, c, target, q)
+                fit = np.zeros(len(allh))
+            else:                                 # least squares (OpenCV), then all at once
+                ok, h, fit = _homographies(allh, c, q, p)
+                ok, score, tilt = _grade(allh, h, ok, c, target, q)
             for idx, sc, ti in zip(allh[ok], (score + fit)[ok], tilt[ok], strict=True):
                 extra = 0.0 if cam is None else _pose_check(idx, c, target, cam, p)
                 if extra is not None:
@@ -190,33 +190,14 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
 
 def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParams
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The homographies (M, 3, 3) from the target's plane to the hypotheses' blobs (M, N):
-    exact for four points (solved all at once), least squares for more (OpenCV), whose
+    """The homographies (M, 3, 3) from the target's plane to the hypotheses' blobs (M, N),
+    N > 4, by least squares (OpenCV; four points take :func:`_grade4`'s closed form), whose
     residuals must stay within ``fit_tol_px`` (or 2 % of the image span). Returns (M,) bool
     fitted, the homographies, and (M,) the mean residual over its tolerance (a score term)."""
     uv = c.uv[hyp]                                             # (M, N, 2)
     m, n = hyp.shape
     h = np.zeros((m, 3, 3))
     fit = np.zeros(m)
-    if n == 4:
-        x, y = q[:, 0], q[:, 1]
-        u, v = uv[..., 0], uv[..., 1]
-        a = np.zeros((m, 8, 8))
-        a[:, 0::2, 0] = x
-        a[:, 0::2, 1] = y
-        a[:, 0::2, 2] = 1
-        a[:, 0::2, 6] = -u * x
-        a[:, 0::2, 7] = -u * y
-        a[:, 1::2, 3] = x
-        a[:, 1::2, 4] = y
-        a[:, 1::2, 5] = 1
-        a[:, 1::2, 6] = -v * x
-        a[:, 1::2, 7] = -v * y
-        ok = np.abs(np.linalg.det(a)) > 1e-12
-        if ok.any():
-            sol = np.linalg.solve(a[ok], uv.reshape(m, 8)[ok][..., None])[..., 0]
-            h[ok] = np.c_[sol, np.ones(len(sol))].reshape(-1, 3, 3)
-        return ok, h, fit
     ok = np.zeros(m, bool)
     qh = np.c_[q, np.ones(n)]
     for k in range(m):
@@ -235,7 +216,7 @@ def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParam
 
 def _grade4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_homographies` and :func:`_grade` of four-point hypotheses (M, 4), compiled
+    """The exact homographies and :func:`_grade` of four-point hypotheses (M, 4), compiled
     (:func:`._kernels_acquire.grade4`): (M,) passed, score, tilt (deg), and the (M, 3, 3)
     homographies."""
     sq = np.empty((3, 3))

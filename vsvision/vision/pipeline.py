@@ -140,6 +140,7 @@ class VisionPipeline:
             lab = self._labellers[name] = LedLabeller(cam, self.cube, self.face, self.gate_px,
                                                       cold_start_tol_px=self.cold_start_tol_px)
         expected = lab.expected()
+        pending, confirmed = False, None
         if self.mode == "windows":
             try:
                 img = check_image(img)
@@ -149,10 +150,7 @@ class VisionPipeline:
             if win is None:
                 win = self._windows[name] = CubeWindows(cam, self.cube, self.face)
             blobs, ids = win.measure(img, lab)
-            found = np.zeros(8, bool)
-            found[ids[ids >= 0]] = True
-            return FieldResult(frame, name, blobs, ids, np.flatnonzero(expected & ~found), img,
-                               pending=win.pending, confirmed_previous=win.confirmed)
+            pending, confirmed = win.pending, win.confirmed
         else:
             try:
                 blobs = detect(img, self.detector)
@@ -177,7 +175,8 @@ class VisionPipeline:
         found = np.zeros(8, bool)
         found[ids[ids >= 0]] = True
         missing = np.flatnonzero(expected & ~found)
-        return FieldResult(frame, name, blobs, ids, missing, img)
+        return FieldResult(frame, name, blobs, ids, missing, img, pending=pending,
+                           confirmed_previous=confirmed)
 
 
 def usable_blobs(blobs: Blobs, predicted: np.ndarray, gate_px: float) -> np.ndarray:
