@@ -89,13 +89,13 @@ class LensDistortion:
                 dg = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)           # dg/d(r²)
                 fx = x * g + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
                 fy = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+                # the Jacobian [[a, b], [b, d]] of the model (symmetric)
                 a = g + 2.0 * x * x * dg + 2.0 * p1 * y + 6.0 * p2 * x
                 b = 2.0 * x * y * dg + 2.0 * p1 * x + 2.0 * p2 * y
-                c = 2.0 * x * y * dg + 2.0 * p1 * x + 2.0 * p2 * y
                 d = g + 2.0 * y * y * dg + 6.0 * p1 * y + 2.0 * p2 * x
-                det = a * d - b * c
+                det = a * d - b * b
                 x = x - (d * fx - b * fy) / det
-                y = y - (a * fy - c * fx) / det
+                y = y - (a * fy - b * fx) / det
         return np.stack([x, y], axis=-1)
 
 

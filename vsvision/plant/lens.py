@@ -59,7 +59,6 @@ class LensWarp:
         gu = np.abs(np.diff(src[..., 0], axis=1)).max(initial=1.0)
         gv = np.abs(np.diff(src[..., 1], axis=0)).max(initial=1.0)
         self.scale = float(max(gu, gv, 1.0))
-        self.cam = cam
 
     def apply(self, canvas_image: np.ndarray) -> np.ndarray:
         """The field ``(H, W)`` float32 the lens shows, from the pinhole ``canvas_image``

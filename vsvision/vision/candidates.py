@@ -166,12 +166,11 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     st = np.concatenate([st[ok], *more]) if more else st[ok]
     if len(st) == 0:
         return _empty()
-    idx = np.arange(len(st))
     bw, bh = st[:, 2], st[:, 3]
     # each region's box centre seeds its measurement, searched over the whole box
-    seeds = st[idx, :2] + (st[idx, 2:4] - 1) / 2.0
-    half = np.maximum(bw[idx], bh[idx]) // 2 + 4
-    seed_r = np.maximum(bw[idx], bh[idx]) / 2.0 + 0.5
+    seeds = st[:, :2] + (st[:, 2:4] - 1) / 2.0
+    half = np.maximum(bw, bh) // 2 + 4
+    seed_r = np.maximum(bw, bh) / 2.0 + 0.5
     m = measure_at(image, seeds, np.stack([half, half], 1), polarity, seed_r,
                    params.min_contrast, float(noise_sigma), attempts=params.attempts)
     # a spot is whole: its region in the image (not only in the top-hat) must fit its window
