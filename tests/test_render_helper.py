@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vsvision.files.experiment import load_experiment
-from vsvision.plant.pybullet_world import projection_matrix, view_matrix
+from vsvision.plant.gl import projection_matrix, view_matrix
 from vsvision.plant.render_helper import RegionHelper, render_region
 from vsvision.servo.setup import build_setup
 

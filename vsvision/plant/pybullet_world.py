@@ -24,12 +24,12 @@ from ..target import LedCube
 from . import StepReport
 from . import _kernels as _k
 from ._pybullet import connect_direct, pb
+from .gl import FAR_M, NEAR_M, projection_matrix, view_matrix
 from .kinematics import Chain, gantry_ik
 from .lens import CANVAS_PAD_PX, LensWarp
 from .render_helper import render_region
 from .sensor import NoiseSource, SensorModel, composite_leds, finish
 
-NEAR_M, FAR_M = 0.05, 5.0
 #: Regions of interest of the fast mode: half-size beyond each LED image's semi-axes, px (a
 #: detection window's margin and background ring), and the least half-size ``(u, v)``, px (the
 #: tracker's 15×11 window around a prediction up to 3 px off).
@@ -39,28 +39,6 @@ ROI_MIN_HALF_PX = (10, 8)
 SCENE_ROI_EXTRA_PX = (10, 7)
 #: Regions of at least this many pixels are split with the render helper (when parallel).
 PARALLEL_MIN_PX = 12000
-
-
-def projection_matrix(cam: CameraIntrinsics, near: float = NEAR_M, far: float = FAR_M,
-                      roi: tuple[int, int, int, int] | None = None) -> list:
-    """OpenGL projection (column-major 16 floats) that makes TinyRenderer's pixels follow the
-    pinhole model with integer pixel centres (measured: the offsets ``P02 = 1 - 2·u0/w``, ``P12 =
-    2·(v0 + 1)/h - 1``); with ``roi = (x0, y0, w, h)`` (px), that of the region alone (principal
-    point shifted)."""
-    x0, y0, w, h = roi if roi is not None else (0, 0, cam.width, cam.height)
-    # rows [2Fx/w, 0, P02, 0], [0, 2Fy/h, P12, 0], then the near/far rows; column-major
-    p02 = 1 - 2 * (cam.u0 - x0) / w
-    p12 = 2 * (cam.v0 - y0 + 1) / h - 1
-    p22 = -(far + near) / (far - near)
-    p23 = -2 * far * near / (far - near)
-    return [2 * cam.fx / w, 0.0, 0.0, 0.0, 0.0, 2 * cam.fy / h, 0.0, 0.0,
-            p02, p12, p22, -1.0, 0.0, 0.0, p23, 0.0]
-
-
-def view_matrix(world_from_cam: np.ndarray) -> list:
-    """OpenGL view matrix (column-major) of a camera pose: the eye frame has y up, z backwards."""
-    world_from_gl = world_from_cam @ np.diag([1.0, -1.0, -1.0, 1.0])
-    return invert_pose(world_from_gl).T.ravel().tolist()
 
 
 def _patched_urdf(urdf: Path, effector_from_cam: np.ndarray) -> str:
@@ -455,4 +433,4 @@ class PyBulletWorld:
         return finish(img, self.sensor, self.noise if noise is None else noise)
 
 
-__all__ = ["PyBulletWorld", "projection_matrix", "view_matrix"]
+__all__ = ["PyBulletWorld"]
