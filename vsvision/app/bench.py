@@ -92,6 +92,7 @@ def _targets(repeat: int) -> Iterator[str]:
     from ..vision.acquire import acquire_planar
     from ..vision.candidates import find_candidates
     from ..vision.extract import extract
+    from ..vision.point_pipeline import PointPipeline
     from ..vision.points import PointTracker
     from ..vision.synthetic import draw_spots, lab_wall, planar_sequence, random_layout
 
@@ -121,8 +122,6 @@ def _targets(repeat: int) -> Iterator[str]:
           f"{median_time(lambda: tr4.step(seq[1][1], 1.5), repeat) * 1e6:9.1f} us"
     # tracked frames of the plate's sweep in clutter: their spread (a whole-field search, the
     # frames it runs on, is the acquisition's, timed below)
-    from ..vision.point_pipeline import PointPipeline
-
     pipe = PointPipeline(plate, cam)
     per = []
     for f in frames:
