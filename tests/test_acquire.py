@@ -206,3 +206,21 @@ def test_compiled_grading_is_the_general_paths(plate, sweep):
         assert h4[ok] == pytest.approx(h[ok], rel=1e-7, abs=1e-7)
         n_ok += int(ok.sum())
     assert n_ok > 5
+
+
+def test_squares_of_a_checkerboard_are_no_dot_plate(plate, cam384):
+    """With the plate out of view, four squares of a checkerboard poster (regions cut at
+    fractions of their peak) pass the geometry, appearance and pose checks; the plate between
+    painted dots must be plain, and between those squares it is the checkerboard."""
+    from vsvision.vision.candidates import CandidateParams
+
+    wall = lab_wall(np.random.default_rng(3), n_windows=6)
+    x = 0.45 * np.sin(0.03 * 40)
+    pose = invert_pose(look_at(np.array([x, 0, -0.55]), np.array([x, 0, 0]),
+                               np.array([0, 1.0, 0])))
+    img, _, vis = render_planar_scene(cam384, plate, pose, np.random.default_rng(40), wall,
+                                      big_disc_m=(0.0, 0.0, 0.025))
+    assert not vis.any()
+    c = find_candidates(img, "bright", CandidateParams(split=True))
+    assert acquire_planar(c, plate, cam384).status == "found"         # without the image
+    assert acquire_planar(c, plate, cam384, image=img).status == "none"

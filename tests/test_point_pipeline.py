@@ -14,12 +14,14 @@ def _run(pipe, frames):
 
 
 def _tally(plate, frames, results):
+    """Visible points, those found with their id, and points reported wrongly: farther than
+    3 px from where their id is (another point, a distractor, or an id out of view)."""
     vis = found = wrong = 0
     for (_, _, uv, v), r in zip(frames, results, strict=True):
         vis += int(v.sum())
         for i, p in zip(r.ids, r.blobs.uv, strict=True):
-            j = int(np.argmin(np.hypot(*(uv - p).T)))
-            if plate.ids[j] != i:
+            j = int(np.flatnonzero(plate.ids == i)[0])
+            if np.hypot(*(uv[j] - p)) > 3.0:
                 wrong += 1
             elif v[j]:
                 found += 1
@@ -44,6 +46,30 @@ def test_points_leaving_and_reentering_keep_their_ids(plate, cam384, motion):
     assert wrong == 0
     # points leave one by one and are re-acquired once the whole target is back in view
     assert found >= (0.99 if motion == "turn" else 0.75) * vis
+
+
+def test_a_checkerboard_is_never_taken_for_the_plate(plate, cam384):
+    """Seed 3's wall holds a checkerboard poster: with the plate out of view, four of its
+    squares (regions cut at fractions of their peak) fit the plate's geometry, but the plate
+    between them is not plain — nothing is reported while the plate is away."""
+    frames = list(planar_sequence(plate, cam384, np.random.default_rng(3), 60, "exit"))
+    assert sum(not f[3].any() for f in frames) >= 20
+    res = _run(PointPipeline(plate, cam384), frames)
+    vis, found, wrong = _tally(plate, frames, res)
+    assert wrong == 0 and found >= 0.75 * vis
+
+
+def test_jpeg_compressed_images_are_acquired(plate, sweep):
+    """JPEG (quality 60) rings around the dots: their top-hat regions run into the artefacts
+    and are no spots; the second look cuts them at fractions of their peak."""
+    import cv2
+
+    frames = [(k, cv2.imdecode(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 60])[1],
+                               cv2.IMREAD_GRAYSCALE), uv, v) for k, img, uv, v in sweep]
+    pipe = PointPipeline(plate)
+    vis, found, wrong = _tally(plate, frames, _run(pipe, frames))
+    assert wrong == 0 and found >= 0.99 * vis
+    assert pipe.n_searches <= 3
 
 
 def test_failed_searches_back_off(plate, cam384):

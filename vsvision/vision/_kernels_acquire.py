@@ -287,3 +287,45 @@ def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2):
         dv = ey1 / ew1 - ey0 / ew0
         tilt[n] = np.degrees(abs(np.arctan2(du, dv)))
     return ok, score, tilt, hs
+
+
+@nb.njit(**_JIT)
+def plain_between(hyp, u, v, area, bg, contrast, image, tol, samples):
+    """(M,) bool: whether the image between each hypothesis' neighbouring points is plain
+    (:func:`.acquire._plain_between`, which orders ``hyp`` (M, N) around the hull).
+
+    Along each hull edge, beyond 2.5 blob radii (``sqrt(area/π)``) of either end, ``samples``
+    nearest-pixel samples; at most 20 % of those inside the image may differ from the points'
+    median surround level ``bg`` by more than ``tol`` times their median contrast.
+    """
+    m, n = hyp.shape
+    h, w = image.shape
+    out = np.ones(m, np.bool_)
+    tmp_b = np.empty(n)
+    tmp_c = np.empty(n)
+    for i in range(m):
+        for j in range(n):
+            tmp_b[j] = bg[hyp[i, j]]
+            tmp_c[j] = abs(contrast[hyp[i, j]])
+        level = np.median(tmp_b)
+        lim = tol * np.median(tmp_c)
+        n_valid = 0
+        n_far = 0
+        for j in range(n):
+            p0, p1 = hyp[i, j], hyp[i, (j + 1) % n]
+            du, dv = u[p1] - u[p0], v[p1] - v[p0]
+            length = max(np.sqrt(du * du + dv * dv), 1e-9)
+            a = 2.5 * np.sqrt(max(area[p0], 1.0) / np.pi) / length
+            b = 1.0 - 2.5 * np.sqrt(max(area[p1], 1.0) / np.pi) / length
+            if b <= a:
+                continue
+            for s in range(samples):
+                t = a + (b - a) * s / (samples - 1)
+                x = int(np.floor(u[p0] + t * du + 0.5))
+                y = int(np.floor(v[p0] + t * dv + 0.5))
+                if 0 <= x < w and 0 <= y < h:
+                    n_valid += 1
+                    if abs(np.float64(image[y, x]) - level) > lim:
+                        n_far += 1
+        out[i] = n_far <= 0.2 * n_valid
+    return out

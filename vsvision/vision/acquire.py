@@ -12,8 +12,11 @@ hypothesis must also *look* like the target:
    keep every point in front (no fold) and not mirror the target (its seen side faces the
    camera); areas (against the homography's local scale and ``radius_m`` when given) must agree
    across points, and so must contrasts and surround levels (painted marks on one body) or peak
-   brightness (emitters, whatever lies behind them); with intrinsics, the pose (OpenCV's SQPnP)
-   must reproject the points and face them to the camera.
+   brightness (emitters, whatever lies behind them); painted points on a plate (the target's
+   ``[body] kind = "plate"``) must have plain plate between them, as their surround (a
+   checkerboard's squares fit a square's geometry, not its plain plate); with intrinsics, the
+   pose (OpenCV's SQPnP) must reproject the points and face them to the camera. The costlier
+   checks run in score order and stop once no later hypothesis could matter.
 3. Choice: the best-scoring set of candidates. **Symmetric targets** (a square's four rotations):
    the labelling that puts the target's +y axis most nearly down the image is taken; when two
    labellings are within ``upright_margin_deg`` of each other (the square seen turned by ~45°),
@@ -76,7 +79,7 @@ class Acquisition:
     cand_of : (N,) candidate index of each target point (-1 where not found).
     score : the chosen hypothesis's score (lower is better; inf without one).
     reason : one line saying why when not found.
-    n_hypotheses : hypotheses that passed every check.
+    n_hypotheses : hypotheses that passed every check (of those scoring low enough to count).
     """
 
     status: str
@@ -97,7 +100,8 @@ def _basis(q: np.ndarray) -> tuple[int, int]:
 
 
 def acquire_planar(c: Candidates, target: PointTarget, cam=None,
-                   params: AcquireParams | None = None) -> Acquisition:
+                   params: AcquireParams | None = None,
+                   image: np.ndarray | None = None) -> Acquisition:
     """Find a planar target's N points among candidates.
 
     Parameters
@@ -106,6 +110,8 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     target : a planar target (N ≥ 4).
     cam : intrinsics of the image (optional; a stronger check when given).
     params : acquisition settings.
+    image : (H, W) the image the candidates come from (optional): with it, painted points on
+        a plate body must have plain plate between them (:func:`_plain_between`).
     """
     p = params or AcquireParams()
     n = target.n_points
@@ -139,10 +145,22 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
             else:                                 # least squares (OpenCV), then all at once
                 ok, h, fit = _homographies(allh, c, q, p)
                 ok, score, tilt = _grade(allh, h, ok, c, target, q)
-            for idx, sc, ti in zip(allh[ok], (score + fit)[ok], tilt[ok], strict=True):
+            if image is not None and target.body.get("kind") == "plate" and \
+                    all(k == "painted" for k in target.kind) and ok.any():
+                ok[ok] = _plain_between(allh[ok], c, q, image)
+            sc_all = (score + fit)[ok]
+            rank = np.argsort(sc_all, kind="stable")
+            best = np.inf
+            # in score order: the costlier checks only add to a score (by at most 1), so a
+            # hypothesis scoring above what could still be the best or make it ambiguous is
+            # the last one to look at
+            for idx, sc, ti in zip(allh[ok][rank], sc_all[rank], tilt[ok][rank], strict=True):
+                if sc > p.ambiguity_ratio * best + 0.05:
+                    break
                 extra = 0.0 if cam is None else _pose_check(idx, c, target, cam, p)
                 if extra is not None:
                     hyps.append((float(sc) + extra, float(ti), idx))
+                    best = min(best, float(sc) + extra)
     if not hyps:
         return Acquisition("none", none, reason="no arrangement of blobs looks like the target")
     hyps.sort(key=lambda t: t[0])
@@ -293,6 +311,22 @@ def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
     if not target.visible(pose).all():
         return None
     return float(err.mean() / tol)
+
+
+def _plain_between(hyp: np.ndarray, c: Candidates, q: np.ndarray, image: np.ndarray,
+                   tol: float = 0.25, samples: int = 16) -> np.ndarray:
+    """(M,) bool: whether the plate between each hypothesis' neighbouring points (M, N) is as
+    plain as their surround, all at once: along each edge of their hull (in the target's plane
+    order), beyond 2.5 blob radii of either end, 80 % of ``samples`` image samples must stay
+    within ``tol`` of the points' median contrast from their surround level. Painted dots on
+    a plate pass; a checkerboard's or a poster's squares, whose surround is their own
+    pattern, do not. Compiled: :func:`._kernels_acquire.plain_between`."""
+    order = np.argsort(np.arctan2(*(q - q.mean(axis=0)).T[::-1]))
+    return _ka.plain_between(np.ascontiguousarray(hyp[:, order], dtype=np.int64),
+                             np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]),
+                             c.area.astype(float), c.background.astype(float),
+                             c.contrast.astype(float), np.ascontiguousarray(image), float(tol),
+                             int(samples))
 
 
 def _plane_y(target: PointTarget, q: np.ndarray) -> np.ndarray:

@@ -2,7 +2,8 @@
 
 :class:`PointPipeline` measures a target's points image after image: seeded by the user
 (``--init``) or acquired automatically (:mod:`.acquire`) among the candidate blobs of a whole
-field (:mod:`.candidates`), then tracked in windows (:mod:`.points`). An automatic acquisition
+field (:mod:`.candidates`; when that finds nothing, once more with regions cut at fractions of
+their peak), then tracked in windows (:mod:`.points`). An automatic acquisition
 is *tentative* until the points are tracked over ``confirm_frames`` more images; the images of a
 rejected acquisition are reported as missing. Whole-field search runs only while points are
 lost, with a back-off: after a failed search the next one waits 1, 2, 4 … up to
@@ -14,7 +15,7 @@ persists from image to image (nearest-neighbour assignment on velocity predictio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -78,6 +79,7 @@ class PointPipeline:
         self.tracker = PointTracker(target, cam, tracker)
         self.cand_params = candidates or CandidateParams()
         self.acq_params = acquire or AcquireParams()
+        self._split_params = replace(self.cand_params, split=True)
         self.confirm_frames = int(confirm_frames)
         self.max_backoff = int(max_backoff_frames)
         self.init = None if init is None else np.asarray(init, dtype=float).reshape(-1, 2)
@@ -140,8 +142,18 @@ class PointPipeline:
         self.n_searches += 1
         c = self._cands if self._cands is not None else self._find(image, sigma)
         self._cands = None
-        acq = acquire_planar(c, self.target, self.cam, self.acq_params) if self.target.is_planar \
+        acq = acquire_planar(c, self.target, self.cam, self.acq_params, image) \
+            if self.target.is_planar \
             else _nonplanar_unsupported(self.target)
+        if acq.status == "none" and self.target.is_planar and not self.cand_params.split:
+            # a second look, cutting the regions that are no spot at fractions of their peak: a
+            # dot whose top-hat region runs into compression artefacts (JPEG ringing), a gamma-
+            # lifted or over-exposed surround, a bright neighbour (more clutter candidates too,
+            # so only when the plain search found nothing)
+            c2 = self._find(image, sigma, self._split_params)
+            acq2 = acquire_planar(c2, self.target, self.cam, self.acq_params, image)
+            if acq2.status != "none":
+                c, acq = c2, acq2
         self.last_status = acq.status if acq.status == "found" else f"{acq.status}: {acq.reason}"
         if acq.status != "found":
             self._last_cands = c.uv
@@ -178,8 +190,9 @@ class PointPipeline:
             self.ever_found = True
         return out
 
-    def _find(self, image: np.ndarray, sigma: float) -> Candidates:
-        cands = {pol: find_candidates(image, pol, self.cand_params, sigma)
+    def _find(self, image: np.ndarray, sigma: float,
+              params: CandidateParams | None = None) -> Candidates:
+        cands = {pol: find_candidates(image, pol, params or self.cand_params, sigma)
                  for pol in self.polarities}
         return cands[self.polarities[0]] if len(self.polarities) == 1 else _merge(cands)
 
