@@ -100,3 +100,36 @@ def test_a_point_never_takes_a_neighbour_s_spot(plate, cam384, rng):
     fake[v - r - 2 + 9: v + r + 3 + 9, u - r - 2 - 9: u + r + 3 - 9] = patch   # 12.7 px away
     m = tr.step(fake, 1.5)
     assert m.quality[0] == MISSING and (m.quality[1:] == OK).all()
+
+
+def test_dots_by_a_plate_s_bright_rim_are_found_by_the_others_motion(plate, cam384):
+    """A plate with a bright border 4 mm wide, swinging ~15 px per image: right after the start
+    (velocities unknown), the search around the right-hand dots' old places meets the rim
+    first. The two dots measured on the left give the target's motion, and a second look
+    where it puts the others finds them — every dot in every image."""
+    from vsvision.vision.synthetic import planar_sequence
+
+    frames = list(planar_sequence(plate, cam384, np.random.default_rng(3), 24, "sweep",
+                                  rim=(0.004, 250.0)))
+    tr = PointTracker(plate, cam384)
+    tr.start(frames[0][1], frames[0][2])
+    for _, img, uv, vis in frames[1:]:
+        m = tr.step(img, 1.0)
+        inner = vis & cam384.in_image(uv, 12.0)          # (not leaving the image)
+        assert np.isfinite(m.uv[inner, 0]).all()
+        assert np.abs(m.uv[inner] - uv[inner]).max() < 1.0
+
+
+def test_tracks_end_when_no_point_is_measured(plate):
+    """An image without the target (a dropped frame) ends every track: searched ever wider
+    from where they were, the points would take each other's spots once the target is back,
+    moved by about a spacing."""
+    sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 40.0
+    uv0 = sq + [150.0, 120.0]
+    img0 = draw_spots((240, 320), uv0, 6.0, 220.0, 15.0)
+    tr = PointTracker(plate)
+    tr.start(img0, uv0)
+    tr.step(np.full((240, 320), 15, np.uint8))
+    assert tr.n_tracked == 0
+    back = draw_spots((240, 320), uv0 - [58.0, 0.0], 6.0, 220.0, 15.0)   # 1 and 2 near 0, 3
+    assert not np.isfinite(tr.step(back).uv).any()

@@ -127,6 +127,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         hw = int(np.ceil(r_px[i] + seed_r[i] + 2))         # the spot, and a ring beyond
         half[i, 0] = hw
         half[i, 1] = hw
+        hw = max(hw, int(np.ceil(1.5 * r_px[i] + search + 4)))     # (a second look's)
         hmax = max(hmax, 2 * hw + 1)
         wmax = max(wmax, 2 * hw + 1)
     m = np.empty((n, N_OUT))
@@ -187,6 +188,14 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
     for i in range(n):
         good[i] = found[i] and not merged[i]
     _coherent(prev, m[:, :2], good, coh, ftol)
+    # a second look for points missed while two or more others were measured: the others'
+    # common similarity motion since the last image places each where it must be, and its spot
+    # is searched again, nearby (its own prediction may have been on something else: the
+    # bright edge of a plate beside a dot, when the velocity was not yet known)
+    if _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_area,
+                    ref_contrast, sign, search, area_f, min_c, sigma, sat, mark, stack,
+                    ringbuf):
+        suspicious = True
     quality = np.full(n, _MISSING, np.int8)
     for i in range(n):
         if merged[i]:
@@ -217,14 +226,92 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
 
 
 @nb.njit(**_JIT)
+def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_area,
+                 ref_contrast, sign, search, area_f, min_c, sigma, sat, mark, stack, ringbuf):
+    """The second look of :func:`track_points` (in place on its arrays); whether some point
+    was found by it."""
+    n = len(good)
+    nk = 0
+    ax = ay = bx = by = 0.0
+    for i in range(n):
+        if good[i] and np.isfinite(prev[i, 0]):
+            nk += 1
+            ax += prev[i, 0]
+            ay += prev[i, 1]
+            bx += m[i, 0]
+            by += m[i, 1]
+    if nk < 2 or nk == n:
+        return False
+    ax /= nk
+    ay /= nk
+    bx /= nk
+    by /= nk
+    zr = zi = den = 0.0
+    for i in range(n):
+        if good[i] and np.isfinite(prev[i, 0]):
+            pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
+            qa, qb = m[i, 0] - bx, m[i, 1] - by
+            zr += pa * qa + pb * qb
+            zi += pa * qb - pb * qa
+            den += pa * pa + pb * pb
+    if den < 1e-9:
+        return False
+    zr /= den
+    zi /= den
+    h, w = image.shape
+    row = np.empty((1, N_OUT))
+    any_ = False
+    for i in range(n):
+        if good[i] or merged[i] or not np.isfinite(prev[i, 0]) or \
+                not np.isfinite(pred[i, 0]):
+            continue
+        pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
+        px = pa * zr - pb * zi + bx
+        py = pa * zi + pb * zr + by
+        if (px - pred[i, 0]) ** 2 + (py - pred[i, 1]) ** 2 < 1.0:
+            continue                                    # where it was looked for already
+        if px < -0.5 or py < -0.5 or px > w - 0.5 or py > h - 0.5:
+            continue
+        sr = search + 0.5 * r_px[i] + 2.0
+        hw = int(np.ceil(r_px[i] + sr + 2))
+        rc = ref_contrast[i] if np.isfinite(ref_contrast[i]) else 0.0
+        _measure_one(image, px, py, hw, hw, sign[i], sr, rc, min_c, sigma, sat, row, 0, mark,
+                     stack, ringbuf)
+        if not np.isfinite(row[0, 0]) or (int(row[0, 8]) & TOUCHES_WINDOW):
+            continue
+        di = np.sqrt((row[0, 0] - px) ** 2 + (row[0, 1] - py) ** 2)
+        ri = ref_area[i] if np.isfinite(ref_area[i]) else row[0, 2]
+        if di > sr + r_px[i] or row[0, 2] > area_f * ri:
+            continue
+        taken = False
+        for j in range(n):
+            if j != i and good[j] and \
+                    (row[0, 0] - m[j, 0]) ** 2 + (row[0, 1] - m[j, 1]) ** 2 < 1.0:
+                taken = True
+        if taken:
+            continue
+        m[i] = row[0]
+        pred[i, 0], pred[i, 1] = px, py
+        d[i] = di
+        ref[i] = ri
+        good[i] = found[i] = True
+        any_ = True
+    return any_
+
+
+@nb.njit(**_JIT)
 def update_tracks(m, good, quality, pred, uv, vel, vel_known, from_model, lost_age,
                   ref_area, ref_contrast, ref_elong, gain, coast_frames, nxt, h, w):
     """The tracks after one image (in place): accepted positions, velocities, reference
-    appearance (from ``ok`` measurements only), coasting of points just lost; ``nxt`` (N, 2)
+    appearance (from ``ok`` measurements only), coasting of points just lost (none when no
+    point is measured: the tracks end); ``nxt`` (N, 2)
     gets the next image's predictions (position + velocity; NaN where the centre leaves an
     ``h`` × ``w`` image). Returns whether some point lacks a measurement of its own now while
     two or more have one (the caller then predicts it from the others' geometry)."""
     n = len(good)
+    n_good = 0
+    for i in range(n):
+        n_good += good[i]
     for i in range(n):
         has = np.isfinite(pred[i, 0])
         if good[i]:
@@ -252,7 +339,11 @@ def update_tracks(m, good, quality, pred, uv, vel, vel_known, from_model, lost_a
             uv[i, 0], uv[i, 1] = m[i, 0], m[i, 1]
             lost_age[i] = 0
         else:
-            coast = quality[i] == _MERGED or (has and lost_age[i] < coast_frames)
+            # a point coasts (merged, or just lost) while others are measured; with none
+            # measured there is no telling where the target went, and a track searched ever
+            # wider could take another point's spot: every track ends
+            coast = n_good > 0 and (quality[i] == _MERGED or
+                                    (has and lost_age[i] < coast_frames))
             if coast:
                 uv[i, 0], uv[i, 1] = pred[i, 0], pred[i, 1]
             else:

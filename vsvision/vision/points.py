@@ -231,7 +231,12 @@ class PointTracker:
         prediction (merged with clutter), when another point nearer its prediction has it, when
         the point's motion departs from the others' common similarity motion, and — with five
         or more points, when some innovation is large — when it does not fit the target's
-        geometry with the others. Compiled (:mod:`._kernels_track`).
+        geometry with the others. A point missed while two or more others are measured gets
+        a second look where the others' common motion puts it (its own prediction may have
+        met something else first: a plate's bright edge beside a dot, before its velocity is
+        known). A point just lost coasts on its prediction for ``coast_frames`` images while
+        others are measured; an image with no point measured ends every track (the pipeline
+        then searches the whole image). Compiled (:mod:`._kernels_track`).
         """
         p = self.params
         self._shape = image.shape

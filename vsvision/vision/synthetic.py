@@ -157,12 +157,14 @@ def render_planar_scene(cam, target, cam_from_target: np.ndarray, rng: np.random
                         wall_size_m: tuple[float, float] = (4.0, 2.0), dot_level: float = 230.0,
                         plate_level: float = 15.0, noise_sigma: float = 1.5,
                         big_disc_m: tuple[float, float, float] | None = None,
+                        rim: tuple[float, float] | None = None,
                         supersample: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """An image of a planar point target (dots on a plate) in front of a textured wall.
 
     The plate (``target.body['size_m']`` x and y) carries the points as discs of
     ``target.radius_m`` (bright or dark per their polarity) and optionally one larger disc
-    ``big_disc_m = (x, y, radius)`` (plate-plane metres); the wall, parallel to the plate
+    ``big_disc_m = (x, y, radius)`` (plate-plane metres) and a bright border ``rim = (width_m,
+    level)`` (a bevelled aluminium plate's edge catching the light); the wall, parallel to the plate
     ``wall_distance_m`` behind it, shows the texture ``wall``. Rendered at ``supersample``×
     by perspective warps and averaged down (exact-area anti-aliasing in the limit), then noise.
 
@@ -210,6 +212,9 @@ def render_planar_scene(cam, target, cam_from_target: np.ndarray, rng: np.random
     ppm = 4000.0                                # plate texture: 0.25 mm per pixel
     tw, th = int(size[0] * ppm), int(size[1] * ppm)
     tex = np.full((th, tw), plate_level, np.float32)
+    if rim is not None:
+        b = max(int(round(rim[0] * ppm)), 1)
+        tex[:b], tex[-b:], tex[:, :b], tex[:, -b:] = rim[1], rim[1], rim[1], rim[1]
     mask = np.ones((th, tw), np.float32)
     for (x, y, _), r, pol in zip(target.points, target.radius_m, target.polarity, strict=True):
         rr = r if np.isfinite(r) else 0.005
@@ -237,12 +242,14 @@ def render_planar_scene(cam, target, cam_from_target: np.ndarray, rng: np.random
 
 def planar_sequence(target, cam, rng: np.random.Generator, n_frames: int = 60,
                     motion: str = "sweep", wall: np.ndarray | None = None,
-                    distance_m: float = 0.55, big_disc_m: tuple | None = (0.0, 0.0, 0.025)):
+                    distance_m: float = 0.55, big_disc_m: tuple | None = (0.0, 0.0, 0.025),
+                    rim: tuple[float, float] | None = None):
     """Frames of a planar target seen by a moving camera in front of a cluttered wall.
 
     ``motion``: ``sweep`` (lateral swings, up to ~15 px per frame, with a slight roll),
     ``exit`` (slides out of the image and back), ``turn`` (rolls about the optical axis, ~0.7°
-    per frame), ``still``. Yields ``(frame, image, uv (N, 2), visible (N,))``.
+    per frame), ``still``; ``rim``: the plate's bright border (:func:`render_planar_scene`).
+    Yields ``(frame, image, uv (N, 2), visible (N,))``.
     """
     from ..geometry import invert_pose, look_at
 
@@ -267,5 +274,5 @@ def planar_sequence(target, cam, rng: np.random.Generator, n_frames: int = 60,
             raise ValueError(f"unknown motion {motion!r}")
         cam_from_target = invert_pose(look_at(eye, at, up))
         img, uv, vis = render_planar_scene(cam, target, cam_from_target, rng, wall,
-                                           big_disc_m=big_disc_m)
+                                           big_disc_m=big_disc_m, rim=rim)
         yield k, img, uv, vis
