@@ -88,3 +88,17 @@ def test_frame_extractions_are_scored_and_empty_scores_are_errors(tmp_path):
                "--set", "start.offset_m=[0.1,0.05]").returncode == 0
     r = cli("score", str(tmp_path / "x.csv"), str(other / "truth.csv"))
     assert r.returncode == 2 and "nothing matched" in r.stderr
+
+
+def test_a_hand_written_truth_needs_only_frame_id_and_pixels(tmp_path):
+    """A recorded sequence's truth, written by hand: no field (whole images), no t_s, no
+    visible column (every row visible)."""
+    (tmp_path / "e.csv").write_text(
+        "frame,field,t_s,led_id,track_id,u_px,v_px,area_px,peak,quality\n"
+        "0,frame,0.0,0,0,10.1,20.0,100,200,ok\n0,frame,0.0,1,1,50.0,20.2,100,200,ok\n"
+        "1,frame,0.04,0,0,11.0,20.0,100,200,ok\n")
+    (tmp_path / "t.csv").write_text("frame,led_id,u_px,v_px\n0,0,10.0,20.0\n0,1,50.0,20.0\n"
+                                    "1,0,11.0,20.0\n1,1,51.0,20.0\n")
+    sc = score_files(tmp_path / "e.csv", tmp_path / "t.csv")
+    assert (sc.n_truth, sc.n_matched, sc.missed, sc.spurious) == (4, 3, 1, 0)
+    assert sc.rms_px == pytest.approx(((0.1**2 + 0.2**2) / 3) ** 0.5)

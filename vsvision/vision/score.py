@@ -2,6 +2,8 @@
 
 Truth rows (``truth.csv`` written by ``vsvision render``): ``frame, field, t_s, led_id, u_px,
 v_px, visible``. Extraction rows: :data:`.pipeline.CSV_COLUMNS`. Both in the field's own grid.
+A truth written by hand for a recorded sequence may leave out ``field`` (whole images:
+``frame``), ``t_s`` (not scored) and ``visible`` (every row visible).
 """
 
 from __future__ import annotations
@@ -16,6 +18,9 @@ import numpy as np
 from ..errors import InputError
 
 TRUTH_COLUMNS = ("frame", "field", "t_s", "led_id", "u_px", "v_px", "visible")
+#: The truth columns that must be there (the others have defaults: see the module's text).
+TRUTH_REQUIRED = ("frame", "led_id", "u_px", "v_px")
+_TRUTH_DEFAULTS = {"field": "frame", "t_s": "", "visible": "1"}
 
 
 @dataclass
@@ -98,7 +103,8 @@ def score_files(extracted: str | os.PathLike, truth: str | os.PathLike,
     """
     ep, tp = Path(extracted), Path(truth)
     ext = _read(ep, ("frame", "field", "led_id", "u_px", "v_px", "quality"))
-    tru = _read(tp, TRUTH_COLUMNS)
+    tru = [{**_TRUTH_DEFAULTS, **{k: v for k, v in r.items() if v is not None}}
+           for r in _read(tp, TRUTH_REQUIRED)]
     parities = {r["field"] for r in ext} or {r["field"] for r in tru}
     truth_by: dict[tuple, list[tuple[int, float, float]]] = {}
     fields: dict[tuple, dict[str, tuple[float, float]]] = {}
