@@ -224,3 +224,28 @@ def test_squares_of_a_checkerboard_are_no_dot_plate(plate, cam384):
     c = find_candidates(img, "bright", CandidateParams(split=True))
     assert acquire_planar(c, plate, cam384).status == "found"         # without the image
     assert acquire_planar(c, plate, cam384, image=img).status == "none"
+
+
+def test_a_board_with_rows_of_leds_is_found(cam384):
+    """Points in rows (three or four on a line, as on an LED board or a dot grid) make no turn
+    there: neither a rounding error's sign in the target nor the image noise's may reject the
+    board (it was never found)."""
+    from vsvision.files.target import parse_target
+
+    pts = [[x, y, 0.0] for y in (-0.04, 0.04) for x in (-0.06, -0.02, 0.02, 0.06)]
+    pts[3] = [0.07, 0.0, 0.0]
+    doc = {"name": "board", "polarity": "bright",
+           "points": [{"id": i, "xyz_m": p, "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.003,
+                       "kind": "emitter"} for i, p in enumerate(pts)]}
+    board = parse_target(doc, "board")
+    rng = np.random.default_rng(4)
+    for dist in (0.6, 0.9, 1.2):
+        for x in (-0.1, 0.0, 0.1):
+            pose = invert_pose(look_at(np.array([x, -0.02, -dist]), np.array([0.7 * x, 0, 0]),
+                                       np.array([0.1, 1.0, 0.0])))
+            uv, _ = board.image(pose, cam384)
+            uv = uv + rng.normal(0.0, 0.05, uv.shape)
+            area = np.pi * (0.003 * 450 / dist) ** 2
+            acq = acquire_planar(_cands(uv, area=area, contrast=230.0, bg=20.0), board, cam384)
+            assert acq.status == "found", (dist, x, acq.reason)
+            assert (acq.cand_of == np.arange(8)).all()

@@ -128,7 +128,8 @@ def screen_hypotheses(hyp, u, v, area, app, bg, emitters, order, turn_q, r2_mean
     :func:`vsvision.vision.acquire._screen`, whose definitions these are).
 
     ``order`` (N,): the points in turning order around their centre; ``turn_q`` (N,): the sign
-    of the target's turn at each (0 where collinear); ``r2_mean``: the mean squared radius, m²
+    of the target's turn at each (0 where collinear; an image turn the other way counts when
+    more than 1.5 px off the line); ``r2_mean``: the mean squared radius, m²
     (NaN: not every point has one); ``hull_q``: the target's hull area in that order, m².
     """
     m, n = hyp.shape
@@ -176,10 +177,10 @@ def screen_hypotheses(hyp, u, v, area, app, bg, emitters, order, turn_q, r2_mean
             e0u, e0v = u[p1] - u[p0], v[p1] - v[p0]
             e1u, e1v = u[p2] - u[p1], v[p2] - v[p1]
             t = e0u * e1v - e0v * e1u
-            if turn_q[x] != 0 and (t > 0) != (turn_q[x] > 0):
-                ok[h] = False
-                break
-            if t == 0 and turn_q[x] != 0:
+            # a turn the wrong way, by more than 1.5 px off the line (a nearly straight turn
+            # of the target may come out either way in a noisy image)
+            off = abs(t) / max(np.sqrt(e0u * e0u + e0v * e0v), 1e-9)
+            if turn_q[x] != 0 and (t > 0) != (turn_q[x] > 0) and off > 1.5:
                 ok[h] = False
                 break
             hull += u[p0] * v[p1] - u[p1] * v[p0]

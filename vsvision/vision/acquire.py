@@ -193,7 +193,10 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
     nxt = np.r_[np.arange(1, len(q)), 0]                       # the next point around
     e = qq[nxt] - qq
     en_q = e[nxt]
-    turn_q = np.sign(e[:, 0] * en_q[:, 1] - e[:, 1] * en_q[:, 0])
+    cross = e[:, 0] * en_q[:, 1] - e[:, 1] * en_q[:, 0]
+    # collinear points (a row of a grid) make no turn: exactly 0, not a rounding error's sign
+    scale2 = float(np.max(np.abs(e))) ** 2
+    turn_q = np.where(np.abs(cross) > 1e-6 * scale2, np.sign(cross), 0.0)
     hull_q = 0.5 * abs(float((qq[:, 0] * qq[nxt, 1] - qq[nxt, 0] * qq[:, 1]).sum()))
     r_m = target.radius_m
     r2 = float(np.mean(r_m**2)) if np.isfinite(r_m).all() else np.nan
