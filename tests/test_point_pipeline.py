@@ -134,3 +134,61 @@ def test_unlabelled_blobs_keep_their_track_ids():
             ids_of.setdefault(j, set()).add(int(t))
     assert all(len(v) == 1 for v in ids_of.values())        # one id per blob, throughout
     assert len({next(iter(v)) for v in ids_of.values()}) == 4
+
+
+def _l_frame():
+    """Nine LEDs on two panels of a bracket: five on a front panel (facing -z), four on a side
+    panel (facing +x) — a non-planar target that is no cube."""
+    from vsvision.files.target import parse_target
+
+    pts = [[-0.1, -0.05, 0], [0.0, -0.06, 0], [0.08, -0.05, 0], [-0.09, 0.05, 0],
+           [0.07, 0.06, 0], [0.1, -0.05, 0.04], [0.1, -0.04, 0.12], [0.1, 0.05, 0.05],
+           [0.1, 0.06, 0.13]]
+    nrm = [[[0.0, 0.0, -1.0]]] * 5 + [[[1.0, 0.0, 0.0]]] * 4
+    doc = {"name": "bracket", "polarity": "bright", "body": {"kind": "none"},
+           "points": [{"id": 10 + i, "xyz_m": p, "normals": n, "radius_m": 0.004,
+                       "kind": "emitter"} for i, (p, n) in enumerate(zip(pts, nrm, strict=True))]}
+    return parse_target(doc, "bracket")
+
+
+def _bracket_frames(target, cam, yaw0, n):
+    """The bracket turning in front of a cluttered wall: dark panels, LEDs as discs."""
+    import cv2
+
+    from vsvision.geometry import invert_pose, look_at
+
+    rng = np.random.default_rng(2)
+    wall = lab_wall(rng, (288, 384), n_windows=1, n_posters=2, n_spots=30).astype(np.float32)
+    panels = ((np.array([[-0.12, -0.08, 0], [0.1, -0.08, 0], [0.1, 0.08, 0], [-0.12, 0.08, 0]]),
+               np.array([0, 0, -1.0])),
+              (np.array([[0.1, -0.08, 0], [0.1, -0.08, 0.15], [0.1, 0.08, 0.15], [0.1, 0.08, 0]]),
+               np.array([1.0, 0, 0])))
+    out = []
+    for k in range(n):
+        yaw = yaw0 + 0.025 * k
+        eye = np.array([0.55 * np.sin(yaw), -0.05, -0.55 * np.cos(yaw)])
+        pose = invert_pose(look_at(eye, np.array([0.0, 0, 0.04]), np.array([0, 1.0, 0])))
+        uv, vis = target.image(pose, cam)
+        img = wall * 0.6
+        for corners, nv in panels:
+            pc = corners @ pose[:3, :3].T + pose[:3, 3]
+            if (pose[:3, :3] @ nv) @ pc.mean(0) < 0:
+                cv2.fillPoly(img, [np.rint(cam.project(pc) * 16).astype(np.int32)], 20.0,
+                             cv2.LINE_AA, 4)
+        spots = draw_spots((288, 384), uv[vis], 0.004 * 450 / 0.55, 235.0, 0.0, 1.0, rng)
+        img = np.clip(np.maximum(img, spots.astype(np.float32)), 0, 255).astype(np.uint8)
+        out.append((k, img, uv, vis))
+    return out
+
+
+@pytest.mark.parametrize("yaw0", [-0.9, 0.2])
+def test_a_non_planar_target_is_acquired_by_its_faces(cam384, yaw0):
+    """Acquired from one of its faces (the front panel alone, or both in view), the pose
+    places the other points; the side's LEDs come into view where the pose puts them (never
+    while it turns them away)."""
+    target = _l_frame()
+    frames = _bracket_frames(target, cam384, yaw0, 60)
+    pipe = PointPipeline(target, cam384)
+    vis, found, wrong = _tally(target, frames, _run(pipe, frames))
+    assert wrong <= 1 and found >= 0.98 * vis
+    assert pipe.n_searches <= 2

@@ -163,3 +163,24 @@ def test_plane_coordinates_are_unmirrored_for_the_seen_side(yaw, size, roll):
     yc = np.cross(zc, xc)
     det = (e1 @ xc) * (e2 @ yc) - (e1 @ yc) * (e2 @ xc)
     assert det > 0
+
+
+def test_faces_of_targets():
+    """A planar target is one face; the LED cube has its four sides and the two diagonal
+    planes through opposite edges (each LED faces out of them by 45°); every point of a face
+    has a normal within 60° of it."""
+    from vsvision.files.target import load_target
+    from vsvision.resources import resource
+
+    plate = load_target(resource("sim", "targets/dot_plate.toml"))
+    (idx, nrm), = plate.facets()
+    assert idx.tolist() == [0, 1, 2, 3] and nrm @ [0, 0, -1.0] == pytest.approx(1.0)
+    cube = load_target(resource("sim", "cube.toml"))
+    faces = cube.facets()
+    assert len(faces) == 6 and all(len(i) == 4 for i, _ in faces)
+    sides = {tuple(cube.ids[i]) for i, n in faces if np.abs(n).max() > 0.99}
+    assert sides == {(0, 1, 2, 3), (4, 5, 6, 7), (0, 2, 5, 7), (1, 3, 4, 6)}
+    for i, n in faces:
+        assert (np.nan_to_num(cube.normals[i] @ n, nan=-1).max(axis=1) >= 0.5).all()
+    sub = cube.subset(faces[0][0], normal=faces[0][1])
+    assert sub.is_planar and sub.ids.tolist() == cube.ids[faces[0][0]].tolist()

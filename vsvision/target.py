@@ -290,6 +290,60 @@ class PointTarget:
         c = self.points - self.points.mean(axis=0)
         return np.stack([c @ e1, c @ e2], axis=1)
 
+    def facets(self, tol_m: float = 1e-3, min_points: int = 4) -> list[tuple[np.ndarray,
+                                                                              np.ndarray]]:
+        """The target's planar faces: maximal sets of ``min_points`` or more points within
+        ``tol_m`` of one plane, each with a normal within 60° of the plane's one side.
+
+        Returns
+        -------
+        list of ``(idx, normal)``: row indices (K,) and the face's outward unit normal (3,),
+        largest first (a planar target: one, all its points).
+        """
+        cached = self.__dict__.get("_facets")
+        if cached is not None:
+            return cached
+        p = self.points
+        n = len(p)
+        found: dict[frozenset, np.ndarray] = {}
+        for i in range(n):
+            for j in range(i + 1, n):
+                for k in range(j + 1, n):
+                    nv = np.cross(p[j] - p[i], p[k] - p[i])
+                    norm = np.linalg.norm(nv)
+                    if norm < 1e-9:
+                        continue
+                    nv = nv / norm
+                    members = np.flatnonzero(np.abs((p - p[i]) @ nv) <= tol_m)
+                    key = frozenset(members.tolist())
+                    if len(members) < min_points or key in found:
+                        continue
+                    # every point faces out of one side (a normal within 60 deg of it)
+                    dots = np.nan_to_num(self.normals[members] @ nv, nan=0.0)   # (K, 2)
+                    if (dots.max(axis=1) >= 0.5).all():
+                        found[key] = nv
+                    elif (dots.min(axis=1) <= -0.5).all():
+                        found[key] = -nv
+        keys = [k for k in found if not any(k < other for other in found)]
+        out = [(np.array(sorted(k)), found[k]) for k in keys]
+        out.sort(key=lambda f: (-len(f[0]), f[0].tolist()))
+        object.__setattr__(self, "_facets", out)
+        return out
+
+    def subset(self, idx: np.ndarray, name: str | None = None,
+               normal: np.ndarray | None = None) -> PointTarget:
+        """The points ``idx`` (K ≥ 4) as a target of their own (ids kept); ``normal`` (3,):
+        one normal for all of them (a face of the body), else their own."""
+        idx = np.asarray(idx, dtype=int)
+        normals = self.normals[idx].copy()
+        if normal is not None:
+            normals[:] = np.nan
+            normals[:, 0] = normal
+        return PointTarget(name or f"{self.name} face", self.ids[idx].copy(),
+                           self.points[idx].copy(), normals, self.radius_m[idx].copy(),
+                           tuple(self.kind[i] for i in idx),
+                           tuple(self.polarity[i] for i in idx), dict(self.body))
+
     def index_of(self, ids: np.ndarray) -> np.ndarray:
         """Row indices (M,) of point ids (M,); ``ValueError`` for an unknown id."""
         pos = {int(i): k for k, i in enumerate(self.ids)}

@@ -145,6 +145,13 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         rc = ref_contrast[i] if np.isfinite(ref_contrast[i]) else 0.0
         _measure_one(image, pred[i, 0], pred[i, 1], half[i, 0], half[i, 1], sign[i],
                      seed_r[i], rc, min_c, sigma, sat, m, i, mark, stack, ringbuf)
+    nf = 0
+    known = np.empty(n)
+    for i in range(n):
+        if np.isfinite(ref_area[i]):
+            known[nf] = ref_area[i]
+            nf += 1
+    ref_med = np.median(known[:nf]) if nf else np.nan
     found = np.zeros(n, np.bool_)
     big = np.zeros(n, np.bool_)
     merged = np.zeros(n, np.bool_)
@@ -160,7 +167,9 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         found[i] = True
         if d[i] > 0.5 * seed_r[i] or from_model[i] or lost_age[i] > 0:
             suspicious = True
-        ref[i] = ref_area[i] if np.isfinite(ref_area[i]) else m[i, 2]
+        # a point never measured yet (coming into view) is as large as the others
+        ref[i] = ref_area[i] if np.isfinite(ref_area[i]) else \
+            (ref_med if np.isfinite(ref_med) else m[i, 2])
         touches = (int(m[i, 8]) & TOUCHES_WINDOW) > 0
         big[i] = m[i, 2] > area_f * ref[i] or touches
     for i in range(n):

@@ -180,6 +180,82 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     return Acquisition("found", same[0][2], same[0][0], "", len(hyps))
 
 
+def acquire_facets(c: Candidates, target: PointTarget, cam,
+                   params: AcquireParams | None = None,
+                   image: np.ndarray | None = None) -> Acquisition:
+    """Find a non-planar target's points among candidates, face by face.
+
+    Each planar face of the target (:meth:`.PointTarget.facets`, four or more coplanar points)
+    is searched for as a planar target (:func:`acquire_planar`, with the intrinsics); a face
+    found gives the target's pose (SQPnP on its points), which places every other point: those
+    it shows facing the camera, inside the image, take the nearest candidate within
+    ``max(fit_tol_px, 1.5 radii)``. The labelling with the most points wins; another face's
+    labelling as good and different (a symmetric body: its faces alike, the points beyond them
+    too) makes the result ``ambiguous``.
+
+    Parameters
+    ----------
+    c : candidate blobs.  target : a non-planar target with at least one face.
+    cam : intrinsics of the image (required: a pose places the other points).
+    params, image : as :func:`acquire_planar`.
+
+    Returns
+    -------
+    Acquisition whose ``cand_of`` (N,) is -1 for points not seen (beyond the faces found).
+    """
+    from .label import solve_pose_points
+
+    p = params or AcquireParams()
+    n = target.n_points
+    none = np.full(n, -1)
+    faces = target.facets()
+    if not faces:
+        return Acquisition("none", none, reason=f"target '{target.name}' has no face of four "
+                                                  f"or more coplanar points: give --init")
+    results = []                     # (points labelled, score, cand_of)
+    ambiguous = False
+    for k, (idx, normal) in enumerate(faces):
+        face = target.subset(idx, f"{target.name} face {k}", normal)
+        a = acquire_planar(c, face, cam, p, image)
+        if a.status == "ambiguous":
+            ambiguous = True
+        if a.status != "found":
+            continue
+        cand_of = none.copy()
+        cand_of[idx] = a.cand_of
+        pose = solve_pose_points(target.points[idx], c.uv[a.cand_of], cam)
+        if pose is None:
+            continue
+        uv = cam.project_image(target.points_in_camera(pose))
+        seen = target.visible(pose) & cam.in_image(uv, 0.0)
+        rad = np.sqrt(np.median(c.area[a.cand_of]) / np.pi)
+        tol = max(p.fit_tol_px, 1.5 * rad)
+        free = np.ones(len(c), bool)
+        free[a.cand_of] = False
+        for i in np.flatnonzero(seen & (cand_of < 0)):
+            d = np.hypot(*(c.uv - uv[i]).T)
+            d[~free] = np.inf
+            j = int(np.argmin(d))
+            if d[j] <= tol:
+                cand_of[i], free[j] = j, False
+        results.append((int((cand_of >= 0).sum()), a.score, cand_of))
+    if not results:
+        if ambiguous:
+            return Acquisition("ambiguous", none, reason="two sets of blobs look like a face "
+                                                         "of the target")
+        return Acquisition("none", none, reason="no arrangement of blobs looks like a face of "
+                                                "the target")
+    results.sort(key=lambda r: (-r[0], r[1]))
+    best = results[0]
+    for other in results[1:]:
+        if other[0] == best[0] and not np.array_equal(other[2], best[2]) and \
+                other[1] <= p.ambiguity_ratio * best[1] + 0.05:
+            return Acquisition("ambiguous", none, best[1],
+                               "two faces of the target look alike with their points",
+                               len(results))
+    return Acquisition("found", best[2], best[1], "", len(results))
+
+
 def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
             p: AcquireParams) -> np.ndarray:
     """(M,) bool: the hypotheses ``hyp`` (M, N) that pass the cheap checks, all at once —
@@ -340,4 +416,4 @@ def _plane_y(target: PointTarget, q: np.ndarray) -> np.ndarray:
     return v / nv if nv > 1e-9 else np.array([0.0, 1.0])
 
 
-__all__ = ["AcquireParams", "Acquisition", "acquire_planar"]
+__all__ = ["AcquireParams", "Acquisition", "acquire_facets", "acquire_planar"]

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..target import PointTarget
-from .acquire import AcquireParams, acquire_planar
+from .acquire import AcquireParams, acquire_facets, acquire_planar
 from .candidates import CandidateParams, Candidates, find_candidates
 from .detect import AMBIGUOUS, MISSING, OK, Blobs, DetectorParams, _threshold, check_image
 from .label import assign
@@ -91,6 +91,7 @@ class PointPipeline:
         self._tentative = 0                # images left to confirm an acquisition
         self._pending: list[PointResult] = []
         self.n_searches = 0
+        self._n_acquired = target.n_points
         self.ever_found = False
         self.last_status = ""
 
@@ -110,7 +111,7 @@ class PointPipeline:
         meas = tr.step(image, sigma) if tr.n_tracked else _nothing(n)
         if self._tentative:
             good = np.count_nonzero(np.isfinite(meas.uv[:, 0]))
-            if good < max(4, n - 1):
+            if good < max(4, self._n_acquired - 1):
                 return self._reject(self._result(meas))
             self._tentative -= 1
             res = self._result(meas)
@@ -142,16 +143,14 @@ class PointPipeline:
         self.n_searches += 1
         c = self._cands if self._cands is not None else self._find(image, sigma)
         self._cands = None
-        acq = acquire_planar(c, self.target, self.cam, self.acq_params, image) \
-            if self.target.is_planar \
-            else _nonplanar_unsupported(self.target)
-        if acq.status == "none" and self.target.is_planar and not self.cand_params.split:
+        acq = self._search(c, image)
+        if acq.status == "none" and not self.cand_params.split:
             # a second look, cutting the regions that are no spot at fractions of their peak: a
             # dot whose top-hat region runs into compression artefacts (JPEG ringing), a gamma-
             # lifted or over-exposed surround, a bright neighbour (more clutter candidates too,
             # so only when the plain search found nothing)
             c2 = self._find(image, sigma, self._split_params)
-            acq2 = acquire_planar(c2, self.target, self.cam, self.acq_params, image)
+            acq2 = self._search(c2, image)
             if acq2.status != "none":
                 c, acq = c2, acq2
         self.last_status = acq.status if acq.status == "found" else f"{acq.status}: {acq.reason}"
@@ -165,13 +164,21 @@ class PointPipeline:
                 res.missing_quality = AMBIGUOUS
             return self._emit(res)
         self._backoff, self._wait = 0, 0
-        meas = self.tracker.start(image, c.uv[acq.cand_of], search_px=2.0, noise_sigma=sigma)
+        seen = acq.cand_of >= 0
+        self._n_acquired = int(seen.sum())
+        seeds = np.where(seen[:, None], c.uv[np.maximum(acq.cand_of, 0)], np.nan)
+        meas = self.tracker.start(image, seeds, search_px=2.0, noise_sigma=sigma)
         res = self._result(meas)
         if self.confirm_frames <= 0:
             return self._emit(res)
         self._tentative = self.confirm_frames
         self._pending = [res]
         return []
+
+    def _search(self, c: Candidates, image: np.ndarray):
+        if self.target.is_planar:
+            return acquire_planar(c, self.target, self.cam, self.acq_params, image)
+        return acquire_facets(c, self.target, self.cam, self.acq_params, image)
 
     def _reject(self, res: PointResult) -> list[PointResult]:
         """An acquisition not confirmed: its images become missing rows."""
@@ -239,13 +246,6 @@ def _merge(cands: dict[str, Candidates]) -> Candidates:
     return Candidates(*[np.concatenate([getattr(c, f) for c in parts])
                         for f in ("uv", "area", "peak", "contrast", "elongation", "background",
                                   "saturated", "clipped")])
-
-
-def _nonplanar_unsupported(target: PointTarget):
-    from .acquire import Acquisition
-
-    return Acquisition("none", np.full(target.n_points, -1),
-                       reason="automatic acquisition needs a planar target; give --init")
 
 
 class BlobTracks:

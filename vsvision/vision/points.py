@@ -231,7 +231,9 @@ class PointTracker:
         prediction (merged with clutter), when another point nearer its prediction has it, when
         the point's motion departs from the others' common similarity motion, and — with five
         or more points, when some innovation is large — when it does not fit the target's
-        geometry with the others. A point missed while two or more others are measured gets
+        geometry with the others; a point found where the others' geometry placed it (coming
+        into view, or back) must fit that geometry, fitted to four or more others without it,
+        within ``fit_tol_px``. A point missed while two or more others are measured gets
         a second look where the others' common motion puts it (its own prediction may have
         met something else first: a plate's bright edge beside a dot, before its velocity is
         known). A point just lost coasts on its prediction for ``coast_frames`` images while
@@ -244,15 +246,26 @@ class PointTracker:
         prm = self._prm
         prm[6] = noise_sigma
         prm[7] = _TYPE_MAX.get(image.dtype, np.inf)
+        placed = self._from_model.copy()
         m, found, good, qual, suspicious = _kt.track_points(
             image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
             self.ref_area, self.ref_contrast, self.ref_elong, self._sign, prm)
+        drop = np.zeros(len(good), bool)
         if suspicious and good.sum() >= 5:
             drop = good & ~self._consistent(m[:, :2], good)
-            if drop.any():
-                good &= ~drop
-                found &= ~drop
-                qual[drop] = MISSING
+        new = good & placed & ~drop
+        if new.any() and (good & ~placed & ~drop).sum() >= 4:
+            # a point found where the others' geometry placed it (coming into view, or back)
+            # must fit that geometry, fitted without it, within fit_tol_px: a neighbour's
+            # spot or clutter nearby would pull the geometry of the next images off
+            fit = self._model(m[:, :2], good & ~placed & ~drop)
+            if fit is not None:
+                res = np.hypot(*(fit - m[:, :2]).T)
+                drop |= new & ~(res <= p.fit_tol_px)
+        if drop.any():
+            good &= ~drop
+            found &= ~drop
+            qual[drop] = MISSING
         nxt = np.empty_like(pred)
         h, w = image.shape
         if _kt.update_tracks(m, good, qual, pred, self.uv, self.vel, self._vel_known,
@@ -290,8 +303,8 @@ class PointTracker:
                predict_only: bool = False) -> np.ndarray | None:
         """(N, 2) every point's image from the geometry fitted to the ``keep`` ones (a
         homography with 4+, an affine map with 3 — and, with ``predict_only``, a similarity
-        with 2 — of a planar target; a pose of a non-planar target with intrinsics and 4+);
-        ``None`` when too few."""
+        with 2 — of a planar target; a pose of a non-planar target with intrinsics and 4+,
+        NaN rows for the points it turns away); ``None`` when too few."""
         k = np.flatnonzero(keep)
         if self.planar:
             q = self.q
@@ -325,7 +338,9 @@ class PointTracker:
         pose = solve_pose_points(self.target.points[k], uv[k], self.cam)
         if pose is None:
             return None
-        return self.cam.project_image(self.target.points_in_camera(pose))
+        out = self.cam.project_image(self.target.points_in_camera(pose))
+        out[~self.target.visible(pose)] = np.nan        # facing away: nowhere to look
+        return out
 
     def _predict_next(self) -> None:
         """Predictions for the next image: tracked points move on at their velocity; points
