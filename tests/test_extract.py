@@ -13,7 +13,7 @@ from vsvision.resources import resource
 from vsvision.vision.extract import extract
 from vsvision.vision.pipeline import read_extracted
 from vsvision.vision.score import score_files
-from vsvision.vision.synthetic import sample_sequence
+from vsvision.vision.synthetic import draw_spots, sample_sequence
 
 
 def _truth_csv(path, frames, plate):
@@ -81,6 +81,22 @@ def test_a_target_never_found_is_an_error_after_the_csv_is_written(tmp_path, cam
     rows = read_extracted(tmp_path / "x.csv")
     assert len(rows) == 20 and {r["quality"] for r in rows} == {"missing"}
     assert capsys.readouterr().err.count("frames 0-4: target not found") == 1
+
+
+def test_a_non_planar_target_without_faces_says_to_seed_it(tmp_path, cam384):
+    """Four points, no three with a fourth in their plane: nothing to acquire it by — the
+    error says why (the last search's reason)."""
+    from vsvision.files.target import parse_target
+
+    xyz = [[0, 0, 0], [0.1, 0, 0.02], [0, 0.1, 0.05], [0.1, 0.1, -0.03]]
+    tetra = parse_target({"name": "tetra", "points": [
+        {"id": i, "xyz_m": p, "normals": [[0.0, 0.0, -1.0]]} for i, p in enumerate(xyz)]}, "t")
+    assert tetra.facets() == []
+    np.save(tmp_path / "s.npy", np.stack([draw_spots((288, 384), [[100, 100], [200, 100],
+                                                                  [100, 200], [200, 200]],
+                                                     4.0, 200.0, 0.0)] * 3))
+    with pytest.raises(InputError, match="no face of four or more coplanar points: give --init"):
+        extract([tmp_path / "s.npy"], tmp_path / "x.csv", cam384, target=tetra, progress=False)
 
 
 def test_one_warning_per_run_of_frames_without_the_target(tmp_path, cam, plate, sweep, capsys):

@@ -307,8 +307,10 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
     if fails:
         _warn_fails(fails)
     if isinstance(target, PointTarget) and n_done and not n_found:
+        why = {getattr(p, "last_status", "") for p in adapter.pipes.values()} - {""}
         raise InputError(f"target '{target.name}' not found in any of the {n_done} images "
-                         f"({out_csv} written with missing rows)")
+                         f"({out_csv} written with missing rows)"
+                         + (f"; last search: {'; '.join(sorted(why))}" if why else ""))
     return n_done
 
 
