@@ -145,13 +145,18 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         rc = ref_contrast[i] if np.isfinite(ref_contrast[i]) else 0.0
         _measure_one(image, pred[i, 0], pred[i, 1], half[i, 0], half[i, 1], sign[i],
                      seed_r[i], rc, min_c, sigma, sat, m, i, mark, stack, ringbuf)
+    ref_med = np.nan                  # the points' median reference area (when one has none)
     nf = 0
-    known = np.empty(n)
     for i in range(n):
-        if np.isfinite(ref_area[i]):
-            known[nf] = ref_area[i]
-            nf += 1
-    ref_med = np.median(known[:nf]) if nf else np.nan
+        nf += np.isfinite(ref_area[i])
+    if 0 < nf < n:
+        known = np.empty(nf)
+        j = 0
+        for i in range(n):
+            if np.isfinite(ref_area[i]):
+                known[j] = ref_area[i]
+                j += 1
+        ref_med = np.median(known)
     found = np.zeros(n, np.bool_)
     big = np.zeros(n, np.bool_)
     merged = np.zeros(n, np.bool_)
@@ -201,9 +206,12 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
     # common similarity motion since the last image places each where it must be, and its spot
     # is searched again, nearby (its own prediction may have been on something else: the
     # bright edge of a plate beside a dot, when the velocity was not yet known)
-    if _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_area,
-                    ref_contrast, sign, search, area_f, min_c, sigma, sat, mark, stack,
-                    ringbuf):
+    missed = False
+    for i in range(n):
+        missed = missed or (has[i] and not good[i] and not merged[i])
+    if missed and _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px,
+                               ref_area, ref_contrast, sign, search, area_f, min_c, sigma, sat,
+                               mark, stack, ringbuf):
         suspicious = True
     quality = np.full(n, _MISSING, np.int8)
     for i in range(n):

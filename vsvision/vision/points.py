@@ -185,6 +185,7 @@ class PointTracker:
         self._vel_known = np.zeros(n, np.bool_)
         self._pred = np.full((n, 2), np.nan)
         self._from_model = np.zeros(n, bool)
+        self._any_placed = False                # whether _from_model has a True
         self._lost_age = np.zeros(n, dtype=int)
         self._shape: tuple[int, int] | None = None
 
@@ -246,26 +247,27 @@ class PointTracker:
         prm = self._prm
         prm[6] = noise_sigma
         prm[7] = _TYPE_MAX.get(image.dtype, np.inf)
-        placed = self._from_model.copy()
+        placed = self._from_model.copy() if self._any_placed else None
         m, found, good, qual, suspicious = _kt.track_points(
             image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
             self.ref_area, self.ref_contrast, self.ref_elong, self._sign, prm)
-        drop = np.zeros(len(good), bool)
-        if suspicious and good.sum() >= 5:
-            drop = good & ~self._consistent(m[:, :2], good)
-        new = good & placed & ~drop
-        if new.any() and (good & ~placed & ~drop).sum() >= 4:
-            # a point found where the others' geometry placed it (coming into view, or back)
-            # must fit that geometry, fitted without it, within fit_tol_px: a neighbour's
-            # spot or clutter nearby would pull the geometry of the next images off
-            fit = self._model(m[:, :2], good & ~placed & ~drop)
-            if fit is not None:
-                res = np.hypot(*(fit - m[:, :2]).T)
-                drop |= new & ~(res <= p.fit_tol_px)
-        if drop.any():
-            good &= ~drop
-            found &= ~drop
-            qual[drop] = MISSING
+        if suspicious:
+            drop = good & ~self._consistent(m[:, :2], good) if good.sum() >= 5 else \
+                np.zeros(len(good), bool)
+            if placed is not None:
+                new = good & placed & ~drop
+                if new.any() and (good & ~placed & ~drop).sum() >= 4:
+                    # a point found where the others' geometry placed it (coming into view,
+                    # or back) must fit that geometry, fitted without it, within fit_tol_px:
+                    # a neighbour's spot or clutter nearby would pull the next images' off
+                    fit = self._model(m[:, :2], good & ~placed & ~drop)
+                    if fit is not None:
+                        res = np.hypot(*(fit - m[:, :2]).T)
+                        drop |= new & ~(res <= p.fit_tol_px)
+            if drop.any():
+                good &= ~drop
+                found &= ~drop
+                qual[drop] = MISSING
         nxt = np.empty_like(pred)
         h, w = image.shape
         if _kt.update_tracks(m, good, qual, pred, self.uv, self.vel, self._vel_known,
@@ -275,6 +277,7 @@ class PointTracker:
             self._predict_next()                       # some predicted from the geometry
         else:
             self._pred = nxt
+            self._any_placed = False                   # (the kernel cleared _from_model)
         # rows of points not found: NaN (the kernel's own array, returned as it is)
         m[~found, :4] = np.nan
         return PointMeasurement(m[:, :2], m[:, 2], m[:, 3], qual)
@@ -355,6 +358,7 @@ class PointTracker:
                 lost = ~real
                 nxt[lost] = fit[lost]
                 self._from_model = lost & np.isfinite(fit[:, 0])
+        self._any_placed = bool(self._from_model.any())
         if self._shape is not None:
             h, w = self._shape
             out = (nxt[:, 0] < -0.5) | (nxt[:, 1] < -0.5) | (nxt[:, 0] > w - 0.5) | \
