@@ -176,3 +176,23 @@ def test_init_strings_parse_or_fail_in_one_line(plate, pts, junk):
             assert "\n" not in str(exc)
         else:
             assert out.shape == (plate.n_points, 2) and np.isfinite(out).all()
+
+
+def test_images_without_the_cube_have_missing_rows(tmp_path, capsys):
+    """The cube (the default target) not found: each image has its eight missing rows and
+    one warning names the run per field parity; exit 0 for the default, an error after the CSV
+    is written when the cube was asked for (--target)."""
+    from vsvision.files.camera import default_camera
+    from vsvision.files.target import load_target
+
+    np.save(tmp_path / "s.npy", np.full((3, 256, 512), 10, np.uint8))
+    assert extract([tmp_path / "s.npy"], tmp_path / "x.csv", default_camera(),
+                   progress=False) == 3
+    rows = read_extracted(tmp_path / "x.csv")
+    assert len(rows) == 24 and {r["quality"] for r in rows} == {"missing"}
+    assert sorted({int(r["led_id"]) for r in rows}) == list(range(8))
+    assert capsys.readouterr().err.count("even fields of frames 0-2: target not found") == 1
+    with pytest.raises(InputError, match="target 'led_cube' not found in any of the 3 images"):
+        extract([tmp_path / "s.npy"], tmp_path / "y.csv", default_camera(), progress=False,
+                target=load_target(resource("sim", "cube.toml")))
+    assert len(read_extracted(tmp_path / "y.csv")) == 24

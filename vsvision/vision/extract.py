@@ -107,11 +107,18 @@ class _CubeStep:
             self._held = res
         else:
             out.append(res)
-        return out
+        return [self._all_missing(r) for r in out]
 
     def flush(self) -> list:
         held, self._held = self._held, None
-        return [] if held is None else [held]
+        return [] if held is None else [self._all_missing(held)]
+
+    def _all_missing(self, res):
+        """An image without the cube (none of its LEDs labelled, none expected): every LED
+        a missing row, as for any target."""
+        if not len(res.missing) and not (res.ids >= 0).any():
+            res.missing = np.arange(self.pipe.cube.n_leds)
+        return res
 
 
 def parse_init(text: str, target: PointTarget) -> np.ndarray:
@@ -233,10 +240,12 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
         raise InputError("--init needs --target FILE (the points it seeds)")
     adapter: _Adapter | None = None
     stamps: dict[tuple[int, str], float] = {}
-    fails: list[int] = []
+    fails: dict[str, list[int]] = {}         # per field parity: a run of images without it
     n_found = 0
+    watch = isinstance(target, PointTarget)        # runs of images without it are reported
 
     def make(shape: tuple[int, int], source: str) -> _Adapter:
+        nonlocal watch
         fits = shape in (field_cam.shape, (2 * field_cam.height, field_cam.width))
         if target is None or (isinstance(target, PointTarget) and seeds is None
                               and fits and cube_from_target(target) is not None):
@@ -245,6 +254,7 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
                 from ..files.target import load_cube
 
                 c = the_cube or load_cube()
+                watch = True
                 return _Adapter(lambda cam: _CubeStep(cam, c, face, detector), field_cam, field)
             warn(f"{source}: {shape[1]}x{shape[0]} images match neither the camera's field "
                  f"nor its frame: unlabelled blobs with track ids (give --target FILE)")
@@ -271,11 +281,11 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
             frame_period_s / 2)))
         labelled = bool((res.ids >= 0).any())
         n_found += labelled
-        if isinstance(target, PointTarget):
+        if watch:
             if not labelled:
-                fails.append(res.frame)
-            elif fails:
-                _warn_fails(fails)
+                fails.setdefault(res.field, []).append(res.frame)
+            elif fails.get(res.field):
+                _warn_fails(fails[res.field], res.field)
         if ov is not None and res.image is not None:
             ok, png = cv2.imencode(".png", draw_overlay(res.image, res))
             if not ok:
@@ -304,8 +314,9 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
     finally:
         bar.close()
         write_csv(out_csv, rows)
-    if fails:
-        _warn_fails(fails)
+    for name, run in fails.items():
+        if run:
+            _warn_fails(run, name)
     if isinstance(target, PointTarget) and n_done and not n_found:
         why = {getattr(p, "last_status", "") for p in adapter.pipes.values()} - {""}
         raise InputError(f"target '{target.name}' not found in any of the {n_done} images "
@@ -314,11 +325,13 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
     return n_done
 
 
-def _warn_fails(frames: list[int]) -> None:
+def _warn_fails(frames: list[int], field: str = "frame") -> None:
     from ..errors import warn
 
     a, b = frames[0], frames[-1]
     span = f"frame {a}" if a == b else f"frames {a}-{b}"
+    if field in ("even", "odd"):
+        span = f"{field} field{'s' if a != b else ''} of {span}"
     warn(f"{span}: target not found ({len(frames)} image(s) with missing rows)")
     frames.clear()
 
