@@ -205,9 +205,10 @@ def test_led_in_the_black_world_is_its_centroid():
 def test_with_a_silhouette_line_pixels_take_their_own_sides_background():
     """Behind the silhouette a bright vertical strip (shaded downwards) under the LED's right
     half, the room beyond it as dark as the cube's side: a row's ends (the side, the room)
-    agree better than a column's and put the side's level under the strip; given the
+    agree better than a column's and would put the side's level under the strip; given the
     silhouette's line, the rows end on their own side only, and the strip's columns give its
-    level."""
+    level. (Without the line, the four ends' patch, exact for a background that is a sum of
+    a function of u and one of v, recovers it as well.)"""
     errs = {"line": [], "none": []}
     for du in np.linspace(-0.4, 0.4, 9):
         c = (20.0 + du, 11.9)
@@ -223,7 +224,25 @@ def test_with_a_silhouette_line_pixels_take_their_own_sides_background():
                                 lines)[0, :2]
             errs[name].append(np.hypot(*(got - c)))
     assert max(errs["line"]) < 0.05
-    assert max(errs["none"]) > 3 * max(errs["line"])
+    assert max(errs["none"]) < 0.05
+
+
+def test_a_background_of_stripes_crossing_a_band():
+    """Behind the LED a poster's horizontal stripes (15 and 170, 2 rows each) crossed by a
+    brighter vertical band (+50) under the LED's left half: no direction's ends tell the
+    background (the columns' ends lie on two stripes alike, the rows' on the band and off it);
+    all four ends and their corners do (row + column interpolation - their bilinear overlap).
+    Over 9 placements: within 0.05 px."""
+    errs = []
+    for du in np.linspace(-0.4, 0.4, 9):
+        c = (20.0 + du, 11.9)
+        yy, xx = np.mgrid[0:25, 0:40].astype(float)
+        stripes = np.where((yy // 2) % 2 == 0, 15.0, 170.0)
+        band = np.where((xx > c[0] - 4.0) & (xx < c[0] - 0.5), 50.0, 0.0)
+        img = _led_over(stripes + band, c, (3.5, 2.3))
+        got = _measure(img, c, (3.5, 2.3))
+        errs.append(np.hypot(*(got - c)))
+    assert max(errs) < 0.05
 
 
 @given(arrays(np.float64, st.tuples(st.integers(0, 30), st.just(2)),

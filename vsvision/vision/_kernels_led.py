@@ -7,8 +7,11 @@ at a level the window's outer ring does not show: a window behind the LED may be
 then the LED darkens it). Where ``b`` is known, ``c`` is recovered, and the centroid of ``c`` is
 the LED's centre. The background under a pixel of the LED's support (its
 ellipse grown by a margin) is interpolated along the pixel's column, between the nearest pixels
-outside the support above and below it, or along its row — whichever pair of ends agrees better
-(a background constant along one direction, a vertical silhouette, a gradient: exact). A pixel
+outside the support above and below it and along its row: with all four ends (and the corners
+they span), row + column interpolation - their bilinear overlap (Coons' patch: exact for a
+background that is a sum of a function of u and one of v — a poster's stripes crossing a band);
+else along whichever direction's pair of ends agrees better (a vertical silhouette, a gradient:
+exact). A pixel
 whose two ends disagree by more than its coverage can bear is of unknown coverage; when there
 are such pixels, the LED's ellipse (its image semi-axes given) is fitted to the coverage of the
 others instead (Gauss-Newton on the centre), the pixels just outside it, known to be uncovered,
@@ -34,12 +37,10 @@ def _side(line, x, y):
 
 
 @nb.njit(**_JIT)
-def _line_background(win, sup, y, x, vertical, line):
-    """Background at (y, x) interpolated between the nearest pixels outside ``sup`` along the
-    column (``vertical``) or the row; returns (value, its possible error — the two ends'
-    difference —, whether both ends were found). With one end, its value is held and its error
-    unbounded (an edge may lie under the LED). An end across ``line`` (the silhouette: another
-    surface) from the pixel is missing, unless the pixel straddles it."""
+def _ends(win, sup, y, x, vertical, line):
+    """The nearest pixels outside ``sup`` before and after (y, x) along its column
+    (``vertical``) or row: their indices (-1 or the line's length where none, or across
+    ``line`` from the pixel unless it straddles it)."""
     wh, ww = win.shape
     n = wh if vertical else ww
     i = y if vertical else x
@@ -55,6 +56,46 @@ def _line_background(win, sup, y, x, vertical, line):
             a = -1
         if b < n and s0 * (_side(line, x, b) if vertical else _side(line, b, y)) < 0:
             b = n
+    return a, b
+
+
+@nb.njit(**_JIT)
+def _coons(win, sup, y, x, line):
+    """The background at (y, x) from all four ends (the column's and the row's) and the
+    corners they span: row interpolation + column interpolation - their bilinear overlap
+    (Coons' patch), exact for any background that is a sum of a function of x and one of y
+    (a poster's stripes crossing a band, a gradient); NaN when an end or a corner is missing
+    (outside the window, under the LED, or across the silhouette)."""
+    wh, ww = win.shape
+    ya, yb = _ends(win, sup, y, x, True, line)
+    xa, xb = _ends(win, sup, y, x, False, line)
+    if ya < 0 or yb >= wh or xa < 0 or xb >= ww:
+        return np.nan
+    s0 = _side(line, x, y)
+    for cy in (ya, yb):
+        for cx in (xa, xb):
+            if sup[cy, cx] or s0 * _side(line, cx, cy) < 0:
+                return np.nan
+    tx = (x - xa) / (xb - xa)
+    ty = (y - ya) / (yb - ya)
+    row = win[y, xa] + (win[y, xb] - win[y, xa]) * tx
+    col = win[ya, x] + (win[yb, x] - win[ya, x]) * ty
+    bil = (win[ya, xa] * (1 - tx) + win[ya, xb] * tx) * (1 - ty) + \
+        (win[yb, xa] * (1 - tx) + win[yb, xb] * tx) * ty
+    return row + col - bil
+
+
+@nb.njit(**_JIT)
+def _line_background(win, sup, y, x, vertical, line):
+    """Background at (y, x) interpolated between the nearest pixels outside ``sup`` along the
+    column (``vertical``) or the row; returns (value, its possible error — the two ends'
+    difference —, whether both ends were found). With one end, its value is held and its error
+    unbounded (an edge may lie under the LED). An end across ``line`` (the silhouette: another
+    surface) from the pixel is missing, unless the pixel straddles it."""
+    wh, ww = win.shape
+    n = wh if vertical else ww
+    i = y if vertical else x
+    a, b = _ends(win, sup, y, x, vertical, line)
     if a < 0 and b >= n:
         return np.nan, np.inf, False
     if a < 0 or b >= n:
@@ -105,10 +146,14 @@ def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup, line):
                 continue
             bv, dv, two_v = _line_background(win, sup, y, x, True, line)
             bh, dh, two_h = _line_background(win, sup, y, x, False, line)
-            # the direction with both ends that agree better (the column on a tie); without
-            # one, a single end each way, which must agree
+            # all four ends and their corners (:func:`_coons`); else the direction with both
+            # ends that agree better (the column on a tie); without one, a single end each
+            # way, which must agree
             two = two_v or two_h
-            if two_v and (not two_h or dv <= dh):
+            bc = _coons(win, sup, y, x, line) if two_v and two_h else np.nan
+            if np.isfinite(bc):
+                b, d = bc, min(dv, dh)
+            elif two_v and (not two_h or dv <= dh):
                 b, d = bv, dv
             elif two_h:
                 b, d = bh, dh

@@ -164,8 +164,8 @@ class CubeWindows:
             (m["area"] <= 6.0 * np.pi * z[0] * z[1] + 6)
         q = np.where(m["saturated"], SATURATED, np.where(m["clipped"], BORDER, OK))
         # every LED measured by its coverage from its prediction (once, for both uses below)
-        radii, edges = self._radii(idx, lab), self._edges(idx, lab)
         at = pred[idx]
+        radii, edges = self._radii(idx, lab), self._edges(idx, lab, at)
         org, _ = window_origins(at, _WIN, img.shape)
         from_pred = led_centroids(img, org, _WIN[0], _WIN[1], at, radii, LED_COVERAGE_TOL,
                                   _GROWS_FROM_PREDICTION, edges)
@@ -178,7 +178,10 @@ class CubeWindows:
         m["peak"][good] = from_pred[good, 3]
         ok |= good
         sel = np.flatnonzero(ok)
-        uv = self._refine(img, m["uv"][sel], radii[sel], edges[sel])
+        moved = edges[sel].copy()                  # the lines, with the LEDs as measured
+        d = np.nan_to_num(m["uv"][sel] - at[sel])
+        moved[:, 2] -= moved[:, 0] * d[:, 0] + moved[:, 1] * d[:, 1]
+        uv = self._refine(img, m["uv"][sel], radii[sel], moved)
         uv = np.where(near[sel, None], from_pred[sel, :2], uv)
         blobs = Blobs(uv, m["area"][sel], m["peak"][sel], q[sel].astype(np.int8))
         return blobs, lab.update(blobs.uv, always_model=True)
@@ -290,10 +293,13 @@ class CubeWindows:
         dup = later_duplicates(np.ascontiguousarray(c.uv), 1.0)
         return c.subset(~dup) if dup.any() else c
 
-    def _edges(self, ids: np.ndarray, lab) -> np.ndarray:
+    def _edges(self, ids: np.ndarray, lab, at: np.ndarray | None = None) -> np.ndarray:
         """Image lines (M, 3) ``a·u + b·v + c`` (px, unit normal) of the cube's edges LEDs
         ``ids`` sit on, at the labeller's last pose (NaN rows without one): the background
-        changes across an edge (a side and the room behind it, or two sides lit otherwise)."""
+        changes across an edge (a side and the room behind it, or two sides lit otherwise).
+        With ``at`` (M, 2) px, where the LEDs are in this field (predicted or measured), each
+        line moves with its LED from where the last pose shows it (the pose is the previous
+        field's: the cube has moved since, by 2 px in a fast helix field)."""
         out = np.full((len(ids), 3), np.nan)
         pose = None if lab is None else lab.cam_from_cube
         if pose is None or not len(ids):
@@ -310,7 +316,12 @@ class CubeWindows:
         norm = np.hypot(du, dv)
         ok = front & (norm > 1e-6)
         a, b = dv / np.where(ok, norm, 1.0), -du / np.where(ok, norm, 1.0)
-        out[ok] = np.stack([a, b, -(a * uv[0, :, 0] + b * uv[0, :, 1])], axis=1)[ok]
+        c = -(a * uv[0, :, 0] + b * uv[0, :, 1])
+        if at is not None:
+            led = self.cam.project_image(self.cube.points[ids] @ pose[:3, :3].T + pose[:3, 3])
+            shift = np.nan_to_num(np.asarray(at, dtype=float) - led)
+            c = c - (a * shift[:, 0] + b * shift[:, 1])
+        out[ok] = np.stack([a, b, c], axis=1)[ok]
         return out
 
     def _radii(self, ids: np.ndarray, lab) -> np.ndarray:
