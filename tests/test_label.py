@@ -87,3 +87,21 @@ def test_pose_from_distorted_pixels_with_the_lens_model(cube, cam):
     assert pose == pytest.approx(cam_from_cube, abs=1e-6)
     naive = solve_pose(ids, uv_img, cube, cam, refine=True)
     assert np.abs(naive[:3, 3] - cam_from_cube[:3, 3]).max() > 1e-3
+
+
+def test_a_restart_can_keep_the_leds_velocities(cam, cube):
+    """A cold start on LEDs that kept moving (the side acquired again while some of its LEDs
+    were still tracked) predicts them moved on, not standing still."""
+    pose = invert_pose(cube.nominal_view("front"))
+    uv, vis = cube.image(pose, cam)
+    lab = LedLabeller(cam, cube, "front")
+    step = np.array([1.5, -0.5])
+    for k in range(3):
+        lab.update(uv[vis] + k * step)
+    for keep, moved in ((True, step), (False, np.zeros(2))):
+        before = lab._vel.copy()
+        lab.reset(keep_velocity=keep)
+        lab.update(uv[vis] + 3 * step)
+        got = lab.predicted[vis] - (uv[vis] + 3 * step)
+        assert got == pytest.approx(np.tile(moved, (vis.sum(), 1)), abs=1e-9)
+        lab._vel = before

@@ -130,3 +130,24 @@ def test_extract_names_the_field_with_nan_pixels(tmp_path, cam, cube):
     with pytest.raises(InputError, match=r"s\.npy#1: image has NaN"):
         extract([tmp_path / "s.npy"], tmp_path / "o.csv", cam, cube, progress=False)
     assert (tmp_path / "o.csv").read_text().startswith("frame,field")
+
+
+def test_a_lit_scene_without_a_cube_in_field_mode_switches_to_windows(cam, cube):
+    """The helix's start in the `windows` room (a real PyBullet render): over-exposed windows
+    hold the whole-field threshold above the LEDs, half of each LED over a window — few blobs,
+    and none labelled. The field's lit background (its median above 20 grey levels) then
+    switches the pipeline to windows, which acquires the side faced (reported with the next
+    field's confirmation); the field mode never labels it."""
+    from vsvision.files.experiment import load_experiment
+    from vsvision.servo.setup import build_setup
+
+    cfg, path = load_experiment("helix", {"scene.backdrop": "windows"})
+    world = build_setup(cfg, path).make_world(np.random.default_rng(0))
+    try:
+        img = world.render_field("even", full=True)
+    finally:
+        world.close()
+    auto, field = (VisionPipeline(cam, cube, "even", mode=m) for m in ("auto", "field"))
+    got = [auto.process(img, k, "x", "even").ids for k in range(2)]
+    assert auto.mode == "windows" and sorted(got[1].tolist()) == [0, 1, 2, 3]
+    assert not any((field.process(img, k, "x", "even").ids >= 0).any() for k in range(2))

@@ -76,3 +76,22 @@ def test_the_closed_loop_in_a_cluttered_room_acquires_from_the_image_and_tracks(
     assert seen[2:].mean() > 0.97
     err = np.hypot(*(log.s_meas[3:, :4] - log.s_true[1:-2, :4]).transpose(2, 0, 1))
     assert np.nanmedian(err) < 0.3                        # measured, not predicted
+
+
+def test_the_closed_loop_keeps_leds_half_in_front_of_over_exposed_windows():
+    """backdrop = windows (scene seed 1): the LEDs sit half in front of over-exposed windows,
+    measured by their coverage alone. A jolt of the start moves them 2-3 px off their
+    predictions at once (their common motion is taken out before each is gated), and the side
+    acquired again while some are tracked keeps the LEDs' velocities: all four through 2 s
+    (the loop stopped safely at 0.9 s, every LED lost)."""
+    import numpy as np
+
+    from vsvision.files.experiment import load_experiment
+    from vsvision.servo.plants import run_on_plant
+    from vsvision.servo.setup import build_setup
+
+    cfg, path = load_experiment("helix", {"timing.duration_s": 2.0, "scene.backdrop": "windows",
+                                          "scene.seed": 1})
+    log, _ = run_on_plant(build_setup(cfg, path), "pybullet", 0)
+    seen = np.isfinite(log.s_meas[..., 0])[:, :4]
+    assert len(seen) >= 50 and seen[2:].mean() > 0.9

@@ -56,7 +56,7 @@ CANDIDATE_GATE_PX = 4.0
 LED_AREA_RANGE = (0.5, 2.0)
 LED_SHAPE_RMS = 0.12
 #: The same for an LED tracked (measured within the gate of the labeller's prediction).
-LED_TRACKED_SHAPE_RMS = 0.2
+LED_TRACKED_SHAPE_RMS = 0.3
 #: Candidate search for LED images of a field (a few px² each).
 LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.0,
                                  max_area_px=120.0, min_fill=0.3, attempts=4,
@@ -131,10 +131,11 @@ class CubeWindows:
         if lab.has_prior:
             out = self._track(img, lab)
             if self._pending:
-                # a fresh acquisition is reported once its four LEDs are found again, where
-                # the labeller predicts them, in the next field
+                # a fresh acquisition is reported once three or more of its four LEDs are
+                # found again, where the labeller predicts them, in the next field (one may be
+                # half in front of an over-exposed window there)
                 self._pending = False
-                if int((out[1] >= 0).sum()) < 4:
+                if int((out[1] >= 0).sum()) < 3:
                     lab.reset()
                     self._fail()
                     out = none
@@ -169,8 +170,15 @@ class CubeWindows:
         org, _ = window_origins(at, _WIN, img.shape)
         from_pred = led_centroids(img, org, _WIN[0], _WIN[1], at, radii, LED_COVERAGE_TOL,
                                   _GROWS_FROM_PREDICTION, edges)
+        # the LEDs' common motion away from their predictions (a jolt of the camera): the
+        # median displacement of those that look like LEDs within twice the gate, when two or
+        # more agree; each LED is then gated around its prediction moved by it
+        disp = from_pred[:, :2] - at
+        alike = np.isfinite(disp[:, 0]) & (np.hypot(*disp.T) <= 2 * REFINE_GATE_PX) & \
+            _led_like(from_pred, radii, LED_TRACKED_SHAPE_RMS)
+        shift = np.median(disp[alike], axis=0) if alike.sum() >= 2 else np.zeros(2)
         near = np.isfinite(from_pred[:, 0]) & \
-            (np.hypot(*(from_pred[:, :2] - at).T) <= REFINE_GATE_PX)
+            (np.hypot(*(disp - shift).T) <= REFINE_GATE_PX)
         # an LED whose window runs into something wider (half in front of an over-exposed
         # window) is measured by its coverage alone, if it looks like one
         good = ~ok & near & _led_like(from_pred, radii, LED_TRACKED_SHAPE_RMS)
@@ -222,7 +230,8 @@ class CubeWindows:
         blobs = Blobs(self._refine(img, c.uv[sel], self._radii(facet.ids, None)), c.area[sel],
                       c.peak[sel], q.astype(np.int8))
         if restart:
-            lab.reset()
+            # LEDs still tracked where the acquisition puts them: the cube moves on as it did
+            lab.reset(keep_velocity=keep is not None)
         lab.face = face                        # the cold start labels the side acquired
         try:
             ids = lab.update(blobs.uv)

@@ -220,14 +220,16 @@ class LedLabeller:
         self.cold_start_tol_px = float(cold_start_tol_px)
         self.reset()
 
-    def reset(self) -> None:
-        """Forget everything: the next frame is a cold start."""
+    def reset(self, keep_velocity: bool = False) -> None:
+        """Forget everything: the next frame is a cold start (``keep_velocity``: the LEDs'
+        image velocities stay, for a restart on LEDs that kept moving as they were)."""
         self.uv = np.full((8, 2), np.nan)
         self.predicted = np.full((8, 2), np.nan)
         self.cam_from_cube: np.ndarray | None = None
         self._expected = np.zeros(8, bool)
         self._expected_model = np.zeros(8, bool)
-        self._vel = np.zeros((8, 2))
+        if not keep_velocity or not hasattr(self, "_vel"):
+            self._vel = np.zeros((8, 2))
         self._age = np.zeros(8, dtype=int)
 
     @property

@@ -99,7 +99,8 @@ class VisionPipeline:
     mode : ``field``: whole-field detection in every image (the paper's black fields);
         ``windows``: each LED measured in its own window, the whole field searched only while
         nothing is tracked (:mod:`.cube_windows`: cluttered scenes); ``auto``: ``field`` until
-        an image holds more than 12 blobs, ``windows`` from then on.
+        an image holds more than 12 blobs, or a field whose background is lit (median above
+        :data:`LIT_BACKGROUND`) shows no cube, ``windows`` from then on.
     """
 
     def __init__(self, field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto",
@@ -167,6 +168,13 @@ class VisionPipeline:
                 ids = np.full(len(blobs), -1, dtype=int)
             else:
                 ids = lab.update(blobs.uv, usable_blobs(blobs, lab.predicted, self.gate_px))
+                if cold and not (ids >= 0).any() and self.mode == "auto" and \
+                        _background(img) > LIT_BACKGROUND:
+                    # no cube found on a lit scene (large bright areas hold the threshold
+                    # above the LEDs, and few blobs): the windows from now on
+                    self.mode = "windows"
+                    self.reset()
+                    return self.process(image, frame, source, field)
                 if cold and not (ids >= 0).any():
                     st[1] = min(max(1, 2 * st[1]), 32)
                     st[0], st[2] = st[1], len(blobs)
@@ -177,6 +185,15 @@ class VisionPipeline:
         missing = np.flatnonzero(expected & ~found)
         return FieldResult(frame, name, blobs, ids, missing, img, pending=pending,
                            confirmed_previous=confirmed)
+
+
+#: A field whose background (its median grey level) is above this is no black world.
+LIT_BACKGROUND = 20.0
+
+
+def _background(img: np.ndarray) -> float:
+    """The median grey level of a field (sampled every 8th row and 16th column)."""
+    return float(np.median(img[::8, ::16]))
 
 
 def usable_blobs(blobs: Blobs, predicted: np.ndarray, gate_px: float) -> np.ndarray:
