@@ -82,6 +82,8 @@ def _vision(repeat: int) -> Iterator[tuple[str, float]]:
 
 def _targets(repeat: int) -> Iterator[str]:
     """Any target in clutter: point tracking, acquisition, ``extract`` per field."""
+    import contextlib
+    import io
     import tempfile
     from pathlib import Path
 
@@ -162,9 +164,12 @@ def _targets(repeat: int) -> Iterator[str]:
         for name, imgs, tgt in cases:
             np.save(Path(tmp) / "s.npy", np.stack(imgs))
             n = len(imgs)
-            t = median_time(lambda tgt=tgt: extract([Path(tmp) / "s.npy"], Path(tmp) / "o.csv",
-                                                    default_camera(), progress=False,
-                                                    target=tgt), 1, rounds=3)
+            # (no cube in the blob images: extract's warning each round is not the bench's)
+            with contextlib.redirect_stderr(io.StringIO()):
+                t = median_time(lambda tgt=tgt: extract([Path(tmp) / "s.npy"],
+                                                        Path(tmp) / "o.csv", default_camera(),
+                                                        progress=False, target=tgt),
+                                1, rounds=3)
             yield f"{'extract .npy, ' + name + ', per field':60s} {t / n * 1e6:9.1f} us"
 
 
