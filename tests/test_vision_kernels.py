@@ -279,3 +279,22 @@ def test_an_led_half_in_front_of_an_over_exposed_window():
         rms.append(out[4])
     assert np.median(errs) < 0.06 and np.percentile(errs, 90) < 0.15
     assert np.all(np.abs(np.array(levels) - 230.0) <= 10.0) and max(rms) <= 0.15
+
+
+def test_an_leds_area_counts_its_unknown_pixels_as_the_fitted_ellipse_does():
+    """The LED's right half over a room with an edge under the LED (dark above, bright below:
+    no pair of ends tells the background there, those pixels' coverage is unknown): column 2
+    (the known coverage) falls short of the LED's area, column 5 (unknown pixels counted as the
+    fitted ellipse covers them) holds the whole ellipse's, within 5 %."""
+    radii = (2.9, 1.95)
+    full = np.pi * radii[0] * radii[1]
+    for du in (-0.3, 0.0, 0.3):
+        c = (20.2 + du, 11.9)
+        yy, xx = np.mgrid[0:25, 0:40].astype(float)
+        img = _led_over(np.where(xx < c[0], 50.0, np.where(yy < c[1], 20.0, 200.0)), c, radii)
+        org = np.array([[int(round(c[0])) - 7, int(round(c[1])) - 5]])
+        out = led_centroids(img, org, 11, 15, np.array([[c[0] + 0.3, c[1] - 0.2]]),
+                            np.array([radii]), 0.04, GROWS, np.full((1, 3), np.nan))[0]
+        assert out[2] < 0.9 * full
+        assert out[5] == pytest.approx(full, rel=0.05)
+        assert np.hypot(*(out[:2] - c)) < 0.1

@@ -271,14 +271,15 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines):
     (wh, ww), from ``start`` (K, 2) px with image semi-axes ``radii`` (K, 2) px, and in column 2
     the coverage's sum over the last support (the LED's area, px²), in column 3 the LED's level
     (its core's brightest pixel, grey levels), in column 4 the RMS difference between the
-    known pixels' coverage and an ellipse's there (how much the spot looks like the LED);
+    known pixels' coverage and an ellipse's there (how much the spot looks like the LED), in
+    column 5 the area with each pixel of unknown coverage counted as the ellipse covers it;
     NaN where none. ``lines`` (K, 3): each LED's silhouette in the image, ``a·u + b·v + c``
     px with a unit normal (the cube's edge the LED sits on: the background differs across it),
     NaN rows where unknown.
     One pass per margin of ``grows`` (px, e.g. 1.2 then 0.6): the support is the ellipse grown
     by it around the previous estimate (the first: ``start``)."""
     k = origins.shape[0]
-    out = np.full((k, 5), np.nan)
+    out = np.full((k, 6), np.nan)
     win = np.empty((wh, ww))
     cov = np.empty((wh, ww))
     known = np.empty((wh, ww), np.bool_)
@@ -357,12 +358,14 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines):
                 u, v = _centroid(cov, sup)
         if np.isfinite(u) and np.isfinite(v):
             out[n, 0], out[n, 1] = x0 + u, y0 + v
-            area = 0.0
+            area = full = 0.0
             for y in range(wh):
                 for x in range(ww):
                     if sup[y, x]:
                         area += cov[y, x]
+                        full += cov[y, x] if known[y, x] else _model(x, y, u, v, rx, ry)[0]
             out[n, 2] = area
+            out[n, 5] = full
             out[n, 3] = peak
             out[n, 4] = _residual(cov, known, sup, u, v, rx, ry)
     return out

@@ -298,7 +298,9 @@ class CubeWindows:
         c.peak = np.where(ok, fine[:, 3], c.peak)             # the LED's own level
         if c.touching is not None and c.touching.any():
             # a spot run into something wider is a candidate only as an LED measured so
-            c = c.subset(~c.touching | (ok & _led_like(fine, radii)))
+            # (an LED half over a window: part of its coverage unknown, counted as the
+            # ellipse fitted to the rest covers it)
+            c = c.subset(~c.touching | (ok & _led_like(fine, radii, area_col=5)))
         dup = later_duplicates(np.ascontiguousarray(c.uv), 1.0)
         return c.subset(~dup) if dup.any() else c
 
@@ -358,12 +360,13 @@ _GROWS_FROM_PREDICTION = np.array([2.0, 1.2, 0.6])
 _WIN = (11, 15)
 
 
-def _led_like(fine: np.ndarray, radii: np.ndarray, max_rms: float = LED_SHAPE_RMS
-              ) -> np.ndarray:
-    """(M,) bool: measurements (M, 5) of :func:`._kernels_led.led_centroids` whose coverage
-    has an LED's area (radii (M, 2) px; :data:`LED_AREA_RANGE`) and shape (an ellipse's
-    within ``max_rms``)."""
-    ratio = fine[:, 2] / (np.pi * radii[:, 0] * radii[:, 1])
+def _led_like(fine: np.ndarray, radii: np.ndarray, max_rms: float = LED_SHAPE_RMS,
+              area_col: int = 2) -> np.ndarray:
+    """(M,) bool: measurements (M, 6) of :func:`._kernels_led.led_centroids` whose coverage
+    has an LED's area (radii (M, 2) px; :data:`LED_AREA_RANGE`; column ``area_col``: 5 counts
+    the pixels of unknown coverage as the ellipse covers them) and shape (an ellipse's within
+    ``max_rms``)."""
+    ratio = fine[:, area_col] / (np.pi * radii[:, 0] * radii[:, 1])
     with np.errstate(invalid="ignore"):
         return (ratio >= LED_AREA_RANGE[0]) & (ratio <= LED_AREA_RANGE[1]) & \
             (fine[:, 4] <= max_rms)
