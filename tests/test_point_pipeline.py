@@ -192,3 +192,23 @@ def test_a_non_planar_target_is_acquired_by_its_faces(cam384, yaw0):
     vis, found, wrong = _tally(target, frames, _run(pipe, frames))
     assert wrong <= 1 and found >= 0.98 * vis
     assert pipe.n_searches <= 2
+
+
+@pytest.mark.parametrize("seeded", [True, False])
+def test_dots_two_pixels_from_a_bright_rim_never_take_it(plate, cam384, seeded):
+    """The plate 12.5 cm wide with a bright border 2 mm wide: the dots' edges 2 px from it.
+    A search that meets the rim first finds a sliver of it (a few px² of the dot's ~140), which
+    is not the dot: missing, then found again — never a point reported on the rim (21-38
+    rows 10-90 px off before)."""
+    from vsvision.files.target import parse_target
+    from vsvision.io import read_toml
+    from vsvision.resources import resource
+
+    doc = read_toml(resource("sim", "targets/dot_plate.toml"))
+    doc["body"]["size_m"] = [0.125, 0.125, 0.005]
+    tight = parse_target(doc, "tight")
+    frames = list(planar_sequence(tight, cam384, np.random.default_rng(3), 80, "sweep",
+                                  rim=(0.002, 250.0)))
+    pipe = PointPipeline(tight, cam384, init=frames[0][2] if seeded else None)
+    vis, found, wrong = _tally(tight, frames, _run(pipe, frames))
+    assert wrong == 0 and found >= 0.85 * vis

@@ -169,6 +169,9 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         d[i] = np.sqrt((m[i, 0] - pred[i, 0]) ** 2 + (m[i, 1] - pred[i, 1]) ** 2)
         if d[i] > seed_r[i] + r_px[i]:
             continue                                    # a jump: not this point
+        if np.isfinite(ref_area[i]) and m[i, 2] < 0.25 * ref_area[i] and \
+                not (int(m[i, 8]) & CLIPPED):
+            continue            # a sliver, not the point (the bright rim of a plate beside it)
         found[i] = True
         if d[i] > 0.5 * seed_r[i] or from_model[i] or lost_age[i] > 0:
             suspicious = True

@@ -227,7 +227,9 @@ class PointTracker:
         Each point is searched around its prediction within a radius that grows with its
         image speed, for positions from the geometry, for points lost and while its velocity
         is not yet known (``max_speed_px`` after a start). A spot is rejected when it lies
-        farther than that from the prediction (a jump), when its region is larger than
+        farther than that from the prediction (a jump), when its region is smaller than a
+        quarter of the point's reference area away from the image's edge (a sliver of
+        something else: a plate's bright rim beside the dot), when its region is larger than
         ``max_area_factor`` times the point's reference area without covering another point's
         prediction (merged with clutter), when another point nearer its prediction has it, when
         the point's motion departs from the others' common similarity motion, and — with five
