@@ -274,6 +274,84 @@ def centroid_accuracy(n_fields: int = 100, seed: int = 1) -> Iterator[str]:
                f"max {e.max():.4f} px ({len(e)} spots)")
 
 
+def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
+    """The 4-dot plate's sweep in clutter (384×288, ~15 px per frame) under what real cameras
+    do (:func:`.synthetic.camera_effect`), with a bright-rimmed plate, and an 8-LED board:
+    visible points found with their id, rows reported more than 3 px off, centroid RMS of the
+    ``ok`` rows, per image cost (automatic acquisition; ``seeded``: ``--init``)."""
+    from ..camera import CameraIntrinsics
+    from ..files.target import parse_target
+    from ..io import read_toml
+    from ..resources import resource
+    from ..vision.detect import OK
+    from ..vision.point_pipeline import PointPipeline
+    from ..vision.synthetic import CAMERA_EFFECTS, camera_effect, planar_sequence
+
+    cam = CameraIntrinsics(fx=450.0, fy=450.0, u0=191.5, v0=143.5, width=384, height=288)
+    doc = read_toml(resource("sim", "targets/dot_plate.toml"))
+    doc["body"]["size_m"] = [0.135, 0.135, 0.005]
+    plate = parse_target(doc, "dot_plate")
+    doc["body"]["size_m"] = [0.125, 0.125, 0.005]
+    tight = parse_target(doc, "dot_plate")
+    board = parse_target({"name": "board", "polarity": "bright",
+                          "body": {"kind": "plate", "size_m": [0.18, 0.12, 0.005]},
+                          "points": [{"id": i, "xyz_m": [x, y, 0.0],
+                                      "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.003,
+                                      "kind": "emitter"}
+                                     for i, (x, y) in enumerate(
+                                         [(-0.06, -0.04), (-0.02, -0.04), (0.02, -0.04),
+                                          (0.07, 0.0), (-0.06, 0.04), (-0.02, 0.04),
+                                          (0.02, 0.04), (0.06, 0.04)])]}, "board")
+
+    def case(name, target, effects=(), rim=None, seeded=False, distance_m=0.55, led=False):
+        rng = np.random.default_rng(seed)
+        frames = list(planar_sequence(target, cam, rng, n_frames, "sweep", rim=rim,
+                                      distance_m=distance_m,
+                                      big_disc_m=None if led else (0.0, 0.0, 0.025)))
+        fx = np.random.default_rng(seed + 100)
+        imgs = []
+        for _, img, _, _ in frames:
+            for e in effects:
+                img = camera_effect(img, e, fx)
+            imgs.append(img)
+        pipe = PointPipeline(target, cam, init=frames[0][2] if seeded else None)
+        res = []
+        t0 = time.perf_counter()
+        for img in imgs:
+            res += pipe.process(img)
+        res += pipe.flush()
+        dt = (time.perf_counter() - t0) / len(imgs)
+        vis = found = wrong = 0
+        err = []
+        for (_, _, uv, v), r in zip(frames, res, strict=True):
+            vis += int(v.sum())
+            for i, p, q in zip(r.ids, r.blobs.uv, r.blobs.quality, strict=True):
+                j = int(np.flatnonzero(target.ids == i)[0])
+                e = float(np.hypot(*(uv[j] - p)))
+                if e > 3.0:
+                    wrong += 1
+                elif v[j]:
+                    found += 1
+                    if q == OK:
+                        err.append(e)
+        rms = f"{np.sqrt(np.mean(np.square(err))):.3f} px" if err else "- (none ok)"
+        return (f"{name:34s} found {100 * found / max(vis, 1):5.1f} % of {vis:3d}, "
+                f"{wrong:2d} rows > 3 px off, ok RMS {rms}, {dt * 1e6:6.0f} us/image")
+
+    yield f"# plate sweep in clutter, {n_frames} frames, scene seed {seed}"
+    case("(warm-up)", plate)                       # the compiled kernels loaded once
+    yield case("plain", plate)
+    for e in CAMERA_EFFECTS:
+        yield case(e.replace("_", " "), plate, (e,))
+    yield case("jpeg + motion blur + noise", plate, ("motion_blur", "noise", "jpeg"))
+    yield case("bright rim 4 mm", plate, rim=(0.004, 250.0))
+    yield case("bright rim 4 mm, seeded", plate, rim=(0.004, 250.0), seeded=True)
+    yield case("rim 2 px from the dots", tight, rim=(0.002, 250.0))
+    yield case("rim 2 px from the dots, seeded", tight, rim=(0.002, 250.0), seeded=True)
+    for d in (0.6, 1.2):
+        yield case(f"8-LED board at {d} m", board, distance_m=d, led=True)
+
+
 def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
     """Run the named benchmarks; yield one formatted line each (median, µs)."""
     import cv2
@@ -293,3 +371,5 @@ def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
         yield from loop_speed()
     if what in ("batch", "all"):
         yield from batch_speed()
+    if what == "robustness":
+        yield from robustness()

@@ -196,7 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = command("bench", help="measure the speed of the pipeline's stages (medians)")
     b.add_argument("what", nargs="?", default="vision",
-                   choices=["vision", "targets", "sim", "loop", "batch", "all"])
+                   choices=["vision", "targets", "sim", "loop", "batch", "robustness", "all"])
     b.add_argument("--repeat", type=_count, default=2000, help="calls per measurement")
     return p
 

@@ -276,3 +276,46 @@ def planar_sequence(target, cam, rng: np.random.Generator, n_frames: int = 60,
         img, uv, vis = render_planar_scene(cam, target, cam_from_target, rng, wall,
                                            big_disc_m=big_disc_m, rim=rim)
         yield k, img, uv, vis
+
+
+#: The camera effects :func:`camera_effect` applies, with their default strength.
+CAMERA_EFFECTS = {"jpeg": 60.0, "motion_blur": 7.0, "noise": 6.0, "over_exposed": 2.5,
+                  "under_exposed": 0.4, "gamma": 0.5, "vignetting": 0.5, "defocus": 2.0}
+
+
+def camera_effect(image: np.ndarray, effect: str, rng: np.random.Generator,
+                  strength: float | None = None) -> np.ndarray:
+    """What a real camera does to an image (H, W) uint8, for robustness studies.
+
+    ``effect`` (``strength``, default :data:`CAMERA_EFFECTS`'s): ``jpeg`` (quality 1–100),
+    ``motion_blur`` (a horizontal box, px long), ``noise`` (Gaussian σ, grey levels; from
+    ``rng``), ``over_exposed`` / ``under_exposed`` (gain, clipped), ``gamma`` (exponent),
+    ``vignetting`` (relative fall-off at the half-width) and ``defocus`` (Gaussian σ, px).
+    Returns a new uint8 image.
+    """
+    import cv2
+
+    if effect not in CAMERA_EFFECTS:
+        raise ValueError(f"unknown camera effect {effect!r} (choose from "
+                         f"{', '.join(CAMERA_EFFECTS)})")
+    s = CAMERA_EFFECTS[effect] if strength is None else float(strength)
+    f = image.astype(np.float32)
+    if effect == "jpeg":
+        _, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(s)])
+        f = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE).astype(np.float32)
+    elif effect == "motion_blur":
+        n = max(int(round(s)), 1)
+        f = cv2.filter2D(f, -1, np.full((1, n), 1.0 / n, np.float32))
+    elif effect == "noise":
+        f = f + rng.normal(0.0, s, f.shape).astype(np.float32)
+    elif effect in ("over_exposed", "under_exposed"):
+        f = f * s
+    elif effect == "gamma":
+        f = 255.0 * (f / 255.0) ** s
+    elif effect == "vignetting":
+        h, w = f.shape
+        yy, xx = np.mgrid[0:h, 0:w]
+        f = f * (1.0 - s * ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / (w / 2) ** 2)
+    elif effect == "defocus":
+        f = cv2.GaussianBlur(f, (0, 0), s)
+    return np.clip(np.rint(f), 0, 255).astype(np.uint8)
