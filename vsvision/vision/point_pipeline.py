@@ -3,8 +3,9 @@
 :class:`PointPipeline` measures a target's points image after image: seeded by the user
 (``--init``) or acquired automatically (:mod:`.acquire`) among the candidate blobs of a whole
 field (:mod:`.candidates`; when that finds nothing, once more with regions cut at fractions of
-their peak), then tracked in windows (:mod:`.points`). An automatic acquisition
-is *tentative* until the points are tracked over ``confirm_frames`` more images; the images of a
+their peak) — a planar target whole, a non-planar one face by face — then tracked in windows
+(:mod:`.points`). An automatic acquisition is *tentative* until the points are tracked over
+``confirm_frames`` more images (all the points acquired but one, four at least); the images of a
 rejected acquisition are reported as missing. Whole-field search runs only while points are
 lost, with a back-off: after a failed search the next one waits 1, 2, 4 … up to
 ``max_backoff_frames`` images, or less when the image's set of blobs changes.
