@@ -132,16 +132,20 @@ def test_extract_names_the_field_with_nan_pixels(tmp_path, cam, cube):
     assert (tmp_path / "o.csv").read_text().startswith("frame,field")
 
 
-def test_a_lit_scene_without_a_cube_in_field_mode_switches_to_windows(cam, cube):
+@pytest.mark.parametrize("scene_seed", [0, 3])
+def test_a_lit_scene_without_a_cube_in_field_mode_switches_to_windows(cam, cube, scene_seed):
     """The helix's start in the `windows` room (a real PyBullet render): over-exposed windows
     hold the whole-field threshold above the LEDs, half of each LED over a window — few blobs,
     and none labelled. The field's lit background (its median above 20 grey levels) then
     switches the pipeline to windows, which acquires the side faced (reported with the next
-    field's confirmation); the field mode never labels it."""
+    field's confirmation); the field mode never labels it. (Scene seed 3: an LED mostly over a
+    window, its candidate sized with its pixels of unknown coverage as the fitted ellipse
+    covers them — else it is too small beside the others, and two clutter spots win.)"""
     from vsvision.files.experiment import load_experiment
     from vsvision.servo.setup import build_setup
 
-    cfg, path = load_experiment("helix", {"scene.backdrop": "windows"})
+    cfg, path = load_experiment("helix", {"scene.backdrop": "windows",
+                                          "scene.seed": scene_seed})
     world = build_setup(cfg, path).make_world(np.random.default_rng(0))
     try:
         img = world.render_field("even", full=True)

@@ -294,7 +294,9 @@ class CubeWindows:
                              _GROWS_FROM_PREDICTION, np.full((len(c.uv), 3), np.nan))
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine[:, :2] - c.uv).T) <= CANDIDATE_GATE_PX)
         c.uv = np.where(ok[:, None], fine[:, :2], c.uv)
-        c.area = np.where(ok, np.maximum(fine[:, 2], 1.0), c.area)
+        # (the area with the pixels of unknown coverage as the fitted ellipse covers them: an
+        # LED half over a window is as large as the others)
+        c.area = np.where(ok, np.maximum(fine[:, 5], 1.0), c.area)
         c.peak = np.where(ok, fine[:, 3], c.peak)             # the LED's own level
         if c.touching is not None and c.touching.any():
             # a spot run into something wider is a candidate only as an LED measured so
