@@ -184,3 +184,38 @@ def test_faces_of_targets():
         assert (np.nan_to_num(cube.normals[i] @ n, nan=-1).max(axis=1) >= 0.5).all()
     sub = cube.subset(faces[0][0], normal=faces[0][1])
     assert sub.is_planar and sub.ids.tolist() == cube.ids[faces[0][0]].tolist()
+
+
+@given(st.integers(0, 2**31 - 1), st.integers(4, 9))
+def test_faces_of_random_targets_are_coplanar_and_faced(seed, n):
+    """A plate of n points in a random plane, facing one side: one face, all its points, its
+    normal theirs. Points off that plane added: every face found is coplanar within 1 mm and
+    every point of it has a normal within 60° of the face's."""
+    from vsvision.target import PointTarget
+
+    rng = np.random.default_rng(seed)
+    nrm = rng.normal(size=3)
+    nrm /= np.linalg.norm(nrm)
+    e1 = np.cross(nrm, [1.0, 0, 0] if abs(nrm[0]) < 0.9 else [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(nrm, e1)
+    uv = rng.uniform(-0.1, 0.1, (n, 2))
+    pts = uv[:, :1] * e1 + uv[:, 1:] * e2
+    normals = np.full((n, 2, 3), np.nan)
+    normals[:, 0] = nrm
+    plate = PointTarget("p", np.arange(n), pts, normals, np.full(n, np.nan),
+                        ("painted",) * n, ("bright",) * n, {"kind": "plate"})
+    faces = plate.facets()
+    assert len(faces) == 1 and faces[0][0].tolist() == list(range(n))
+    assert faces[0][1] @ nrm == pytest.approx(1.0)
+    more = rng.uniform(-0.1, 0.1, (3, 3)) + 0.05 * nrm
+    mn = rng.normal(size=(3, 3))
+    mn /= np.linalg.norm(mn, axis=1, keepdims=True)
+    normals2 = np.concatenate([normals, np.stack([mn, np.full((3, 3), np.nan)], 1)])
+    body = PointTarget("b", np.arange(n + 3), np.concatenate([pts, more]), normals2,
+                       np.full(n + 3, np.nan), ("emitter",) * (n + 3), ("bright",) * (n + 3),
+                       {"kind": "none"})
+    for idx, f in body.facets():
+        c = body.points[idx] - body.points[idx].mean(axis=0)
+        assert np.abs(c @ f).max() <= 2e-3
+        assert (np.nan_to_num(body.normals[idx] @ f, nan=-1.0).max(axis=1) >= 0.5).all()

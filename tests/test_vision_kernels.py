@@ -4,7 +4,7 @@ components, SciPy's assignment, numpy's order statistics and moment formulas."""
 import cv2
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.optimize import linear_sum_assignment
@@ -298,3 +298,16 @@ def test_an_leds_area_counts_its_unknown_pixels_as_the_fitted_ellipse_does():
         assert out[2] < 0.9 * full
         assert out[5] == pytest.approx(full, rel=0.05)
         assert np.hypot(*(out[:2] - c)) < 0.1
+
+
+@settings(max_examples=40)
+@given(st.integers(0, 2**31 - 1))
+def test_an_led_over_any_background_of_crossed_stripes(seed):
+    """Backgrounds that are a sum of a function of u and one of v (random stripes 3 px wide,
+    0–90 and 10–90 grey levels) under an LED at a random sub-pixel place: within 0.12 px."""
+    rng = np.random.default_rng(seed)
+    f = np.repeat(rng.uniform(10, 90, 14), 3)[:40]
+    g = np.repeat(rng.uniform(0, 90, 9), 3)[:25]
+    c = (20.0 + rng.uniform(-0.5, 0.5), 12.0 + rng.uniform(-0.5, 0.5))
+    img = _led_over(g[:, None] + f[None, :], c, (3.2, 2.1))
+    assert np.hypot(*(_measure(img, c, (3.2, 2.1)) - c)) < 0.12
