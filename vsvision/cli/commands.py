@@ -41,11 +41,47 @@ def cmd_extract(args: argparse.Namespace) -> int:
     inputs = args.inputs or [str(resource("data", "sample"))]
     check_output_file(args.out, tuple(inputs))
     target = args.target if args.target in (None, "none") else load_target(args.target)
+    tally = _ExtractTally()
     n = extract(inputs, args.out, _camera(args.camera), field=args.field, face=args.face,
                 overlay_dir=args.overlay, progress=_progress(args), topic=args.topic,
-                target=target, init=args.init)
-    _say(args, f"{n} images -> {args.out}")
+                target=target, init=args.init, on_result=tally)
+    _say(args, f"{n} images -> {args.out}{tally.summary()}")
     return EXIT_OK
+
+
+class _ExtractTally:
+    """What ``extract`` found, for its closing line: images with a labelled point, and the
+    labelled rows by quality (unlabelled blobs counted apart)."""
+
+    def __init__(self) -> None:
+        from collections import Counter
+
+        self.images = self.found = self.blobs = self.missing = 0
+        self.quality: Counter = Counter()
+
+    def __call__(self, res) -> None:
+        from ..vision.detect import QUALITY_NAMES
+
+        self.images += 1
+        lab = res.ids >= 0
+        self.found += bool(lab.any())
+        self.blobs += int((~lab).sum())
+        self.missing += len(res.missing)
+        self.quality.update(QUALITY_NAMES[q] for q in res.blobs.quality[lab])
+
+    def summary(self) -> str:
+        if not self.images:
+            return ""
+        counts = sorted(self.quality.items(), key=lambda kv: (kv[0] != "ok", kv[0]))
+        counts.append(("missing", self.missing))
+        parts = []
+        if self.found or self.missing:
+            parts.append(f"target in {self.found} of {self.images} image(s), points "
+                         + ", ".join(f"{k} {v}" for k, v in counts))
+        if self.blobs:
+            parts.append(f"{self.blobs} unlabelled blob row(s)")
+        return ": " + "; ".join(parts) if parts else ""
+
 
 
 _BARE = re.compile(r"[A-Za-z_./~][A-Za-z0-9_.\-/~]*")
