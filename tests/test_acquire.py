@@ -249,3 +249,28 @@ def test_a_board_with_rows_of_leds_is_found(cam384):
             acq = acquire_planar(_cands(uv, area=area, contrast=230.0, bg=20.0), board, cam384)
             assert acq.status == "found", (dist, x, acq.reason)
             assert (acq.cand_of == np.arange(8)).all()
+
+
+def test_labellings_a_rotation_relates_share_one_pose_check(plate, cam384, monkeypatch):
+    """A square plate's four labellings of one set of blobs are the same pose turned: one pose
+    check (SQPnP) for all four, and the same acquisition as checking each."""
+    calls = []
+    real = _acq._pose_check
+
+    def counting(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    pose = invert_pose(look_at(np.array([0.02, -0.01, -0.55]), np.zeros(3),
+                               np.array([0.05, 1.0, 0.0])))
+    uv, _ = plate.image(pose, cam384)
+    c = _cands(uv, area=np.pi * (0.008 * 450 / 0.55) ** 2)
+    monkeypatch.setattr(_acq, "_pose_check", counting)
+    acq = acquire_planar(c, plate, cam384)
+    assert acq.status == "found" and (acq.cand_of == np.arange(4)).all()
+    assert len(calls) == 1
+    monkeypatch.setattr(type(plate), "plane_rotations", lambda self, tol_m=1e-6: [np.arange(4)])
+    calls.clear()
+    again = acquire_planar(c, plate, cam384)
+    assert len(calls) == 4 and (again.cand_of == acq.cand_of).all()
+    assert again.score == pytest.approx(acq.score, abs=1e-9)

@@ -219,3 +219,31 @@ def test_faces_of_random_targets_are_coplanar_and_faced(seed, n):
         c = body.points[idx] - body.points[idx].mean(axis=0)
         assert np.abs(c @ f).max() <= 2e-3
         assert (np.nan_to_num(body.normals[idx] @ f, nan=-1.0).max(axis=1) >= 0.5).all()
+
+
+def test_plane_rotations_of_targets():
+    """The rotations in its plane that map a target onto itself: a square's four, the LED
+    cube's side (a rectangle of LEDs) two, a square with one point unlike the others (another
+    radius) only the identity; each maps the plane coordinates onto themselves."""
+    from vsvision.files.target import load_target, parse_target
+    from vsvision.resources import resource
+    from vsvision.vision.cube_windows import face_target
+
+    plate = load_target(resource("sim", "targets/dot_plate.toml"))
+    assert len(plate.plane_rotations()) == 4
+    side = face_target(load_cube(), "front")
+    assert len(side.plane_rotations()) == 2
+    for t in (plate, side):
+        q = t.plane_coords()
+        for perm in t.plane_rotations():
+            d = np.hypot(*(q - q.mean(0)).T)
+            assert np.allclose(d[perm], d)
+            cross = q[0, 0] * q[1, 1] - q[0, 1] * q[1, 0]      # the turn kept: no mirror
+            assert abs(cross - (q[perm[0], 0] * q[perm[1], 1] - q[perm[0], 1] * q[perm[1], 0])) \
+                < 1e-9
+    doc = {"name": "odd", "points": [
+        {"id": i, "xyz_m": [x, y, 0.0], "normals": [[0.0, 0.0, -1.0]],
+         "radius_m": 0.008 if i else 0.01}
+        for i, (x, y) in enumerate([(-0.05, -0.05), (0.05, -0.05), (0.05, 0.05),
+                                    (-0.05, 0.05)])]}
+    assert len(parse_target(doc, "odd").plane_rotations()) == 1

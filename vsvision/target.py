@@ -290,6 +290,40 @@ class PointTarget:
         c = self.points - self.points.mean(axis=0)
         return np.stack([c @ e1, c @ e2], axis=1)
 
+    def plane_rotations(self, tol_m: float = 1e-6) -> list[np.ndarray]:
+        """The rotations about its centre, in its plane, that map a planar target onto itself
+        (each point onto one alike: radius, kind, polarity, normals), as permutations (N,) —
+        ``perm[i]`` the point that point ``i`` goes to; the identity first (a square: four, a
+        rectangle: two, most targets: the identity alone)."""
+        cached = self.__dict__.get("_plane_rotations")
+        if cached is not None:
+            return cached
+        n = self.n_points
+        out = [np.arange(n)]
+        if self.is_planar:
+            q = self.plane_coords()
+            r = np.hypot(q[:, 0], q[:, 1])
+            i0 = int(np.argmax(r))
+            a0 = np.arctan2(q[i0, 1], q[i0, 0])
+            for j in range(n):
+                if j == i0 or abs(r[j] - r[i0]) > tol_m:
+                    continue
+                t = np.arctan2(q[j, 1], q[j, 0]) - a0
+                rot = q @ np.array([[np.cos(t), np.sin(t)], [-np.sin(t), np.cos(t)]])
+                d = np.hypot(*(rot[:, None] - q[None]).transpose(2, 0, 1))
+                perm = d.argmin(axis=1)
+                alike = [np.array_equal(np.nan_to_num(self.normals[i]),
+                                        np.nan_to_num(self.normals[perm[i]]))
+                         and self.kind[i] == self.kind[perm[i]]
+                         and self.polarity[i] == self.polarity[perm[i]]
+                         and np.array_equal(self.radius_m[i], self.radius_m[perm[i]],
+                                            equal_nan=True) for i in range(n)]
+                if d[np.arange(n), perm].max() <= tol_m and \
+                        len(set(perm.tolist())) == n and all(alike):
+                    out.append(perm)
+        object.__setattr__(self, "_plane_rotations", out)
+        return out
+
     def facets(self, tol_m: float = 1e-3, min_points: int = 4) -> list[tuple[np.ndarray,
                                                                               np.ndarray]]:
         """The target's planar faces: maximal sets of ``min_points`` or more points within

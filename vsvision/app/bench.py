@@ -140,13 +140,14 @@ def _targets(repeat: int) -> Iterator[str]:
     busy = lab_wall(np.random.default_rng(7), n_windows=6, n_spots=600)
     crowded = [f[1] for f in planar_sequence(plate, cam, np.random.default_rng(8), 41,
                                              "sweep", busy)]
-    for label, seq_ in (("", frames[:60]), ("busy wall, ", crowded)):
+    for label, seq_, k in (("", frames[:60], None), ("busy wall, ", crowded, None),
+                           ("busy wall, with intrinsics, ", crowded, cam)):
         times, search, counts = [], [], []
         for f in seq_:
             t0 = time.perf_counter()
             c = find_candidates(f, "bright")
             t1 = time.perf_counter()
-            acquire_planar(c, plate)
+            acquire_planar(c, plate, k, image=f)
             times.append(time.perf_counter() - t0)
             search.append(time.perf_counter() - t1)
             counts.append(len(c))

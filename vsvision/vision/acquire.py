@@ -154,10 +154,20 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
             # in score order: the costlier checks only add to a score (by at most 1), so a
             # hypothesis scoring above what could still be the best or make it ambiguous is
             # the last one to look at
+            # (the labellings of one set of blobs that a rotation of the target into itself
+            # relates have one pose check: the same pose, turned)
+            rotations = target.plane_rotations() if cam is not None else []
+            checked: dict[tuple, float | None] = {}
             for idx, sc, ti in zip(allh[ok][rank], sc_all[rank], tilt[ok][rank], strict=True):
                 if sc > p.ambiguity_ratio * best + 0.05:
                     break
-                extra = 0.0 if cam is None else _pose_check(idx, c, target, cam, p)
+                if cam is None:
+                    extra = 0.0
+                else:
+                    key = min(tuple(idx[perm].tolist()) for perm in rotations)
+                    if key not in checked:
+                        checked[key] = _pose_check(idx, c, target, cam, p)
+                    extra = checked[key]
                 if extra is not None:
                     hyps.append((float(sc) + extra, float(ti), idx))
                     best = min(best, float(sc) + extra)
