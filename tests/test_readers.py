@@ -75,3 +75,21 @@ def test_bad_inputs(tmp_path, rng):
         for item in iter_images([mixed]):
             got.append(item)
     assert len(got) == 1
+
+
+def test_float_images_in_unit_range_are_read_as_fractions_of_8_bits(tmp_path):
+    """A float stack in [0, 1] (its first image with a pixel above 0 decides, for the whole
+    stack) reads × 255, so that grey-level settings (a spot's least contrast) mean the same;
+    one in 0–255 reads as it is; a float TIFF in [0, 1] too."""
+    rng = np.random.default_rng(0)
+    frames = rng.uniform(0, 1, (3, 20, 30)).astype(np.float32)
+    frames[0] = 0.0                                   # a black first image decides nothing
+    np.save(tmp_path / "unit.npy", frames)
+    got = [img for _, img in iter_images([tmp_path / "unit.npy"])]
+    assert np.allclose(got[1], frames[1] * 255) and np.allclose(got[2], frames[2] * 255)
+    np.save(tmp_path / "raw.npy", frames * 200)
+    got = [img for _, img in iter_images([tmp_path / "raw.npy"])]
+    assert np.allclose(got[1], frames[1] * 200)
+    cv2.imwrite(str(tmp_path / "unit.tiff"), frames[1])
+    (_, img), = iter_images([tmp_path / "unit.tiff"])
+    assert img.dtype == np.float32 and np.allclose(img, frames[1] * 255)

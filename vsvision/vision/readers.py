@@ -1,7 +1,9 @@
 """Readers of recorded or rendered images: folders and files of images, videos, array stacks.
 
 Every reader yields ``(source, image)`` pairs lazily, ``image`` a 2-D grey array (uint8, uint16
-or float32; colour is converted to grey). A file that cannot be read raises
+or float32; colour is converted to grey; a float image or stack in [0, 1] — its first image
+with a pixel above 0 — is read as fractions of the 8-bit range, × 255, so that grey-level
+settings mean the same). A file that cannot be read raises
 :class:`~vsvision.errors.InputError` naming it, after the frames before it were yielded.
 """
 
@@ -37,6 +39,29 @@ def to_grey(img: np.ndarray, source: str) -> np.ndarray:
     if img.ndim != 2 or img.size == 0:
         raise InputError(f"{source}: not a grey or colour image (shape {img.shape})")
     return np.ascontiguousarray(img)
+
+
+def _unit_float(img: np.ndarray) -> bool | None:
+    """Whether a float image's pixels lie in [0, 1] (None: all 0, or not float)."""
+    if img.dtype.kind != "f":
+        return None
+    lo, hi = float(np.nanmin(img)), float(np.nanmax(img))
+    if hi <= 0.0:
+        return None
+    return lo >= 0.0 and hi <= 1.0
+
+
+class _UnitScale:
+    """The scale of a stack's float images: decided on its first image with a pixel above 0
+    (× 255 when in [0, 1]), then kept for every image of the stack."""
+
+    def __init__(self) -> None:
+        self.unit: bool | None = None
+
+    def __call__(self, img: np.ndarray) -> np.ndarray:
+        if self.unit is None:
+            self.unit = _unit_float(img)
+        return img * np.float32(255.0) if self.unit and img.dtype.kind == "f" else img
 
 
 def _check_pixels(source: str, h: int, w: int) -> None:
@@ -75,7 +100,7 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
         raise InputError(f"{path}: not a readable image (corrupt, truncated or unknown format)")
     if path.suffix.lower() in (".jpg", ".jpeg", ".png") and not _complete(path, data):
         raise InputError(f"{path}: truncated image file")
-    return to_grey(img, str(path))
+    return to_grey(_UnitScale()(img), str(path))
 
 
 def _complete(path: Path, data: np.ndarray) -> bool:
@@ -164,8 +189,9 @@ def _read_stack(path: Path) -> Iterator[tuple[str, np.ndarray]]:
             key = next((f"{k}.npy" for k in ("frames", "images", "fields")
                         if f"{k}.npy" in names), names[0])
             try:
+                scale = _UnitScale()
                 for k, frame in enumerate(_npz_member(path, zf, key)):
-                    yield f"{path}#{k}", to_grey(np.array(frame), f"{path}#{k}")
+                    yield f"{path}#{k}", to_grey(scale(np.array(frame)), f"{path}#{k}")
             except InputError:
                 raise
             except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
@@ -181,8 +207,9 @@ def _read_stack(path: Path) -> Iterator[tuple[str, np.ndarray]]:
     if arr.ndim != 3:
         raise InputError(f"{path}: stack must be shaped (frames, H, W), got {arr.shape}")
     _check_pixels(f"{path}#0", arr.shape[1], arr.shape[2])
+    scale = _UnitScale()
     for k in range(arr.shape[0]):
-        yield f"{path}#{k}", to_grey(np.asarray(arr[k]), f"{path}#{k}")
+        yield f"{path}#{k}", to_grey(scale(np.asarray(arr[k])), f"{path}#{k}")
 
 
 def iter_images(inputs: list[str | os.PathLike]) -> Iterator[tuple[str, np.ndarray]]:
