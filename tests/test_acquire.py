@@ -165,7 +165,8 @@ def test_compiled_hypotheses_are_the_brute_force_ones(plate, sweep):
         got = _ka.pair_hypotheses(
             np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), 1.0, c.area,
             c.contrast, c.background, False, q, a, b, others, 0.3,
-            float(np.nanmedian(plate.radius_m)), float(np.hypot(*(q[b] - q[a]))), 3)
+            float(np.nanmedian(plate.radius_m)), float(np.hypot(*(q[b] - q[a]))), 3,
+            np.ones(4))
         assert {tuple(h) for h in got.tolist()} == _numpy_hypotheses(c, plate)
         assert len(got) == len({tuple(h) for h in got.tolist()})       # each made once
 
@@ -274,3 +275,26 @@ def test_labellings_a_rotation_relates_share_one_pose_check(plate, cam384, monke
     again = acquire_planar(c, plate, cam384)
     assert len(calls) == 4 and (again.cand_of == acq.cand_of).all()
     assert again.score == pytest.approx(acq.score, abs=1e-9)
+
+
+def test_a_plate_of_dots_of_different_sizes_is_found(cam384):
+    """Dots of 12, 8, 6 and 4 mm on one plate (an orientation mark among them): their areas
+    are compared as at one size, each against its own radius (never found before: a 9:1
+    spread of areas looked like clutter)."""
+    from vsvision.files.target import parse_target
+    from vsvision.io import read_toml
+    from vsvision.resources import resource
+
+    doc = read_toml(resource("sim", "targets/dot_plate.toml"))
+    for pt, r in zip(doc["points"], (0.012, 0.008, 0.006, 0.004), strict=True):
+        pt["radius_m"] = r
+    target = parse_target(doc, "sizes")
+    pose = invert_pose(look_at(np.array([0.03, -0.02, -0.55]), np.zeros(3),
+                               np.array([0.05, 1.0, 0.0])))
+    img, uv, _ = render_planar_scene(cam384, target, pose, np.random.default_rng(1),
+                                     lab_wall(np.random.default_rng(2)), big_disc_m=None)
+    for cam in (None, cam384):
+        acq = acquire_planar(find_candidates(img, "bright"), target, cam, image=img)
+        assert acq.status == "found"
+        c = find_candidates(img, "bright")
+        assert c.uv[acq.cand_of] == pytest.approx(uv, abs=0.3)

@@ -12,7 +12,7 @@ _JIT = {"cache": True, "nogil": True}
 
 @nb.njit(**_JIT)
 def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, match_fraction,
-                    r_m, d_basis_m, kk):
+                    r_m, d_basis_m, kk, w):
     """Hypotheses (M, N) int: candidate indices of the target's N points.
 
     Parameters
@@ -28,6 +28,9 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
     match_fraction : a prediction's tolerance over the pair's distance.
     r_m : the points' median radius, m (NaN: unknown).  d_basis_m : |q_b - q_a|, m.
     kk : the nearest candidates considered per predicted point (1–3).
+    w : (N,) each point's squared radius over the median's (1 where unknown): a candidate's
+        area over it is the area it would have at the median radius (a target of dots of
+        different sizes).
     """
     k = len(u)
     n = len(qa)
@@ -45,7 +48,7 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
         for j in range(k):
             if i == j:
                 continue
-            ai, aj = area[i], area[j]
+            ai, aj = area[i] / w[a], area[j] / w[b]
             if max(ai, aj) > 3.0 * min(ai, aj):
                 continue
             pi, pj = app[i], app[j]
@@ -123,14 +126,16 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
 
 @nb.njit(**_JIT)
 def screen_hypotheses(hyp, u, v, area, app, bg, emitters, order, turn_q, r2_mean, hull_q,
-                      max_area_ratio, max_contrast_ratio):
+                      max_area_ratio, max_contrast_ratio, w):
     """(M,) bool: the hypotheses (M, N) that pass the cheap checks (see
     :func:`vsvision.vision.acquire._screen`, whose definitions these are).
 
     ``order`` (N,): the points in turning order around their centre; ``turn_q`` (N,): the sign
     of the target's turn at each (0 where collinear; an image turn the other way counts when
     more than 1.5 px off the line); ``r2_mean``: the mean squared radius, m²
-    (NaN: not every point has one); ``hull_q``: the target's hull area in that order, m².
+    (NaN: not every point has one); ``hull_q``: the target's hull area in that order, m²;
+    ``w`` (N,): as :func:`pair_hypotheses` (areas compared as at the median radius, whose
+    square ``r2_mean`` then is).
     """
     m, n = hyp.shape
     ok = np.ones(m, np.bool_)
@@ -149,7 +154,7 @@ def screen_hypotheses(hyp, u, v, area, app, bg, emitters, order, turn_q, r2_mean
         pmin, pmax = np.inf, -np.inf
         bmin, bmax = np.inf, -np.inf
         for x in range(n):
-            aa = area[row[x]]
+            aa = area[row[x]] / w[x]
             amin, amax, asum = min(amin, aa), max(amax, aa), asum + aa
             pp = app[row[x]]
             pmin, pmax = min(pmin, pp), max(pmax, pp)
@@ -212,13 +217,14 @@ def _square_to_quad(x, y, h):
 
 
 @nb.njit(**_JIT)
-def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2):
+def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w):
     """The homography checks of four-point hypotheses (M, 4), all at once (see
     :func:`vsvision.vision.acquire._grade`, whose definitions these are): each hypothesis'
     homography (M, 3, 3) from the target's plane (closed form through the unit square;
     ``q_from_square_inv`` (3, 3) undoes the square's map onto the target's points ``q``
     (4, 2)), then (M,) passed, appearance score and tilt from upright (deg). ``r_m`` (4,)
-    radii, m (NaN: unknown); ``cq``, ``e2`` (2,): the target's centre and +y in its plane."""
+    radii, m (NaN: unknown); ``cq``, ``e2`` (2,): the target's centre and +y in its plane;
+    ``w`` (4,): as :func:`pair_hypotheses` (the areas' spread is judged as at one radius)."""
     m = hyp.shape[0]
     hs = np.zeros((m, 3, 3))
     ok = np.zeros(m, np.bool_)
@@ -259,7 +265,7 @@ def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2):
                 good = False
                 break
             a = area[hyp[n, k]]
-            la[k] = np.log(a)
+            la[k] = np.log(a / w[k])
             lc[k] = np.log(max(app[hyp[n, k]], 1e-9))
             if radius:
                 ratio = a / (np.pi * r_m[k] ** 2 * max(det, 1e-12))

@@ -128,11 +128,12 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     kk = min(3, len(c))
     if kk ** len(others) > 27:          # with many points, the nearest candidate alone
         kk = 1
+    w = _area_weights(target)
     cand = _ka.pair_hypotheses(
         np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), float(aspect),
         c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
         c.background.astype(float), emit, np.ascontiguousarray(q, dtype=float), a, b,
-        others, float(p.match_fraction), float(r_m), float(np.hypot(*(q[b] - q[a]))), kk)
+        others, float(p.match_fraction), float(r_m), float(np.hypot(*(q[b] - q[a]))), kk, w)
     hyps = []
     if len(cand):
         # screened first, then in a canonical order (each hypothesis is made once: its basis
@@ -285,14 +286,14 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
     turn_q = np.where(np.abs(cross) > 1e-6 * scale2, np.sign(cross), 0.0)
     hull_q = 0.5 * abs(float((qq[:, 0] * qq[nxt, 1] - qq[nxt, 0] * qq[:, 1]).sum()))
     r_m = target.radius_m
-    r2 = float(np.mean(r_m**2)) if np.isfinite(r_m).all() else np.nan
+    r2 = float(np.median(r_m) ** 2) if np.isfinite(r_m).all() else np.nan
     emit = _emitters(target)
     return _ka.screen_hypotheses(
         np.ascontiguousarray(hyp, dtype=np.int64), np.ascontiguousarray(c.uv[:, 0]),
         np.ascontiguousarray(c.uv[:, 1]), c.area.astype(float),
         (c.peak if emit else c.contrast).astype(float), c.background.astype(float), emit,
         order.astype(np.int64), turn_q.astype(float), r2, hull_q, float(p.max_area_ratio),
-        float(p.max_contrast_ratio))
+        float(p.max_contrast_ratio), _area_weights(target))
 
 
 def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParams
@@ -336,7 +337,7 @@ def _grade4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray
                       c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
                       np.ascontiguousarray(q, dtype=float), np.linalg.inv(sq),
                       np.asarray(target.radius_m, dtype=float), q.mean(axis=0),
-                      _plane_y(target, q))
+                      _plane_y(target, q), _area_weights(target))
 
 
 def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,
@@ -355,7 +356,8 @@ def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,
     ok &= (det > 0).all(axis=0)                                # px² per m², per point
     area = c.area[hyp]
     ct = c.peak[hyp] if _emitters(target) else c.contrast[hyp]
-    score = np.log(area).std(axis=1) + np.log(np.maximum(ct, 1e-9)).std(axis=1)
+    score = np.log(area / _area_weights(target)).std(axis=1) + \
+        np.log(np.maximum(ct, 1e-9)).std(axis=1)
     r_m = target.radius_m
     if np.isfinite(r_m).all():
         ratio = (area.T / (np.pi * r_m[:, None] ** 2 * np.maximum(det, 1e-12))).T
@@ -416,6 +418,16 @@ def _plain_between(hyp: np.ndarray, c: Candidates, q: np.ndarray, image: np.ndar
                              c.area.astype(float), c.background.astype(float),
                              c.contrast.astype(float), np.ascontiguousarray(image), float(tol),
                              int(samples))
+
+
+def _area_weights(target: PointTarget) -> np.ndarray:
+    """(N,) each point's squared radius over the median's, 1 where a radius is unknown: the
+    areas of dots of different sizes are compared as at one size."""
+    r = np.asarray(target.radius_m, dtype=float)
+    if not np.isfinite(r).any():
+        return np.ones(len(r))
+    w = (r / np.nanmedian(r)) ** 2
+    return np.ascontiguousarray(np.where(np.isfinite(w), w, 1.0))
 
 
 def _plane_y(target: PointTarget, q: np.ndarray) -> np.ndarray:
