@@ -298,3 +298,15 @@ def test_a_plate_of_dots_of_different_sizes_is_found(cam384):
         assert acq.status == "found"
         c = find_candidates(img, "bright")
         assert c.uv[acq.cand_of] == pytest.approx(uv, abs=0.3)
+
+
+def test_a_target_on_a_line_says_to_seed_it():
+    """Four dots on a line: no homography, nothing to acquire them by — the reason says so
+    (it said no arrangement looked like the target)."""
+    from vsvision.files.target import parse_target
+
+    line = parse_target({"name": "bar", "points": [
+        {"id": i, "xyz_m": [x, 0.0, 0.0], "normals": [[0.0, 0.0, -1.0]]}
+        for i, x in enumerate((-0.06, -0.02, 0.02, 0.06))]}, "bar")
+    acq = acquire_planar(_cands([[100.0 + 40 * i, 120.0] for i in range(4)]), line)
+    assert acq.status == "none" and "lie on a line" in acq.reason and "--init" in acq.reason

@@ -116,9 +116,14 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     p = params or AcquireParams()
     n = target.n_points
     none = np.full(n, -1)
+    q = target.plane_coords()
+    span = np.linalg.svd(q - q.mean(axis=0), compute_uv=False)
+    if span[-1] <= 1e-3 * span[0]:
+        return Acquisition("none", none, reason=f"the points of target '{target.name}' lie on "
+                                                f"a line: no homography places them; give "
+                                                f"--init")
     if len(c) < n:
         return Acquisition("none", none, reason=f"{len(c)} candidate blobs for {n} points")
-    q = target.plane_coords()
     a, b = _basis(q)
     # image coordinates with square pixels when the intrinsics say how (a field: fy = fx/2)
     aspect = cam.fx / cam.fy if cam is not None else 1.0
