@@ -212,3 +212,24 @@ def test_dots_two_pixels_from_a_bright_rim_never_take_it(plate, cam384, seeded):
     pipe = PointPipeline(tight, cam384, init=frames[0][2] if seeded else None)
     vis, found, wrong = _tally(tight, frames, _run(pipe, frames))
     assert wrong == 0 and found >= 0.85 * vis
+
+
+@pytest.mark.parametrize("tilt_deg", [55, 65])
+def test_a_plate_seen_steeply_is_acquired(plate, cam384, tilt_deg):
+    """55-65 deg off the plate's normal the similarity from the basis pair places the other
+    dots beyond the usual 30 % of the pair's distance: a second search with a looser match
+    finds it (it was never acquired)."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    a = np.radians(tilt_deg)
+    pose = invert_pose(look_at(np.array([0.55 * np.sin(a), -0.02, -0.55 * np.cos(a)]),
+                               np.zeros(3), np.array([0.0, 1.0, 0.0])))
+    wall = lab_wall(np.random.default_rng(2))
+    frames = []
+    for k in range(3):
+        img, uv, vis = render_planar_scene(cam384, plate, pose, np.random.default_rng(k), wall,
+                                           big_disc_m=(0.0, 0.0, 0.025))
+        frames.append((k, img, uv, vis))
+    vis, found, wrong = _tally(plate, frames, _run(PointPipeline(plate, cam384), frames))
+    assert wrong == 0 and found == vis == 12

@@ -2,8 +2,9 @@
 
 :class:`PointPipeline` measures a target's points image after image: seeded by the user
 (``--init``) or acquired automatically (:mod:`.acquire`) among the candidate blobs of a whole
-field (:mod:`.candidates`; when that finds nothing, once more with regions cut at fractions of
-their peak) — a planar target whole, a non-planar one face by face — then tracked in windows
+field (:mod:`.candidates`; when that finds nothing, again with a looser match for a target seen
+steeply, then with regions cut at fractions of their peak) — a planar target whole, a
+non-planar one face by face — then tracked in windows
 (:mod:`.points`). An automatic acquisition is *tentative* until the points are tracked over
 ``confirm_frames`` more images (all the points acquired but one, four at least); the images of a
 rejected acquisition are reported as missing. Whole-field search runs only while points are
@@ -48,6 +49,10 @@ class PointResult:
     missing_quality: int = MISSING
 
 
+#: The match fraction of a second search when the first finds nothing (a target seen steeply).
+STEEP_MATCH_FRACTION = 0.45
+
+
 def _noise(image: np.ndarray) -> float:
     return float(_threshold(image, _DET)[1])
 
@@ -81,6 +86,7 @@ class PointPipeline:
         self.cand_params = candidates or CandidateParams()
         self.acq_params = acquire or AcquireParams()
         self._split_params = replace(self.cand_params, split=True)
+        self._steep_params = replace(self.acq_params, match_fraction=STEEP_MATCH_FRACTION)
         self.confirm_frames = int(confirm_frames)
         self.max_backoff = int(max_backoff_frames)
         self.init = None if init is None else np.asarray(init, dtype=float).reshape(-1, 2)
@@ -145,6 +151,12 @@ class PointPipeline:
         c = self._cands if self._cands is not None else self._find(image, sigma)
         self._cands = None
         acq = self._search(c, image)
+        if acq.status == "none" and self.acq_params.match_fraction < STEEP_MATCH_FRACTION:
+            # the target seen steeply (50-65 deg off its normal): the similarity the basis pair
+            # defines places the other points farther off their blobs
+            loose = self._search(c, image, self._steep_params)
+            if loose.status != "none":
+                acq = loose
         if acq.status == "none" and not self.cand_params.split:
             # a second look, cutting the regions that are no spot at fractions of their peak: a
             # dot whose top-hat region runs into compression artefacts (JPEG ringing), a gamma-
@@ -176,10 +188,11 @@ class PointPipeline:
         self._pending = [res]
         return []
 
-    def _search(self, c: Candidates, image: np.ndarray):
+    def _search(self, c: Candidates, image: np.ndarray, params: AcquireParams | None = None):
+        params = params or self.acq_params
         if self.target.is_planar:
-            return acquire_planar(c, self.target, self.cam, self.acq_params, image)
-        return acquire_facets(c, self.target, self.cam, self.acq_params, image)
+            return acquire_planar(c, self.target, self.cam, params, image)
+        return acquire_facets(c, self.target, self.cam, params, image)
 
     def _reject(self, res: PointResult) -> list[PointResult]:
         """An acquisition not confirmed: its images become missing rows."""
