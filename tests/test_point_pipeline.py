@@ -233,3 +233,24 @@ def test_a_plate_seen_steeply_is_acquired(plate, cam384, tilt_deg):
         frames.append((k, img, uv, vis))
     vis, found, wrong = _tally(plate, frames, _run(PointPipeline(plate, cam384), frames))
     assert wrong == 0 and found == vis == 12
+
+
+@pytest.mark.parametrize("distance_m, seeded", [(0.3, False), (0.22, False), (0.22, True)])
+def test_a_plate_seen_close_is_acquired_and_tracked(plate, cam384, distance_m, seeded):
+    """Dots 24-33 px wide (the plate 0.22-0.3 m away): a start's window grows until the dot
+    fits (it lay inside the dot, or the dot ran out of it: never confirmed before), and when
+    the top-hat's element is too narrow for them a wider one finds them."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    pose = invert_pose(look_at(np.array([0.0, 0.0, -distance_m]), np.zeros(3),
+                               np.array([0.05, 1.0, 0.0])))
+    wall = lab_wall(np.random.default_rng(2))
+    frames = []
+    for k in range(4):
+        img, uv, vis = render_planar_scene(cam384, plate, pose, np.random.default_rng(k), wall,
+                                           big_disc_m=None)
+        frames.append((k, img, uv, vis))
+    pipe = PointPipeline(plate, cam384, init=frames[0][2] if seeded else None)
+    vis, found, wrong = _tally(plate, frames, _run(pipe, frames))
+    assert wrong == 0 and found == vis == 16

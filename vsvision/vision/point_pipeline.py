@@ -3,7 +3,8 @@
 :class:`PointPipeline` measures a target's points image after image: seeded by the user
 (``--init``) or acquired automatically (:mod:`.acquire`) among the candidate blobs of a whole
 field (:mod:`.candidates`; when that finds nothing, again with a looser match for a target seen
-steeply, then with regions cut at fractions of their peak) — a planar target whole, a
+steeply, then with regions cut at fractions of their peak, then with a wider top-hat for dots
+seen close) — a planar target whole, a
 non-planar one face by face — then tracked in windows
 (:mod:`.points`). An automatic acquisition is *tentative* until the points are tracked over
 ``confirm_frames`` more images (all the points acquired but one, four at least); the images of a
@@ -51,6 +52,8 @@ class PointResult:
 
 #: The match fraction of a second search when the first finds nothing (a target seen steeply).
 STEEP_MATCH_FRACTION = 0.45
+#: The top-hat's element of a last search (dots seen close, wider than the usual one), px.
+BIG_TOPHAT_PX = 101
 
 
 def _noise(image: np.ndarray) -> float:
@@ -87,6 +90,9 @@ class PointPipeline:
         self.acq_params = acquire or AcquireParams()
         self._split_params = replace(self.cand_params, split=True)
         self._steep_params = replace(self.acq_params, match_fraction=STEEP_MATCH_FRACTION)
+        self._big_params = replace(self.cand_params, tophat_px=BIG_TOPHAT_PX,
+                                   max_area_px=max(self.cand_params.max_area_px,
+                                                   0.8 * BIG_TOPHAT_PX ** 2))
         self.confirm_frames = int(confirm_frames)
         self.max_backoff = int(max_backoff_frames)
         self.init = None if init is None else np.asarray(init, dtype=float).reshape(-1, 2)
@@ -166,6 +172,12 @@ class PointPipeline:
             acq2 = self._search(c2, image)
             if acq2.status != "none":
                 c, acq = c2, acq2
+        if acq.status == "none" and self.cand_params.tophat_px < BIG_TOPHAT_PX:
+            # dots seen close, too wide for the top-hat's element: a wider one
+            c3 = self._find(image, sigma, self._big_params)
+            acq3 = self._search(c3, image)
+            if acq3.status != "none":
+                c, acq = c3, acq3
         self.last_status = acq.status if acq.status == "found" else f"{acq.status}: {acq.reason}"
         if acq.status != "found":
             self._last_cands = c.uv

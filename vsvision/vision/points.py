@@ -202,13 +202,26 @@ class PointTracker:
     def start(self, image: np.ndarray, uv: np.ndarray, search_px: float | None = None,
               noise_sigma: float = 0.0) -> PointMeasurement:
         """Start tracks at approximate positions ``uv`` (N, 2) px (NaN rows: unknown) in
-        ``image``: each spot is searched within ``search_px`` (default ``init_search_px``)."""
+        ``image``: each spot is searched within ``search_px`` (default ``init_search_px``), in
+        a window grown (doubled, up to three times) until the spot fits in it."""
         self.reset()
         self._shape = image.shape
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         r = self.params.init_search_px if search_px is None else float(search_px)
         half = np.full((len(uv), 2), int(np.ceil(2 * r + 6)))
         m = measure_at(image, uv, half, self.polarity, r, self.params.min_contrast, noise_sigma)
+        # a spot larger than its window (a dot seen close: it runs out of the window, or the
+        # window lies inside it, its ring as bright as it): the window doubled, up to 3 times
+        # (the spot is still searched within r of the position given)
+        for _ in range(3):
+            big = np.isfinite(uv[:, 0]) & (m["touches"] | ~np.isfinite(m["uv"][:, 0]))
+            if not big.any():
+                break
+            half[big] *= 2
+            mb = measure_at(image, uv[big], half[big], self.polarity[big], r,
+                            self.params.min_contrast, noise_sigma)
+            for key, val in mb.items():
+                m[key][big] = val
         ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"]
         self.ref_area = np.where(ok, m["area"], np.nan)
         self.ref_contrast = np.where(ok, m["contrast"], np.nan)
