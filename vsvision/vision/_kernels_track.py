@@ -29,6 +29,37 @@ PARAM_NAMES = ("search_px", "max_speed_px", "max_area_factor", "occluded_fractio
 
 
 @nb.njit(**_JIT)
+def _similarity(prev, uv, keep):
+    """The least-squares similarity from the points ``keep`` (N,) at ``prev`` (N, 2) to their
+    images ``uv`` (N, 2), on centred coordinates: the centroids (ax, ay), (bx, by), and
+    ``z = conj(a)·b`` as (zr, zi) with its normaliser ``den = |a|²`` (z / den maps
+    ``p - a`` to ``q - b``)."""
+    n = len(keep)
+    nk = 0
+    ax = ay = bx = by = 0.0
+    for i in range(n):
+        if keep[i]:
+            nk += 1
+            ax += prev[i, 0]
+            ay += prev[i, 1]
+            bx += uv[i, 0]
+            by += uv[i, 1]
+    ax /= max(nk, 1)
+    ay /= max(nk, 1)
+    bx /= max(nk, 1)
+    by /= max(nk, 1)
+    zr = zi = den = 0.0
+    for i in range(n):
+        if keep[i]:
+            pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
+            qa, qb = uv[i, 0] - bx, uv[i, 1] - by
+            zr += pa * qa + pb * qb
+            zi += pa * qb - pb * qa
+            den += pa * pa + pb * pb
+    return ax, ay, bx, by, zr, zi, den
+
+
+@nb.njit(**_JIT)
 def _coherent(prev, uv, ok, coherence, fit_tol):
     """Drop, worst first, the points whose motion from ``prev`` departs from the similarity
     the others moved by (see :meth:`.points.PointTracker._coherent`); in place on ``ok``."""
@@ -46,28 +77,12 @@ def _coherent(prev, uv, ok, coherence, fit_tol):
             nk += keep[i]
         if nk < 3:
             break
-        ax = ay = bx = by = 0.0
-        for i in range(n):
-            if keep[i]:
-                ax += prev[i, 0]
-                ay += prev[i, 1]
-                bx += uv[i, 0]
-                by += uv[i, 1]
-        ax /= nk
-        ay /= nk
-        bx /= nk
-        by /= nk
-        # least-squares similarity z = conj(a)·b / |a|² on centred coordinates
-        zr = zi = den = 0.0
+        ax, ay, bx, by, zr, zi, den = _similarity(prev, uv, keep)
         sp = np.empty(nk)
         j = 0
         for i in range(n):
             if keep[i]:
                 pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
-                qa, qb = uv[i, 0] - bx, uv[i, 1] - by
-                zr += pa * qa + pb * qb
-                zi += pa * qb - pb * qa
-                den += pa * pa + pb * pb
                 sp[j] = np.sqrt(pa * pa + pb * pb)
                 j += 1
         den = max(den, 1e-12)
@@ -251,29 +266,14 @@ def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_ar
     """The second look of :func:`track_points` (in place on its arrays); whether some point
     was found by it."""
     n = len(good)
+    keep = np.zeros(n, np.bool_)
     nk = 0
-    ax = ay = bx = by = 0.0
     for i in range(n):
-        if good[i] and np.isfinite(prev[i, 0]):
-            nk += 1
-            ax += prev[i, 0]
-            ay += prev[i, 1]
-            bx += m[i, 0]
-            by += m[i, 1]
+        keep[i] = good[i] and np.isfinite(prev[i, 0])
+        nk += keep[i]
     if nk < 2 or nk == n:
         return False
-    ax /= nk
-    ay /= nk
-    bx /= nk
-    by /= nk
-    zr = zi = den = 0.0
-    for i in range(n):
-        if good[i] and np.isfinite(prev[i, 0]):
-            pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
-            qa, qb = m[i, 0] - bx, m[i, 1] - by
-            zr += pa * qa + pb * qb
-            zi += pa * qb - pb * qa
-            den += pa * pa + pb * pb
+    ax, ay, bx, by, zr, zi, den = _similarity(prev, m[:, :2], keep)
     if den < 1e-9:
         return False
     zr /= den
