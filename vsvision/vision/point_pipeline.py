@@ -88,11 +88,25 @@ class PointPipeline:
         self.tracker = PointTracker(target, cam, tracker)
         self.cand_params = candidates or CandidateParams()
         self.acq_params = acquire or AcquireParams()
-        self._split_params = replace(self.cand_params, split=True)
-        self._steep_params = replace(self.acq_params, match_fraction=STEEP_MATCH_FRACTION)
-        self._big_params = replace(self.cand_params, tophat_px=BIG_TOPHAT_PX,
-                                   max_area_px=max(self.cand_params.max_area_px,
-                                                   0.8 * BIG_TOPHAT_PX ** 2))
+        # the further looks of a search that finds nothing, in order, as (candidate settings
+        # or None: the same candidates, acquisition settings or None: the usual ones):
+        # - the target seen steeply (50-65 deg off its normal): the similarity the basis pair
+        #   defines places the other points farther off their blobs;
+        # - regions that are no spot cut at fractions of their peak: a dot whose top-hat region
+        #   runs into compression artefacts (JPEG ringing), a gamma-lifted or over-exposed
+        #   surround, a bright neighbour (more clutter candidates too: only as a further look);
+        # - dots seen close, too wide for the top-hat's element: a wider one
+        cp, ap = self.cand_params, self.acq_params
+        looks: list[tuple[CandidateParams | None, AcquireParams | None]] = []
+        if ap.match_fraction < STEEP_MATCH_FRACTION:
+            looks.append((None, replace(ap, match_fraction=STEEP_MATCH_FRACTION)))
+        if not cp.split:
+            looks.append((replace(cp, split=True), None))
+        if cp.tophat_px < BIG_TOPHAT_PX:
+            looks.append((replace(cp, tophat_px=BIG_TOPHAT_PX,
+                                  max_area_px=max(cp.max_area_px, 0.8 * BIG_TOPHAT_PX ** 2)),
+                          None))
+        self._further_looks = looks
         self.confirm_frames = int(confirm_frames)
         self.max_backoff = int(max_backoff_frames)
         self.init = None if init is None else np.asarray(init, dtype=float).reshape(-1, 2)
@@ -157,27 +171,13 @@ class PointPipeline:
         c = self._cands if self._cands is not None else self._find(image, sigma)
         self._cands = None
         acq = self._search(c, image)
-        if acq.status == "none" and self.acq_params.match_fraction < STEEP_MATCH_FRACTION:
-            # the target seen steeply (50-65 deg off its normal): the similarity the basis pair
-            # defines places the other points farther off their blobs
-            loose = self._search(c, image, self._steep_params)
-            if loose.status != "none":
-                acq = loose
-        if acq.status == "none" and not self.cand_params.split:
-            # a second look, cutting the regions that are no spot at fractions of their peak: a
-            # dot whose top-hat region runs into compression artefacts (JPEG ringing), a gamma-
-            # lifted or over-exposed surround, a bright neighbour (more clutter candidates too,
-            # so only when the plain search found nothing)
-            c2 = self._find(image, sigma, self._split_params)
-            acq2 = self._search(c2, image)
-            if acq2.status != "none":
-                c, acq = c2, acq2
-        if acq.status == "none" and self.cand_params.tophat_px < BIG_TOPHAT_PX:
-            # dots seen close, too wide for the top-hat's element: a wider one
-            c3 = self._find(image, sigma, self._big_params)
-            acq3 = self._search(c3, image)
-            if acq3.status != "none":
-                c, acq = c3, acq3
+        for cand_params, acq_params in self._further_looks:
+            if acq.status != "none":
+                break
+            ci = c if cand_params is None else self._find(image, sigma, cand_params)
+            ai = self._search(ci, image, acq_params)
+            if ai.status != "none":
+                c, acq = ci, ai
         self.last_status = acq.status if acq.status == "found" else f"{acq.status}: {acq.reason}"
         if acq.status != "found":
             self._last_cands = c.uv
