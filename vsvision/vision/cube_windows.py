@@ -10,8 +10,8 @@ at the whole field only when no LED is tracked: the four LEDs of the side faced 
 four sides look alike, so which one is faced is a setting, as it was for WINDIS) are acquired
 among the field's candidate blobs as a planar target (:func:`.acquire.acquire_planar`, with the
 intrinsics' check), then labelled by the labeller's cold start and reported from the next field
-on, once its four LEDs are found again where the labeller predicts them (an acquisition not seen
-again is withdrawn, and the search backs off) — once the LEDs were tracked,
+on, once three or more of its four LEDs are found again where the labeller predicts them (an
+acquisition not seen again is withdrawn, and the search backs off) — once the LEDs were tracked,
 the side acquired is the one that faced the camera best at the last pose fitted; and while fewer
 than four are tracked (too few for the labeller's pose to predict the others), an acquisition
 that agrees with the LEDs tracked and predicted restarts the labelling. A whole-field search
@@ -174,22 +174,20 @@ class CubeWindows:
         # median displacement of those that look like LEDs within twice the gate, when two or
         # more agree; each LED is then gated around its prediction moved by it
         disp = from_pred[:, :2] - at
-        alike = np.isfinite(disp[:, 0]) & (np.hypot(*disp.T) <= 2 * REFINE_GATE_PX) & \
-            _led_like(from_pred, radii, LED_TRACKED_SHAPE_RMS)
+        like = _led_like(from_pred, radii, LED_TRACKED_SHAPE_RMS)
+        alike = np.isfinite(disp[:, 0]) & (np.hypot(*disp.T) <= 2 * REFINE_GATE_PX) & like
         shift = np.median(disp[alike], axis=0) if alike.sum() >= 2 else np.zeros(2)
         near = np.isfinite(from_pred[:, 0]) & \
             (np.hypot(*(disp - shift).T) <= REFINE_GATE_PX)
         # an LED whose window runs into something wider (half in front of an over-exposed
         # window) is measured by its coverage alone, if it looks like one
-        good = ~ok & near & _led_like(from_pred, radii, LED_TRACKED_SHAPE_RMS)
+        good = ~ok & near & like
         m["uv"][good] = from_pred[good, :2]
         m["peak"][good] = from_pred[good, 3]
         ok |= good
         sel = np.flatnonzero(ok)
-        moved = edges[sel].copy()                  # the lines, with the LEDs as measured
-        d = np.nan_to_num(m["uv"][sel] - at[sel])
-        moved[:, 2] -= moved[:, 0] * d[:, 0] + moved[:, 1] * d[:, 1]
-        uv = self._refine(img, m["uv"][sel], radii[sel], moved)
+        uv = self._refine(img, m["uv"][sel], radii[sel],      # the lines, with the LEDs
+                          _moved(edges[sel], m["uv"][sel] - at[sel]))   # as measured
         uv = np.where(near[sel, None], from_pred[sel, :2], uv)
         blobs = Blobs(uv, m["area"][sel], m["peak"][sel], q[sel].astype(np.int8))
         return blobs, lab.update(blobs.uv, always_model=True)
@@ -329,12 +327,10 @@ class CubeWindows:
         norm = np.hypot(du, dv)
         ok = front & (norm > 1e-6)
         a, b = dv / np.where(ok, norm, 1.0), -du / np.where(ok, norm, 1.0)
-        c = -(a * uv[0, :, 0] + b * uv[0, :, 1])
+        out[ok] = np.stack([a, b, -(a * uv[0, :, 0] + b * uv[0, :, 1])], axis=1)[ok]
         if at is not None:
             led = self.cam.project_image(self.cube.points[ids] @ pose[:3, :3].T + pose[:3, 3])
-            shift = np.nan_to_num(np.asarray(at, dtype=float) - led)
-            c = c - (a * shift[:, 0] + b * shift[:, 1])
-        out[ok] = np.stack([a, b, c], axis=1)[ok]
+            out = _moved(out, np.asarray(at, dtype=float) - led)
         return out
 
     def _radii(self, ids: np.ndarray, lab) -> np.ndarray:
@@ -360,6 +356,14 @@ _GROWS = np.array([1.2, 0.6])
 _GROWS_FROM_PREDICTION = np.array([2.0, 1.2, 0.6])
 #: The window (rows, columns) an LED is measured in, px.
 _WIN = (11, 15)
+
+
+def _moved(lines: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Image lines (M, 3) ``a·u + b·v + c`` moved by ``d`` (M, 2) px (NaN moves: not moved)."""
+    d = np.nan_to_num(d)
+    out = lines.copy()
+    out[:, 2] -= lines[:, 0] * d[:, 0] + lines[:, 1] * d[:, 1]
+    return out
 
 
 def _led_like(fine: np.ndarray, radii: np.ndarray, max_rms: float = LED_SHAPE_RMS,
