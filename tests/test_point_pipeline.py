@@ -28,6 +28,20 @@ def _tally(plate, frames, results):
     return vis, found, wrong
 
 
+def _off(target, frames, results, tol_px, ok_only=False):
+    """Rows reported farther than ``tol_px`` from where their id is; with ``ok_only``, the
+    RMS error of the ``ok`` rows instead."""
+    from vsvision.vision.detect import OK
+
+    errs = [float(np.hypot(*(uv[int(np.flatnonzero(target.ids == i)[0])] - p)))
+            for (_, _, uv, _), r in zip(frames, results, strict=True)
+            for i, p, q in zip(r.ids, r.blobs.uv, r.blobs.quality, strict=True)
+            if q == OK or not ok_only]
+    if ok_only:
+        return float(np.sqrt(np.mean(np.square(errs))))
+    return int(np.count_nonzero(np.array(errs) > tol_px))
+
+
 def test_automatic_acquisition_and_tracking_in_clutter(plate, sweep):
     pipe = PointPipeline(plate)
     res = _run(pipe, sweep)
@@ -189,9 +203,14 @@ def test_a_non_planar_target_is_acquired_by_its_faces(cam384, yaw0):
     target = _l_frame()
     frames = _bracket_frames(target, cam384, yaw0, 60)
     pipe = PointPipeline(target, cam384)
-    vis, found, wrong = _tally(target, frames, _run(pipe, frames))
-    assert wrong <= 1 and found >= 0.98 * vis
+    res = _run(pipe, frames)
+    vis, found, wrong = _tally(target, frames, res)
+    assert wrong <= 1 and found >= 0.975 * vis
     assert pipe.n_searches <= 2
+    # a side LED that comes into view merged with a lamp beside it is not followed as the
+    # merged blob drifts off it (until it has been measured alone once, a point must fit the
+    # others' geometry): 10 rows more than 1 px off and 4 more than 1.5 px (14 and 5 before)
+    assert _off(target, frames, res, 1.0) <= 10 and _off(target, frames, res, 1.5) <= 4
 
 
 @pytest.mark.parametrize("seeded", [True, False])
@@ -199,7 +218,9 @@ def test_dots_two_pixels_from_a_bright_rim_never_take_it(plate, cam384, seeded):
     """The plate 12.5 cm wide with a bright border 2 mm wide: the dots' edges 2 px from it.
     A search that meets the rim first finds a sliver of it (a few px² of the dot's ~140), which
     is not the dot: missing, then found again — never a point reported on the rim (21-38
-    rows 10-90 px off before)."""
+    rows 10-90 px off before). Right after the start (the velocity unknown, ~15 px per frame)
+    the one dot measured gives the others' translation (84-92 % found before); a dot's skirt
+    stops short of the rim's rise (RMS 0.080 px before)."""
     from vsvision.files.target import parse_target
     from vsvision.io import read_toml
     from vsvision.resources import resource
@@ -210,8 +231,10 @@ def test_dots_two_pixels_from_a_bright_rim_never_take_it(plate, cam384, seeded):
     frames = list(planar_sequence(tight, cam384, np.random.default_rng(3), 80, "sweep",
                                   rim=(0.002, 250.0)))
     pipe = PointPipeline(tight, cam384, init=frames[0][2] if seeded else None)
-    vis, found, wrong = _tally(tight, frames, _run(pipe, frames))
-    assert wrong == 0 and found >= 0.85 * vis
+    res = _run(pipe, frames)
+    vis, found, wrong = _tally(tight, frames, res)
+    assert wrong == 0 and found >= 0.99 * vis
+    assert _off(tight, frames, res, 0.0, ok_only=True) <= 0.02
 
 
 @pytest.mark.parametrize("tilt_deg", [55, 65])

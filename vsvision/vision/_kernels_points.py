@@ -202,19 +202,31 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
                 other = True
     if other:
         flags |= OTHER_BLOB
-    # skirt: grow twice over pixels below the level (mark 2)
+    # skirt: grow twice over pixels below the level (mark 2), never beside another region
+    # (its own skirt) nor, on the second ring, up from the first (the rise of something else:
+    # the bright edge of a plate two pixels from a dot)
+    rise = 2.0 * noise_sigma + 1.0
     for g in range(2):
         for y in range(gy0 + 1, gy1 - 1):
             for x in range(gx0 + 1, gx1 - 1):
                 if mark[y, x] != 0:
                     continue
                 grow = False
+                beside = False
+                parent = -np.inf
                 for dy in range(-1, 2):
                     for dx in range(-1, 2):
                         m = mark[y + dy, x + dx]
-                        if m == 1 or (g == 1 and m == 2):
+                        if m == 3:
+                            beside = True
+                        elif m == 1 or (g == 1 and m == 2):
                             grow = True
-                if grow:
+                            if m == 2:
+                                parent = max(parent, sign * np.float64(
+                                    image[y0 + y + dy, x0 + x + dx]))
+                if grow and not beside and (g == 0 or parent == -np.inf or
+                                            sign * np.float64(image[y0 + y, x0 + x])
+                                            <= parent + rise):
                     mark[y, x] = 4
         for y in range(gy0, gy1):
             for x in range(gx0, gx1):

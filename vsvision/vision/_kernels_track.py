@@ -220,10 +220,11 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
     for i in range(n):
         good[i] = found[i] and not merged[i]
     _coherent(prev, m[:, :2], good, coh, ftol)
-    # a second look for points missed while two or more others were measured: the others'
-    # common similarity motion since the last image places each where it must be, and its spot
-    # is searched again, nearby (its own prediction may have been on something else: the
-    # bright edge of a plate beside a dot, when the velocity was not yet known)
+    # a second look for points missed while others were measured: the others' common
+    # similarity motion since the last image (one point's translation) places each where it
+    # must be, and its spot is searched again, nearby (its own prediction may have been on
+    # something else: the bright edge of a plate beside a dot, when the velocity was not yet
+    # known)
     missed = False
     for i in range(n):
         missed = missed or (has[i] and not good[i] and not merged[i])
@@ -271,9 +272,11 @@ def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_ar
     for i in range(n):
         keep[i] = good[i] and np.isfinite(prev[i, 0])
         nk += keep[i]
-    if nk < 2 or nk == n:
+    if nk < 1 or nk == n:
         return False
     ax, ay, bx, by, zr, zi, den = _similarity(prev, m[:, :2], keep)
+    if nk == 1:
+        zr, zi, den = 1.0, 0.0, 1.0             # one point measured: its translation
     if den < 1e-9:
         return False
     zr /= den

@@ -249,8 +249,10 @@ class PointTracker:
         or more points, when some innovation is large — when it does not fit the target's
         geometry with the others; a point found where the others' geometry placed it (coming
         into view, or back) must fit that geometry, fitted to four or more others without it,
-        within ``fit_tol_px``. A point missed while two or more others are measured gets
-        a second look where the others' common motion puts it (its own prediction may have
+        within ``fit_tol_px``, and so must a point not yet measured ``ok`` once (an LED coming
+        into view merged with a lamp beside it). A point missed while others are measured gets
+        a second look where the others' common motion (one point's translation) puts it (its
+        own prediction may have
         met something else first: a plate's bright edge beside a dot, before its velocity is
         known). A point just lost coasts on its prediction for ``coast_frames`` images while
         others are measured; an image with no point measured ends every track (the pipeline
@@ -262,11 +264,14 @@ class PointTracker:
         prm = self._prm
         prm[6] = noise_sigma
         prm[7] = _TYPE_MAX.get(image.dtype, np.inf)
-        placed = self._from_model.copy() if self._any_placed else None
+        # points placed by the geometry, and points never measured as ``ok`` (no reference
+        # yet: a first sighting merged with a lamp beside it stays unconfirmed)
+        noref = ~np.isfinite(self.ref_area) & np.isfinite(pred[:, 0])
+        placed = self._from_model | noref if self._any_placed or noref.any() else None
         m, found, good, qual, suspicious = _kt.track_points(
             image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
             self.ref_area, self.ref_contrast, self.ref_elong, self._sign, prm)
-        if suspicious:
+        if suspicious or (placed is not None and (good & placed).any()):
             drop = good & ~self._consistent(m[:, :2], good) if good.sum() >= 5 else \
                 np.zeros(len(good), bool)
             if placed is not None:
