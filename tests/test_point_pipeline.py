@@ -237,6 +237,20 @@ def test_dots_two_pixels_from_a_bright_rim_never_take_it(plate, cam384, seeded):
     assert _off(tight, frames, res, 0.0, ok_only=True) <= 0.02
 
 
+def test_a_shadow_sweeping_the_plate_loses_no_dot(plate, cam384):
+    """The light dimmed to 45 % left of an edge that sweeps the image (the robot's shadow):
+    each dot entering the shadow keeps its track (82.6 % found with five searches before: the
+    seed level was half the dot's lit contrast)."""
+    from vsvision.vision.synthetic import shadow_edge
+
+    frames = [(k, shadow_edge(img, 60.0 + 3.0 * k), uv, v) for k, img, uv, v in
+              planar_sequence(plate, cam384, np.random.default_rng(3), 80, "sweep")]
+    pipe = PointPipeline(plate, cam384)
+    vis, found, wrong = _tally(plate, frames, _run(pipe, frames))
+    assert wrong == 0 and found >= 0.99 * vis
+    assert pipe.n_searches == 1
+
+
 @pytest.mark.parametrize("tilt_deg", [55, 65])
 def test_a_plate_seen_steeply_is_acquired(plate, cam384, tilt_deg):
     """55-65 deg off the plate's normal the similarity from the basis pair places the other

@@ -30,6 +30,20 @@ def test_the_point_s_own_contrast_picks_the_nearest_spot_not_the_brightest(rng):
     assert measure_at(*args)["uv"][0] == pytest.approx([55.0, 40.0], abs=0.05)
 
 
+def test_a_point_in_a_shadow_is_measured_down_to_a_quarter_of_its_contrast(rng):
+    """A dot whose light dims to 45 % of its reference contrast (a shadow falls on it) is
+    still seeded and measured (it was not: the seed level was half the reference); below a
+    quarter of it, it is no spot."""
+    c = np.array([40.3, 39.6])
+    for level, found in ((90.0, True), (40.0, False)):
+        img = draw_spots((80, 80), [c], 6.0, level, 10.0, 1.0, rng)
+        m = measure_at(img, [c + [3.0, -2.0]], np.array([[16, 16]]), "bright", 8.0, 20.0, 1.0,
+                       ref_contrast=np.array([200.0]))
+        assert np.isfinite(m["uv"][0, 0]) == found
+        if found:
+            assert m["uv"][0] == pytest.approx(c, abs=0.05)
+
+
 def test_dark_points_and_saturation(rng):
     img = 220 - draw_spots((60, 60), [[30.0, 30.0]], 5.0, 220.0, 0.0, 0.0)
     m = measure_at(img.astype(np.uint8), [[31.0, 29.0]], np.array([[12, 12]]), "dark", 4.0)

@@ -50,3 +50,13 @@ def test_spots_are_centred_where_drawn():
     yy, xx = np.mgrid[0:64, 0:80]
     assert (img * xx).sum() / img.sum() == pytest.approx(c[0, 0], abs=0.01)
     assert (img * yy).sum() / img.sum() == pytest.approx(c[0, 1], abs=0.01)
+
+
+def test_a_shadow_edge_dims_the_left_side_only():
+    from vsvision.vision.synthetic import shadow_edge
+
+    img = np.full((20, 100), 200, np.uint8)
+    out = shadow_edge(img, 50.0, 0.45, 3.0)
+    assert out.dtype == np.uint8 and out.shape == img.shape
+    assert out[5, 10] == 90 and out[5, 90] == 200 and 90 < out[5, 50] < 200
+    assert (np.diff(out[5].astype(int)) >= 0).all()

@@ -277,7 +277,8 @@ def centroid_accuracy(n_fields: int = 100, seed: int = 1) -> Iterator[str]:
 
 def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
     """The 4-dot plate's sweep in clutter (384×288, ~15 px per frame) under what real cameras
-    do (:func:`.synthetic.camera_effect`), with a bright-rimmed plate, and an 8-LED board:
+    do (:func:`.synthetic.camera_effect`), with a bright-rimmed plate, dark dots on a white
+    plate, flickering light, a shadow edge sweeping the plate, and an 8-LED board:
     visible points found with their id, rows reported more than 3 px off, centroid RMS of the
     ``ok`` rows, per image cost (automatic acquisition; ``seeded``: ``--init``)."""
     from ..camera import CameraIntrinsics
@@ -286,7 +287,7 @@ def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
     from ..resources import resource
     from ..vision.detect import OK
     from ..vision.point_pipeline import PointPipeline
-    from ..vision.synthetic import CAMERA_EFFECTS, camera_effect, planar_sequence
+    from ..vision.synthetic import CAMERA_EFFECTS, camera_effect, planar_sequence, shadow_edge
 
     cam = CameraIntrinsics(fx=450.0, fy=450.0, u0=191.5, v0=143.5, width=384, height=288)
     doc = read_toml(resource("sim", "targets/dot_plate.toml"))
@@ -294,6 +295,8 @@ def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
     plate = parse_target(doc, "dot_plate")
     doc["body"]["size_m"] = [0.125, 0.125, 0.005]
     tight = parse_target(doc, "dot_plate")
+    doc["body"]["size_m"], doc["polarity"] = [0.135, 0.135, 0.005], "dark"
+    dark = parse_target(doc, "dot_plate")
     board = parse_target({"name": "board", "polarity": "bright",
                           "body": {"kind": "plate", "size_m": [0.18, 0.12, 0.005]},
                           "points": [{"id": i, "xyz_m": [x, y, 0.0],
@@ -304,17 +307,19 @@ def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
                                           (0.07, 0.0), (-0.06, 0.04), (-0.02, 0.04),
                                           (0.02, 0.04), (0.06, 0.04)])]}, "board")
 
-    def case(name, target, effects=(), rim=None, seeded=False, distance_m=0.55, led=False):
+    def case(name, target, effects=(), rim=None, seeded=False, distance_m=0.55, led=False,
+             plate_level=15.0, scene=None):
         rng = np.random.default_rng(seed)
         frames = list(planar_sequence(target, cam, rng, n_frames, "sweep", rim=rim,
-                                      distance_m=distance_m,
-                                      big_disc_m=None if led else (0.0, 0.0, 0.025)))
+                                      distance_m=distance_m, plate_level=plate_level,
+                                      big_disc_m=None if led or plate_level > 128 else
+                                      (0.0, 0.0, 0.025)))
         fx = np.random.default_rng(seed + 100)
         imgs = []
-        for _, img, _, _ in frames:
+        for k, img, _, _ in frames:
             for e in effects:
                 img = camera_effect(img, e, fx)
-            imgs.append(img)
+            imgs.append(img if scene is None else scene(k, img))
         pipe = PointPipeline(target, cam, init=frames[0][2] if seeded else None)
         res = []
         t0 = time.perf_counter()
@@ -349,6 +354,12 @@ def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
     yield case("bright rim 4 mm, seeded", plate, rim=(0.004, 250.0), seeded=True)
     yield case("rim 2 px from the dots", tight, rim=(0.002, 250.0))
     yield case("rim 2 px from the dots, seeded", tight, rim=(0.002, 250.0), seeded=True)
+    yield case("dark dots on a white plate", dark, plate_level=225.0)
+    gains = np.random.default_rng(seed + 200).uniform(0.6, 1.3, n_frames)
+    yield case("light flicker (gain 0.6-1.3)", plate,
+               scene=lambda k, img: np.clip(img * gains[k], 0, 255).astype(np.uint8))
+    yield case("a shadow edge sweeping the plate", plate,
+               scene=lambda k, img: shadow_edge(img, 60.0 + 3.0 * k))
     for d in (0.6, 1.2):
         yield case(f"8-LED board at {d} m", board, distance_m=d, led=True)
 

@@ -112,32 +112,42 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     # point's reference contrast, or half the brightest contrast in reach without one — then
     # climbed to its spot's brightest pixel
     r2 = seed_r * seed_r
-    if ref_contrast > 0:
-        t_seed = bg + max(min_contrast, 0.5 * ref_contrast)
-    else:
-        best = -np.inf
+    sx, sy = -1, -1
+    for pass_ in range(2):
+        if pass_ == 0 and ref_contrast > 0:
+            t_seed = bg + max(min_contrast, 0.5 * ref_contrast)
+        elif pass_ == 1 and ref_contrast <= 0:
+            break
+        else:
+            # without a reference contrast, or with none reaching half of it (the spot in a
+            # shadow, dimmer light): half the brightest contrast within reach, if that is a
+            # quarter of the reference at least
+            best = -np.inf
+            for y in range(y0, y1):
+                dy = y - pv
+                if dy * dy > r2:
+                    continue
+                for x in range(x0, x1):
+                    dx = x - pu
+                    if dx * dx + dy * dy <= r2:
+                        val = sign * np.float64(image[y, x])
+                        if val > best:
+                            best = val
+            if best - bg < 0.25 * ref_contrast:
+                break
+            t_seed = bg + max(min_contrast, 0.5 * (best - bg))
+        dbest = np.inf
         for y in range(y0, y1):
             dy = y - pv
             if dy * dy > r2:
                 continue
             for x in range(x0, x1):
                 dx = x - pu
-                if dx * dx + dy * dy <= r2:
-                    val = sign * np.float64(image[y, x])
-                    if val > best:
-                        best = val
-        t_seed = bg + max(min_contrast, 0.5 * (best - bg))
-    sx, sy = -1, -1
-    dbest = np.inf
-    for y in range(y0, y1):
-        dy = y - pv
-        if dy * dy > r2:
-            continue
-        for x in range(x0, x1):
-            dx = x - pu
-            d2 = dx * dx + dy * dy
-            if d2 <= r2 and d2 < dbest and sign * np.float64(image[y, x]) > t_seed:
-                dbest, sx, sy = d2, x, y
+                d2 = dx * dx + dy * dy
+                if d2 <= r2 and d2 < dbest and sign * np.float64(image[y, x]) > t_seed:
+                    dbest, sx, sy = d2, x, y
+        if sx >= 0:
+            break
     if sx < 0:
         out[k, 8] = flags | NO_SIGNAL
         return

@@ -44,8 +44,9 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
     half : (M, 2) int window half-sizes (x, y), px.
     polarity : ``bright``/``dark``, or (M,) of them.
     seed_r : (M,) or scalar: the spot is searched within this radius, px: the pixel nearest
-        the prediction above half ``ref_contrast`` (or, without it, half the brightest contrast
-        within reach), climbed to its spot's brightest pixel.
+        the prediction above half ``ref_contrast`` (without it, or when nothing reaches that
+        level, half the brightest contrast within reach if that is a quarter of
+        ``ref_contrast`` at least: a dot in a shadow), climbed to its spot's brightest pixel.
     min_contrast, noise_sigma : grey levels.
     ref_contrast : (M,) the spots' expected contrasts, grey levels (NaN or 0: unknown).
     attempts : measurements tried when a spot's region runs out of its window (1–4: the dark

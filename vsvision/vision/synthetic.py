@@ -243,12 +243,13 @@ def render_planar_scene(cam, target, cam_from_target: np.ndarray, rng: np.random
 def planar_sequence(target, cam, rng: np.random.Generator, n_frames: int = 60,
                     motion: str = "sweep", wall: np.ndarray | None = None,
                     distance_m: float = 0.55, big_disc_m: tuple | None = (0.0, 0.0, 0.025),
-                    rim: tuple[float, float] | None = None):
+                    rim: tuple[float, float] | None = None, plate_level: float = 15.0):
     """Frames of a planar target seen by a moving camera in front of a cluttered wall.
 
     ``motion``: ``sweep`` (lateral swings, up to ~15 px per frame, with a slight roll),
     ``exit`` (slides out of the image and back), ``turn`` (rolls about the optical axis, ~0.7°
-    per frame), ``still``; ``rim``: the plate's bright border (:func:`render_planar_scene`).
+    per frame), ``still``; ``rim``: the plate's bright border and ``plate_level`` its grey
+    level (:func:`render_planar_scene`; a white plate for dark dots).
     Yields ``(frame, image, uv (N, 2), visible (N,))``.
     """
     from ..geometry import invert_pose, look_at
@@ -274,7 +275,8 @@ def planar_sequence(target, cam, rng: np.random.Generator, n_frames: int = 60,
             raise ValueError(f"unknown motion {motion!r}")
         cam_from_target = invert_pose(look_at(eye, at, up))
         img, uv, vis = render_planar_scene(cam, target, cam_from_target, rng, wall,
-                                           big_disc_m=big_disc_m, rim=rim)
+                                           big_disc_m=big_disc_m, rim=rim,
+                                           plate_level=plate_level)
         yield k, img, uv, vis
 
 
@@ -319,3 +321,16 @@ def camera_effect(image: np.ndarray, effect: str, rng: np.random.Generator,
     elif effect == "defocus":
         f = cv2.GaussianBlur(f, (0, 0), s)
     return np.clip(np.rint(f), 0, 255).astype(np.uint8)
+
+
+def shadow_edge(image: np.ndarray, edge_px: float, factor: float = 0.45,
+                blur_px: float = 6.0) -> np.ndarray:
+    """The light dimmed to ``factor`` left of the column ``edge_px`` (px), the edge blurred
+    by a Gaussian of σ ``blur_px``: the shadow of the robot or the camera over a scene.
+    ``image`` (H, W) uint8; returns a new uint8 image."""
+    import cv2
+
+    h, w = image.shape
+    gain = np.where(np.arange(w) < edge_px, factor, 1.0).astype(np.float32)
+    gain = cv2.GaussianBlur(np.tile(gain, (h, 1)), (0, 0), blur_px)
+    return np.clip(np.rint(image * gain), 0, 255).astype(np.uint8)
