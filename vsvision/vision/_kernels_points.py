@@ -216,33 +216,45 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     # (its own skirt) nor, on the second ring, up from the first (the rise of something else:
     # the bright edge of a plate two pixels from a dot)
     rise = 2.0 * noise_sigma + 1.0
+    floor = 4.0 * noise_sigma
     for g in range(2):
         for y in range(gy0 + 1, gy1 - 1):
             for x in range(gx0 + 1, gx1 - 1):
                 if mark[y, x] != 0:
                     continue
                 grow = False
-                beside = False
-                parent = -np.inf
                 for dy in range(-1, 2):
                     for dx in range(-1, 2):
                         m = mark[y + dy, x + dx]
-                        if m == 3:
-                            beside = True
-                        elif m == 1 or (g == 1 and m == 2):
+                        if m == 1 or (g == 1 and m == 2):
                             grow = True
-                            if m == 2:
-                                parent = max(parent, sign * np.float64(
-                                    image[y0 + y + dy, x0 + x + dx]))
-                if grow and not beside and (g == 0 or parent == -np.inf or
-                                            sign * np.float64(image[y0 + y, x0 + x])
-                                            <= parent + rise):
+                if grow:
                     mark[y, x] = 4
+        if other or g == 1:
+            # pruned: beside another region; on the second ring, a pixel with weight above
+            # all its first-ring neighbours (by more than the noise)
+            for y in range(gy0 + 1, gy1 - 1):
+                for x in range(gx0 + 1, gx1 - 1):
+                    if mark[y, x] != 4:
+                        continue
+                    val = sign * np.float64(image[y0 + y, x0 + x])
+                    rim = g == 1 and val - bg > floor
+                    if not (rim or other):
+                        continue
+                    for dy in range(-1, 2):
+                        for dx in range(-1, 2):
+                            m = mark[y + dy, x + dx]
+                            if m == 3:
+                                mark[y, x] = 0
+                            elif rim and m == 2 and sign * np.float64(
+                                    image[y0 + y + dy, x0 + x + dx]) >= val - rise:
+                                rim = False
+                    if rim:
+                        mark[y, x] = 0
         for y in range(gy0, gy1):
             for x in range(gx0, gx1):
                 if mark[y, x] == 4:
                     mark[y, x] = 2
-    floor = 4.0 * noise_sigma
     if frac > 0.5:                                  # weights above whatever the spot sits on
         floor = max(floor, 2.0 * level - best - bg)
     sw = su = sv = suu = svv = suv = 0.0

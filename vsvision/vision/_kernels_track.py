@@ -188,7 +188,8 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
                 not (int(m[i, 8]) & CLIPPED):
             continue            # a sliver, not the point (the bright rim of a plate beside it)
         found[i] = True
-        if d[i] > 0.5 * seed_r[i] or from_model[i] or lost_age[i] > 0:
+        if d[i] > 0.5 * seed_r[i] or from_model[i] or lost_age[i] > 0 or \
+                not np.isfinite(ref_area[i]):
             suspicious = True
         # a point never measured yet (coming into view) is as large as the others
         ref[i] = ref_area[i] if np.isfinite(ref_area[i]) else \
@@ -323,14 +324,16 @@ def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_ar
 
 
 @nb.njit(**_JIT)
-def update_tracks(m, good, quality, pred, uv, vel, vel_known, from_model, lost_age,
+def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model, lost_age,
                   ref_area, ref_contrast, ref_elong, gain, coast_frames, nxt, h, w):
     """The tracks after one image (in place): accepted positions, velocities, reference
     appearance (from ``ok`` measurements only), coasting of points just lost (none when no
     point is measured: the tracks end); ``nxt`` (N, 2)
     gets the next image's predictions (position + velocity; NaN where the centre leaves an
-    ``h`` × ``w`` image). Returns whether some point lacks a measurement of its own now while
-    two or more have one (the caller then predicts it from the others' geometry)."""
+    ``h`` × ``w`` image); the rows of ``m`` of points not ``found`` get NaN in their first
+    four columns (position, area, peak). Returns whether some point lacks a measurement of
+    its own now while two or more have one (the caller then predicts it from the others'
+    geometry)."""
     n = len(good)
     n_good = 0
     for i in range(n):
@@ -383,4 +386,7 @@ def update_tracks(m, good, quality, pred, uv, vel, vel_known, from_model, lost_a
         x, y = nxt[i, 0], nxt[i, 1]
         if x < -0.5 or y < -0.5 or x > w - 0.5 or y > h - 0.5:
             nxt[i, 0] = nxt[i, 1] = np.nan              # its centre left the image
+        if not found[i]:
+            for j in range(4):
+                m[i, j] = np.nan
     return n_real < n and n_real >= 2

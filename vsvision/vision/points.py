@@ -186,7 +186,6 @@ class PointTracker:
         self._vel_known = np.zeros(n, np.bool_)
         self._pred = np.full((n, 2), np.nan)
         self._from_model = np.zeros(n, bool)
-        self._any_placed = False                # whether _from_model has a True
         self._lost_age = np.zeros(n, dtype=int)
         self._shape: tuple[int, int] | None = None
 
@@ -265,17 +264,16 @@ class PointTracker:
         prm = self._prm
         prm[6] = noise_sigma
         prm[7] = _TYPE_MAX.get(image.dtype, np.inf)
-        # points placed by the geometry, and points never measured as ``ok`` (no reference
-        # yet: a first sighting merged with a lamp beside it stays unconfirmed)
-        noref = ~np.isfinite(self.ref_area) & np.isfinite(pred[:, 0])
-        placed = self._from_model | noref if self._any_placed or noref.any() else None
         m, found, good, qual, suspicious = _kt.track_points(
             image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
             self.ref_area, self.ref_contrast, self.ref_elong, self._sign, prm)
-        if suspicious or (placed is not None and (good & placed).any()):
+        if suspicious:
+            # points placed by the geometry, and points never measured ``ok`` (no reference
+            # yet: a first sighting merged with a lamp beside it stays unconfirmed)
+            placed = self._from_model | ~np.isfinite(self.ref_area)
             drop = good & ~self._consistent(m[:, :2], good) if good.sum() >= 5 else \
                 np.zeros(len(good), bool)
-            if placed is not None:
+            if placed.any():
                 new = good & placed & ~drop
                 if new.any() and (good & ~placed & ~drop).sum() >= 4:
                     # a point found where the others' geometry placed it (coming into view,
@@ -291,16 +289,14 @@ class PointTracker:
                 qual[drop] = MISSING
         nxt = np.empty_like(pred)
         h, w = image.shape
-        if _kt.update_tracks(m, good, qual, pred, self.uv, self.vel, self._vel_known,
+        if _kt.update_tracks(m, found, good, qual, pred, self.uv, self.vel, self._vel_known,
                              self._from_model, self._lost_age, self.ref_area,
                              self.ref_contrast, self.ref_elong, p.velocity_gain,
                              p.coast_frames, nxt, h, w):
             self._predict_next()                       # some predicted from the geometry
         else:
-            self._pred = nxt
-            self._any_placed = False                   # (the kernel cleared _from_model)
-        # rows of points not found: NaN (the kernel's own array, returned as it is)
-        m[~found, :4] = np.nan
+            self._pred = nxt                           # (the kernel cleared _from_model)
+        # (rows of points not found: NaN, set by the kernel in its own array)
         return PointMeasurement(m[:, :2], m[:, 2], m[:, 3], qual)
 
     def _consistent(self, uv: np.ndarray, ok: np.ndarray) -> np.ndarray:
@@ -379,7 +375,6 @@ class PointTracker:
                 lost = ~real
                 nxt[lost] = fit[lost]
                 self._from_model = lost & np.isfinite(fit[:, 0])
-        self._any_placed = bool(self._from_model.any())
         if self._shape is not None:
             h, w = self._shape
             out = (nxt[:, 0] < -0.5) | (nxt[:, 1] < -0.5) | (nxt[:, 0] > w - 0.5) | \
