@@ -158,9 +158,7 @@ class VisionPipeline:
             except InputError as exc:
                 raise InputError(f"{source}: {exc}") from None
             if self.mode == "auto" and len(blobs) > 12:
-                self.mode = "windows"                  # a cluttered scene: from now on
-                self.reset()
-                return self.process(image, frame, source, field)
+                return self._to_windows(image, frame, source, field)   # a cluttered scene
             cold = not lab.has_prior
             st = self._cold.setdefault(name, [0, 0, -1])
             if cold and self.backoff and st[0] > 0 and len(blobs) == st[2]:
@@ -171,10 +169,8 @@ class VisionPipeline:
                 if cold and not (ids >= 0).any() and self.mode == "auto" and \
                         _background(img) > LIT_BACKGROUND:
                     # no cube found on a lit scene (large bright areas hold the threshold
-                    # above the LEDs, and few blobs): the windows from now on
-                    self.mode = "windows"
-                    self.reset()
-                    return self.process(image, frame, source, field)
+                    # above the LEDs, and few blobs)
+                    return self._to_windows(image, frame, source, field)
                 if cold and not (ids >= 0).any():
                     st[1] = min(max(1, 2 * st[1]), 32)
                     st[0], st[2] = st[1], len(blobs)
@@ -185,6 +181,14 @@ class VisionPipeline:
         missing = np.flatnonzero(expected & ~found)
         return FieldResult(frame, name, blobs, ids, missing, img, pending=pending,
                            confirmed_previous=confirmed)
+
+
+    def _to_windows(self, image, frame, source, field) -> FieldResult:
+        """Auto mode meets a scene that is no black world: windows from now on, starting
+        with this image."""
+        self.mode = "windows"
+        self.reset()
+        return self.process(image, frame, source, field)
 
 
 #: A field whose background (its median grey level) is above this is no black world.
