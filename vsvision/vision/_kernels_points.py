@@ -69,6 +69,42 @@ def _measure_one(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast
 
 
 @nb.njit(**_JIT)
+def _brightest_within(image, pu, pv, r2, x0, x1, y0, y1, sign):
+    """The largest signed grey level ``sign·I`` within ``sqrt(r2)`` px of (pu, pv), in the
+    window ``[x0, x1) × [y0, y1)`` (-inf where none)."""
+    best = -np.inf
+    for y in range(y0, y1):
+        dy = y - pv
+        if dy * dy > r2:
+            continue
+        for x in range(x0, x1):
+            dx = x - pu
+            if dx * dx + dy * dy <= r2:
+                val = sign * np.float64(image[y, x])
+                if val > best:
+                    best = val
+    return best
+
+
+@nb.njit(**_JIT)
+def _nearest_above(image, pu, pv, r2, x0, x1, y0, y1, sign, level):
+    """The pixel (x, y) nearest (pu, pv), within ``sqrt(r2)`` px and the window
+    ``[x0, x1) × [y0, y1)``, whose signed grey level is above ``level``; (-1, -1) if none."""
+    sx, sy = -1, -1
+    dbest = np.inf
+    for y in range(y0, y1):
+        dy = y - pv
+        if dy * dy > r2:
+            continue
+        for x in range(x0, x1):
+            dx = x - pu
+            d2 = dx * dx + dy * dy
+            if d2 <= r2 and d2 < dbest and sign * np.float64(image[y, x]) > level:
+                dbest, sx, sy = d2, x, y
+    return sx, sy
+
+
+@nb.njit(**_JIT)
 def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast,
                   noise_sigma, sat, out, k, mark, stack, bg_q, frac, ringbuf):
     """Measure the spot nearest ``(pu, pv)`` in the window of half-sizes ``hw``, ``hh``.
@@ -113,41 +149,17 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     # climbed to its spot's brightest pixel
     r2 = seed_r * seed_r
     sx, sy = -1, -1
-    for pass_ in range(2):
-        if pass_ == 0 and ref_contrast > 0:
-            t_seed = bg + max(min_contrast, 0.5 * ref_contrast)
-        elif pass_ == 1 and ref_contrast <= 0:
-            break
-        else:
-            # without a reference contrast, or with none reaching half of it (the spot in a
-            # shadow, dimmer light): half the brightest contrast within reach, if that is a
-            # quarter of the reference at least
-            best = -np.inf
-            for y in range(y0, y1):
-                dy = y - pv
-                if dy * dy > r2:
-                    continue
-                for x in range(x0, x1):
-                    dx = x - pu
-                    if dx * dx + dy * dy <= r2:
-                        val = sign * np.float64(image[y, x])
-                        if val > best:
-                            best = val
-            if best - bg < 0.25 * ref_contrast:
-                break
-            t_seed = bg + max(min_contrast, 0.5 * (best - bg))
-        dbest = np.inf
-        for y in range(y0, y1):
-            dy = y - pv
-            if dy * dy > r2:
-                continue
-            for x in range(x0, x1):
-                dx = x - pu
-                d2 = dx * dx + dy * dy
-                if d2 <= r2 and d2 < dbest and sign * np.float64(image[y, x]) > t_seed:
-                    dbest, sx, sy = d2, x, y
-        if sx >= 0:
-            break
+    if ref_contrast > 0:
+        sx, sy = _nearest_above(image, pu, pv, r2, x0, x1, y0, y1, sign,
+                                bg + max(min_contrast, 0.5 * ref_contrast))
+    if sx < 0:
+        # without a reference contrast, or with none reaching half of it (the spot in a
+        # shadow, dimmer light): half the brightest contrast within reach, if that is a
+        # quarter of the reference at least
+        best = _brightest_within(image, pu, pv, r2, x0, x1, y0, y1, sign)
+        if best - bg >= 0.25 * ref_contrast:
+            sx, sy = _nearest_above(image, pu, pv, r2, x0, x1, y0, y1, sign,
+                                    bg + max(min_contrast, 0.5 * (best - bg)))
     if sx < 0:
         out[k, 8] = flags | NO_SIGNAL
         return
