@@ -123,8 +123,9 @@ class LedCube:
             r2 = (cam * cam).sum(axis=-1)[..., None, None]
         # side_cos vectorised over poses and LEDs (a twin of vsvision._facing.side_cos for
         # arrays, tested equal; numpy per element would be slower than this one pass):
-        # |cam - half·n|² = |cam|² - 2·half·n·cam + half²
-        dist = np.sqrt(np.maximum(r2 - 2 * half * nc + half * half, 1e-24))
+        # |cam - half·n|² = (|cam|² + half²) - 2·half·n·cam, summed in side_cos's order (a
+        # camera near a side's plane: the difference cancels, and another order differs there)
+        dist = np.sqrt(np.maximum((r2 + half * half) - 2 * half * nc, 1e-24))
         cos = (nc - half) / dist
         return np.maximum(cos[..., 0], cos[..., 1])       # (faster than max over a 2-axis)
 
