@@ -147,3 +147,34 @@ def test_tracks_end_when_no_point_is_measured(plate):
     assert tr.n_tracked == 0
     back = draw_spots((240, 320), uv0 - [58.0, 0.0], 6.0, 220.0, 15.0)   # 1 and 2 near 0, 3
     assert not np.isfinite(tr.step(back).uv).any()
+
+
+def test_a_large_measurement_in_two_threads_is_the_one_thread_one(rng, monkeypatch):
+    """Many spots (a whole image's candidates) are measured half in a second thread: the same
+    numbers as one call, in order, also in a forked process (which has not the thread)."""
+    import multiprocessing
+
+    import vsvision.vision.points as pts
+
+    uv = np.c_[rng.uniform(10, 390, 60), rng.uniform(10, 290, 60)]
+    img = draw_spots((300, 400), uv, 3.0, 180.0, 20.0, 2.0, rng)
+    args = (img, uv + rng.uniform(-1, 1, uv.shape), np.full((60, 2), 7), "bright", 4.0, 20.0,
+            2.0)
+    monkeypatch.setattr(pts, "PARALLEL_MIN", 10 ** 9)
+    one = measure_at(*args)
+    monkeypatch.setattr(pts, "PARALLEL_MIN", 8)
+    two = measure_at(*args)
+    assert np.isfinite(one["uv"][:, 0]).sum() >= 50
+    for k in one:
+        np.testing.assert_array_equal(one[k], two[k])
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        forked = pool.apply(_measure_uv, args)
+    np.testing.assert_array_equal(forked, one["uv"])
+
+
+def _measure_uv(*args):
+    import vsvision.vision.points as pts
+
+    pts.PARALLEL_MIN = 8
+    return measure_at(*args)["uv"]

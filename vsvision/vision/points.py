@@ -29,6 +29,25 @@ from . import _kernels_points as _kp
 from . import _kernels_track as _kt
 from .detect import _TYPE_MAX, BORDER, MISSING, OK, SATURATED, elongation
 
+#: Spots measured in one call from which :func:`measure_at` measures half of them in a second
+#: thread (a whole image's candidates; a tracker's few points stay in one).
+PARALLEL_MIN = 32
+
+_POOL: list = []
+
+
+def _pool():
+    """A one-thread executor for the second half of a large measurement, made on first use in
+    each process; None on a one-core machine."""
+    import os
+
+    if not _POOL or _POOL[0] != os.getpid():    # (a forked process has not the thread)
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL[:] = [os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="vsvision-measure")
+                    if (os.cpu_count() or 1) > 1 else None]
+    return _POOL[1]
+
 
 def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
                polarity: str | np.ndarray, seed_r: np.ndarray | float,
@@ -68,10 +87,21 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
     else:
         sign = np.where(np.asarray(polarity) == "dark", -1.0, 1.0)
     sat = float(saturation) if saturation is not None else _TYPE_MAX.get(image.dtype, np.inf)
-    out = _kp.measure_points(image, pred, np.ascontiguousarray(half, dtype=np.int64).reshape(
-        -1, 2), sign, np.broadcast_to(np.asarray(seed_r, float), (m,)).copy(),
-        np.zeros(m) if ref_contrast is None else np.nan_to_num(np.asarray(ref_contrast, float)),
-        float(min_contrast), float(noise_sigma), sat, int(attempts))
+    args = (pred, np.ascontiguousarray(half, dtype=np.int64).reshape(-1, 2), sign,
+            np.broadcast_to(np.asarray(seed_r, float), (m,)).copy(),
+            np.zeros(m) if ref_contrast is None else
+            np.nan_to_num(np.asarray(ref_contrast, float)))
+    rest = (float(min_contrast), float(noise_sigma), sat, int(attempts))
+    pool = _pool() if m >= PARALLEL_MIN else None
+    if pool is None:
+        out = _kp.measure_points(image, *args, *rest)
+    else:
+        # the kernel releases the GIL: the second half is measured in another thread (each
+        # spot's measurement is independent of the others: the same result as one call)
+        h = m // 2
+        second = pool.submit(_kp.measure_points, image, *(a[h:] for a in args), *rest)
+        out = np.concatenate([_kp.measure_points(image, *(a[:h] for a in args), *rest),
+                              second.result()])
     flags = np.nan_to_num(out[:, 8]).astype(np.int64)
     cov = out[:, 5:8]
     return {
