@@ -178,3 +178,36 @@ def _measure_uv(*args):
 
     pts.PARALLEL_MIN = 8
     return measure_at(*args)["uv"]
+
+
+def _lit_disc(rng, c, grad, blur_px=0.0):
+    """A white disc of 7 px radius on a dark plate, both lit by light growing by ``grad`` (2,)
+    per pixel across the image (vignetting, a lamp to one side), optionally defocused."""
+    import cv2
+
+    img = draw_spots((80, 80), [c], 7.0, 180.0, 20.0, 0.0).astype(np.float64)
+    if blur_px:
+        img = cv2.GaussianBlur(img, (0, 0), blur_px)
+    yy, xx = np.mgrid[0:80, 0:80]
+    img *= 1.0 + grad[0] * (xx - 40) + grad[1] * (yy - 40)
+    return np.clip(img + rng.normal(0, 1.0, img.shape), 0, 255).astype(np.uint8)
+
+
+def test_a_lit_plateau_s_light_gradient_does_not_pull_its_centre(rng):
+    """A dot's plateau lit 1 % brighter per pixel to one side: its intensity centroid leaned
+    0.11 px that way (R²/4 times the gradient); the coverage over the plateau's plane does
+    not. A defocused dot (no plateau: its dome is no light gradient) keeps its intensity
+    centroid, unbiased without a gradient."""
+    errs, blurred = [], []
+    for _ in range(12):
+        c = np.array([40.0, 40.0]) + rng.uniform(-0.5, 0.5, 2)
+        th = rng.uniform(0, 2 * np.pi)
+        g = 0.01 * np.array([np.cos(th), np.sin(th)])
+        m = measure_at(_lit_disc(rng, c, g), [c + 1.0], np.array([[16, 16]]), "bright", 5.0,
+                       20.0, 1.0)
+        errs.append(m["uv"][0] - c)
+        m = measure_at(_lit_disc(rng, c, np.zeros(2), 2.0), [c + 1.0], np.array([[16, 16]]),
+                       "bright", 5.0, 20.0, 1.0)
+        blurred.append(m["uv"][0] - c)
+    assert np.sqrt(np.mean(np.square(errs))) < 0.03             # 0.109 px before, now 0.014
+    assert np.sqrt(np.mean(np.square(blurred))) < 0.03          # 0.022 px, as before

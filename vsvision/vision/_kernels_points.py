@@ -15,6 +15,9 @@ NO_SIGNAL, TOUCHES_WINDOW, CLIPPED, SATURATED, OTHER_BLOB = 1, 2, 4, 8, 16
 #: input), contrast (peak over the background, grey levels), σuu, σvv, σuv (px²), flags,
 #: background (grey levels), the seed's distance to the prediction (px).
 N_OUT = 11
+#: A spot with this many pixels above its level or more has a plateau: its inner pixels at
+#: this fraction of its contrast or more give the light's plane over it.
+PLATEAU_AREA_PX, PLATEAU_FRACTION = 40, 0.8
 
 
 @nb.njit(**_JIT)
@@ -114,7 +117,9 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     dark surround's level); the seed is found as the comments below say; the spot is the
     8-connected region above ``frac`` of the seed's contrast, grown by two pixels over its skirt
     (pixels below that level, never into another region above it); its centroid and second
-    moments are weighted by the excess over the background above ``4·noise_sigma``.
+    moments are weighted by the excess over the background above ``4·noise_sigma`` (the
+    centroid of a spot with a plateau by that excess over the plateau's plane of light: its
+    coverage).
     """
     h, w = image.shape
     for j in range(N_OUT):
@@ -269,7 +274,59 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
                     mark[y, x] = 2
     if frac > 0.5:                                  # weights above whatever the spot sits on
         floor = max(floor, 2.0 * level - best - bg)
+    # a spot with a plateau (PLATEAU_AREA_PX pixels above the level or more): the plateau's
+    # light as a plane over its inner pixels (near its peak, their four neighbours in the
+    # region); each pixel's excess over it is the spot's coverage, whose centroid is the centre
+    # — the light varying across the spot (vignetting, a lamp's gradient) does not pull it.
+    # The second moments keep the excess as weight.
+    ga = gb = gc = 0.0
+    if n >= PLATEAU_AREA_PX:
+        s0 = s1 = s2 = s11 = s12 = s22 = t0 = t1 = t2 = t00 = 0.0
+        xc, yc = sx - x0, sy - y0
+        for y in range(max(gy0, 1), min(gy1, wh - 1)):
+            for x in range(max(gx0, 1), min(gx1, ww - 1)):
+                if mark[y, x] != 1 or mark[y - 1, x] != 1 or mark[y + 1, x] != 1 or \
+                        mark[y, x - 1] != 1 or mark[y, x + 1] != 1:
+                    continue
+                e = sign * np.float64(image[y0 + y, x0 + x]) - bg
+                if e < PLATEAU_FRACTION * contrast:
+                    continue
+                dx, dy = x - xc, y - yc
+                s0 += 1.0
+                s1 += dx
+                s2 += dy
+                s11 += dx * dx
+                s12 += dx * dy
+                s22 += dy * dy
+                t0 += e
+                t00 += e * e
+                t1 += e * dx
+                t2 += e * dy
+        if s0 >= 12:
+            # normal equations of e = ga + gb·dx + gc·dy (Cramer's rule)
+            det = s0 * (s11 * s22 - s12 * s12) - s1 * (s1 * s22 - s12 * s2) + \
+                s2 * (s1 * s12 - s11 * s2)
+            if abs(det) > 1e-9 * s0 * s11 * s22:
+                ga = (t0 * (s11 * s22 - s12 * s12) - s1 * (t1 * s22 - s12 * t2) +
+                      s2 * (t1 * s12 - s11 * t2)) / det
+                gb = (s0 * (t1 * s22 - s12 * t2) - t0 * (s1 * s22 - s12 * s2) +
+                      s2 * (s1 * t2 - t1 * s2)) / det
+                gc = (s0 * (s11 * t2 - t1 * s12) - s1 * (s1 * t2 - t1 * s2) +
+                      t0 * (s1 * s12 - s11 * s2)) / det
+                # a plateau is flat but for the light: the plane's RMS residual within a
+                # few times the noise (a blurred spot's dome, a ramp, are no plateau: the
+                # plane's slope would be the spot's own profile), blended out from 2 to 4 σ
+                res2 = (t00 - 2.0 * (ga * t0 + gb * t1 + gc * t2) + ga * ga * s0 +
+                        gb * gb * s11 + gc * gc * s22 + 2.0 * (ga * gb * s1 + ga * gc * s2 +
+                                                                gb * gc * s12)) / s0
+                sig = max(noise_sigma, 0.01 * contrast, 0.5)
+                use = min(max(2.0 - np.sqrt(max(res2, 0.0)) / (2.0 * sig), 0.0), 1.0)
+                gb *= use
+                gc *= use
+                if ga <= 0.5 * contrast:
+                    ga = gb = gc = 0.0
     sw = su = sv = suu = svv = suv = 0.0
+    cw = cu_ = cv_ = 0.0
     peak_raw = image[sy, sx]
     for y in range(gy0, gy1):
         for x in range(gx0, gx1):
@@ -283,6 +340,13 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
                     suu += e * x * x
                     svv += e * y * y
                     suv += e * x * y
+                    c = e
+                    if ga > 0.0:
+                        pl = ga + gb * (x - sx + x0) + gc * (y - sy + y0)
+                        c = e * ga / max(pl, 0.5 * ga)
+                    cw += c
+                    cu_ += c * x
+                    cv_ += c * y
     if sw <= 0:
         out[k, 8] = flags | NO_SIGNAL
         return
@@ -291,8 +355,8 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
         flags |= SATURATED
     if sign < 0 and np.float64(peak_raw) <= 0.0:
         flags |= SATURATED
-    out[k, 0] = x0 + mu
-    out[k, 1] = y0 + mv
+    out[k, 0] = x0 + cu_ / cw
+    out[k, 1] = y0 + cv_ / cw
     out[k, 2] = n
     out[k, 3] = np.float64(peak_raw)
     out[k, 4] = contrast
