@@ -92,3 +92,24 @@ def test_an_leds_silhouette_line_is_its_edge_in_the_image(cam, cube):
             u, v = cam.project(transform_points(Lab.cam_from_cube, q[None]))[0]
             assert abs(lines[i, 0] * u + lines[i, 1] * v + lines[i, 2]) < 1e-6
         assert np.hypot(*lines[i, :2]) == pytest.approx(1.0)
+
+
+def test_a_dim_spot_where_an_led_was_is_not_taken_for_it(cam, cube, rng):
+    """An LED tracked and gone (behind a window's glare), a spot at under half the LEDs' level
+    1 px from where it was (the window's frame): not the LED, which is missing — followed, it
+    would lead the LED's track away from the LED."""
+    from vsvision.vision.synthetic import draw_spots
+
+    _, img, uv, _ = _view(cam, cube, "front", rng, clutter=False)
+    win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+    win.measure(img, lab)
+    _, ids = win.measure(img, lab)
+    assert sorted(ids[ids >= 0].tolist()) == [0, 1, 2, 3]
+    gone = img.copy()
+    x, y = (int(round(c)) for c in uv[1])
+    gone[y - 4:y + 5, x - 6:x + 7] = 0
+    dim = draw_spots(cam.shape, [uv[1] + [1.0, 0.5]], (2.9, 1.95), 100.0, 0.0, 0.0)
+    gone = np.maximum(gone, dim).astype(np.uint8)
+    _, ids = win.measure(gone, lab)
+    assert 1 not in ids.tolist()
+    assert sorted(ids[ids >= 0].tolist()) == [0, 2, 3]

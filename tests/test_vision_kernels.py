@@ -311,3 +311,32 @@ def test_an_led_over_any_background_of_crossed_stripes(seed):
     c = (20.0 + rng.uniform(-0.5, 0.5), 12.0 + rng.uniform(-0.5, 0.5))
     img = _led_over(g[:, None] + f[None, :], c, (3.2, 2.1))
     assert np.hypot(*(_measure(img, c, (3.2, 2.1)) - c)) < 0.12
+
+
+def test_an_led_in_a_window_s_glare_is_read_at_the_leds_level():
+    """The LED (230) in front of a saturated window (255) whose softer edge (247) runs just
+    below it, measured from 1.5 px below its centre: the core's brightest plateau is the
+    glare's edge (the centroid 0.2 px off, 0.47 px at worst); given the LEDs' level, the
+    plateau nearest it is the LED's. Over 20 placements (read noise 1)."""
+    rng = np.random.default_rng(5)
+    errs, levels = {}, {}
+    for lev in (None, 230.0):
+        errs[lev], levels[lev] = [], []
+        for _ in range(20):
+            c = (20.0 + rng.uniform(-0.5, 0.5), 12.0 + rng.uniform(-0.5, 0.5))
+            yy, xx = np.mgrid[0:25, 0:40].astype(float)
+            edge = c[0] - 1.5
+            bg = np.where(xx < edge, 50.0, 255.0)
+            bg = np.where((xx >= edge) & (np.abs(yy - (c[1] + 2.6)) < 1.0), 247.0, bg)
+            img = _led_over(bg, c, (2.9, 1.95), peak=230.0)
+            img = np.clip(img + rng.normal(0, 1.0, img.shape), 0, 255).round().astype(np.uint8)
+            org = np.array([[int(round(c[0])) - 7, int(round(c[1])) - 5]])
+            args = (img, org, 11, 15, np.array([[c[0] + 0.3, c[1] + 1.5]]),
+                    np.array([[2.9, 1.95]]), 0.04, GROWS, np.array([[1.0, 0.0, -edge]]))
+            out = (led_centroids(*args) if lev is None else
+                   led_centroids(*args, np.array([lev])))[0]
+            errs[lev].append(np.hypot(*(out[:2] - c)))
+            levels[lev].append(out[3])
+    assert np.median(errs[None]) > 0.1                  # (what the level fixes)
+    assert np.median(errs[230.0]) < 0.06 and max(errs[230.0]) < 0.15
+    assert np.all(np.abs(np.array(levels[230.0]) - 230.0) <= 3.0)

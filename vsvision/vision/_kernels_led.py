@@ -266,7 +266,7 @@ def _residual(cov, known, sup, u, v, rx, ry):
 
 
 @nb.njit(**_JIT)
-def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines):
+def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines, levels=None):
     """Centres (K, 2) px (image frame) of K LEDs in windows ``origins`` (K, 2) of size
     (wh, ww), from ``start`` (K, 2) px with image semi-axes ``radii`` (K, 2) px, and in column 2
     the coverage's sum over the last support (the LED's area, px²), in column 3 the LED's level
@@ -275,7 +275,9 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines):
     column 5 the area with each pixel of unknown coverage counted as the ellipse covers it;
     NaN where none. ``lines`` (K, 3): each LED's silhouette in the image, ``a·u + b·v + c``
     px with a unit normal (the cube's edge the LED sits on: the background differs across it),
-    NaN rows where unknown.
+    NaN rows where unknown. ``levels`` (K,): the LEDs' expected levels, grey levels (NaN or
+    None: unknown): of the core's plateaus, the one nearest it is the LED's (a window's glare
+    behind an LED has plateaus of its own); without it, the brightest.
     One pass per margin of ``grows`` (px, e.g. 1.2 then 0.6): the support is the ellipse grown
     by it around the previous estimate (the first: ``start``)."""
     k = origins.shape[0]
@@ -313,6 +315,7 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines):
                     core[nc] = win[y, x]
                     nc += 1
         peak, loose, any_peak = -np.inf, -np.inf, -np.inf
+        want = np.nan if levels is None else levels[n]
         for j in range(nc):
             p = core[j]
             any_peak = max(any_peak, p)
@@ -328,7 +331,11 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines):
                 if i != j and abs(core[i] - p) <= 3.0:
                     near += 1
             if near >= 2:
-                peak = max(peak, p)
+                if np.isfinite(want) and np.isfinite(peak):
+                    if abs(p - want) < abs(peak - want):
+                        peak = p
+                else:
+                    peak = max(peak, p)
         if not np.isfinite(peak):
             peak = loose if np.isfinite(loose) else any_peak
         if not np.isfinite(peak):

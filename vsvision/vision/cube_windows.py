@@ -57,6 +57,9 @@ LED_AREA_RANGE = (0.5, 2.0)
 LED_SHAPE_RMS = 0.12
 #: The same for an LED tracked (measured within the gate of the labeller's prediction).
 LED_TRACKED_SHAPE_RMS = 0.3
+#: Least level of an LED tracked, as a fraction of the field's LEDs' median level (their
+#: cores' plateaus, grey levels).
+LED_LEVEL_RATIO = 0.6
 #: Candidate search for LED images of a field (a few px² each).
 LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.0,
                                  max_area_px=120.0, min_fill=0.3, attempts=4,
@@ -93,6 +96,7 @@ class CubeWindows:
         self._n_labelled = 0
         self._last_pose: np.ndarray | None = None
         self._pred_before = np.full((cube.n_leds, 2), np.nan)
+        self._level = np.nan
         self._pending = False
         self._held: tuple[Blobs, np.ndarray] | None = None
         n1, n2 = cube.led_faces()[:, 0], cube.led_faces()[:, 1]
@@ -169,7 +173,7 @@ class CubeWindows:
         radii, edges = self._radii(idx, lab), self._edges(idx, lab, at)
         org, _ = window_origins(at, _WIN, img.shape)
         from_pred = led_centroids(img, org, _WIN[0], _WIN[1], at, radii, LED_COVERAGE_TOL,
-                                  _GROWS_FROM_PREDICTION, edges)
+                                  _GROWS_FROM_PREDICTION, edges, np.full(len(idx), self._level))
         # the LEDs' common motion away from their predictions (a jolt of the camera): the
         # median displacement of those that look like LEDs within twice the gate, when two or
         # more agree; each LED is then gated around its prediction moved by it
@@ -185,6 +189,16 @@ class CubeWindows:
         m["uv"][good] = from_pred[good, :2]
         m["peak"][good] = from_pred[good, 3]
         ok |= good
+        # the cube's LEDs shine alike: a spot at well under their level (the LEDs measured in
+        # this field, or those of the fields before when fewer than three are) is something
+        # else — a window's frame behind an LED lost in front of the window's glare — and
+        # followed, it would lead the LED's track away
+        level = m["peak"]                   # (the spot's brightest pixel, or the LED's core)
+        ref = float(np.median(level[ok])) if ok.sum() >= 3 else self._level
+        if np.isfinite(ref):
+            ok &= level >= LED_LEVEL_RATIO * ref
+            if ok.sum() >= 3:
+                self._level = float(np.median(level[ok]))
         sel = np.flatnonzero(ok)
         uv = self._refine(img, m["uv"][sel], radii[sel],      # the lines, with the LEDs
                           _moved(edges[sel], m["uv"][sel] - at[sel]))   # as measured
