@@ -280,9 +280,9 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     # — the light varying across the spot (vignetting, a lamp's gradient) does not pull it.
     # The second moments keep the excess as weight.
     ga = gb = gc = 0.0
+    xc, yc = sx - x0, sy - y0                       # the plane's origin: the seed's pixel
     if n >= PLATEAU_AREA_PX:
         s0 = s1 = s2 = s11 = s12 = s22 = t0 = t1 = t2 = t00 = 0.0
-        xc, yc = sx - x0, sy - y0
         for y in range(max(gy0, 1), min(gy1, wh - 1)):
             for x in range(max(gx0, 1), min(gx1, ww - 1)):
                 if mark[y, x] != 1 or mark[y - 1, x] != 1 or mark[y + 1, x] != 1 or \
@@ -340,13 +340,11 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
                     suu += e * x * x
                     svv += e * y * y
                     suv += e * x * y
-                    c = e
-                    if ga > 0.0:
-                        pl = ga + gb * (x - sx + x0) + gc * (y - sy + y0)
-                        c = e * ga / max(pl, 0.5 * ga)
-                    cw += c
-                    cu_ += c * x
-                    cv_ += c * y
+                    if ga > 0.0:                    # the coverage, for the centre
+                        c = e * ga / max(ga + gb * (x - xc) + gc * (y - yc), 0.5 * ga)
+                        cw += c
+                        cu_ += c * x
+                        cv_ += c * y
     if sw <= 0:
         out[k, 8] = flags | NO_SIGNAL
         return
@@ -355,8 +353,8 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
         flags |= SATURATED
     if sign < 0 and np.float64(peak_raw) <= 0.0:
         flags |= SATURATED
-    out[k, 0] = x0 + cu_ / cw
-    out[k, 1] = y0 + cv_ / cw
+    out[k, 0] = x0 + (cu_ / cw if ga > 0.0 else mu)
+    out[k, 1] = y0 + (cv_ / cw if ga > 0.0 else mv)
     out[k, 2] = n
     out[k, 3] = np.float64(peak_raw)
     out[k, 4] = contrast
