@@ -105,3 +105,22 @@ def test_a_restart_can_keep_the_leds_velocities(cam, cube):
         got = lab.predicted[vis] - (uv[vis] + 3 * step)
         assert got == pytest.approx(np.tile(moved, (vis.sum(), 1)), abs=1e-9)
         lab._vel = before
+
+
+def test_an_led_lost_for_a_while_is_predicted_from_the_three_still_tracked(cube, cam, rng):
+    """The front side's LED 1 is not seen for 12 frames while the view swings back and forth:
+    the pose fitted to the three others (from the last pose) keeps predicting it where the
+    cube carries it (coasting at its own last velocity would lose it after 5 frames, far off
+    on a curved path), and it gets its id back when seen again, moving on as the others do
+    (not at the velocity it had when lost)."""
+    lab = LedLabeller(cam, cube, "front")
+    for k in range(40):
+        yaw = 0.25 * np.sin(k / 4.0)
+        cam_from_cube = invert_pose(cube.nominal_view("front", yaw_rad=yaw))
+        truth = cam.project(cube.points_in_camera(cam_from_cube))
+        seen = [0, 2, 3] if 10 <= k < 22 else [0, 1, 2, 3]
+        if k > 10:           # the prediction made in the frame before (the tracked LEDs'
+            # own are up to 1.7 px off on this accelerating path)
+            assert np.hypot(*(lab.predicted[1] - truth[1])) < 3.0
+        ids = lab.update(truth[seen] + rng.normal(0, 0.05, (len(seen), 2)))
+        assert list(ids) == seen

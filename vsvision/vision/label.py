@@ -158,12 +158,13 @@ def solve_pose_points(obj: np.ndarray, uv: np.ndarray, cam: CameraIntrinsics,
                       refine: bool = False, guess: np.ndarray | None = None
                       ) -> np.ndarray | None:
     """The pose ``cam_from_target`` (4, 4) of points ``obj`` (M, 3) m (target frame) seen at
-    ``uv`` (M, 2) px, M >= 4, as :func:`solve_pose` fits it; ``None`` if the fit fails or puts
+    ``uv`` (M, 2) px, M >= 4 (M = 3 from a ``guess``: three points fit the pose exactly, the
+    solution nearest the guess), as :func:`solve_pose` fits it; ``None`` if the fit fails or puts
     the target behind the camera. With a lens' distortion in ``cam``, ``uv`` are image pixels
     (as measured)."""
     obj = np.ascontiguousarray(obj, dtype=np.float64)
     img = np.ascontiguousarray(uv, dtype=np.float64)
-    if len(obj) < 4:
+    if len(obj) < (3 if guess is not None else 4):
         return None
     dist = cam.dist_coeffs                      # measured pixels carry the lens' distortion
     try:
@@ -185,6 +186,19 @@ def solve_pose_points(obj: np.ndarray, uv: np.ndarray, cam: CameraIntrinsics,
     if pose[2, 3] <= 0:
         return None
     return pose
+
+
+#: Largest change of the cube's pose from one frame to the next that a three-LED fit may make
+#: (m, rad): beyond it the exact fit has jumped to another of its solutions.
+THREE_POINT_MAX_STEP = (0.03, 0.1)
+
+
+def _near_pose(pose: np.ndarray, prior: np.ndarray) -> bool:
+    """Whether ``pose`` (4, 4) is within :data:`THREE_POINT_MAX_STEP` of ``prior`` (4, 4)."""
+    d = invert_pose(prior) @ pose
+    ang = np.arccos(np.clip((np.trace(d[:3, :3]) - 1) / 2, -1.0, 1.0))
+    return bool(np.linalg.norm(d[:3, 3]) <= THREE_POINT_MAX_STEP[0]
+                and ang <= THREE_POINT_MAX_STEP[1])
 
 
 class LedLabeller:
@@ -231,6 +245,8 @@ class LedLabeller:
         if not keep_velocity or not hasattr(self, "_vel"):
             self._vel = np.zeros((8, 2))
         self._age = np.zeros(8, dtype=int)
+        self._fresh_pose = False          # cam_from_cube was fitted in the last frame
+        self._motion: np.ndarray | None = None   # (8, 2) px: the LEDs' image motion to come
 
     @property
     def has_prior(self) -> bool:
@@ -264,6 +280,7 @@ class LedLabeller:
         uv = np.ascontiguousarray(uv, dtype=float).reshape(-1, 2)
         usable = np.ones(len(uv), bool) if usable is None else np.asarray(usable, bool)
         prev = self.uv
+        fresh, self._fresh_pose = self._fresh_pose, False
         has_prior = self.has_prior
         if has_prior:
             ids, self.uv, n_left, lost = _k.label_tracked(self.predicted, uv, usable,
@@ -277,7 +294,7 @@ class LedLabeller:
         cand = np.flatnonzero(usable)
         model = None
         if n_left or lost or not has_prior or always_model:
-            model = self._model()
+            model = self._model(self.cam_from_cube, None) if fresh else self._model(None, prev)
             left = cand[ids[cand] < 0]
             if model is not None and len(left):
                 proj, vis = model
@@ -344,16 +361,41 @@ class LedLabeller:
         down = invert_pose(cam_from_cube)[:3, 1]          # camera y in the cube frame
         return bool(down[1] > 0.5)
 
-    def _model(self) -> tuple[np.ndarray, np.ndarray] | None:
+    def _model(self, prior: np.ndarray | None = None, prev: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray] | None:
         """Projections (8, 2) and predicted visibility (8,) from a pose fitted to the labelled
-        LEDs; ``None`` with fewer than 4 of them."""
+        LEDs; ``None`` with fewer than 3 of them, or with 3 and no pose of the frame before
+        (three LEDs fit a pose exactly, up to four ways: the one nearest the last pose is
+        followed, so that an LED lost for a few frames is predicted where the cube carries it
+        rather than coasting at its own last velocity). ``prior`` (4, 4): the pose fitted in
+        the frame before; ``prev`` (8, 2) px: the LEDs labelled in the frame before, when no
+        pose was fitted to them there (with either, the LEDs' motion to the next frame is
+        extrapolated)."""
         seen = np.flatnonzero(np.isfinite(self.uv[:, 0]))
-        pose = self._solve_pose(seen, self.uv[seen]) if len(seen) >= 4 else None
+        pose = None
+        self._motion = None
+        if len(seen) >= 4:
+            pose = self._solve_pose(seen, self.uv[seen])
+        elif len(seen) == 3 and prev is not None:
+            # no pose was fitted in the frame before (its LEDs were all tracked): from them
+            had = np.flatnonzero(np.isfinite(prev[:, 0]))
+            prior = self._solve_pose(had, prev[had]) if len(had) >= 4 else None
+        if len(seen) == 3 and prior is not None:
+            pose = solve_pose(seen, self.uv[seen], self.cube, self.cam, guess=prior)
+            if pose is not None and not _near_pose(pose, prior):
+                pose = None
         self.cam_from_cube = pose
+        self._fresh_pose = pose is not None
         if pose is None:
             return None
         pts = transform_points(pose, self.cube.points)
         proj = self.cam.project_image(pts)
+        if prior is not None:
+            # the LEDs' image motion to the next frame, the cube moving on as it did since
+            # the frame before
+            nxt = transform_points(pose @ invert_pose(prior) @ pose, self.cube.points)
+            if (nxt[:, 2] > 0).all():
+                self._motion = self.cam.project_image(nxt) - proj
         inside = self.cam.in_image(proj, 1.0) & (pts[:, 2] > 0)
         cos = self.cube.facing_cos(invert_pose(pose))
         self._expected_model = inside & (cos > self.min_facing_cos)
@@ -362,13 +404,22 @@ class LedLabeller:
     def _predict(self, prev: np.ndarray, model: tuple[np.ndarray, np.ndarray] | None) -> None:
         """Predicted positions for the next frame: labelled LEDs move on at their image
         velocity; LEDs just lost coast on for ``coast_frames``; with a fresh pose, the LEDs it
-        shows in view (about to appear) are added."""
+        shows in view (about to appear, or lost) are added where it shows them, moved on as
+        the cube moved since the frame before (or by the median velocity of those tracked)."""
         pred, coast = _k.predict_next(self.uv, prev, self.predicted, self._vel, self._age,
                                       self.coast_frames)
         if model is not None:
             proj, vis = model
             add = vis & ~np.isfinite(self.uv[:, 0])
-            pred[add] = proj[add]
+            # the pose is this frame's: the LEDs it adds move on as the cube does (or as
+            # those tracked do, without the pose of the frame before)
+            if self._motion is not None:
+                step = self._motion[add]
+            else:
+                moving = np.isfinite(self.uv[:, 0]) & np.isfinite(prev[:, 0])
+                step = np.median(self._vel[moving], axis=0) if moving.any() else np.zeros(2)
+            pred[add] = proj[add] + step
+            self._vel[add] = step                 # (not the velocity it had when last seen)
             self._expected = self._expected_model
         else:
             self._expected = np.isfinite(self.uv[:, 0]) | coast
