@@ -91,3 +91,38 @@ def test_a_spot_run_into_a_wider_area_is_kept_flagged_when_asked():
     j = int(np.argmin(np.hypot(*(kept.uv - (41.0, 30.0)).T)))
     assert np.hypot(*(kept.uv[j] - (41.0, 30.0))) < 3 and kept.touching[j]
     assert plain.touching is None
+
+
+def _same(a, b):
+    assert len(a) == len(b)
+    for name in ("uv", "area", "peak", "contrast", "background", "saturated", "clipped"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def test_the_flat_fields_shortcut_finds_what_the_top_hat_finds(rng):
+    """Bright spots on a dark, flat field (and on a gentle gradient that stays under the
+    threshold): without the top-hat, the same candidates, measured alike; a field with
+    something wide (an over-exposed area, a large disc) or spots touching takes the
+    top-hat: exactly its candidates."""
+    from vsvision.vision.synthetic import random_layout
+
+    fast = CandidateParams(flat_shortcut=True)
+    for k in range(20):
+        uv = random_layout(rng, 8, (256, 512), 30)
+        img = draw_spots((256, 512), uv, rng.uniform(2.0, 6.0), 220.0, 5.0, 2.0, rng)
+        if k % 2:
+            img = np.clip(img + np.linspace(0, 6, 512)[None], 0, 255).astype(np.uint8)
+        a, b = find_candidates(img, "bright"), find_candidates(img, "bright", fast)
+        assert len(b) == len(a) == 8
+        ia, ib = np.lexsort(a.uv.T), np.lexsort(b.uv.T)
+        # (a region cut otherwise seeds the measurement elsewhere in the spot: within 0.005 px)
+        assert b.uv[ib] == pytest.approx(a.uv[ia], abs=5e-3)
+        assert b.area[ib] == pytest.approx(a.area[ia], rel=0.02)
+    img = draw_spots((256, 512), [[100.3, 60.7], [300.2, 150.4]], 4.0, 200.0, 5.0, 1.0, rng)
+    lit = img.copy()
+    lit[150:, 400:] = 255                             # an over-exposed corner
+    big = np.maximum(img, draw_spots((256, 512), [[200.0, 200.0]], 30.0, 200.0, 0.0)
+                     .astype(img.dtype))
+    pair = draw_spots((256, 512), [[100.0, 60.0], [108.5, 60.0]], 4.0, 200.0, 5.0, 1.0, rng)
+    for field in (lit, big, pair):
+        _same(find_candidates(field, "bright", fast), find_candidates(field, "bright"))

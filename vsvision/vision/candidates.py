@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from . import _kernels as _k
-from .detect import DetectorParams, auto_threshold, check_image
+from .detect import check_image, field_stats
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,11 @@ class CandidateParams:
         the intrinsics' check follows).
     split_fractions : tuple of float
         The levels of those cuts, fractions of the region's peak.
+    flat_shortcut : bool
+        Bright spots on a dark, flat field (every region above the field's median plus the
+        threshold spot-like, and none touching another: nothing wide for the top-hat to
+        remove) are found on the image itself, without the top-hat (about 150 us of a
+        512x256 field); any other field takes the top-hat.
     """
 
     tophat_px: int = 41
@@ -68,6 +73,7 @@ class CandidateParams:
     split_fractions: tuple[float, ...] = (0.5, 0.75)
     rank_by: str = "contrast"
     keep_touching: bool = False
+    flat_shortcut: bool = False
 
     def __post_init__(self) -> None:
         if self.tophat_px < 3:
@@ -137,16 +143,22 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     image = check_image(image)
     if polarity not in ("bright", "dark"):
         raise ValueError(f"polarity must be bright or dark, got {polarity!r}")
+    flat = params.flat_shortcut and not params.keep_touching and polarity == "bright"
+    stats = field_stats(image) if flat or noise_sigma is None else None
     if noise_sigma is None:
-        noise_sigma = auto_threshold(image, DetectorParams())[1]
-    k = int(min(params.tophat_px, max(3, min(image.shape) | 1)))
-    ker = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
-    op = cv2.MORPH_TOPHAT if polarity == "bright" else cv2.MORPH_BLACKHAT
-    hat = cv2.morphologyEx(image, op, ker)
+        noise_sigma = stats[3]
     level = max(params.min_contrast * 0.5, 6.0 * float(noise_sigma))
-    # regions of the top-hat (a compiled scan that skips empty rows and blocks)
-    hat = np.ascontiguousarray(hat)
-    st = _k.find_regions_area(hat, hat.dtype.type(level), _k._row_maxima(hat))
+    st = _flat_regions(image, level, params, stats[0], stats[2]) if flat else None
+    if st is not None:
+        hat = None
+    else:
+        k = int(min(params.tophat_px, max(3, min(image.shape) | 1)))
+        ker = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
+        op = cv2.MORPH_TOPHAT if polarity == "bright" else cv2.MORPH_BLACKHAT
+        hat = cv2.morphologyEx(image, op, ker)
+        # regions of the top-hat (a compiled scan that skips empty rows and blocks)
+        hat = np.ascontiguousarray(hat)
+        st = _k.find_regions_area(hat, hat.dtype.type(level), _k._row_maxima(hat))
     ok = _spot_like(st, params)
     # a spot joined to a narrow bright structure (a strip of the wall beside an LED, a panel it
     # touches) makes one region too large or too thin: such a region is cut again at fractions
@@ -202,6 +214,31 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
                       m["contrast"][order], m["elongation"][order], m["background"][order],
                       m["saturated"][order], m["clipped"][order],
                       touching[order] if params.keep_touching else None)
+
+
+def _flat_regions(image: np.ndarray, level: float, params: CandidateParams,
+                  rowmax: np.ndarray, med: float) -> np.ndarray | None:
+    """The regions (K, 6) of :func:`._kernels.find_regions_area` above the field's median
+    ``med`` (:func:`.detect.field_stats`, with the rows' maxima ``rowmax`` (H,)) plus
+    ``level`` found on ``image`` itself (their peaks over the median), if the field is
+    dark and flat — every region spot-like, none touching another (a gap of a pixel between
+    boxes) — so that a top-hat would remove nothing; None otherwise."""
+    t = med + level
+    top = float(np.iinfo(image.dtype).max) if image.dtype.kind == "u" else np.inf
+    if t >= top:
+        return None
+    st = _k.find_regions_area(image, image.dtype.type(t), rowmax)
+    if len(st) == 0:
+        return st
+    st[:, 5] = (st[:, 5] - med).astype(np.int64)
+    if len(st) > params.max_candidates or not _spot_like(st, params).all():
+        return None
+    x0, y0 = st[:, 0], st[:, 1]
+    x1, y1 = x0 + st[:, 2], y0 + st[:, 3]
+    near = (x0[:, None] <= x1[None] + 1) & (x1[:, None] + 1 >= x0[None]) & \
+        (y0[:, None] <= y1[None] + 1) & (y1[:, None] + 1 >= y0[None])
+    np.fill_diagonal(near, False)
+    return None if near.any() else st
 
 
 def _spot_like(st: np.ndarray, params: CandidateParams) -> np.ndarray:

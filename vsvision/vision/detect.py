@@ -147,9 +147,10 @@ def auto_threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | N
     return t, sigma
 
 
-def _threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | None, float,
-                                                                    np.ndarray]:
-    """:func:`auto_threshold` of a checked image, with the per-row maxima ``(H,)``."""
+def field_stats(image: np.ndarray) -> tuple[np.ndarray, float, float, float]:
+    """A checked image's per-row maxima ``(H,)``, maximum, background (the median of
+    ``image[::8, ::16]``) and noise standard deviation (grey levels), as
+    :func:`auto_threshold` takes them."""
     if image.dtype == np.uint8:
         rowmax, vmax, bg, mad = _k.field_stats_u8(image)
     else:
@@ -160,7 +161,13 @@ def _threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | None,
         rows = image[4::16, :256].astype(np.float64)
         d = np.abs(rows[:, 1:] - rows[:, :-1]).ravel()
         mad = float(np.partition(d, d.size // 2)[d.size // 2]) if d.size else 0.0
-    sigma = mad / (0.6745 * np.sqrt(2.0))
+    return rowmax, float(vmax), float(bg), mad / (0.6745 * np.sqrt(2.0))
+
+
+def _threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | None, float,
+                                                                    np.ndarray]:
+    """:func:`auto_threshold` of a checked image, with the per-row maxima ``(H,)``."""
+    rowmax, vmax, bg, sigma = field_stats(image)
     if vmax - bg < params.min_contrast:
         return None, sigma, rowmax
     if params.threshold is not None:

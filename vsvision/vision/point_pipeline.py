@@ -25,7 +25,17 @@ import numpy as np
 from ..target import PointTarget
 from .acquire import AcquireParams, acquire_facets, acquire_planar
 from .candidates import CandidateParams, Candidates, find_candidates
-from .detect import AMBIGUOUS, MISSING, OK, Blobs, DetectorParams, _threshold, check_image
+from .detect import (
+    AMBIGUOUS,
+    BORDER,
+    MISSING,
+    OK,
+    SATURATED,
+    Blobs,
+    DetectorParams,
+    _threshold,
+    check_image,
+)
 from .label import assign
 from .points import PointMeasurement, PointTracker, PointTrackerParams
 
@@ -280,7 +290,8 @@ class BlobTracks:
     Parameters
     ----------
     polarity : ``bright`` or ``dark`` blobs.
-    candidates : search settings.
+    candidates : search settings (default: with the flat field's shortcut,
+        :class:`.candidates.CandidateParams`).
     gate_px : a blob within this distance (plus half its track's speed) of a track's
         prediction continues it.
     max_age : images a track is kept without a blob.
@@ -290,7 +301,8 @@ class BlobTracks:
 
     def __init__(self, polarity: str = "bright", candidates: CandidateParams | None = None,
                  gate_px: float = 6.0, max_age: int = 2, max_speed_px: float = 16.0) -> None:
-        self.polarity, self.params = polarity, candidates or CandidateParams()
+        self.polarity = polarity
+        self.params = candidates or CandidateParams(flat_shortcut=True)
         self.max_speed_px = float(max_speed_px)
         self.gate_px, self.max_age = float(gate_px), int(max_age)
         self._uv = np.empty((0, 2))
@@ -302,48 +314,44 @@ class BlobTracks:
     def process(self, image: np.ndarray, source: str = "image") -> list[PointResult]:
         """Every candidate blob of ``image`` with its track id (``source``: unused, as
         :meth:`PointPipeline.process`)."""
-        image = check_image(image)
-        c = find_candidates(image, self.polarity, self.params, _noise(image))
-        pred = self._uv + self._vel
-        tid = np.full(len(c), -1, dtype=int)
-        if len(pred) and len(c):
-            speed = np.hypot(*self._vel.T)
-            gate = self.gate_px + 0.5 * float(speed.max(initial=0.0))
+        c = find_candidates(image, self.polarity, self.params)       # (checks the image)
+        n, m = len(c), len(self._uv)
+        tid = np.full(n, -1, dtype=np.int64)
+        uv, vel, age = self._uv, self._vel, self._age
+        if m and n:
+            pred = uv + vel
+            gate = self.gate_px + 0.5 * float(np.sqrt((vel * vel).sum(axis=1)).max())
             blob_of = assign(pred, c.uv, gate)
             hit = blob_of >= 0
             # tracks not continued (a new one, whose velocity is unknown, or one that turned)
             # may take a blob left over within the largest expected motion
-            miss = np.flatnonzero(~hit)
-            left = np.setdiff1d(np.arange(len(c)), blob_of[hit])
-            if len(miss) and len(left):
-                more = assign(self._uv[miss], c.uv[left], self.gate_px + self.max_speed_px)
-                ok = more >= 0
-                blob_of[miss[ok]] = left[more[ok]]
-                hit = blob_of >= 0
+            if not hit.all():
+                free = np.ones(n, bool)
+                free[blob_of[hit]] = False
+                miss, left = np.flatnonzero(~hit), np.flatnonzero(free)
+                if len(left):
+                    more = assign(uv[miss], c.uv[left], self.gate_px + self.max_speed_px)
+                    ok = more >= 0
+                    blob_of[miss[ok]] = left[more[ok]]
+                    hit = blob_of >= 0
             tid[blob_of[hit]] = self._ids[hit]
-            new_uv = self._uv.copy()
-            new_uv[hit] = c.uv[blob_of[hit]]
-            self._vel[hit] = 0.8 * (new_uv[hit] - self._uv[hit]) + 0.2 * self._vel[hit]
-            self._uv = np.where(hit[:, None], new_uv, pred)
-            self._age = np.where(hit, 0, self._age + 1)
+            got = c.uv[blob_of[hit]]
+            vel[hit] = 0.8 * (got - uv[hit]) + 0.2 * vel[hit]
+            pred[hit] = got
+            uv = pred
+            age = np.where(hit, 0, age + 1)
         else:
-            self._age = self._age + 1
-        keep = self._age <= self.max_age
-        self._uv, self._vel = self._uv[keep], self._vel[keep]
-        self._ids, self._age = self._ids[keep], self._age[keep]
+            age = age + 1
+        keep = age <= self.max_age
         fresh = tid < 0
         k = int(fresh.sum())
         tid[fresh] = np.arange(self._next, self._next + k)
         self._next += k
-        self._uv = np.concatenate([self._uv, c.uv[fresh]])
-        self._vel = np.concatenate([self._vel, np.zeros((k, 2))])
-        self._ids = np.concatenate([self._ids, tid[fresh]])
-        self._age = np.concatenate([self._age, np.zeros(k, dtype=int)])
-        q = np.full(len(c), OK, dtype=np.int8)
-        from .detect import BORDER, SATURATED
-
-        q[c.clipped] = BORDER
-        q[c.saturated] = SATURATED
+        self._uv = np.concatenate([uv[keep], c.uv[fresh]])
+        self._vel = np.concatenate([vel[keep], np.zeros((k, 2))])
+        self._ids = np.concatenate([self._ids[keep], tid[fresh]])
+        self._age = np.concatenate([age[keep], np.zeros(k, dtype=age.dtype)])
+        q = np.where(c.saturated, SATURATED, np.where(c.clipped, BORDER, OK)).astype(np.int8)
         order = np.lexsort((c.uv[:, 0], c.uv[:, 1]))
         blobs = Blobs(c.uv[order], c.area[order], c.peak[order], q[order])
         return [PointResult(blobs, np.full(len(c), -1), tid[order], np.empty(0, dtype=int))]
