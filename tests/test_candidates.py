@@ -101,9 +101,9 @@ def _same(a, b):
 
 def test_the_flat_fields_shortcut_finds_what_the_top_hat_finds(rng):
     """Bright spots on a dark, flat field (and on a gentle gradient that stays under the
-    threshold): without the top-hat, the same candidates, measured alike; a field with
-    something wide (an over-exposed area, a large disc) or spots touching takes the
-    top-hat: exactly its candidates."""
+    threshold), two spots close by: without the top-hat, the same candidates, measured alike;
+    a field with something wide (an over-exposed area, a large disc) takes the top-hat:
+    exactly its candidates."""
     from vsvision.vision.synthetic import random_layout
 
     fast = CandidateParams(flat_shortcut=True)
