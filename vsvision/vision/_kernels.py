@@ -13,7 +13,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._kernels_assign import assign, label_tracked, predict_next  # noqa: F401 (the API)
+from ._kernels_assign import assign, columns, label_tracked, predict_next  # noqa: F401 (the API)
 from ._kernels_windows import measure_window, measure_windows, sort_inplace
 
 _JIT = {"cache": True, "nogil": True}

@@ -172,3 +172,38 @@ def predict_next(led_uv, prev, predicted, vel, age, coast_frames):
             coast[i] = True
             pred[i, 0], pred[i, 1] = predicted[i, 0] + vel[i, 0], predicted[i, 1] + vel[i, 1]
     return pred, coast
+
+
+@nb.njit(**_JIT)
+def columns(uv):
+    """The columns of LED images (see :func:`vsvision.vision.label._columns`): ``(C, 2)``
+    indices into ``uv`` (K, 2) of each column's images (-1: a column of one), left to right by
+    their mean u (ties in the order the columns were formed)."""
+    n = uv.shape[0]
+    order = np.argsort(uv[:, 0], kind="mergesort")
+    free = np.ones(n, np.bool_)
+    cols = np.full((n, 2), -1, np.int64)
+    mean = np.empty(n)
+    nc = 0
+    for ai in range(n):
+        i = order[ai]
+        if not free[i]:
+            continue
+        free[i] = False
+        best, best_du = -1, np.inf
+        for bj in range(n):
+            j = order[bj]
+            if not free[j]:
+                continue
+            du, dv = abs(uv[j, 0] - uv[i, 0]), abs(uv[j, 1] - uv[i, 1])
+            if du < 0.35 * dv and du < best_du:
+                best, best_du = j, du
+        cols[nc, 0] = i
+        mean[nc] = uv[i, 0]
+        if best >= 0:
+            free[best] = False
+            cols[nc, 1] = best
+            mean[nc] = (uv[i, 0] + uv[best, 0]) / 2.0
+        nc += 1
+    rank = np.argsort(mean[:nc], kind="mergesort")
+    return cols[:nc][rank]

@@ -46,25 +46,12 @@ def face_order(uv: np.ndarray) -> np.ndarray:
 
 
 def _columns(uv: np.ndarray) -> list[list[int]]:
-    """Group LED images into columns (one vertical cube edge each), left to right."""
-    order = np.argsort(uv[:, 0], kind="stable")
-    used: set[int] = set()
-    cols: list[list[int]] = []
-    for i in order:
-        if i in used:
-            continue
-        best, best_du = -1, np.inf
-        for j in order:
-            if j == i or j in used:
-                continue
-            du, dv = abs(uv[j, 0] - uv[i, 0]), abs(uv[j, 1] - uv[i, 1])
-            if du < 0.35 * dv and du < best_du:
-                best, best_du = j, du
-        col = [int(i)] if best < 0 else [int(i), int(best)]
-        used.update(col)
-        cols.append(col)
-    cols.sort(key=lambda c: uv[c, 0].mean())
-    return cols
+    """Group LED images into columns (one vertical cube edge each), left to right: from the
+    leftmost image not yet grouped, the nearest in u of those not yet grouped that lie more
+    nearly above or below it (|du| < 0.35 |dv|) joins it (compiled:
+    :func:`._kernels_assign.columns`)."""
+    cols = _k.columns(np.ascontiguousarray(uv, dtype=np.float64))
+    return [[int(a)] if b < 0 else [int(a), int(b)] for a, b in cols]
 
 
 def _edge_columns(cube: LedCube, cam: CameraIntrinsics, face: str,
@@ -331,9 +318,11 @@ class LedLabeller:
         if len(_columns(uv)) > 3 + max(0, min(2, k - 4)):
             return np.full(k, -1, dtype=int)
         for drop in range(0, min(2, k - 4) + 1):
+            if k - drop > 6:
+                continue          # two sides show six LEDs at most: columns of one or two
             best, best_err = None, np.inf
             for gone in combinations(range(k), drop):
-                keep = np.setdiff1d(np.arange(k), gone)
+                keep = np.array([i for i in range(k) if i not in gone], dtype=np.int64)
                 ids = np.full(k, -1, dtype=int)
                 ids[keep] = cold_start(uv[keep], self.face, self.cube, self.cam)
                 lab = np.flatnonzero(ids >= 0)
