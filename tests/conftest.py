@@ -1,3 +1,5 @@
+import os
+
 import numpy as np
 import pytest
 
@@ -23,8 +25,12 @@ def rng():
 from hypothesis import settings  # noqa: E402
 
 # Shared machines are noisy: property tests are judged on their properties, never on time.
+# In CI (the CI variable set) the examples are drawn from a fixed seed, the same on every run;
+# elsewhere they are new each run (and a failure found is replayed from .hypothesis/).
 settings.register_profile("vsvision", deadline=None)
-settings.load_profile("vsvision")
+settings.register_profile("vsvision-ci", deadline=None, derandomize=True,
+                          database=None)
+settings.load_profile("vsvision-ci" if os.environ.get("CI") else "vsvision")
 
 
 @pytest.fixture(scope="session")

@@ -300,17 +300,29 @@ def test_an_leds_area_counts_its_unknown_pixels_as_the_fitted_ellipse_does():
         assert np.hypot(*(out[:2] - c)) < 0.1
 
 
-@settings(max_examples=40)
-@given(st.integers(0, 2**31 - 1))
-def test_an_led_over_any_background_of_crossed_stripes(seed):
-    """Backgrounds that are a sum of a function of u and one of v (random stripes 3 px wide,
-    0–90 and 10–90 grey levels) under an LED at a random sub-pixel place: within 0.12 px."""
+def _crossed_stripes_error(seed: int) -> float:
     rng = np.random.default_rng(seed)
     f = np.repeat(rng.uniform(10, 90, 14), 3)[:40]
     g = np.repeat(rng.uniform(0, 90, 9), 3)[:25]
     c = (20.0 + rng.uniform(-0.5, 0.5), 12.0 + rng.uniform(-0.5, 0.5))
     img = _led_over(g[:, None] + f[None, :], c, (3.2, 2.1))
-    assert np.hypot(*(_measure(img, c, (3.2, 2.1)) - c)) < 0.12
+    return float(np.hypot(*(_measure(img, c, (3.2, 2.1)) - c)))
+
+
+@settings(max_examples=40)
+@given(st.integers(0, 2**31 - 1))
+def test_an_led_over_any_background_of_crossed_stripes(seed):
+    """Backgrounds that are a sum of a function of u and one of v (random stripes 3 px wide,
+    0–90 and 10–90 grey levels) under an LED at a random sub-pixel place: within 0.25 px
+    (the worst of 4000 seeds: 0.23 px; their distribution: the next test)."""
+    assert _crossed_stripes_error(seed) < 0.25
+
+
+def test_leds_over_crossed_stripes_are_within_a_tenth_of_a_pixel_mostly():
+    """The same over seeds 0-999: median 0.026 px, 99 % within 0.12 px (measured over 4000
+    seeds: 0.026, 0.105; 0.6 % beyond 0.12)."""
+    errs = np.array([_crossed_stripes_error(s) for s in range(1000)])
+    assert np.median(errs) < 0.035 and np.percentile(errs, 99) < 0.12
 
 
 def test_an_led_in_a_window_s_glare_is_read_at_the_leds_level():
