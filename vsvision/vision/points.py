@@ -87,10 +87,14 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
     else:
         sign = np.where(np.asarray(polarity) == "dark", -1.0, 1.0)
     sat = float(saturation) if saturation is not None else _TYPE_MAX.get(image.dtype, np.inf)
+    seed_r = np.asarray(seed_r, float)
+    if ref_contrast is None:
+        ref = np.zeros(m)
+    else:
+        ref = np.asarray(ref_contrast, float)
+        ref = np.where(np.isfinite(ref), ref, 0.0) if not np.isfinite(ref).all() else ref
     args = (pred, np.ascontiguousarray(half, dtype=np.int64).reshape(-1, 2), sign,
-            np.broadcast_to(np.asarray(seed_r, float), (m,)).copy(),
-            np.zeros(m) if ref_contrast is None else
-            np.nan_to_num(np.asarray(ref_contrast, float)))
+            seed_r.copy() if seed_r.shape == (m,) else np.full(m, float(seed_r)), ref)
     rest = (float(min_contrast), float(noise_sigma), sat, int(attempts))
     pool = _pool() if m >= PARALLEL_MIN else None
     if pool is None:
@@ -102,7 +106,8 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
         second = pool.submit(_kp.measure_points, image, *(a[h:] for a in args), *rest)
         out = np.concatenate([_kp.measure_points(image, *(a[:h] for a in args), *rest),
                               second.result()])
-    flags = np.nan_to_num(out[:, 8]).astype(np.int64)
+    f = out[:, 8]
+    flags = np.where(f == f, f, 0.0).astype(np.int64)           # (NaN: not measured)
     cov = out[:, 5:8]
     return {
         "uv": out[:, :2], "area": out[:, 2], "peak": out[:, 3], "contrast": out[:, 4],
