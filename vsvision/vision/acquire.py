@@ -99,6 +99,54 @@ def _basis(q: np.ndarray) -> tuple[int, int]:
     return int(a), int(b)
 
 
+@dataclass(frozen=True)
+class _TargetConsts:
+    """What acquisition derives from a planar target alone (computed once per target)."""
+
+    q: np.ndarray                   # (N, 2) plane coordinates, m
+    on_a_line: bool
+    a: int                          # the basis pair: the two farthest-apart points
+    b: int
+    others: np.ndarray              # the other points' indices
+    emit: bool
+    r_m: float                      # the median radius, m (NaN: not given)
+    weights: np.ndarray             # (N,) :func:`_area_weights`
+    order: np.ndarray               # (N,) the points in angular order about their centre
+    turn_q: np.ndarray              # (N,) the turn at each point in that order (sign, or 0)
+    hull_q: float                   # the hull's area, m²
+    r2: float                       # the median radius squared, m² (NaN unless all given)
+
+
+def _consts(target: PointTarget) -> _TargetConsts:
+    """The target's :class:`_TargetConsts`, cached on the (frozen) target."""
+    cached = target.__dict__.get("_acquire_consts")
+    if cached is not None:
+        return cached
+    q = np.ascontiguousarray(target.plane_coords(), dtype=float)
+    n = len(q)
+    span = np.linalg.svd(q - q.mean(axis=0), compute_uv=False)
+    a, b = _basis(q)
+    order = np.argsort(np.arctan2(*(q - q.mean(axis=0)).T[::-1]))
+    qq = q[order]
+    nxt = np.r_[np.arange(1, n), 0]                            # the next point around
+    e = qq[nxt] - qq
+    en_q = e[nxt]
+    cross = e[:, 0] * en_q[:, 1] - e[:, 1] * en_q[:, 0]
+    # collinear points (a row of a grid) make no turn: exactly 0, not a rounding error's sign
+    scale2 = float(np.max(np.abs(e))) ** 2
+    turn_q = np.where(np.abs(cross) > 1e-6 * scale2, np.sign(cross), 0.0)
+    hull_q = 0.5 * abs(float((qq[:, 0] * qq[nxt, 1] - qq[nxt, 0] * qq[:, 1]).sum()))
+    r_m = target.radius_m
+    out = _TargetConsts(
+        q, bool(span[-1] <= 1e-3 * span[0]), a, b,
+        np.array([k for k in range(n) if k not in (a, b)]), _emitters(target),
+        float(np.nanmedian(r_m)) if np.isfinite(r_m).any() else np.nan,
+        _area_weights(target), order.astype(np.int64), turn_q.astype(float), hull_q,
+        float(np.median(r_m) ** 2) if np.isfinite(r_m).all() else np.nan)
+    object.__setattr__(target, "_acquire_consts", out)
+    return out
+
+
 def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                    params: AcquireParams | None = None,
                    image: np.ndarray | None = None) -> Acquisition:
@@ -116,24 +164,20 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     p = params or AcquireParams()
     n = target.n_points
     none = np.full(n, -1)
-    q = target.plane_coords()
-    span = np.linalg.svd(q - q.mean(axis=0), compute_uv=False)
-    if span[-1] <= 1e-3 * span[0]:
+    k_ = _consts(target)
+    q = k_.q
+    if k_.on_a_line:
         return Acquisition("none", none, reason=f"the points of target '{target.name}' lie on "
                                                 f"a line: no homography places them; give "
                                                 f"--init")
     if len(c) < n:
         return Acquisition("none", none, reason=f"{len(c)} candidate blobs for {n} points")
-    a, b = _basis(q)
+    a, b, others, emit, r_m, w = k_.a, k_.b, k_.others, k_.emit, k_.r_m, k_.weights
     # image coordinates with square pixels when the intrinsics say how (a field: fy = fx/2)
     aspect = cam.fx / cam.fy if cam is not None else 1.0
-    others = np.array([k for k in range(n) if k not in (a, b)])
-    emit = _emitters(target)
-    r_m = np.nanmedian(target.radius_m) if np.isfinite(target.radius_m).any() else np.nan
     kk = min(3, len(c))
     if kk ** len(others) > 27:          # with many points, the nearest candidate alone
         kk = 1
-    w = _area_weights(target)
     cand = _ka.pair_hypotheses(
         np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), float(aspect),
         c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
@@ -143,7 +187,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     if len(cand):
         # screened first, then in a canonical order (each hypothesis is made once: its basis
         # pair is its own)
-        allh = np.unique(cand[_screen(cand, c, target, q, p)], axis=0)
+        allh = _unique_rows(cand[_screen(cand, c, target, q, p)])
         if len(allh):
             if n == 4:                            # exact homographies, compiled
                 ok, score, tilt, _ = _grade4(allh, c, target, q)
@@ -280,25 +324,14 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
     the image scale of the target (the blobs' mean area against the image's mean scale: the
     hull's area in the image over its area on the target). Compiled:
     :func:`._kernels_acquire.screen_hypotheses`."""
-    order = np.argsort(np.arctan2(*(q - q.mean(axis=0)).T[::-1]))
-    qq = q[order]
-    nxt = np.r_[np.arange(1, len(q)), 0]                       # the next point around
-    e = qq[nxt] - qq
-    en_q = e[nxt]
-    cross = e[:, 0] * en_q[:, 1] - e[:, 1] * en_q[:, 0]
-    # collinear points (a row of a grid) make no turn: exactly 0, not a rounding error's sign
-    scale2 = float(np.max(np.abs(e))) ** 2
-    turn_q = np.where(np.abs(cross) > 1e-6 * scale2, np.sign(cross), 0.0)
-    hull_q = 0.5 * abs(float((qq[:, 0] * qq[nxt, 1] - qq[nxt, 0] * qq[:, 1]).sum()))
-    r_m = target.radius_m
-    r2 = float(np.median(r_m) ** 2) if np.isfinite(r_m).all() else np.nan
-    emit = _emitters(target)
+    k_ = _consts(target)
+    emit = k_.emit
     return _ka.screen_hypotheses(
         np.ascontiguousarray(hyp, dtype=np.int64), np.ascontiguousarray(c.uv[:, 0]),
         np.ascontiguousarray(c.uv[:, 1]), c.area.astype(float),
         (c.peak if emit else c.contrast).astype(float), c.background.astype(float), emit,
-        order.astype(np.int64), turn_q.astype(float), r2, hull_q, float(p.max_area_ratio),
-        float(p.max_contrast_ratio), _area_weights(target))
+        k_.order, k_.turn_q, k_.r2, k_.hull_q, float(p.max_area_ratio),
+        float(p.max_contrast_ratio), k_.weights)
 
 
 def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParams
@@ -336,13 +369,13 @@ def _grade4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray
     if not _ka._square_to_quad(q[:, 0].copy(), q[:, 1].copy(), sq):
         m = len(hyp)
         return np.zeros(m, bool), np.zeros(m), np.zeros(m), np.zeros((m, 3, 3))
-    emit = _emitters(target)
+    emit = _consts(target).emit
     return _ka.grade4(np.ascontiguousarray(hyp, dtype=np.int64),
                       np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]),
                       c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
                       np.ascontiguousarray(q, dtype=float), np.linalg.inv(sq),
                       np.asarray(target.radius_m, dtype=float), q.mean(axis=0),
-                      _plane_y(target, q), _area_weights(target))
+                      _plane_y(target, q), _consts(target).weights)
 
 
 def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,
@@ -423,6 +456,17 @@ def _plain_between(hyp: np.ndarray, c: Candidates, q: np.ndarray, image: np.ndar
                              c.area.astype(float), c.background.astype(float),
                              c.contrast.astype(float), np.ascontiguousarray(image), float(tol),
                              int(samples))
+
+
+def _unique_rows(h: np.ndarray) -> np.ndarray:
+    """The distinct rows of ``h`` (M, N), in lexicographic order (``np.unique(h, axis=0)``,
+    without its structured view's cost)."""
+    if len(h) < 2:
+        return h.copy()
+    hs = h[np.lexsort(h.T[::-1])]
+    keep = np.ones(len(hs), bool)
+    keep[1:] = (hs[1:] != hs[:-1]).any(axis=1)
+    return hs[keep]
 
 
 def _area_weights(target: PointTarget) -> np.ndarray:
