@@ -22,7 +22,16 @@ from ..errors import InputError
 from ..io import write_csv_atomic
 from ..target import LedCube
 from .cube_windows import CubeWindows
-from .detect import MERGED, MISSING, QUALITY_NAMES, Blobs, DetectorParams, check_image, detect
+from .detect import (
+    MERGED,
+    MISSING,
+    QUALITY_NAMES,
+    Blobs,
+    DetectorParams,
+    check_image,
+    detect,
+    field_stats,
+)
 from .fields import select_field
 from .label import LedLabeller
 
@@ -196,8 +205,9 @@ LIT_BACKGROUND = 20.0
 
 
 def _background(img: np.ndarray) -> float:
-    """The median grey level of a field (sampled every 8th row and 16th column)."""
-    return float(np.median(img[::8, ::16]))
+    """The background grey level of a field: the median of every 8th row's every 16th pixel,
+    as the detection's threshold takes it (:func:`.detect.field_stats`)."""
+    return field_stats(img)[2]
 
 
 def usable_blobs(blobs: Blobs, predicted: np.ndarray, gate_px: float) -> np.ndarray:
