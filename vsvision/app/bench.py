@@ -123,19 +123,24 @@ def _targets(repeat: int) -> Iterator[str]:
     yield f"{'point tracking, 4 dots in clutter (384x288)':48s} " \
           f"{median_time(lambda: tr4.step(seq[1][1], 1.5), repeat) * 1e6:9.1f} us"
     # tracked frames of the plate's sweep in clutter: their spread (a whole-field search, the
-    # frames it runs on, is the acquisition's, timed below)
-    pipe = PointPipeline(plate, cam)
-    per = []
-    for f in frames:
-        before = pipe.n_searches
-        t0 = time.perf_counter()
-        pipe.process(f)
-        dt = time.perf_counter() - t0
-        if pipe.n_searches == before:
-            per.append(dt)
-    per = np.array(per[1:]) * 1e6
-    yield (f"tracked frames, 4-dot plate sweep in clutter ({len(per)} frames): median "
-           f"{np.median(per):.1f} us, p99 {np.percentile(per, 99):.1f} us "
+    # frames it runs on, is the acquisition's, timed below); each frame's time is its best of
+    # three runs of the sequence (the same work each run: a busy machine's pauses are not the
+    # tracker's)
+    runs = []
+    for _ in range(3):
+        pipe = PointPipeline(plate, cam)
+        per = []
+        for f in frames:
+            before = pipe.n_searches
+            t0 = time.perf_counter()
+            pipe.process(f)
+            dt = time.perf_counter() - t0
+            per.append(dt if pipe.n_searches == before else np.nan)
+        runs.append(per[1:])
+    per = np.nanmin(np.array(runs), axis=0)
+    per = per[np.isfinite(per)] * 1e6
+    yield (f"tracked frames, 4-dot plate sweep in clutter ({len(per)} frames, each its best "
+           f"of 3 runs): median {np.median(per):.1f} us, p99 {np.percentile(per, 99):.1f} us "
            f"({np.percentile(per, 99) / np.median(per):.1f}x the median)")
     busy = lab_wall(np.random.default_rng(7), n_windows=6, n_spots=600)
     crowded = [f[1] for f in planar_sequence(plate, cam, np.random.default_rng(8), 41,
