@@ -196,3 +196,48 @@ def test_images_without_the_cube_have_missing_rows(tmp_path, capsys):
         extract([tmp_path / "s.npy"], tmp_path / "y.csv", default_camera(), progress=False,
                 target=load_target(resource("sim", "cube.toml")))
     assert len(read_extracted(tmp_path / "y.csv")) == 24
+
+
+def test_interlaced_frames_of_another_camera_give_the_field_asked_for(tmp_path, plate,
+                                                                     capsys):
+    """384x576 interlaced frames (a camera the camera file does not describe) whose two
+    fields see the plate 6 px apart (motion between the fields' exposures): ``--field odd``
+    measures the odd field, in its own grid (rows halved), stamped half a period later;
+    the default takes the frame as progressive (where the combed plate is not found), with
+    one line saying the frames look interlaced."""
+    from vsvision.camera import CameraIntrinsics
+    from vsvision.files.camera import default_camera
+    from vsvision.vision.extract import extract
+    from vsvision.vision.pipeline import read_extracted
+    from vsvision.vision.synthetic import planar_sequence
+
+    cam = CameraIntrinsics(fx=450.0, fy=450.0, u0=191.5, v0=143.5, width=384, height=288)
+    seq = list(planar_sequence(plate, cam, np.random.default_rng(3), 8, "still"))
+    frames = []
+    for _, img, _, _ in seq:
+        frame = np.empty((576, 384), img.dtype)
+        frame[0::2] = img
+        frame[1::2] = np.roll(img, 6, axis=1)         # the odd field: the plate 6 px right
+        frames.append(frame)
+    np.save(tmp_path / "s.npy", np.stack(frames))
+    truth = seq[0][2]
+    for field, shift in (("even", 0.0), ("odd", 6.0)):
+        out = tmp_path / f"{field}.csv"
+        extract([tmp_path / "s.npy"], out, default_camera(), progress=False, target=plate,
+                field=field)
+        rows = [r for r in read_extracted(out) if r["frame"] == "5" and r["u_px"]]
+        assert {r["field"] for r in rows} == {field} and len(rows) == 4
+        for r in rows:
+            j = int(np.flatnonzero(plate.ids == int(r["led_id"]))[0])
+            want = truth[j] + [shift, 0.0]
+            assert [float(r["u_px"]), float(r["v_px"])] == pytest.approx(want, abs=0.1)
+            assert float(r["t_s"]) == pytest.approx(5 * 0.04 + (0.02 if field == "odd" else 0))
+    # (taken as progressive, the combed frame shows no plate: the one error, the CSV written)
+    from vsvision.errors import InputError
+
+    capsys.readouterr()
+    with pytest.raises(InputError, match="not found in any of the 8 images"):
+        extract([tmp_path / "s.npy"], tmp_path / "auto.csv", default_camera(),
+                progress=False, target=plate)
+    assert capsys.readouterr().err.count("looks interlaced") == 1         # one line
+    assert {r["field"] for r in read_extracted(tmp_path / "auto.csv")} == {"frame"}

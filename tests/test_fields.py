@@ -1,3 +1,5 @@
+from itertools import pairwise
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -41,3 +43,21 @@ def test_select_field(cam):
         select_field(field, "frame", cam, "x.png")
     with pytest.raises(InputError, match="x.png: image size 100x100"):
         select_field(np.zeros((100, 100), np.uint8), "auto", cam, "x.png")
+
+
+def test_a_combed_frame_is_told_from_a_progressive_image():
+    """Two fields of a sweeping plate exposed 5 px apart, interleaved, are combed; the
+    progressive images themselves and a still plate's interleaved fields are not."""
+    from vsvision.camera import CameraIntrinsics
+    from vsvision.files.target import load_target
+    from vsvision.resources import resource
+    from vsvision.vision.fields import COMB_RATIO, comb_ratio, interleave
+    from vsvision.vision.synthetic import planar_sequence
+
+    plate = load_target(resource("sim", "targets/dot_plate.toml"))
+    cam = CameraIntrinsics(fx=450.0, fy=450.0, u0=191.5, v0=143.5, width=384, height=288)
+    for motion, combed in (("sweep", True), ("still", False)):
+        seq = [s[1] for s in planar_sequence(plate, cam, np.random.default_rng(3), 12, motion)]
+        for a, b in pairwise(seq[4:]):
+            assert comb_ratio(a) < 1.0
+            assert (comb_ratio(interleave(a, b)) > COMB_RATIO) == combed

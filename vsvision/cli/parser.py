@@ -65,7 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: the embedded sample sequence in data/)")
     e.add_argument("--out", required=True, help="CSV file written")
     e.add_argument("--field", default="auto", choices=["auto", "even", "odd", "frame"],
-                   help="which field of an interlaced frame to measure (default: auto)")
+                   help="which field of an interlaced frame to measure (default: auto: "
+                        "the even field of the camera's frames; images of another size "
+                        "are progressive frames unless even or odd is given)")
     e.add_argument("--camera", help="camera TOML (default: calibration/camera.toml)")
     e.add_argument("--target", "--cube", dest="target", metavar="FILE|none",
                    help="target file (TOML; e.g. sim/targets/dot_plate.toml), or 'none' for "

@@ -23,7 +23,7 @@ from ..errors import InputError
 from ..io import write_bytes_atomic
 from ..target import LedCube, PointTarget
 from .detect import DetectorParams
-from .fields import select_field
+from .fields import COMB_RATIO, comb_ratio, select_field
 from .pipeline import (
     FRAME_PERIOD_S,
     FieldResult,
@@ -47,9 +47,18 @@ class _Adapter:
         self.queues: dict[str, list] = {}
 
     def process(self, image: np.ndarray, frame: int, source: str, parity: str | None,
-                stamp: float | None = None, stamps: dict | None = None) -> list[FieldResult]:
+                stamp: float | None = None, stamps: dict | None = None,
+                named: str | None = None) -> list[FieldResult]:
+        """``parity``: the field the image is taken as (None: the adapter's ``field``);
+        ``named``: the field its file is named as, if any (such a file is one field)."""
         if self.field_cam is not None:
             img, name, cam = select_field(image, parity or self.field, self.field_cam, source)
+        elif named is not None:
+            img, name, cam = image, named, None              # a field, as its name says
+        elif self.field in ("even", "odd"):
+            # an interlaced frame of another camera: the field asked for, in its own grid
+            name = self.field
+            img, cam = np.ascontiguousarray(image[(0 if name == "even" else 1)::2]), None
         else:
             img, name, cam = image, "frame", None
         if stamp is not None and stamps is not None:
@@ -200,8 +209,9 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
         ``target``.
     target : a :class:`~vsvision.target.PointTarget`, ``"none"`` (unlabelled blobs with track
         ids), or ``None``: the cube when the images match the camera's field or frame,
-        unlabelled blobs otherwise (with one warning). Images matching neither are progressive
-        frames (``field`` = ``frame``), measured without intrinsics.
+        unlabelled blobs otherwise (with one warning). Images matching neither are measured
+        without intrinsics: as progressive frames, or with ``field`` even or odd as interlaced
+        frames whose field is measured (in its own pixel grid; a file named as a field is one).
     init : seed positions of the target's points in the first image (see :func:`parse_init`);
         without it, the target is acquired automatically.
     field, face, detector : see :class:`VisionPipeline`.
@@ -242,9 +252,10 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
     stamps: dict[tuple[int, str], float] = {}
     fails: dict[str, list[int]] = {}         # per field parity: a run of images without it
     n_found = 0
+    n_seen, combed = 0, False
     watch = isinstance(target, PointTarget)        # runs of images without it are reported
 
-    def make(shape: tuple[int, int], source: str) -> _Adapter:
+    def make(shape: tuple[int, int], source: str, named: str | None) -> _Adapter:
         nonlocal watch
         fits = shape in (field_cam.shape, (2 * field_cam.height, field_cam.width))
         if target is None or (isinstance(target, PointTarget) and seeds is None
@@ -264,8 +275,11 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
                 raise InputError(f"--target: {target!r} is neither a target file nor 'none'")
             return _Adapter(lambda cam: BlobTracks(), field_cam if fits else None, field)
         if seeds is not None:
-            img_shape = shape if not fits or shape == field_cam.shape or field == "frame" \
-                else (shape[0] // 2, shape[1])
+            if not fits:
+                split = field in ("even", "odd") and named is None
+            else:
+                split = shape != field_cam.shape and field != "frame"
+            img_shape = (shape[0] // 2, shape[1]) if split else shape
             _check_init(seeds, img_shape, source)
         if not target.is_planar and not fits:
             raise InputError(f"{source}: target '{target.name}' is not planar: tracking it needs "
@@ -301,9 +315,18 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
                 bar.update(1)
                 continue
             if adapter is None:
-                adapter = make(img.shape, source)
+                adapter = make(img.shape, source, parity)
+            if adapter.field_cam is None and field == "auto" and parity is None and \
+                    not combed and (n_seen < 5 or n_seen % 100 == 0):
+                # a frame of another camera, taken as progressive: one line if it is combed
+                if comb_ratio(img) > COMB_RATIO:
+                    combed = True
+                    warn(f"{source}: the image looks interlaced (its neighbouring rows differ "
+                         f"more than its alternate ones: two fields exposed apart), measured "
+                         f"as a progressive frame: give --field even or odd")
+            n_seen += 1
             got = adapter.process(img, frame, source, parity if field == "auto" else None,
-                                  stamp, stamps)
+                                  stamp, stamps, parity)
             for res in got:
                 emit(res)
             n_done = k + 1

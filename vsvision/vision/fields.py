@@ -35,6 +35,24 @@ def interleave(even: np.ndarray, odd: np.ndarray) -> np.ndarray:
     return frame
 
 
+#: A frame whose neighbouring rows differ by more than this times the rows two apart (the
+#: same field's) is combed: its two fields were exposed at different times of a motion
+#: (measured: 2.3 for a plate sweeping ~5 px per field, 0.5-0.8 for progressive images).
+COMB_RATIO = 1.2
+
+
+def comb_ratio(image: np.ndarray) -> float:
+    """The mean absolute difference of neighbouring rows (of the two fields of an interlaced
+    frame) over that of rows two apart (one field's), for an image (H, W), H >= 4: about 0.5-0.8
+    for a progressive image, above :data:`COMB_RATIO` for a combed interlaced frame."""
+    im = np.asarray(image, dtype=np.float32)
+    if im.ndim != 2 or im.shape[0] < 4:
+        return 0.0
+    near = float(np.abs(im[1:-1] - im[:-2]).mean())
+    far = float(np.abs(im[2:] - im[:-2]).mean())
+    return near / far if far > 0 else 0.0
+
+
 def field_time(frame_index: int | np.ndarray, field: FieldName, frame_period_s: float = 0.04,
                field_offset_s: float = 0.02) -> float | np.ndarray:
     """Timestamp (s) of a field: ``k·frame_period_s``, plus ``field_offset_s`` for the odd one.
