@@ -291,3 +291,29 @@ def test_a_plate_seen_close_is_acquired_and_tracked(plate, cam384, distance_m, s
     pipe = PointPipeline(plate, cam384, init=frames[0][2] if seeded else None)
     vis, found, wrong = _tally(plate, frames, _run(pipe, frames))
     assert wrong == 0 and found == vis == 16
+
+
+def test_a_board_entering_the_image_is_acquired_by_its_part_in_view(cam384):
+    """An 8-LED board slides into the image from its side: acquired as soon as six of its
+    LEDs are in view and confirmed (its part in view, the rest beyond the border), not only
+    once all eight are; the others get their ids as they enter; no LED reported wrongly."""
+    from vsvision.files.target import parse_target
+
+    pts = [(-0.06, -0.04), (-0.02, -0.04), (0.02, -0.04), (0.07, 0.0), (-0.06, 0.04),
+           (-0.02, 0.04), (0.02, 0.04), (0.06, 0.04)]
+    board = parse_target({"name": "board", "polarity": "bright",
+                          "body": {"kind": "plate", "size_m": [0.18, 0.12, 0.005]},
+                          "points": [{"id": i, "xyz_m": [x, y, 0.0],
+                                      "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.003,
+                                      "kind": "emitter"} for i, (x, y) in enumerate(pts)]},
+                         "board")
+    frames = list(planar_sequence(board, cam384, np.random.default_rng(5), 120, "exit",
+                                  big_disc_m=None))[80:]
+    res = _run(PointPipeline(board, cam384), frames)
+    vis, found, wrong = _tally(board, frames, res)
+    n_vis = [int(f[3].sum()) for f in frames]
+    six, eight = n_vis.index(6), n_vis.index(8)
+    first = next(k for k, r in enumerate(res) if len(r.ids))
+    assert wrong == 0
+    assert first <= six + 1 < eight             # (found by its part in view, confirmed)
+    assert found >= 0.88 * vis

@@ -104,7 +104,7 @@ class _TargetConsts:
     """What acquisition derives from a planar target alone (computed once per target)."""
 
     q: np.ndarray                   # (N, 2) plane coordinates, m
-    on_a_line: bool
+    on_a_line: bool                 # all points, or three of four: no homography fits them
     a: int                          # the basis pair: the two farthest-apart points
     b: int
     others: np.ndarray              # the other points' indices
@@ -137,8 +137,16 @@ def _consts(target: PointTarget) -> _TargetConsts:
     turn_q = np.where(np.abs(cross) > 1e-6 * scale2, np.sign(cross), 0.0)
     hull_q = 0.5 * abs(float((qq[:, 0] * qq[nxt, 1] - qq[nxt, 0] * qq[:, 1]).sum()))
     r_m = target.radius_m
+    on_a_line = bool(span[-1] <= 1e-3 * span[0])
+    if n == 4 and not on_a_line:
+        # three of four points on a line: their four-point homography is undetermined
+        for i in range(4):
+            t = np.delete(q, i, axis=0)
+            d1, d2 = t[1] - t[0], t[2] - t[0]
+            if abs(d1[0] * d2[1] - d1[1] * d2[0]) <= 1e-3 * span[0] ** 2:
+                on_a_line = True
     out = _TargetConsts(
-        q, bool(span[-1] <= 1e-3 * span[0]), a, b,
+        q, on_a_line, a, b,
         np.array([k for k in range(n) if k not in (a, b)]), _emitters(target),
         float(np.nanmedian(r_m)) if np.isfinite(r_m).any() else np.nan,
         _area_weights(target), order.astype(np.int64), turn_q.astype(float), hull_q,
@@ -168,8 +176,8 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     q = k_.q
     if k_.on_a_line:
         return Acquisition("none", none, reason=f"the points of target '{target.name}' lie on "
-                                                f"a line: no homography places them; give "
-                                                f"--init")
+                                                f"a line (all, or three of four): no "
+                                                f"homography places them; give --init")
     if len(c) < n:
         return Acquisition("none", none, reason=f"{len(c)} candidate blobs for {n} points")
     a, b, others, emit, r_m, w = k_.a, k_.b, k_.others, k_.emit, k_.r_m, k_.weights
@@ -238,6 +246,95 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                            "a symmetric target seen turned between two of its labellings",
                            len(hyps))
     return Acquisition("found", same[0][2], same[0][0], "", len(hyps))
+
+
+def half_plane_subsets(q: np.ndarray, min_points: int, n_directions: int = 24
+                       ) -> list[np.ndarray]:
+    """The subsets of points ``q`` (N, 2) that a straight line cuts off (those on one side of
+    it), of ``min_points`` to N - 1 points: an image border's preimage in a planar target's
+    plane is a line, so these are the parts of it a camera sees with one border across it.
+    Lines of ``n_directions`` directions; largest subsets first, each once (sorted indices)."""
+    n = len(q)
+    seen: set[tuple[int, ...]] = set()
+    out: list[np.ndarray] = []
+    span = float(np.ptp(q, axis=0).max()) or 1.0
+    for th in np.arange(n_directions) * (2 * np.pi / n_directions):
+        proj = q @ np.array([np.cos(th), np.sin(th)])
+        order = np.argsort(proj, kind="stable")
+        for m in range(min_points, n):
+            if proj[order[m]] - proj[order[m - 1]] <= 1e-6 * span:
+                continue                       # the line would pass through a point
+            key = tuple(sorted(order[:m].tolist()))
+            if key not in seen:
+                seen.add(key)
+                out.append(np.array(key, dtype=int))
+    out.sort(key=len, reverse=True)
+    return out
+
+
+def acquire_partial(c: Candidates, target: PointTarget, shape: tuple[int, int], cam=None,
+                    params: AcquireParams | None = None,
+                    image: np.ndarray | None = None) -> Acquisition:
+    """Find a planar target of five or more points that an image border cuts: its part on one
+    side of a line (:func:`half_plane_subsets`, more than half its points, four at least) found
+    among the candidates as a target of its own (:func:`acquire_planar`), and kept only if the
+    homography fitted to it puts every other point outside the image (``shape`` (H, W)) or
+    within a blob's radius of its edge — a part that a dot inside the image would have to
+    extend is no view of the target (nor is a symmetric labelling of the part that puts the
+    rest inside). The largest part found wins; two different labellings as large make the
+    result ``ambiguous``.
+
+    Returns
+    -------
+    Acquisition whose ``cand_of`` (N,) is -1 for the points out of view.
+    """
+    p = params or AcquireParams()
+    n = target.n_points
+    none = np.full(n, -1)
+    if n < 5 or not target.is_planar:
+        return Acquisition("none", none, reason="a partial view needs a planar target of five "
+                                                "or more points")
+    q = _consts(target).q
+    h, w = shape
+    best: list[tuple[int, float, np.ndarray]] = []
+    for idx in half_plane_subsets(q, max(4, n // 2 + 1)):
+        if best and len(idx) < best[0][0]:
+            break                              # the largest part is found: no smaller one
+        if len(c) < len(idx):
+            continue
+        part = target.subset(idx, f"{target.name} part")
+        a = acquire_planar(c, part, cam, p, image)
+        if a.status != "found":
+            continue
+        uv = c.uv[a.cand_of]
+        hom, _ = cv2.findHomography(q[idx], uv, 0)
+        if hom is None:
+            continue
+        rest = np.setdiff1d(np.arange(n), idx)
+        pr = np.c_[q[rest], np.ones(len(rest))] @ hom.T
+        if (pr[:, 2] <= 0).any():
+            continue
+        pr = pr[:, :2] / pr[:, 2:]
+        r = float(np.sqrt(np.median(c.area[a.cand_of]) / np.pi))
+        inside = (pr[:, 0] > r - 0.5) & (pr[:, 0] < w - 0.5 - r) & \
+            (pr[:, 1] > r - 0.5) & (pr[:, 1] < h - 0.5 - r)
+        if inside.any():
+            continue
+        cand_of = none.copy()
+        cand_of[idx] = a.cand_of
+        best.append((len(idx), a.score, cand_of))
+    if not best:
+        return Acquisition("none", none, reason="no part of the target cut by the image's "
+                                                "border looks like it")
+    best.sort(key=lambda t: t[1])
+    first = best[0]
+    for other in best[1:]:
+        if not np.array_equal(other[2], first[2]) and \
+                other[1] <= p.ambiguity_ratio * first[1] + 0.05:
+            return Acquisition("ambiguous", none, first[1],
+                               "two parts of the target look alike at the image's border",
+                               len(best))
+    return Acquisition("found", first[2], first[1], "", len(best))
 
 
 def acquire_facets(c: Candidates, target: PointTarget, cam,
@@ -337,27 +434,56 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
 def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParams
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The homographies (M, 3, 3) from the target's plane to the hypotheses' blobs (M, N),
-    N > 4, by least squares (OpenCV; four points take :func:`_grade4`'s closed form), whose
+    N > 4, by least squares (:func:`_dlt_homographies`, all at once; four points take
+    :func:`_grade4`'s closed form), whose
     residuals must stay within ``fit_tol_px`` (or 2 % of the image span). Returns (M,) bool
     fitted, the homographies, and (M,) the mean residual over its tolerance (a score term)."""
     uv = c.uv[hyp]                                             # (M, N, 2)
-    m, n = hyp.shape
-    h = np.zeros((m, 3, 3))
-    fit = np.zeros(m)
-    ok = np.zeros(m, bool)
+    n = hyp.shape[1]
+    h = _dlt_homographies(q, uv)
     qh = np.c_[q, np.ones(n)]
-    for k in range(m):
-        hk, _ = cv2.findHomography(q, uv[k], 0)
-        if hk is None:
-            continue
-        w = qh @ hk.T
-        if (w[:, 2] <= 0).any():
-            continue
-        tol = max(p.fit_tol_px, 0.02 * float(np.ptp(uv[k], axis=0).max()))
-        res = np.hypot(*(w[:, :2] / w[:, 2:] - uv[k]).T)
-        if res.max() <= tol:
-            ok[k], h[k], fit[k] = True, hk, res.mean() / tol
-    return ok, h, fit
+    w = np.einsum("nj,mij->mni", qh, h)                        # (M, N, 3)
+    front = (w[..., 2] > 0).all(axis=1) & np.isfinite(h).all(axis=(1, 2))
+    wz = np.where(w[..., 2:] > 0, w[..., 2:], 1.0)
+    res = np.hypot(*(w[..., :2] / wz - uv).transpose(2, 0, 1))  # (M, N)
+    tol = np.maximum(p.fit_tol_px, 0.02 * np.ptp(uv, axis=1).max(axis=1))
+    ok = front & (res.max(axis=1) <= tol)
+    fit = np.where(ok, res.mean(axis=1) / tol, 0.0)
+    return ok, np.where(ok[:, None, None], h, 0.0), fit
+
+
+def _dlt_homographies(q: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Least-squares homographies (M, 3, 3) from plane points ``q`` (N, 2) to each set of image
+    points ``uv`` (M, N, 2), N >= 4, all at once: the normalised direct linear transform (both
+    point sets moved to their centroid and scaled to a mean distance of sqrt 2; the null
+    vector of least squares), scaled so that h[2, 2] = 1 where it can be (NaN where a set
+    is degenerate)."""
+    def norm(x):
+        c = x.mean(axis=-2, keepdims=True)
+        d = np.sqrt(((x - c) ** 2).sum(axis=-1)).mean(axis=-1)
+        sc = np.sqrt(2.0) / np.where(d > 1e-12, d, 1.0)
+        t = np.zeros(x.shape[:-2] + (3, 3))
+        t[..., 0, 0] = t[..., 1, 1] = sc
+        t[..., 0, 2] = -sc * c[..., 0, 0]
+        t[..., 1, 2] = -sc * c[..., 0, 1]
+        t[..., 2, 2] = 1.0
+        return (x - c) * sc[..., None, None], t
+
+    m, n = uv.shape[:2]
+    qn, tq = norm(np.asarray(q, float))
+    un, tu = norm(np.asarray(uv, float))
+    a = np.zeros((m, 2 * n, 9))
+    x, y = qn[:, 0], qn[:, 1]
+    u, v = un[..., 0], un[..., 1]
+    a[:, 0::2, 0], a[:, 0::2, 1], a[:, 0::2, 2] = x, y, 1.0
+    a[:, 0::2, 6], a[:, 0::2, 7], a[:, 0::2, 8] = -u * x, -u * y, -u
+    a[:, 1::2, 3], a[:, 1::2, 4], a[:, 1::2, 5] = x, y, 1.0
+    a[:, 1::2, 6], a[:, 1::2, 7], a[:, 1::2, 8] = -v * x, -v * y, -v
+    # the least-squares null vector: the eigenvector of AᵀA (9 x 9) of least eigenvalue
+    hn = np.linalg.eigh(np.einsum("mki,mkj->mij", a, a))[1][:, :, 0].reshape(m, 3, 3)
+    h = np.linalg.inv(tu) @ hn @ tq
+    s = h[:, 2:3, 2:3]
+    return h / np.where(np.abs(s) > 1e-12, s, np.nan)
 
 
 def _grade4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray
@@ -487,4 +613,5 @@ def _plane_y(target: PointTarget, q: np.ndarray) -> np.ndarray:
     return v / nv if nv > 1e-9 else np.array([0.0, 1.0])
 
 
-__all__ = ["AcquireParams", "Acquisition", "acquire_facets", "acquire_planar"]
+__all__ = ["AcquireParams", "Acquisition", "acquire_facets", "acquire_partial",
+           "acquire_planar", "half_plane_subsets"]

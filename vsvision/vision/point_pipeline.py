@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..target import PointTarget
-from .acquire import AcquireParams, acquire_facets, acquire_planar
+from .acquire import AcquireParams, acquire_facets, acquire_partial, acquire_planar
 from .candidates import CandidateParams, Candidates, find_candidates
 from .detect import (
     AMBIGUOUS,
@@ -180,7 +180,7 @@ class PointPipeline:
         self.n_searches += 1
         c = self._cands if self._cands is not None else self._find(image, sigma)
         self._cands = None
-        acq = self._search(c, image)
+        acq = self._search(c, image, partial=True)
         for cand_params, acq_params in self._further_looks:
             if acq.status != "none":
                 break
@@ -210,11 +210,21 @@ class PointPipeline:
         self._pending = [res]
         return []
 
-    def _search(self, c: Candidates, image: np.ndarray, params: AcquireParams | None = None):
+    def _search(self, c: Candidates, image: np.ndarray, params: AcquireParams | None = None,
+                partial: bool = False):
+        """The target among candidates ``c``; ``partial``: if it is not found whole, the part
+        of a planar one of five or more points that the image's border cuts
+        (:func:`.acquire.acquire_partial`)."""
         params = params or self.acq_params
-        if self.target.is_planar:
-            return acquire_planar(c, self.target, self.cam, params, image)
-        return acquire_facets(c, self.target, self.cam, params, image)
+        if not self.target.is_planar:
+            return acquire_facets(c, self.target, self.cam, params, image)
+        acq = acquire_planar(c, self.target, self.cam, params, image)
+        if partial and acq.status == "none" and self.target.n_points >= 5:
+            # a target an image border cuts: the part in view, if the rest lies beyond it
+            part = acquire_partial(c, self.target, image.shape, self.cam, params, image)
+            if part.status != "none":
+                return part
+        return acq
 
     def _reject(self, res: PointResult) -> list[PointResult]:
         """An acquisition not confirmed: its images become missing rows."""
