@@ -292,7 +292,7 @@ class CubeWindows:
         ok = np.isfinite(ref[:, 0]) & (np.hypot(*(ref - uv).T) <= REFINE_GATE_PX)
         first = np.where(ok[:, None], ref, uv)
         fine = led_centroids(img, org, _WIN[0], _WIN[1], first, radii, LED_COVERAGE_TOL,
-                             _GROWS, edges)[:, :2]
+                             _GROWS, edges, np.full(len(uv), self._level))[:, :2]
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine - first).T) <= REFINE_GATE_PX)
         return np.where(ok[:, None], fine, first)
 
@@ -303,7 +303,8 @@ class CubeWindows:
         org, _ = window_origins(c.uv, _WIN, img.shape)
         radii = np.tile(self._led_px(), (len(c.uv), 1))
         fine = led_centroids(img, org, _WIN[0], _WIN[1], c.uv, radii, LED_COVERAGE_TOL,
-                             _GROWS_FROM_PREDICTION, np.full((len(c.uv), 3), np.nan))
+                             _GROWS_FROM_PREDICTION, np.full((len(c.uv), 3), np.nan),
+                             np.full(len(c.uv), self._level))
         ok = np.isfinite(fine[:, 0]) & (np.hypot(*(fine[:, :2] - c.uv).T) <= CANDIDATE_GATE_PX)
         c.uv = np.where(ok[:, None], fine[:, :2], c.uv)
         # (the area with the pixels of unknown coverage as the fitted ellipse covers them: an
