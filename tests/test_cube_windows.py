@@ -142,3 +142,21 @@ def test_an_led_refined_in_a_window_s_glare_is_read_at_the_leds_level(cam, cube)
                           np.array([[1.0, 0.0, -edge]]))[0]
         errs.append(np.hypot(*(got - c)))
     assert np.median(errs) < 0.1
+
+
+def test_an_led_drifting_away_from_the_cube_s_pose_is_dropped(cam, cube):
+    """Four tracked LEDs moved 2 px right since the field before; one of them (a room's edge
+    beside it pulling its measurement) 5.4 px farther: the cube's pose fitted to the four does
+    not reproject them within 1 px (the pose takes up much of one LED's error: 1.8 px is
+    left), and of them it departs most from the common motion — dropped (the labeller then
+    predicts it from the other three); four moving together are kept."""
+    win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+    pose = invert_pose(cube.nominal_view("front"))
+    ids = cube.face_leds("front")
+    uv = cam.project_image(cube.points_in_camera(pose)[ids])
+    lab.update(uv)                                          # tracked, with a pose
+    moved = uv + [2.0, 0.0]
+    assert win._rigid(ids, moved, lab).all()
+    drift = moved.copy()
+    drift[2] += [5.0, 2.0]
+    assert list(win._rigid(ids, drift, lab)) == [True, True, False, True]

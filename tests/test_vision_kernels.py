@@ -352,3 +352,29 @@ def test_an_led_in_a_window_s_glare_is_read_at_the_leds_level():
     assert np.median(errs[None]) > 0.1                  # (what the level fixes)
     assert np.median(errs[230.0]) < 0.06 and max(errs[230.0]) < 0.15
     assert np.all(np.abs(np.array(levels[230.0]) - 230.0) <= 3.0)
+
+
+def test_an_led_over_a_window_s_edge_beside_the_silhouette():
+    """The LED (230) mostly over the room, left of the cube's silhouette (the cube's side, 50,
+    to its right), where an over-exposed window's top edge (a wall at 72 above, a soft band,
+    then 255) runs across under it: no column's ends tell the background (one on the wall, one
+    in the window) and every row's right end lies across the silhouette; the row's left end,
+    flat beyond it, does. Over 20 placements (read noise 1): median 0.017 px, 90 % within
+    0.034 px (0.68 and 1.05 px when those pixels' coverage was left unknown)."""
+    rng = np.random.default_rng(8)
+    errs = []
+    for _ in range(20):
+        c = (20.0 + rng.uniform(-0.5, 0.5), 12.0 + rng.uniform(-0.5, 0.5))
+        yy, xx = np.mgrid[0:25, 0:40].astype(float)
+        edge = c[0] + 1.6                                   # the silhouette, right of centre
+        top = c[1] + rng.uniform(-0.8, 0.4)                 # the window's edge under the LED
+        room = np.where(yy < top, 72.0, np.where(yy < top + 1.0, 150.0, 255.0))
+        img = _led_over(np.where(xx < edge, room, 50.0), c, (2.9, 1.95))
+        img = np.clip(img + rng.normal(0, 1.0, img.shape), 0, 255).round().astype(np.uint8)
+        org = np.array([[int(round(c[0])) - 7, int(round(c[1])) - 5]])
+        out = led_centroids(img, org, 11, 15, np.array([[c[0] + 0.3, c[1] - 0.2]]),
+                            np.array([[2.9, 1.95]]), 0.04, GROWS,
+                            np.array([[1.0, 0.0, -edge]]), np.array([230.0]))[0]
+        errs.append(np.hypot(*(out[:2] - c)))
+    errs = np.nan_to_num(np.array(errs), nan=9.0)
+    assert np.median(errs) < 0.05 and np.percentile(errs, 90) < 0.1

@@ -89,27 +89,46 @@ def _coons(win, sup, y, x, line):
 def _line_background(win, sup, y, x, vertical, line):
     """Background at (y, x) interpolated between the nearest pixels outside ``sup`` along the
     column (``vertical``) or the row; returns (value, its possible error — the two ends'
-    difference —, whether both ends were found). With one end, its value is held and its error
-    unbounded (an edge may lie under the LED). An end across ``line`` (the silhouette: another
-    surface) from the pixel is missing, unless the pixel straddles it."""
+    difference —, whether both ends were found, the brighter end's level). With one end, its
+    value is held, its error unbounded (an edge may lie under the LED) unless the background
+    is flat beyond the end. An end across ``line`` (the silhouette: another surface) from the
+    pixel is missing, unless the pixel straddles it."""
     wh, ww = win.shape
     n = wh if vertical else ww
     i = y if vertical else x
     a, b = _ends(win, sup, y, x, vertical, line)
     if a < 0 and b >= n:
-        return np.nan, np.inf, False
+        return np.nan, np.inf, False, -np.inf
     if a < 0 or b >= n:
-        # one end: its value held, its error unbounded (an edge may lie under the LED)
+        # one end: its value held; its error unbounded (an edge may lie under the LED) unless
+        # the background is flat beyond the end (its next two pixels outwards, on its side
+        # of the line): then that flatness, over the distance held
         e = b if a < 0 else a
-        return (win[e, x] if vertical else win[y, e]), np.inf, False
+        val = win[e, x] if vertical else win[y, e]
+        step = -1 if a >= 0 else 1                        # outwards from the end
+        f1, f2 = e + step, e + 2 * step
+        if f2 < 0 or f2 >= n:
+            return val, np.inf, False, val
+        s0 = _side(line, x, y)
+        v1 = win[f1, x] if vertical else win[y, f1]
+        v2 = win[f2, x] if vertical else win[y, f2]
+        if abs(s0) > 0.7 and s0 * (_side(line, x, f2) if vertical else _side(line, f2, y)) < 0:
+            return val, np.inf, False, val
+        flat = max(abs(val - v1), abs(v1 - v2))
+        return val, (flat + 1.0) * max(1.0, 0.5 * abs(i - e)), False, val
     va = win[a, x] if vertical else win[y, a]
     vb = win[b, x] if vertical else win[y, b]
-    return va + (vb - va) * (i - a) / (b - a), abs(vb - va), True
+    return va + (vb - va) * (i - a) / (b - a), abs(vb - va), True, max(va, vb)
 
 
 #: Least difference between the LED's level and the background under a pixel for its coverage
 #: to be read, grey levels.
 MIN_CONTRAST = 8.0
+#: A single end held over a flat background beyond it stands for a pixel's background only
+#: where the ends the pixel has the other way differ by more than this (grey levels) and by four
+#: times the hold's own doubt, one of them as bright as the LED or brighter: the edge of an
+#: over-exposed window runs across under the LED.
+HOLD_MIN_SPREAD = 30.0
 
 
 @nb.njit(**_JIT)
@@ -144,8 +163,8 @@ def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup, line):
             if abs(p - peak) <= 0.5:
                 cov[y, x] = 1.0
                 continue
-            bv, dv, two_v = _line_background(win, sup, y, x, True, line)
-            bh, dh, two_h = _line_background(win, sup, y, x, False, line)
+            bv, dv, two_v, hv = _line_background(win, sup, y, x, True, line)
+            bh, dh, two_h, hh = _line_background(win, sup, y, x, False, line)
             # all four ends and their corners (:func:`_coons`); else the direction with both
             # ends that agree better (the column on a tie); without one, a single end each
             # way, which must agree
@@ -161,6 +180,16 @@ def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup, line):
                 b, d = 0.5 * (bv + bh), abs(bv - bh)
             else:
                 b, d = np.nan, np.inf
+            # a single end held over a flat background beyond it, where it is surer than the
+            # above (a window's edge under the LED, across its column, and the silhouette
+            # closing its row)
+            if not np.isfinite(bc) and d > HOLD_MIN_SPREAD:
+                if not two_h and np.isfinite(bh) and 4.0 * dh < d and \
+                        hv >= peak - MIN_CONTRAST:
+                    b, d, two = bh, dh, True
+                if not two_v and np.isfinite(bv) and 4.0 * dv < d and \
+                        hh >= peak - MIN_CONTRAST:
+                    b, d, two = bv, dv, True
             if np.isnan(b):
                 known[y, x] = False
                 n_unknown += 1

@@ -47,6 +47,9 @@ LED_COVERAGE_TOL = 0.04
 #: Largest move of a refined centroid from the one it starts from, px (a window measurement
 #: pulled by a lit side next to the LED is off by about an LED radius).
 REFINE_GATE_PX = 2.0
+#: Largest reprojection error of a tracked LED from the cube's pose fitted to it and the
+#: others (four or more), px.
+RIGID_TOL_PX = 1.0
 #: Largest move of a candidate's centroid re-measured as an LED, px (one merged with a bright
 #: area beside the LED is off by up to an LED's width).
 CANDIDATE_GATE_PX = 4.0
@@ -203,8 +206,39 @@ class CubeWindows:
         uv = self._refine(img, m["uv"][sel], radii[sel],      # the lines, with the LEDs
                           _moved(edges[sel], m["uv"][sel] - at[sel]))   # as measured
         uv = np.where(near[sel, None], from_pred[sel, :2], uv)
+        keep = self._rigid(idx[sel], uv, lab)
+        sel, uv = sel[keep], uv[keep]
         blobs = Blobs(uv, m["area"][sel], m["peak"][sel], q[sel].astype(np.int8))
         return blobs, lab.update(blobs.uv, always_model=True)
+
+    def _rigid(self, ids: np.ndarray, uv: np.ndarray, lab) -> np.ndarray:
+        """(M,) bool: the LEDs ``ids`` measured at ``uv`` (M, 2) px that stand together as the
+        cube's: with four or more, the cube's pose fitted to them (from the last one) must
+        reproject each within :data:`RIGID_TOL_PX`; if one does not, the LED whose motion
+        since the field before departs most from the others' common motion (one drifting
+        along a room's edge beside it) is dropped — found again where the pose of the others
+        carries it."""
+        keep = np.ones(len(ids), bool)
+        prior = lab.cam_from_cube
+        if len(ids) < 4 or prior is None:
+            return keep
+        from .label import solve_pose
+
+        pose = solve_pose(ids, uv, self.cube, self.cam, guess=prior)
+        if pose is None:
+            return keep
+        rep = self.cam.project_image(self.cube.points_in_camera(pose)[ids])
+        if np.hypot(*(rep - uv).T).max() <= RIGID_TOL_PX:
+            return keep
+        prev = lab.uv[ids]
+        had = np.isfinite(prev[:, 0])
+        if had.sum() < 3:
+            return keep
+        move = uv - prev
+        inn = np.hypot(*(move - np.median(move[had], axis=0)).T)
+        inn[~had] = -np.inf
+        keep[int(np.argmax(inn))] = False
+        return keep
 
     def _acquire(self, img: np.ndarray, lab, restart: bool,
                  keep: tuple[Blobs, np.ndarray] | None = None
