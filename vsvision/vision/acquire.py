@@ -272,6 +272,19 @@ def half_plane_subsets(q: np.ndarray, min_points: int, n_directions: int = 24
     return out
 
 
+def _part(target: PointTarget, idx: np.ndarray) -> PointTarget:
+    """The points ``idx`` of ``target`` as a target of their own, made once and kept on the
+    target (with what acquisition derives from it)."""
+    parts = target.__dict__.get("_parts")
+    if parts is None:
+        parts = {}
+        object.__setattr__(target, "_parts", parts)
+    key = tuple(int(i) for i in idx)
+    if key not in parts:
+        parts[key] = target.subset(idx, f"{target.name} part")
+    return parts[key]
+
+
 def acquire_partial(c: Candidates, target: PointTarget, shape: tuple[int, int], cam=None,
                     params: AcquireParams | None = None,
                     image: np.ndarray | None = None) -> Acquisition:
@@ -297,13 +310,16 @@ def acquire_partial(c: Candidates, target: PointTarget, shape: tuple[int, int], 
     q = _consts(target).q
     h, w = shape
     best: list[tuple[int, float, np.ndarray]] = []
-    for idx in half_plane_subsets(q, max(4, n // 2 + 1)):
+    subsets = target.__dict__.get("_half_plane_subsets")
+    if subsets is None:
+        subsets = half_plane_subsets(q, max(4, n // 2 + 1))
+        object.__setattr__(target, "_half_plane_subsets", subsets)
+    for idx in subsets:
         if best and len(idx) < best[0][0]:
             break                              # the largest part is found: no smaller one
         if len(c) < len(idx):
             continue
-        part = target.subset(idx, f"{target.name} part")
-        a = acquire_planar(c, part, cam, p, image)
+        a = acquire_planar(c, _part(target, idx), cam, p, image)
         if a.status != "found":
             continue
         uv = c.uv[a.cand_of]
