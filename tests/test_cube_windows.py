@@ -120,6 +120,8 @@ def test_an_led_refined_in_a_window_s_glare_is_read_at_the_leds_level(cam, cube)
     below it, re-measured from 1.5 px below its centre (where a first measurement left it):
     at the LEDs' level (the last fields'), of its core's plateaus the LED's own, not the
     glare's brightest. Over 20 placements: median 0.069 px (0.25 px at the brightest)."""
+    from test_vision_kernels import _led_over  # the kernel tests' LED over a scene
+
     rng = np.random.default_rng(5)
     win = CubeWindows(cam, cube, "front")
     win._sigma = 1.0
@@ -132,11 +134,7 @@ def test_an_led_refined_in_a_window_s_glare_is_read_at_the_leds_level(cam, cube)
         edge = c[0] - 1.5
         bg = np.where(xx < edge, 50.0, 255.0)
         bg = np.where((xx >= edge) & (np.abs(yy - (c[1] + 2.6)) < 1.0), 247.0, bg)
-        q = np.zeros_like(bg)
-        for dy in (np.arange(8) + 0.5) / 8 - 0.5:
-            for dx in (np.arange(8) + 0.5) / 8 - 0.5:
-                q += ((xx + dx - c[0]) / 2.9) ** 2 + ((yy + dy - c[1]) / 1.95) ** 2 <= 1.0
-        img = bg + q / 64 * (230.0 - bg)
+        img = _led_over(bg, c, (2.9, 1.95), peak=230.0)
         img = np.clip(img + rng.normal(0, 1.0, img.shape), 0, 255).round().astype(np.uint8)
         got = win._refine(img, np.array([[c[0] + 0.3, c[1] + 1.5]]), radii,
                           np.array([[1.0, 0.0, -edge]]))[0]
