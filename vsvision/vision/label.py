@@ -19,7 +19,7 @@ import numpy as np
 
 from ..camera import CameraIntrinsics
 from ..errors import ConfigError
-from ..geometry import invert_pose, make_pose, transform_points
+from ..geometry import invert_pose, make_pose, rotation_angle, transform_points
 from ..target import FACES, LedCube
 from . import _kernels as _k
 
@@ -183,9 +183,8 @@ THREE_POINT_MAX_STEP = (0.03, 0.1)
 def _near_pose(pose: np.ndarray, prior: np.ndarray) -> bool:
     """Whether ``pose`` (4, 4) is within :data:`THREE_POINT_MAX_STEP` of ``prior`` (4, 4)."""
     d = invert_pose(prior) @ pose
-    ang = np.arccos(np.clip((np.trace(d[:3, :3]) - 1) / 2, -1.0, 1.0))
     return bool(np.linalg.norm(d[:3, 3]) <= THREE_POINT_MAX_STEP[0]
-                and ang <= THREE_POINT_MAX_STEP[1])
+                and rotation_angle(d[:3, :3]) <= THREE_POINT_MAX_STEP[1])
 
 
 class LedLabeller:
