@@ -114,3 +114,24 @@ def test_rpy_round_trip(rpy):
 
     r = rpy_to_matrix(rpy)
     np.testing.assert_allclose(rpy_to_matrix(matrix_to_rpy(r)), r, atol=1e-9)
+
+
+@given(st.integers(4, 12), st.integers(0, 2**31 - 1))
+def test_fit_homographies_recovers_the_homography_of_exact_points(n, seed):
+    """Points of a plane mapped by a homography (a perspective view, a fold-free one) are
+    mapped back onto by the fitted one, all sets at once, within 1e-6 px; the fit is scaled to
+    h[2, 2] = 1."""
+    from vsvision.geometry import fit_homographies
+
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-0.1, 0.1, (n, 2))
+    h = np.array([[900.0, 30.0, 200.0], [-20.0, 880.0, 150.0], [0.0, 0.0, 1.0]])
+    hs = np.stack([h + np.r_[rng.normal(0, 40, (2, 3)), [rng.uniform(-1, 1, 2).tolist()
+                                                         + [0.0]]] for _ in range(5)])
+    qh = np.c_[q, np.ones(n)]
+    p = np.einsum("nj,mij->mni", qh, hs)
+    uv = p[..., :2] / p[..., 2:]
+    fit = fit_homographies(q, uv)
+    back = np.einsum("nj,mij->mni", qh, fit)
+    assert np.abs(back[..., :2] / back[..., 2:] - uv).max() < 1e-6
+    assert fit[:, 2, 2] == pytest.approx(1.0)

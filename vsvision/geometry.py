@@ -1,4 +1,5 @@
-"""Rigid-motion helpers on arrays: skew matrices, the screw exponential (eq. 6), poses.
+"""Rigid-motion helpers on arrays: skew matrices, the screw exponential (eq. 6), poses; plane
+homographies.
 
 Poses are homogeneous ``(..., 4, 4)`` matrices named by their frames: ``world_from_cam`` maps
 camera-frame coordinates to world coordinates. A velocity screw ``T = (vx, vy, vz, ωx, ωy, ωz)``
@@ -242,3 +243,38 @@ def rotation_angle(rot: np.ndarray) -> np.ndarray:
     rot = np.asarray(rot, dtype=float)
     c = (np.trace(rot, axis1=-2, axis2=-1) - 1) / 2
     return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def fit_homographies(q: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Least-squares homographies (M, 3, 3) from plane points ``q`` (N, 2) to each set of image
+    points ``uv`` (M, N, 2), N >= 4, all at once (``(u, v, 1) ~ H (x, y, 1)``): the normalised
+    direct linear transform (both point sets moved to their centroid and scaled to a mean
+    distance of sqrt 2; the null
+    vector of least squares), scaled so that h[2, 2] = 1 where it can be (NaN where a set
+    is degenerate)."""
+    def norm(x):
+        c = x.mean(axis=-2, keepdims=True)
+        d = np.sqrt(((x - c) ** 2).sum(axis=-1)).mean(axis=-1)
+        sc = np.sqrt(2.0) / np.where(d > 1e-12, d, 1.0)
+        t = np.zeros(x.shape[:-2] + (3, 3))
+        t[..., 0, 0] = t[..., 1, 1] = sc
+        t[..., 0, 2] = -sc * c[..., 0, 0]
+        t[..., 1, 2] = -sc * c[..., 0, 1]
+        t[..., 2, 2] = 1.0
+        return (x - c) * sc[..., None, None], t
+
+    m, n = uv.shape[:2]
+    qn, tq = norm(np.asarray(q, float))
+    un, tu = norm(np.asarray(uv, float))
+    a = np.zeros((m, 2 * n, 9))
+    x, y = qn[:, 0], qn[:, 1]
+    u, v = un[..., 0], un[..., 1]
+    a[:, 0::2, 0], a[:, 0::2, 1], a[:, 0::2, 2] = x, y, 1.0
+    a[:, 0::2, 6], a[:, 0::2, 7], a[:, 0::2, 8] = -u * x, -u * y, -u
+    a[:, 1::2, 3], a[:, 1::2, 4], a[:, 1::2, 5] = x, y, 1.0
+    a[:, 1::2, 6], a[:, 1::2, 7], a[:, 1::2, 8] = -v * x, -v * y, -v
+    # the least-squares null vector: the eigenvector of AᵀA (9 x 9) of least eigenvalue
+    hn = np.linalg.eigh(np.einsum("mki,mkj->mij", a, a))[1][:, :, 0].reshape(m, 3, 3)
+    h = np.linalg.inv(tu) @ hn @ tq
+    s = h[:, 2:3, 2:3]
+    return h / np.where(np.abs(s) > 1e-12, s, np.nan)

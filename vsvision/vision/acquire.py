@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..geometry import fit_homographies
 from ..target import PointTarget
 from . import _kernels_acquire as _ka
 from .candidates import Candidates
@@ -248,187 +249,6 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     return Acquisition("found", same[0][2], same[0][0], "", len(hyps))
 
 
-def half_plane_subsets(q: np.ndarray, min_points: int, n_directions: int = 24
-                       ) -> list[np.ndarray]:
-    """The subsets of points ``q`` (N, 2) that a straight line cuts off (those on one side of
-    it), of ``min_points`` to N - 1 points: an image border's preimage in a planar target's
-    plane is a line, so these are the parts of it a camera sees with one border across it.
-    Lines of ``n_directions`` directions; largest subsets first, each once (sorted indices)."""
-    n = len(q)
-    seen: set[tuple[int, ...]] = set()
-    out: list[np.ndarray] = []
-    span = float(np.ptp(q, axis=0).max()) or 1.0
-    for th in np.arange(n_directions) * (2 * np.pi / n_directions):
-        proj = q @ np.array([np.cos(th), np.sin(th)])
-        order = np.argsort(proj, kind="stable")
-        for m in range(min_points, n):
-            if proj[order[m]] - proj[order[m - 1]] <= 1e-6 * span:
-                continue                       # the line would pass through a point
-            key = tuple(sorted(order[:m].tolist()))
-            if key not in seen:
-                seen.add(key)
-                out.append(np.array(key, dtype=int))
-    out.sort(key=len, reverse=True)
-    return out
-
-
-def _part(target: PointTarget, idx: np.ndarray) -> PointTarget:
-    """The points ``idx`` of ``target`` as a target of their own, made once and kept on the
-    target (with what acquisition derives from it)."""
-    parts = target.__dict__.get("_parts")
-    if parts is None:
-        parts = {}
-        object.__setattr__(target, "_parts", parts)
-    key = tuple(int(i) for i in idx)
-    if key not in parts:
-        parts[key] = target.subset(idx, f"{target.name} part")
-    return parts[key]
-
-
-def acquire_partial(c: Candidates, target: PointTarget, shape: tuple[int, int], cam=None,
-                    params: AcquireParams | None = None,
-                    image: np.ndarray | None = None) -> Acquisition:
-    """Find a planar target of five or more points that an image border cuts: its part on one
-    side of a line (:func:`half_plane_subsets`, more than half its points, four at least) found
-    among the candidates as a target of its own (:func:`acquire_planar`), and kept only if the
-    homography fitted to it puts every other point outside the image (``shape`` (H, W)) or
-    within a blob's radius of its edge — a part that a dot inside the image would have to
-    extend is no view of the target (nor is a symmetric labelling of the part that puts the
-    rest inside). The largest part found wins; two different labellings as large make the
-    result ``ambiguous``.
-
-    Returns
-    -------
-    Acquisition whose ``cand_of`` (N,) is -1 for the points out of view.
-    """
-    p = params or AcquireParams()
-    n = target.n_points
-    none = np.full(n, -1)
-    if n < 5 or not target.is_planar:
-        return Acquisition("none", none, reason="a partial view needs a planar target of five "
-                                                "or more points")
-    q = _consts(target).q
-    h, w = shape
-    best: list[tuple[int, float, np.ndarray]] = []
-    subsets = target.__dict__.get("_half_plane_subsets")
-    if subsets is None:
-        subsets = half_plane_subsets(q, max(4, n // 2 + 1))
-        object.__setattr__(target, "_half_plane_subsets", subsets)
-    for idx in subsets:
-        if best and len(idx) < best[0][0]:
-            break                              # the largest part is found: no smaller one
-        if len(c) < len(idx):
-            continue
-        a = acquire_planar(c, _part(target, idx), cam, p, image)
-        if a.status != "found":
-            continue
-        uv = c.uv[a.cand_of]
-        hom, _ = cv2.findHomography(q[idx], uv, 0)
-        if hom is None:
-            continue
-        rest = np.setdiff1d(np.arange(n), idx)
-        pr = np.c_[q[rest], np.ones(len(rest))] @ hom.T
-        if (pr[:, 2] <= 0).any():
-            continue
-        pr = pr[:, :2] / pr[:, 2:]
-        r = float(np.sqrt(np.median(c.area[a.cand_of]) / np.pi))
-        inside = (pr[:, 0] > r - 0.5) & (pr[:, 0] < w - 0.5 - r) & \
-            (pr[:, 1] > r - 0.5) & (pr[:, 1] < h - 0.5 - r)
-        if inside.any():
-            continue
-        cand_of = none.copy()
-        cand_of[idx] = a.cand_of
-        best.append((len(idx), a.score, cand_of))
-    if not best:
-        return Acquisition("none", none, reason="no part of the target cut by the image's "
-                                                "border looks like it")
-    best.sort(key=lambda t: t[1])
-    first = best[0]
-    for other in best[1:]:
-        if not np.array_equal(other[2], first[2]) and \
-                other[1] <= p.ambiguity_ratio * first[1] + 0.05:
-            return Acquisition("ambiguous", none, first[1],
-                               "two parts of the target look alike at the image's border",
-                               len(best))
-    return Acquisition("found", first[2], first[1], "", len(best))
-
-
-def acquire_facets(c: Candidates, target: PointTarget, cam,
-                   params: AcquireParams | None = None,
-                   image: np.ndarray | None = None) -> Acquisition:
-    """Find a non-planar target's points among candidates, face by face.
-
-    Each planar face of the target (:meth:`.PointTarget.facets`, four or more coplanar points)
-    is searched for as a planar target (:func:`acquire_planar`, with the intrinsics); a face
-    found gives the target's pose (SQPnP on its points), which places every other point: those
-    it shows facing the camera, inside the image, take the nearest candidate within
-    ``max(fit_tol_px, 1.5 radii)``. The labelling with the most points wins; another face's
-    labelling as good and different (a symmetric body: its faces alike, the points beyond them
-    too) makes the result ``ambiguous``.
-
-    Parameters
-    ----------
-    c : candidate blobs.  target : a non-planar target with at least one face.
-    cam : intrinsics of the image (required: a pose places the other points).
-    params, image : as :func:`acquire_planar`.
-
-    Returns
-    -------
-    Acquisition whose ``cand_of`` (N,) is -1 for points not seen (beyond the faces found).
-    """
-    from .label import solve_pose_points
-
-    p = params or AcquireParams()
-    n = target.n_points
-    none = np.full(n, -1)
-    faces = target.facets()
-    if not faces:
-        return Acquisition("none", none, reason=f"target '{target.name}' has no face of four "
-                                                  f"or more coplanar points: give --init")
-    results = []                     # (points labelled, score, cand_of)
-    ambiguous = False
-    for k, (idx, normal) in enumerate(faces):
-        face = target.subset(idx, f"{target.name} face {k}", normal)
-        a = acquire_planar(c, face, cam, p, image)
-        if a.status == "ambiguous":
-            ambiguous = True
-        if a.status != "found":
-            continue
-        cand_of = none.copy()
-        cand_of[idx] = a.cand_of
-        pose = solve_pose_points(target.points[idx], c.uv[a.cand_of], cam)
-        if pose is None:
-            continue
-        uv = cam.project_image(target.points_in_camera(pose))
-        seen = target.visible(pose) & cam.in_image(uv, 0.0)
-        rad = np.sqrt(np.median(c.area[a.cand_of]) / np.pi)
-        tol = max(p.fit_tol_px, 1.5 * rad)
-        free = np.ones(len(c), bool)
-        free[a.cand_of] = False
-        for i in np.flatnonzero(seen & (cand_of < 0)):
-            d = np.hypot(*(c.uv - uv[i]).T)
-            d[~free] = np.inf
-            j = int(np.argmin(d))
-            if d[j] <= tol:
-                cand_of[i], free[j] = j, False
-        results.append((int((cand_of >= 0).sum()), a.score, cand_of))
-    if not results:
-        if ambiguous:
-            return Acquisition("ambiguous", none, reason="two sets of blobs look like a face "
-                                                         "of the target")
-        return Acquisition("none", none, reason="no arrangement of blobs looks like a face of "
-                                                "the target")
-    results.sort(key=lambda r: (-r[0], r[1]))
-    best = results[0]
-    for other in results[1:]:
-        if other[0] == best[0] and not np.array_equal(other[2], best[2]) and \
-                other[1] <= p.ambiguity_ratio * best[1] + 0.05:
-            return Acquisition("ambiguous", none, best[1],
-                               "two faces of the target look alike with their points",
-                               len(results))
-    return Acquisition("found", best[2], best[1], "", len(results))
-
-
 def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
             p: AcquireParams) -> np.ndarray:
     """(M,) bool: the hypotheses ``hyp`` (M, N) that pass the cheap checks, all at once —
@@ -450,13 +270,13 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
 def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParams
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The homographies (M, 3, 3) from the target's plane to the hypotheses' blobs (M, N),
-    N > 4, by least squares (:func:`_dlt_homographies`, all at once; four points take
-    :func:`_grade4`'s closed form), whose
-    residuals must stay within ``fit_tol_px`` (or 2 % of the image span). Returns (M,) bool
+    N > 4, by least squares (:func:`vsvision.geometry.fit_homographies`, all at once; four
+    points take :func:`_grade4`'s closed form), whose residuals must stay within
+    ``fit_tol_px`` (or 2 % of the image span). Returns (M,) bool
     fitted, the homographies, and (M,) the mean residual over its tolerance (a score term)."""
     uv = c.uv[hyp]                                             # (M, N, 2)
     n = hyp.shape[1]
-    h = _dlt_homographies(q, uv)
+    h = fit_homographies(q, uv)
     qh = np.c_[q, np.ones(n)]
     w = np.einsum("nj,mij->mni", qh, h)                        # (M, N, 3)
     front = (w[..., 2] > 0).all(axis=1) & np.isfinite(h).all(axis=(1, 2))
@@ -466,40 +286,6 @@ def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParam
     ok = front & (res.max(axis=1) <= tol)
     fit = np.where(ok, res.mean(axis=1) / tol, 0.0)
     return ok, np.where(ok[:, None, None], h, 0.0), fit
-
-
-def _dlt_homographies(q: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Least-squares homographies (M, 3, 3) from plane points ``q`` (N, 2) to each set of image
-    points ``uv`` (M, N, 2), N >= 4, all at once: the normalised direct linear transform (both
-    point sets moved to their centroid and scaled to a mean distance of sqrt 2; the null
-    vector of least squares), scaled so that h[2, 2] = 1 where it can be (NaN where a set
-    is degenerate)."""
-    def norm(x):
-        c = x.mean(axis=-2, keepdims=True)
-        d = np.sqrt(((x - c) ** 2).sum(axis=-1)).mean(axis=-1)
-        sc = np.sqrt(2.0) / np.where(d > 1e-12, d, 1.0)
-        t = np.zeros(x.shape[:-2] + (3, 3))
-        t[..., 0, 0] = t[..., 1, 1] = sc
-        t[..., 0, 2] = -sc * c[..., 0, 0]
-        t[..., 1, 2] = -sc * c[..., 0, 1]
-        t[..., 2, 2] = 1.0
-        return (x - c) * sc[..., None, None], t
-
-    m, n = uv.shape[:2]
-    qn, tq = norm(np.asarray(q, float))
-    un, tu = norm(np.asarray(uv, float))
-    a = np.zeros((m, 2 * n, 9))
-    x, y = qn[:, 0], qn[:, 1]
-    u, v = un[..., 0], un[..., 1]
-    a[:, 0::2, 0], a[:, 0::2, 1], a[:, 0::2, 2] = x, y, 1.0
-    a[:, 0::2, 6], a[:, 0::2, 7], a[:, 0::2, 8] = -u * x, -u * y, -u
-    a[:, 1::2, 3], a[:, 1::2, 4], a[:, 1::2, 5] = x, y, 1.0
-    a[:, 1::2, 6], a[:, 1::2, 7], a[:, 1::2, 8] = -v * x, -v * y, -v
-    # the least-squares null vector: the eigenvector of AᵀA (9 x 9) of least eigenvalue
-    hn = np.linalg.eigh(np.einsum("mki,mkj->mij", a, a))[1][:, :, 0].reshape(m, 3, 3)
-    h = np.linalg.inv(tu) @ hn @ tq
-    s = h[:, 2:3, 2:3]
-    return h / np.where(np.abs(s) > 1e-12, s, np.nan)
 
 
 def _grade4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray
@@ -535,8 +321,9 @@ def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,
            - (hx[:, 1] * pw - px * hw[:, 1]) * (hy[:, 0] * pw - py * hw[:, 0])) / pw**4
     ok &= (det > 0).all(axis=0)                                # px² per m², per point
     area = c.area[hyp]
-    ct = c.peak[hyp] if _emitters(target) else c.contrast[hyp]
-    score = np.log(area / _area_weights(target)).std(axis=1) + \
+    k_ = _consts(target)
+    ct = c.peak[hyp] if k_.emit else c.contrast[hyp]
+    score = np.log(area / k_.weights).std(axis=1) + \
         np.log(np.maximum(ct, 1e-9)).std(axis=1)
     r_m = target.radius_m
     if np.isfinite(r_m).all():
@@ -629,5 +416,4 @@ def _plane_y(target: PointTarget, q: np.ndarray) -> np.ndarray:
     return v / nv if nv > 1e-9 else np.array([0.0, 1.0])
 
 
-__all__ = ["AcquireParams", "Acquisition", "acquire_facets", "acquire_partial",
-           "acquire_planar", "half_plane_subsets"]
+__all__ = ["AcquireParams", "Acquisition", "acquire_planar"]

@@ -23,7 +23,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..target import PointTarget
-from .acquire import AcquireParams, acquire_facets, acquire_partial, acquire_planar
+from .acquire import AcquireParams, acquire_planar
+from .acquire_views import acquire_facets, acquire_partial
 from .candidates import CandidateParams, Candidates, find_candidates
 from .detect import (
     AMBIGUOUS,
@@ -214,7 +215,7 @@ class PointPipeline:
                 partial: bool = False):
         """The target among candidates ``c``; ``partial``: if it is not found whole, the part
         of a planar one of five or more points that the image's border cuts
-        (:func:`.acquire.acquire_partial`)."""
+        (:func:`.acquire_views.acquire_partial`)."""
         params = params or self.acq_params
         if not self.target.is_planar:
             return acquire_facets(c, self.target, self.cam, params, image)
