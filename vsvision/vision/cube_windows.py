@@ -39,6 +39,7 @@ from .detect import (
     measure_windows,
     window_origins,
 )
+from .label import solve_pose
 from .points import measure_at
 
 #: Largest coverage error a background interpolation may leave on an LED pixel before the
@@ -222,8 +223,6 @@ class CubeWindows:
         prior = lab.cam_from_cube
         if len(ids) < 4 or prior is None:
             return keep
-        from .label import solve_pose
-
         pose = solve_pose(ids, uv, self.cube, self.cam, guess=prior)
         if pose is None:
             return keep
