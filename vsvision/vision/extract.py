@@ -23,7 +23,7 @@ from ..errors import InputError
 from ..io import write_bytes_atomic
 from ..target import LedCube, PointTarget
 from .detect import DetectorParams
-from .fields import COMB_RATIO, comb_ratio, select_field
+from .fields import COMB_RATIO, comb_ratio, field_rows, select_field
 from .pipeline import (
     FRAME_PERIOD_S,
     FieldResult,
@@ -58,7 +58,7 @@ class _Adapter:
         elif self.field in ("even", "odd"):
             # an interlaced frame of another camera: the field asked for, in its own grid
             name = self.field
-            img, cam = np.ascontiguousarray(image[(0 if name == "even" else 1)::2]), None
+            img, cam = field_rows(image, name), None
         else:
             img, name, cam = image, "frame", None
         if stamp is not None and stamps is not None:

@@ -18,11 +18,17 @@ FieldName = Literal["even", "odd", "frame"]
 FIELD_NAMES = ("even", "odd", "frame")
 
 
+def field_rows(frame: np.ndarray, name: str) -> np.ndarray:
+    """Field ``name`` (``even``: rows 0, 2, …; ``odd``: rows 1, 3, …) of an interlaced frame
+    ``(2H, W)``, a contiguous copy ``(H, W)``."""
+    return np.ascontiguousarray(frame[(0 if name == "even" else 1)::2])
+
+
 def split_frame(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(even, odd)`` fields ``(H, W)`` of an interlaced frame ``(2H, W)`` (contiguous copies)."""
     if frame.ndim != 2 or frame.shape[0] % 2:
         raise InputError(f"an interlaced frame needs an even number of rows, got {frame.shape}")
-    return np.ascontiguousarray(frame[0::2]), np.ascontiguousarray(frame[1::2])
+    return field_rows(frame, "even"), field_rows(frame, "odd")
 
 
 def interleave(even: np.ndarray, odd: np.ndarray) -> np.ndarray:
@@ -98,8 +104,7 @@ def select_field(image: np.ndarray, field: str, field_cam: CameraIntrinsics,
         if field == "frame":
             return image, "frame", frame_cam
         name = "odd" if field == "odd" else "even"
-        return np.ascontiguousarray(image[(0 if name == "even" else 1)::2]), name, \
-            frame_cam.field(name)
+        return field_rows(image, name), name, frame_cam.field(name)
     raise InputError(f"{source}: image size {w}x{h} matches neither the camera's field "
                      f"({field_cam.width}x{field_cam.height}) nor its frame "
                      f"({field_cam.width}x{2 * field_cam.height})")
