@@ -206,7 +206,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                 ok, score, tilt = _grade(allh, h, ok, c, target, q)
             if image is not None and target.body.get("kind") == "plate" and \
                     all(k == "painted" for k in target.kind) and ok.any():
-                ok[ok] = _plain_between(allh[ok], c, q, image)
+                ok[ok] = _plain_between(allh[ok], c, k_.order, image)
             sc_all = (score + fit)[ok]
             rank = np.argsort(sc_all, kind="stable")
             best = np.inf
@@ -371,15 +371,15 @@ def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
     return float(err.mean() / tol)
 
 
-def _plain_between(hyp: np.ndarray, c: Candidates, q: np.ndarray, image: np.ndarray,
+def _plain_between(hyp: np.ndarray, c: Candidates, order: np.ndarray, image: np.ndarray,
                    tol: float = 0.25, samples: int = 16) -> np.ndarray:
     """(M,) bool: whether the plate between each hypothesis' neighbouring points (M, N) is as
     plain as their surround, all at once: along each edge of their hull (in the target's plane
-    order), beyond 2.5 blob radii of either end, 80 % of ``samples`` image samples must stay
-    within ``tol`` of the points' median contrast from their surround level. Painted dots on
+    order, ``order`` (N,): :class:`_TargetConsts`), beyond 2.5 blob radii of either end,
+    80 % of ``samples`` image samples must stay within ``tol`` of the points' median
+    contrast from their surround level. Painted dots on
     a plate pass; a checkerboard's or a poster's squares, whose surround is their own
     pattern, do not. Compiled: :func:`._kernels_acquire.plain_between`."""
-    order = np.argsort(np.arctan2(*(q - q.mean(axis=0)).T[::-1]))
     return _ka.plain_between(np.ascontiguousarray(hyp[:, order], dtype=np.int64),
                              np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]),
                              c.area.astype(float), c.background.astype(float),
