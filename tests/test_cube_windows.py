@@ -120,7 +120,7 @@ def test_an_led_refined_in_a_window_s_glare_is_read_at_the_leds_level(cam, cube)
     below it, re-measured from 1.5 px below its centre (where a first measurement left it):
     at the LEDs' level (the last fields'), of its core's plateaus the LED's own, not the
     glare's brightest. Over 20 placements: median 0.069 px (0.25 px at the brightest)."""
-    from test_vision_kernels import _led_over  # the kernel tests' LED over a scene
+    from test_vision_kernels import _led_in_glare  # the kernel test's scene
 
     rng = np.random.default_rng(5)
     win = CubeWindows(cam, cube, "front")
@@ -129,13 +129,7 @@ def test_an_led_refined_in_a_window_s_glare_is_read_at_the_leds_level(cam, cube)
     radii = np.array([[2.9, 1.95]])
     errs = []
     for _ in range(20):
-        c = (60.0 + rng.uniform(-0.5, 0.5), 40.0 + rng.uniform(-0.5, 0.5))
-        yy, xx = np.mgrid[0:80, 0:120].astype(float)
-        edge = c[0] - 1.5
-        bg = np.where(xx < edge, 50.0, 255.0)
-        bg = np.where((xx >= edge) & (np.abs(yy - (c[1] + 2.6)) < 1.0), 247.0, bg)
-        img = _led_over(bg, c, (2.9, 1.95), peak=230.0)
-        img = np.clip(img + rng.normal(0, 1.0, img.shape), 0, 255).round().astype(np.uint8)
+        img, c, edge = _led_in_glare(rng, (80, 120), (60.0, 40.0))
         got = win._refine(img, np.array([[c[0] + 0.3, c[1] + 1.5]]), radii,
                           np.array([[1.0, 0.0, -edge]]))[0]
         errs.append(np.hypot(*(got - c)))

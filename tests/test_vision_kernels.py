@@ -325,6 +325,21 @@ def test_leds_over_crossed_stripes_are_within_a_tenth_of_a_pixel_mostly():
     assert np.median(errs) < 0.035 and np.percentile(errs, 99) < 0.12
 
 
+def _led_in_glare(rng, shape=(25, 40), at=(20.0, 12.0)):
+    """An LED (230, semi-axes 2.9 x 1.95 px, centre within 0.5 px of ``at``) in front of a
+    saturated window (255) beginning 1.5 px left of its centre, the window's softer edge (247)
+    running 2.6 px below it, the cube's side (50) to the left; read noise 1. Returns the
+    8-bit image (``shape``), the LED's centre and the window's edge (its u, px)."""
+    c = (at[0] + rng.uniform(-0.5, 0.5), at[1] + rng.uniform(-0.5, 0.5))
+    yy, xx = np.mgrid[0:shape[0], 0:shape[1]].astype(float)
+    edge = c[0] - 1.5
+    bg = np.where(xx < edge, 50.0, 255.0)
+    bg = np.where((xx >= edge) & (np.abs(yy - (c[1] + 2.6)) < 1.0), 247.0, bg)
+    img = _led_over(bg, c, (2.9, 1.95), peak=230.0)
+    img = np.clip(img + rng.normal(0, 1.0, img.shape), 0, 255).round().astype(np.uint8)
+    return img, c, edge
+
+
 def test_an_led_in_a_window_s_glare_is_read_at_the_leds_level():
     """The LED (230) in front of a saturated window (255) whose softer edge (247) runs just
     below it, measured from 1.5 px below its centre: the core's brightest plateau is the
@@ -335,13 +350,7 @@ def test_an_led_in_a_window_s_glare_is_read_at_the_leds_level():
     for lev in (None, 230.0):
         errs[lev], levels[lev] = [], []
         for _ in range(20):
-            c = (20.0 + rng.uniform(-0.5, 0.5), 12.0 + rng.uniform(-0.5, 0.5))
-            yy, xx = np.mgrid[0:25, 0:40].astype(float)
-            edge = c[0] - 1.5
-            bg = np.where(xx < edge, 50.0, 255.0)
-            bg = np.where((xx >= edge) & (np.abs(yy - (c[1] + 2.6)) < 1.0), 247.0, bg)
-            img = _led_over(bg, c, (2.9, 1.95), peak=230.0)
-            img = np.clip(img + rng.normal(0, 1.0, img.shape), 0, 255).round().astype(np.uint8)
+            img, c, edge = _led_in_glare(rng)
             org = np.array([[int(round(c[0])) - 7, int(round(c[1])) - 5]])
             args = (img, org, 11, 15, np.array([[c[0] + 0.3, c[1] + 1.5]]),
                     np.array([[2.9, 1.95]]), 0.04, GROWS, np.array([[1.0, 0.0, -edge]]))
