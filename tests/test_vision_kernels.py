@@ -39,6 +39,72 @@ def test_regions_on_a_wide_image_with_long_runs():
     assert got == _cv_boxes(img > 50) == [(30, 1, 141, 2), (64, 3, 1, 1)]
 
 
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+def test_regions_as_many_runs_as_a_row_holds(dtype):
+    """Every other pixel above the threshold, in rows two apart: w // 2 separate regions per
+    row (the most runs a row can hold), in each of the image types."""
+    img = np.zeros((7, 301), dtype)
+    img[[0, 3, 6], ::2] = 90
+    got = sorted(tuple(int(v) for v in b) for b in k.find_regions(img, dtype(50), img.max(axis=1)))
+    assert got == _cv_boxes(img > 50) and len(got) == 3 * 151
+
+
+@given(st.lists(st.tuples(st.integers(0, 90), st.integers(0, 50), st.integers(1, 12),
+                          st.integers(1, 12), st.integers(20, 250)), max_size=12),
+       st.integers(0, 30))
+def test_flat_regions_is_the_rule_it_states(boxes, med):
+    """Filled rectangles over a flat level: the regions above it are flat exactly when each is
+    spot-like by the candidates' rule and no two boxes are within a pixel's gap."""
+    from vsvision.vision.candidates import CandidateParams, _spot_like
+
+    img = np.full((64, 104), med, np.uint8)
+    for x, y, w, h, v in boxes:
+        img[y:y + h, x:x + w] = np.maximum(img[y:y + h, x:x + w], min(v + med, 255))
+    p = CandidateParams()
+    t = np.uint8(med + 10)
+    got, flat = k.flat_regions(img, t, img.max(axis=1), float(med), p.min_area_px,
+                               p.max_area_px, p.min_fill, p.min_contrast, p.max_candidates)
+    ref = k.find_regions_area(img, t, img.max(axis=1))
+    ref[:, 5] -= med
+    assert np.array_equal(got, ref)
+    x0, y0, x1, y1 = ref[:, 0], ref[:, 1], ref[:, 0] + ref[:, 2], ref[:, 1] + ref[:, 3]
+    near = (x0[:, None] <= x1[None] + 1) & (x1[:, None] + 1 >= x0[None]) & \
+        (y0[:, None] <= y1[None] + 1) & (y1[:, None] + 1 >= y0[None])
+    np.fill_diagonal(near, False)
+    assert flat == bool(_spot_like(ref, p).all() and not near.any())
+
+
+@given(st.integers(0, 2 ** 32 - 1), st.integers(0, 8), st.integers(0, 8))
+def test_tracks_continue_on_their_blobs_and_new_blobs_start_tracks(seed, m, n):
+    """Tracks well apart, each moved by less than the gate or gone: a moved track keeps its
+    id, a gone one ages (and ends after ``max_age``), a blob no track takes starts a track
+    with the next id; ids stay unique."""
+    from vsvision.vision._kernels_assign import continue_tracks
+
+    rng = np.random.default_rng(seed)
+    grid = rng.permutation(100)[: m + n]
+    start = np.stack([grid % 10, grid // 10], 1) * 40.0 + 20.0
+    uv, vel = start[:m], rng.normal(0, 1.0, (m, 2))
+    ids, age = rng.permutation(50)[:m].astype(np.int64), rng.integers(0, 3, m)
+    seen = rng.random(m) < 0.7
+    cand = np.concatenate([uv[seen] + vel[seen] + rng.normal(0, 1.0, (seen.sum(), 2)),
+                           start[m:]])
+    order = rng.permutation(len(cand))
+    cand = np.ascontiguousarray(cand[order])
+    tid, uv2, vel2, ids2, age2, nxt = continue_tracks(uv, vel, ids, age, cand, 6.0, 16.0, 2, 50)
+    src = np.concatenate([np.flatnonzero(seen), -1 - np.arange(n)])[order]
+    for j, s_ in enumerate(src):
+        assert tid[j] == (ids[s_] if s_ >= 0 else tid[j]) and (s_ >= 0 or tid[j] >= 50)
+    assert len(set(tid.tolist())) == len(tid) and nxt == 50 + n
+    kept = [i for i in range(m) if seen[i] or age[i] + 1 <= 2]
+    assert ids2.tolist() == ids[kept].tolist() + sorted(t for t in tid.tolist() if t >= 50)
+    assert (age2[: len(kept)] == np.where(seen, 0, age + 1)[kept]).all()
+    assert (age2[len(kept):] == 0).all() and (vel2[len(kept):] == 0).all()
+    blob = {s_: cand[j] for j, s_ in enumerate(src) if s_ >= 0}
+    want = [blob[i] if seen[i] else uv[i] + vel[i] for i in kept]     # measured or predicted
+    assert np.allclose(uv2[: len(kept)], np.reshape(want, (-1, 2)))
+
+
 @given(st.integers(0, 9), st.integers(0, 12), st.integers(0, 2 ** 32 - 1),
        st.floats(0.5, 40.0))
 def test_assignment_is_scipys_optimum(m, n, seed, gate):

@@ -96,10 +96,14 @@ def find_regions_area(image, t, rowmax):
     skipped without a scan, and blocks of 32 pixels below it too. Boxes in order of their
     first pixel (row-major)."""
     h, w = image.shape
-    cap = 0                        # the most runs the candidate rows can hold
-    for y in range(h):
+    cap = 0                        # the most runs the candidate rows can hold: one per
+    for y in range(h):             # pixel above t (a vectorised count), at most w // 2 + 1
         if rowmax[y] > t:
-            cap += w // 2 + 1
+            row = image[y]
+            c = 0
+            for x in range(w):
+                c += row[x] > t
+            cap += min(c, w // 2 + 1)
     rx0 = np.empty(cap, np.int64)
     rx1 = np.empty(cap, np.int64)
     ry = np.empty(cap, np.int64)
@@ -118,9 +122,11 @@ def find_regions_area(image, t, rowmax):
         while x < w:
             if x % 32 == 0 and x + 32 <= w:
                 # skip a block of 32 pixels at once when none is above the threshold
-                m = row[x]
-                for j in range(x + 1, x + 32):
-                    v = row[j]
+                # (unsigned indices: no negative-index wraparound, so the loop vectorises)
+                ux = np.uint64(x)
+                m = row[ux]
+                for j in range(np.uint64(1), np.uint64(32)):
+                    v = row[ux + j]
                     m = v if v > m else m
                 if not m > t:
                     x += 32
@@ -185,6 +191,39 @@ def find_regions(image, t, rowmax):
     """Bounding boxes ``(K, 4)`` ``(x, y, w, h)`` of the 8-connected regions of pixels above
     ``t`` (:func:`find_regions_area` without the areas and peaks)."""
     return find_regions_area(image, t, rowmax)[:, :4].copy()
+
+
+@nb.njit(**_JIT)
+def flat_regions(image, t, rowmax, med, min_area, max_area, min_fill, min_contrast,
+                 max_candidates):
+    """The regions ``(K, 6)`` of :func:`find_regions_area` above ``t``, their peaks taken
+    over ``med`` (truncated to integers), and whether they are the spots of a dark, flat
+    field: at most ``max_candidates``, each of a spot's area (``min_area``–``max_area``
+    px², at least ``min_fill`` of its box, its box's sides within 3× + 2 px of each other),
+    its peak ``min_contrast`` over ``med`` at least, and no two boxes closer than a pixel's
+    gap (:func:`vsvision.vision.candidates._flat_regions`)."""
+    st = find_regions_area(image, t, rowmax)
+    k = st.shape[0]
+    if k > max_candidates:
+        return st, False
+    flat = True
+    for i in range(k):
+        st[i, 5] = np.int64(st[i, 5] - med)
+        area = np.float64(st[i, 4])
+        bw, bh = st[i, 2], st[i, 3]
+        if not (area >= min_area and area <= max_area and area >= min_fill * bw * bh
+                and max(bw, bh) <= 3 * min(bw, bh) + 2 and st[i, 5] >= min_contrast):
+            flat = False
+    if not flat:
+        return st, False
+    for i in range(k):
+        x0, y0 = st[i, 0], st[i, 1]
+        x1, y1 = x0 + st[i, 2], y0 + st[i, 3]
+        for j in range(i + 1, k):
+            if x0 <= st[j, 0] + st[j, 2] + 1 and x1 + 1 >= st[j, 0] and \
+                    y0 <= st[j, 1] + st[j, 3] + 1 and y1 + 1 >= st[j, 1]:
+                return st, False
+    return st, True
 
 
 @nb.njit(**_JIT)

@@ -207,3 +207,96 @@ def columns(uv):
         nc += 1
     rank = np.argsort(mean[:nc], kind="mergesort")
     return cols[:nc][rank]
+
+
+@nb.njit(**_JIT)
+def continue_tracks(uv, vel, ids, age, cand, gate_px, max_speed_px, max_age, next_id):
+    """One image of :class:`vsvision.vision.point_pipeline.BlobTracks`: the candidates
+    ``cand`` (N, 2) continue the tracks (M of them: last positions ``uv`` (M, 2), velocities
+    ``vel`` (M, 2) px per image, ``ids`` (M,), images without a blob ``age`` (M,)).
+
+    A track's prediction is its last position plus its velocity (where it coasts to without
+    a blob); the gated assignment takes the predictions within ``gate_px`` plus half the
+    fastest track's speed; tracks left over may take a candidate left over within
+    ``gate_px + max_speed_px`` of their last position. Tracks more than ``max_age`` images
+    without a blob end; candidates left over start tracks numbered from ``next_id``.
+
+    Returns
+    -------
+    tid : (N,) each candidate's track id.
+    uv, vel, ids, age : the tracks after this image (kept ones first, then the new ones).
+    next_id : the next free track id.
+    """
+    n, m = cand.shape[0], uv.shape[0]
+    tid = np.full(n, -1, np.int64)
+    pos = uv + vel                 # a track without a blob coasts on its velocity
+    v2 = vel.copy()
+    a2 = age + 1
+    if m > 0 and n > 0:
+        fastest = 0.0
+        for i in range(m):
+            fastest = max(fastest, np.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2))
+        blob_of = assign(pos, cand, gate_px + 0.5 * fastest)
+        free = np.ones(n, np.bool_)
+        nmiss = 0
+        for i in range(m):
+            if blob_of[i] >= 0:
+                free[blob_of[i]] = False
+            else:
+                nmiss += 1
+        nleft = 0
+        for j in range(n):
+            if free[j]:
+                nleft += 1
+        if nmiss > 0 and nleft > 0:
+            miss = np.empty(nmiss, np.int64)
+            left = np.empty(nleft, np.int64)
+            a = 0
+            for i in range(m):
+                if blob_of[i] < 0:
+                    miss[a] = i
+                    a += 1
+            b = 0
+            for j in range(n):
+                if free[j]:
+                    left[b] = j
+                    b += 1
+            more = assign(uv[miss], cand[left], gate_px + max_speed_px)
+            for a in range(nmiss):
+                if more[a] >= 0:
+                    blob_of[miss[a]] = left[more[a]]
+        for i in range(m):
+            j = blob_of[i]
+            if j >= 0:
+                tid[j] = ids[i]
+                for c in range(2):
+                    v2[i, c] = 0.8 * (cand[j, c] - uv[i, c]) + 0.2 * vel[i, c]
+                    pos[i, c] = cand[j, c]
+                a2[i] = 0
+    nkeep = 0
+    for i in range(m):
+        if a2[i] <= max_age:
+            nkeep += 1
+    nnew = 0
+    for j in range(n):
+        if tid[j] < 0:
+            tid[j] = next_id + nnew
+            nnew += 1
+    out_uv = np.empty((nkeep + nnew, 2))
+    out_vel = np.zeros((nkeep + nnew, 2))
+    out_ids = np.empty(nkeep + nnew, np.int64)
+    out_age = np.zeros(nkeep + nnew, np.int64)
+    r = 0
+    for i in range(m):
+        if a2[i] <= max_age:
+            out_uv[r] = pos[i]
+            out_vel[r] = v2[i]
+            out_ids[r] = ids[i]
+            out_age[r] = a2[i]
+            r += 1
+    for j in range(n):
+        if tid[j] >= next_id:
+            out_uv[r] = cand[j]
+            out_ids[r] = tid[j]
+            r += 1
+    return tid, out_uv, out_vel, out_ids, out_age, next_id + nnew

@@ -149,9 +149,7 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
         noise_sigma = stats[3]
     level = max(params.min_contrast * 0.5, 6.0 * float(noise_sigma))
     st = _flat_regions(image, level, params, stats[0], stats[2]) if flat else None
-    if st is not None:
-        hat = None
-    else:
+    if st is None:
         k = int(min(params.tophat_px, max(3, min(image.shape) | 1)))
         ker = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
         op = cv2.MORPH_TOPHAT if polarity == "bright" else cv2.MORPH_BLACKHAT
@@ -159,23 +157,7 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
         # regions of the top-hat (a compiled scan that skips empty rows and blocks)
         hat = np.ascontiguousarray(hat)
         st = _k.find_regions_area(hat, hat.dtype.type(level), _k._row_maxima(hat))
-    ok = _spot_like(st, params)
-    # a spot joined to a narrow bright structure (a strip of the wall beside an LED, a panel it
-    # touches) makes one region too large or too thin: such a region is cut again at fractions
-    # of its peak (duplicates go after the measurement)
-    redo = np.flatnonzero(~ok & (st[:, 5] >= 2 * level)) if params.split else np.empty(0, int)
-    more = []
-    for r in redo[:50]:
-        x0, y0, bw, bh = st[r, :4]
-        crop = np.ascontiguousarray(hat[y0:y0 + bh, x0:x0 + bw])
-        rowmax = _k._row_maxima(crop)
-        for frac in params.split_fractions:
-            sub = _k.find_regions_area(crop, hat.dtype.type(max(level, frac * st[r, 5])),
-                                       rowmax)
-            sub[:, 0] += x0
-            sub[:, 1] += y0
-            more.append(sub[_spot_like(sub, params)])
-    st = np.concatenate([st[ok], *more]) if more else st[ok]
+        st = _split(st, hat, level, params)
     if len(st) == 0:
         return _empty()
     bw, bh = st[:, 2], st[:, 3]
@@ -227,18 +209,34 @@ def _flat_regions(image: np.ndarray, level: float, params: CandidateParams,
     top = float(np.iinfo(image.dtype).max) if image.dtype.kind == "u" else np.inf
     if t >= top:
         return None
-    st = _k.find_regions_area(image, image.dtype.type(t), rowmax)
-    if len(st) == 0:
-        return st
-    st[:, 5] = (st[:, 5] - med).astype(np.int64)
-    if len(st) > params.max_candidates or not _spot_like(st, params).all():
-        return None
-    x0, y0 = st[:, 0], st[:, 1]
-    x1, y1 = x0 + st[:, 2], y0 + st[:, 3]
-    near = (x0[:, None] <= x1[None] + 1) & (x1[:, None] + 1 >= x0[None]) & \
-        (y0[:, None] <= y1[None] + 1) & (y1[:, None] + 1 >= y0[None])
-    np.fill_diagonal(near, False)
-    return None if near.any() else st
+    st, flat = _k.flat_regions(image, image.dtype.type(t), rowmax, float(med),
+                               float(params.min_area_px), float(params.max_area_px),
+                               float(params.min_fill), float(params.min_contrast),
+                               int(params.max_candidates))
+    return st if flat else None
+
+
+def _split(st: np.ndarray, hat: np.ndarray, level: float,
+           params: CandidateParams) -> np.ndarray:
+    """The spot-like regions (K, 6) of the top-hat ``hat``'s regions ``st``, with those cut
+    again from the others: a spot joined to a narrow bright structure (a strip of the wall
+    beside an LED, a panel it touches) makes one region too large or too thin, so such a
+    region is cut again at ``split_fractions`` of its peak (duplicates go after the
+    measurement)."""
+    ok = _spot_like(st, params)
+    redo = np.flatnonzero(~ok & (st[:, 5] >= 2 * level)) if params.split else np.empty(0, int)
+    more = []
+    for r in redo[:50]:
+        x0, y0, bw, bh = st[r, :4]
+        crop = np.ascontiguousarray(hat[y0:y0 + bh, x0:x0 + bw])
+        rowmax = _k._row_maxima(crop)
+        for frac in params.split_fractions:
+            sub = _k.find_regions_area(crop, hat.dtype.type(max(level, frac * st[r, 5])),
+                                       rowmax)
+            sub[:, 0] += x0
+            sub[:, 1] += y0
+            more.append(sub[_spot_like(sub, params)])
+    return np.concatenate([st[ok], *more]) if more else st[ok]
 
 
 def _spot_like(st: np.ndarray, params: CandidateParams) -> np.ndarray:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..target import PointTarget
+from . import _kernels_assign as _ka
 from .acquire import AcquireParams, acquire_planar
 from .acquire_views import acquire_facets, acquire_partial
 from .candidates import CandidateParams, Candidates, find_candidates
@@ -37,7 +38,6 @@ from .detect import (
     _threshold,
     check_image,
 )
-from .label import assign
 from .points import PointMeasurement, PointTracker, PointTrackerParams
 
 
@@ -318,50 +318,17 @@ class BlobTracks:
         self.gate_px, self.max_age = float(gate_px), int(max_age)
         self._uv = np.empty((0, 2))
         self._vel = np.empty((0, 2))
-        self._ids = np.empty(0, dtype=int)
-        self._age = np.empty(0, dtype=int)
+        self._ids = np.empty(0, dtype=np.int64)
+        self._age = np.empty(0, dtype=np.int64)
         self._next = 0
 
     def process(self, image: np.ndarray, source: str = "image") -> list[PointResult]:
         """Every candidate blob of ``image`` with its track id (``source``: unused, as
         :meth:`PointPipeline.process`)."""
         c = find_candidates(image, self.polarity, self.params)       # (checks the image)
-        n, m = len(c), len(self._uv)
-        tid = np.full(n, -1, dtype=np.int64)
-        uv, vel, age = self._uv, self._vel, self._age
-        if m and n:
-            pred = uv + vel
-            gate = self.gate_px + 0.5 * float(np.sqrt((vel * vel).sum(axis=1)).max())
-            blob_of = assign(pred, c.uv, gate)
-            hit = blob_of >= 0
-            # tracks not continued (a new one, whose velocity is unknown, or one that turned)
-            # may take a blob left over within the largest expected motion
-            if not hit.all():
-                free = np.ones(n, bool)
-                free[blob_of[hit]] = False
-                miss, left = np.flatnonzero(~hit), np.flatnonzero(free)
-                if len(left):
-                    more = assign(uv[miss], c.uv[left], self.gate_px + self.max_speed_px)
-                    ok = more >= 0
-                    blob_of[miss[ok]] = left[more[ok]]
-                    hit = blob_of >= 0
-            tid[blob_of[hit]] = self._ids[hit]
-            got = c.uv[blob_of[hit]]
-            vel[hit] = 0.8 * (got - uv[hit]) + 0.2 * vel[hit]
-            pred[hit] = got
-            uv = pred
-            age = np.where(hit, 0, age + 1)
-        else:
-            age = age + 1
-        keep = age <= self.max_age
-        fresh = tid < 0
-        k = int(fresh.sum())
-        tid[fresh] = np.arange(self._next, self._next + k)
-        self._next += k
-        self._uv = np.concatenate([uv[keep], c.uv[fresh]])
-        self._vel = np.concatenate([vel[keep], np.zeros((k, 2))])
-        self._ids = np.concatenate([self._ids[keep], tid[fresh]])
-        self._age = np.concatenate([age[keep], np.zeros(k, dtype=age.dtype)])
+        tid, self._uv, self._vel, self._ids, self._age, self._next = _ka.continue_tracks(
+            self._uv, self._vel, self._ids, self._age, np.ascontiguousarray(c.uv, float),
+            self.gate_px, self.max_speed_px, self.max_age, self._next)
         q = np.where(c.saturated, SATURATED, np.where(c.clipped, BORDER, OK)).astype(np.int8)
         order = np.lexsort((c.uv[:, 0], c.uv[:, 1]))
         blobs = Blobs(c.uv[order], c.area[order], c.peak[order], q[order])
