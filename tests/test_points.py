@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from vsvision.vision.detect import MISSING, OCCLUDED, OK, QUALITY_NAMES
 from vsvision.vision.points import PointTracker, measure_at
@@ -211,3 +213,54 @@ def test_a_lit_plateau_s_light_gradient_does_not_pull_its_centre(rng):
         blurred.append(m["uv"][0] - c)
     assert np.sqrt(np.mean(np.square(errs))) < 0.03             # 0.109 px before, now 0.014
     assert np.sqrt(np.mean(np.square(blurred))) < 0.03          # 0.022 px, as before
+
+
+@given(st.floats(2.0, 12.0), st.floats(-0.97, 1.2))
+def test_a_cut_disc_s_centre_from_its_visible_part_s_centroid(r, frac):
+    """The centre of a disc cut by a line, from the centroid of its part on the near side,
+    against the centroid integrated numerically over the disc's chords."""
+    from vsvision.vision._kernels_track import _uncut
+
+    d = frac * r                                  # the centre's distance inside the line
+    x = np.linspace(-min(d, r), r, 20001)         # the part inside, from the centre
+    chord = 2.0 * np.sqrt(np.maximum(r * r - x * x, 0.0))
+    s = d + np.trapezoid(x * chord, x) / np.trapezoid(chord, x)
+    assert _uncut(s, r) == pytest.approx(min(d, r) if d < r else s, abs=2e-3 * r)
+
+
+def test_a_dot_leaving_the_image_keeps_its_centre_and_comes_back(plate, cam384, rng):
+    """The plate slides out of the image's left edge (1.6 px per frame) and back: a dot cut by
+    the edge is ``border`` (not ``blurred``: its elongation is the cut's) and reported at its
+    whole disc's centre — its visible part's centroid lies up to half its radius inward —
+    then ``missing`` once less than half of it shows, and found again as it comes back."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.detect import BORDER
+    from vsvision.vision.synthetic import render_planar_scene
+
+    def frame(x):
+        pose = invert_pose(look_at(np.array([x, -0.01, -0.55]), np.array([x, 0.0, 0.0]),
+                                   np.array([0.0, 1.0, 0.0])))
+        return render_planar_scene(cam384, plate, pose, rng, None, big_disc_m=None)[:2]
+
+    xs = np.r_[np.linspace(0.0, 0.2, 70), np.linspace(0.2, 0.0, 70)[1:]]
+    img, uv = frame(xs[0])
+    tr = PointTracker(plate)
+    tr.start(img, uv)
+    cut_err, n_border, back = [], 0, False
+    for k, x in enumerate(xs[1:], 1):
+        img, uv = frame(x)
+        m = tr.step(img, 1.5)
+        got = np.isfinite(m.uv[:, 0])
+        assert (m.quality[got] != QUALITY_NAMES.index("blurred")).all(), k
+        assert (np.hypot(*(m.uv[got] - uv[got]).T) < 1.0).all(), k
+        r = np.sqrt(tr.ref_area / np.pi)
+        cut = got & (uv[:, 0] + 0.5 < r)
+        cut_err.extend(np.hypot(*(m.uv[cut] - uv[cut]).T))
+        n_border += int((m.quality == BORDER).sum())
+        back = back or (k > 100 and got.all())
+        if uv[:, 0].min() > 0.5 * r.max() + 2:
+            assert got[uv[:, 0] > 0].all(), k              # half of it or more in view
+    assert len(cut_err) >= 8 and n_border >= len(cut_err) and back
+    # (the centroids of their parts in view: 0.8-2.2 px off; what remains is the window's
+    # background, taken partly beyond the plate, pulling the visible part's centroid)
+    assert np.sqrt(np.mean(np.square(cut_err))) < 0.3 and max(cut_err) < 0.5

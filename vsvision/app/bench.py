@@ -333,7 +333,7 @@ def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
         res += pipe.flush()
         dt = (time.perf_counter() - t0) / len(imgs)
         vis = found = wrong = 0
-        err = []
+        err, err_all = [], []
         for (_, _, uv, v), r in zip(frames, res, strict=True):
             vis += int(v.sum())
             for i, p, q in zip(r.ids, r.blobs.uv, r.blobs.quality, strict=True):
@@ -343,11 +343,14 @@ def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
                     wrong += 1
                 elif v[j]:
                     found += 1
+                    err_all.append(e)
                     if q == OK:
                         err.append(e)
-        rms = f"{np.sqrt(np.mean(np.square(err))):.3f} px" if err else "- (none ok)"
+        rms = f"{np.sqrt(np.mean(np.square(err))):.3f}" if err else "-"
+        rms_all = f"{np.sqrt(np.mean(np.square(err_all))):.3f}" if err_all else "-"
         return (f"{name:34s} found {100 * found / max(vis, 1):5.1f} % of {vis:3d}, "
-                f"{wrong:2d} rows > 3 px off, ok RMS {rms}, {dt * 1e6:6.0f} us/image")
+                f"{wrong:2d} rows > 3 px off, RMS ok {rms} / all {rms_all} px, "
+                f"{dt * 1e6:6.0f} us/image")
 
     yield f"# plate sweep in clutter, {n_frames} frames, scene seed {seed}"
     case("(warm-up)", plate)                       # the compiled kernels loaded once

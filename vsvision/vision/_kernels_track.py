@@ -112,6 +112,47 @@ def _coherent(prev, uv, ok, coherence, fit_tol):
 
 
 @nb.njit(**_JIT)
+def _uncut(s, r):
+    """The distance ``d`` (px) inside the image's edge of the centre of a disc of radius ``r``
+    whose part inside the image has its centroid ``s`` (px) inside the edge: the root of
+    ``d + x̄(d) = s``, ``x̄(d) = (2/3)(r² - d²)^{3/2} / A(d)`` the centroid of the part of
+    the disc beyond a chord at ``d`` (from the centre), ``A(d)`` its area (bisection;
+    ``s`` itself for a disc not cut, ``s ≥ r``)."""
+    if s >= r or r <= 0.0:
+        return s
+    if s <= 0.0:
+        return -r
+    lo, hi = -r, r
+    for _ in range(40):
+        d = 0.5 * (lo + hi)
+        c = r * r - d * d
+        area = 0.5 * np.pi * r * r + d * np.sqrt(c) + r * r * np.arcsin(d / r)
+        if d + (2.0 / 3.0) * c * np.sqrt(c) / area > s:
+            hi = d
+        else:
+            lo = d
+    return 0.5 * (lo + hi)
+
+
+@nb.njit(**_JIT)
+def _uncut_centre(m, i, r, w, h):
+    """A spot cut by the image's edge (``m[i]``, its centroid that of its part inside the
+    image, an image of ``w`` × ``h`` px): its centre as that of a disc of radius ``r`` px
+    (:func:`_uncut` across each edge it is cut by, in place); whether it was cut."""
+    cut = False
+    for c, size in ((0, w), (1, h)):
+        lo = m[i, c] + 0.5                          # inside the low edge (-0.5 px)
+        hi = size - 0.5 - m[i, c]                   # inside the high edge
+        if lo < r:
+            m[i, c] = _uncut(lo, r) - 0.5
+            cut = True
+        elif hi < r:
+            m[i, c] = size - 0.5 - _uncut(hi, r)
+            cut = True
+    return cut
+
+
+@nb.njit(**_JIT)
 def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_area,
                  ref_contrast, ref_elong, sign, prm):
     """One image of point tracking: measure each predicted point, accept or reject it, and
@@ -233,6 +274,16 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
                                ref_area, ref_contrast, sign, search, area_f, min_c, sigma, sat,
                                mark, stack, ringbuf):
         suspicious = True
+    # the points' common change of size since their reference (the target nearer or farther):
+    # the median ratio of area to reference area over the points measured whole
+    ratios = np.empty(n)
+    nr = 0
+    for i in range(n):
+        if good[i] and np.isfinite(ref_area[i]) and ref_area[i] > 0 and \
+                not (int(m[i, 8]) & CLIPPED):
+            ratios[nr] = m[i, 2] / ref_area[i]
+            nr += 1
+    scale = np.median(ratios[:nr]) if nr else 1.0
     quality = np.full(n, _MISSING, np.int8)
     for i in range(n):
         if merged[i]:
@@ -249,11 +300,18 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
             good[i] = False                             # leaving the image: missing
             found[i] = False
             continue
+        # a spot cut by the image's edge: its centre is that of the whole disc of the point's
+        # reference area (its own, or the other points'; scaled by the points' common change
+        # of size) whose part in the image has the spot's centroid; its elongation is the
+        # cut's, not blur
+        cut = at_edge and m[i, 2] < ref[i] and (np.isfinite(ref_area[i]) or
+                                                 np.isfinite(ref_med)) and \
+            _uncut_centre(m, i, np.sqrt(scale * ref[i] / np.pi), w, h)
         if m[i, 2] < occl_f * ref[i]:
             quality[i] = _OCCLUDED
         elif f & SATURATED:
             quality[i] = _SATURATED
-        elif el > blur_f * ref_elong[i]:
+        elif el > blur_f * ref_elong[i] and not cut:
             quality[i] = _BLURRED
         elif at_edge:
             quality[i] = _BORDER
@@ -328,16 +386,19 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
                   ref_area, ref_contrast, ref_elong, gain, coast_frames, nxt, h, w):
     """The tracks after one image (in place): accepted positions, velocities, reference
     appearance (from ``ok`` measurements only), coasting of points just lost (none when no
-    point is measured: the tracks end); ``nxt`` (N, 2)
-    gets the next image's predictions (position + velocity; NaN where the centre leaves an
-    ``h`` × ``w`` image); the rows of ``m`` of points not ``found`` get NaN in their first
-    four columns (position, area, peak). Returns whether some point lacks a measurement of
+    point is measured: the tracks end); ``nxt`` (N, 2) gets the next image's predictions
+    (position + velocity; NaN where the centre leaves an ``h`` × ``w`` image by more than half
+    the point's radius); the rows of ``m`` of points not ``found`` get NaN in their first four
+    columns (position, area, peak). Returns whether some point lacks a measurement of
     its own now while two or more have one (the caller then predicts it from the others'
     geometry)."""
     n = len(good)
     n_good = 0
     for i in range(n):
         n_good += good[i]
+    back = np.zeros(n, np.bool_)          # found again: placed by the geometry, or lost before
+    for i in range(n):
+        back[i] = good[i] and (from_model[i] or lost_age[i] > 0)
     for i in range(n):
         has = np.isfinite(pred[i, 0])
         if good[i]:
@@ -375,6 +436,19 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
             else:
                 uv[i, 0] = uv[i, 1] = np.nan
             lost_age[i] += 1
+    # a point found again moves as the points tracked throughout do (its own velocity is
+    # that of before it was lost: a point that left the image and came back had turned)
+    cu = cv = 0.0
+    nc = 0
+    for i in range(n):
+        if good[i] and not back[i] and vel_known[i]:
+            cu += vel[i, 0]
+            cv += vel[i, 1]
+            nc += 1
+    for i in range(n):
+        if back[i] and nc > 0:
+            vel[i, 0], vel[i, 1] = cu / nc, cv / nc
+            vel_known[i] = True
     n_real = 0
     for i in range(n):
         from_model[i] = False
@@ -384,8 +458,11 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
             n_real += 1
     for i in range(n):
         x, y = nxt[i, 0], nxt[i, 1]
-        if x < -0.5 or y < -0.5 or x > w - 0.5 or y > h - 0.5:
-            nxt[i, 0] = nxt[i, 1] = np.nan              # its centre left the image
+        # its centre left the image (by more than half its radius: a point slowing down as it
+        # reaches the edge may still show more than half of itself)
+        e = 0.5 + (0.5 * np.sqrt(ref_area[i] / np.pi) if np.isfinite(ref_area[i]) else 0.0)
+        if x < -e or y < -e or x > w - 1 + e or y > h - 1 + e:
+            nxt[i, 0] = nxt[i, 1] = np.nan
         if not found[i]:
             for j in range(4):
                 m[i, j] = np.nan

@@ -14,7 +14,11 @@ Quality of each point's row, in order of precedence (:data:`.detect.QUALITY_PREC
 ``occluded_fraction`` of its reference), ``saturated``, ``blurred`` (elongation above
 ``blur_factor`` times its reference shape's), ``border`` (window clipped by the image edge),
 ``ok``. The reference area and shape are running averages over the point's ``ok`` frames (a
-field's 3×2 px LED is elongated by interlacing, and that is its reference, not blur).
+field's 3×2 px LED is elongated by interlacing, and that is its reference, not blur). A point
+cut by the image's edge is reported at the centre of the whole disc of its reference area
+(scaled by the points' common change of size) whose part in the image has the measured
+centroid — that centroid alone lies up to half a radius inward — and its elongation is the
+cut's, not blur; it is ``missing`` once less than ``occluded_fraction`` of it shows.
 """
 
 from __future__ import annotations
