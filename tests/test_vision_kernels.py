@@ -293,6 +293,29 @@ def test_with_a_silhouette_line_pixels_take_their_own_sides_background():
     assert max(errs["none"]) < 0.05
 
 
+def test_an_led_on_the_silhouette_before_a_stripe_as_tall_as_itself():
+    """Behind the silhouette, under the LED, a poster's bright stripe (120 or 175 on 15) no
+    taller than the LED's support, closed by the cube's side: its columns' ends lie above
+    and below the stripe and read the dark surround, its rows' single ends the stripe — their
+    coverages disagree, the pixel's background is unknown and the LED's shape is fitted there
+    (the columns' background took the stripe for LED: 0.18 px RMS, 0.47 px at worst)."""
+    errs = []
+    for du in np.linspace(-0.4, 0.4, 5):
+        for dv in np.linspace(-0.4, 0.4, 5):
+            for band in (120.0, 175.0):
+                for sil in (1.5, 2.5):
+                    c = (20.0 + du, 12.0 + dv)
+                    yy, xx = np.mgrid[0:25, 0:40].astype(float)
+                    room = np.where(np.abs(yy - 12.0) <= 2.0, band, 15.0)
+                    img = _led_over(np.where(xx < c[0] + sil, room, 50.0), c, (2.9, 1.95))
+                    org = np.array([[int(round(c[0])) - 7, int(round(c[1])) - 5]])
+                    start = np.array([[c[0] + 0.4, c[1] - 0.3]])
+                    got = led_centroids(img, org, 11, 15, start, np.array([[2.9, 1.95]]), 0.04,
+                                        GROWS, np.array([[1.0, 0.0, -(c[0] + sil)]]))[0, :2]
+                    errs.append(np.hypot(*(got - c)))
+    assert np.sqrt(np.mean(np.square(errs))) < 0.1 and max(errs) < 0.25
+
+
 def test_a_background_of_stripes_crossing_a_band():
     """Behind the LED a poster's horizontal stripes (15 and 170, 2 rows each) crossed by a
     brighter vertical band (+50) under the LED's left half: no direction's ends tell the

@@ -129,6 +129,9 @@ MIN_CONTRAST = 8.0
 #: times the hold's own doubt, one of them as bright as the LED or brighter: the edge of an
 #: over-exposed window runs across under the LED.
 HOLD_MIN_SPREAD = 30.0
+#: A pixel whose pair of ends one way and single (flat, sure) end the other read coverages this
+#: far apart is of unknown coverage.
+SPLIT_COVERAGE = 0.45
 
 
 @nb.njit(**_JIT)
@@ -194,6 +197,23 @@ def _coverage(win, cu, cv, rx, ry, peak, tol, grow, cov, known, sup, line):
                 known[y, x] = False
                 n_unknown += 1
                 continue
+            # a pair of ends one way, a single end the other, flat beyond it and sure, that
+            # reads a coverage far from the pair's: the background is not known (a stripe of
+            # the room as tall as the LED runs under it along its row, the silhouette closing
+            # the row, the column's ends on the stripe's surround above and below)
+            if not np.isfinite(bc) and two:
+                c1 = min(max((p - b) / _contrast(peak, b), 0.0), 1.0)
+                for b2, d2, two2 in ((bh, dh, two_h), (bv, dv, two_v)):
+                    if two2 or not np.isfinite(b2):
+                        continue
+                    con2 = _contrast(peak, b2)
+                    c2 = min(max((p - b2) / con2, 0.0), 1.0)
+                    if abs(c1 - c2) > SPLIT_COVERAGE and d2 * (1.0 - c2) / abs(con2) <= tol:
+                        b = np.nan
+                if np.isnan(b):
+                    known[y, x] = False
+                    n_unknown += 1
+                    continue
             con = _contrast(peak, b)
             c = min(max((p - b) / con, 0.0), 1.0)
             if two and 0.5 * d * (1.0 - c) / abs(con) > tol:
