@@ -264,3 +264,27 @@ def test_a_dot_leaving_the_image_keeps_its_centre_and_comes_back(plate, cam384, 
     # (the centroids of their parts in view: 0.8-2.2 px off; what remains is the window's
     # background, taken partly beyond the plate, pulling the visible part's centroid)
     assert np.sqrt(np.mean(np.square(cut_err))) < 0.3 and max(cut_err) < 0.5
+
+
+def test_a_point_first_seen_as_a_sliver_at_the_edge_is_tracked_once_in_view(plate, cam384,
+                                                                               rng):
+    """Tracks started with two dots a tenth in view at the image's edge (the plate entering):
+    their slivers are no reference of the dots' size, and once in view the dots are measured
+    ``ok`` (a sliver's area as reference took the whole dots for clutter: missing for ever)."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    def frame(x):
+        pose = invert_pose(look_at(np.array([x, -0.01, -0.55]), np.array([x, 0.0, 0.0]),
+                                   np.array([0.0, 1.0, 0.0])))
+        return render_planar_scene(cam384, plate, pose, rng, None, big_disc_m=None)[:2]
+
+    img, uv = frame(0.19)
+    tr = PointTracker(plate)
+    m = tr.start(img, uv)
+    assert (uv[[0, 3], 0] < -4).all() and np.isfinite(m.uv[[0, 3], 0]).all()
+    for x in np.linspace(0.19, 0.1, 12)[1:]:
+        img, uv = frame(x)
+        m = tr.step(img, 1.5)
+    assert (m.quality == OK).all() and np.hypot(*(m.uv - uv).T).max() < 0.05
+    assert np.ptp(tr.ref_area) < 0.1 * tr.ref_area.mean()

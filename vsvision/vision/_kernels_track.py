@@ -295,7 +295,8 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         f = int(m[i, 8])
         el = _elongation(m[i, 5], m[i, 6], m[i, 7])
         edge = min(m[i, 0] + 0.5, m[i, 1] + 0.5, w - 0.5 - m[i, 0], h - 0.5 - m[i, 1])
-        at_edge = (f & CLIPPED) and edge < r_px[i] + 1.5
+        # (the radius of its reference area: its own, or the others' for a point without one)
+        at_edge = (f & CLIPPED) and edge < np.sqrt(ref[i] / np.pi) + 1.5
         if m[i, 2] < occl_f * ref[i] and at_edge:
             good[i] = False                             # leaving the image: missing
             found[i] = False
