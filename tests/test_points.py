@@ -219,13 +219,13 @@ def test_a_lit_plateau_s_light_gradient_does_not_pull_its_centre(rng):
 def test_a_cut_disc_s_centre_from_its_visible_part_s_centroid(r, frac):
     """The centre of a disc cut by a line, from the centroid of its part on the near side,
     against the centroid integrated numerically over the disc's chords."""
-    from vsvision.vision._kernels_track import _uncut
+    from vsvision.vision._kernels_cut import uncut
 
     d = frac * r                                  # the centre's distance inside the line
     x = np.linspace(-min(d, r), r, 20001)         # the part inside, from the centre
     chord = 2.0 * np.sqrt(np.maximum(r * r - x * x, 0.0))
     s = d + np.trapezoid(x * chord, x) / np.trapezoid(chord, x)
-    assert _uncut(s, r) == pytest.approx(min(d, r) if d < r else s, abs=2e-3 * r)
+    assert uncut(s, r) == pytest.approx(min(d, r) if d < r else s, abs=2e-3 * r)
 
 
 def test_a_dot_leaving_the_image_keeps_its_centre_and_comes_back(plate, cam384, rng):

@@ -8,6 +8,7 @@ import numba as nb
 import numpy as np
 
 from ._kernels import _elongation
+from ._kernels_cut import uncut_centre
 from ._kernels_points import (
     CLIPPED,
     N_OUT,
@@ -109,47 +110,6 @@ def _coherent(prev, uv, ok, coherence, fit_tol):
     for i in range(n):
         if k[i]:
             ok[i] = keep[i] if (nk >= 3 or nk0 < 3) else False
-
-
-@nb.njit(**_JIT)
-def _uncut(s, r):
-    """The distance ``d`` (px) inside the image's edge of the centre of a disc of radius ``r``
-    whose part inside the image has its centroid ``s`` (px) inside the edge: the root of
-    ``d + x̄(d) = s``, ``x̄(d) = (2/3)(r² - d²)^{3/2} / A(d)`` the centroid of the part of
-    the disc beyond a chord at ``d`` (from the centre), ``A(d)`` its area (bisection;
-    ``s`` itself for a disc not cut, ``s ≥ r``)."""
-    if s >= r or r <= 0.0:
-        return s
-    if s <= 0.0:
-        return -r
-    lo, hi = -r, r
-    for _ in range(40):
-        d = 0.5 * (lo + hi)
-        c = r * r - d * d
-        area = 0.5 * np.pi * r * r + d * np.sqrt(c) + r * r * np.arcsin(d / r)
-        if d + (2.0 / 3.0) * c * np.sqrt(c) / area > s:
-            hi = d
-        else:
-            lo = d
-    return 0.5 * (lo + hi)
-
-
-@nb.njit(**_JIT)
-def _uncut_centre(m, i, r, w, h):
-    """A spot cut by the image's edge (``m[i]``, its centroid that of its part inside the
-    image, an image of ``w`` × ``h`` px): its centre as that of a disc of radius ``r`` px
-    (:func:`_uncut` across each edge it is cut by, in place); whether it was cut."""
-    cut = False
-    for c, size in ((0, w), (1, h)):
-        lo = m[i, c] + 0.5                          # inside the low edge (-0.5 px)
-        hi = size - 0.5 - m[i, c]                   # inside the high edge
-        if lo < r:
-            m[i, c] = _uncut(lo, r) - 0.5
-            cut = True
-        elif hi < r:
-            m[i, c] = size - 0.5 - _uncut(hi, r)
-            cut = True
-    return cut
 
 
 @nb.njit(**_JIT)
@@ -307,7 +267,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         # cut's, not blur
         cut = at_edge and m[i, 2] < ref[i] and (np.isfinite(ref_area[i]) or
                                                  np.isfinite(ref_med)) and \
-            _uncut_centre(m, i, np.sqrt(scale * ref[i] / np.pi), w, h)
+            uncut_centre(m, i, np.sqrt(scale * ref[i] / np.pi), w, h)
         if m[i, 2] < occl_f * ref[i]:
             quality[i] = _OCCLUDED
         elif f & SATURATED:

@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 
 from ..target import PointTarget
+from . import _kernels_cut as _kc
 from . import _kernels_points as _kp
 from . import _kernels_track as _kt
 from .detect import _TYPE_MAX, BORDER, MISSING, OK, SATURATED, elongation
@@ -262,7 +263,8 @@ class PointTracker:
             for key, val in mb.items():
                 m[key][big] = val
         ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"]
-        cut = self._uncut(m, ok, image.shape)
+        # (a spot cut by the image's edge: placed at its disc's centre, no reference)
+        cut = _kc.uncut_spots(m["uv"], m["area"], m["clipped"], ok, *image.shape)
         self.ref_area = np.where(ok & ~cut, m["area"], np.nan)
         self.ref_contrast = np.where(ok, m["contrast"], np.nan)
         self.ref_elong = np.where(ok & ~cut, np.maximum(m["elongation"], 1.0), 1.0)
@@ -273,29 +275,6 @@ class PointTracker:
         self._predict_next()
         return PointMeasurement(self.uv.copy(), np.where(ok, m["area"], np.nan),
                                 np.where(ok, m["peak"], np.nan), q.astype(np.int8))
-
-    @staticmethod
-    def _uncut(m: dict, ok: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-        """(N,) bool: the spots of a start cut by the image's edge, each placed (in place on
-        the measurement ``m``) at the centre of the disc of the whole spots' median area whose
-        part in the image has its centroid. Such a spot's area and shape are no reference (a
-        point seen first as a sliver at the edge would be taken for clutter once in view)."""
-        whole = ok & ~m["clipped"]
-        cut = np.zeros(len(ok), bool)
-        if not whole.any():
-            return cut
-        area = float(np.median(m["area"][whole]))
-        r = np.sqrt(area / np.pi)
-        h, w = shape
-        uv = m["uv"]
-        edge = np.minimum.reduce([uv[:, 0] + 0.5, uv[:, 1] + 0.5, w - 0.5 - uv[:, 0],
-                                  h - 0.5 - uv[:, 1]])
-        for i in np.flatnonzero(ok & m["clipped"] & (edge < r) & (m["area"] < area)):
-            row = np.ascontiguousarray(uv[i:i + 1])
-            _kt._uncut_centre(row, 0, r, w, h)
-            uv[i] = row[0]
-            cut[i] = True
-        return cut
 
     def step(self, image: np.ndarray, noise_sigma: float = 0.0) -> PointMeasurement:
         """Measure every predicted point in ``image`` and predict the next image.
