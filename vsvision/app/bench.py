@@ -313,9 +313,9 @@ def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
                                           (0.02, 0.04), (0.06, 0.04)])]}, "board")
 
     def case(name, target, effects=(), rim=None, seeded=False, distance_m=0.55, led=False,
-             plate_level=15.0, scene=None):
+             plate_level=15.0, scene=None, motion="sweep", frames_n=None):
         rng = np.random.default_rng(seed)
-        frames = list(planar_sequence(target, cam, rng, n_frames, "sweep", rim=rim,
+        frames = list(planar_sequence(target, cam, rng, frames_n or n_frames, motion, rim=rim,
                                       distance_m=distance_m, plate_level=plate_level,
                                       big_disc_m=None if led or plate_level > 128 else
                                       (0.0, 0.0, 0.025)))
@@ -370,6 +370,10 @@ def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
                scene=lambda k, img: shadow_edge(img, 60.0 + 3.0 * k))
     for d in (0.6, 1.2):
         yield case(f"8-LED board at {d} m", board, distance_m=d, led=True)
+    # sliding out of the image's side and back (the dots cut by its edge: their disc's centres)
+    yield case("plate leaving the image and back", plate, motion="exit", frames_n=2 * n_frames)
+    yield case("8-LED board leaving and back", board, distance_m=0.6, led=True, motion="exit",
+               frames_n=2 * n_frames)
 
 
 def run_benchmarks(what: str = "vision", repeat: int = 2000) -> Iterator[str]:
