@@ -25,8 +25,9 @@ def test_extract_default_sample_and_score(tmp_path, capsys):
     assert f"40 images -> {out}: target in 40 of 40 image(s), points ok 160, missing 0" in \
         capsys.readouterr().out
     np.save(tmp_path / "b.npy", np.full((2, 256, 512), 10, np.uint8))
-    assert main(["extract", str(tmp_path / "b.npy"), "--out", str(tmp_path / "b.csv")]) == 0
+    assert main(["extract", str(tmp_path / "b.npy"), "-o", str(tmp_path / "b.csv")]) == 0
     assert "target in 0 of 2 image(s), points missing 16" in capsys.readouterr().out
+    assert (tmp_path / "b.csv").is_file()                 # (-o: --out's short form)
 
     assert main(["score", str(out), str(resource("data", "sample") / "truth.csv"),
                  "--json", str(tmp_path / "s.json")]) == 0

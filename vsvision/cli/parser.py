@@ -63,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("inputs", nargs="*", metavar="INPUT",
                    help="image folders, image files, videos, .npy/.npz stacks, ROS bags "
                         "(default: the embedded sample sequence in data/)")
-    e.add_argument("--out", required=True, help="CSV file written")
+    e.add_argument("-o", "--out", required=True, help="CSV file written")
     e.add_argument("--field", default="auto", choices=["auto", "even", "odd", "frame"],
                    help="which field of an interlaced frame to measure (default: auto: "
                         "the even field of the camera's frames; images of another size "
@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = command("render", help="render an experiment's camera motion open-loop, "
                                       "with ground truth")
     r.add_argument("experiment", help="experiment name (helix) or TOML file")
-    r.add_argument("--out", required=True, metavar="DIR", help="folder written")
+    r.add_argument("-o", "--out", required=True, metavar="DIR", help="folder written")
     r.add_argument("--frames", type=_count, help="number of frames (default: the duration's)")
     r.add_argument("--interlaced", action="store_true",
                    help="write interlaced 512x512 frames instead of separate fields")
@@ -104,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     x = command("run", help="run a closed-loop experiment: log, metrics, figures, report")
     x.add_argument("experiment", help="experiment name (helix, cube_edge) or TOML file")
-    x.add_argument("--out", required=True, metavar="DIR", help="folder written")
+    x.add_argument("-o", "--out", required=True, metavar="DIR", help="folder written")
     x.add_argument("--renderer", default="pybullet", choices=["pybullet", "analytic"],
                    help="pybullet: rendered fields through the vision pipeline (default); "
                         "analytic: projected LEDs with a noise model")
@@ -129,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write into OUT even if it holds files vsvision did not write")
 
     q = command("reproduce", help="the paper's two experiments, figures and tables")
-    q.add_argument("--out", default="results", metavar="DIR", help="folder (default: results)")
+    q.add_argument("-o", "--out", default="results", metavar="DIR",
+                   help="folder (default: results)")
     q.add_argument("--renderer", default="pybullet", choices=["pybullet", "analytic"])
     q.add_argument("--seed", type=_seed, default=0)
     q.add_argument("--overwrite", action="store_true",
@@ -147,7 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "writes them)")
     c.add_argument("--poses", help="poses.csv of the robot (the format 'vsvision render' "
                                    "writes); gives the hand-eye transform")
-    c.add_argument("--out", required=True, help="camera TOML written (with --perturb: a folder)")
+    c.add_argument("-o", "--out", required=True,
+                   help="camera TOML written (with --perturb: a folder)")
     c.add_argument("--hand-eye-out", help="hand-eye TOML written (default: OUT_hand_eye.toml)")
     c.add_argument("--simulate", type=int, metavar="N",
                    help="render N views of a simulated camera first (into OUT_views/)")
@@ -169,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     y = command("study", help="a named study: many runs, results.csv, summary, plots")
     y.add_argument("name", choices=["anisotropy", "latency", "calibration", "faults"])
-    y.add_argument("--out", required=True, metavar="DIR", help="folder written (resumable)")
+    y.add_argument("-o", "--out", required=True, metavar="DIR", help="folder written (resumable)")
     y.add_argument("--quick", action="store_true", help="a small version (tests, CI)")
     y.add_argument("--workers", type=int, help="parallel processes (default: all cores; 1: "
                                                "in this process)")
