@@ -194,27 +194,34 @@ def find_regions(image, t, rowmax):
 
 
 @nb.njit(**_JIT)
+def spot_like(st, min_area, max_area, min_fill, min_contrast):
+    """(K,) bool: the regions ``st`` (K, 6) (:func:`find_regions_area`) of a spot's area
+    (``min_area``–``max_area`` px², at least ``min_fill`` of its box), compactness (its box's
+    sides within 3× + 2 px of each other) and contrast (its peak ``min_contrast`` at least)."""
+    k = st.shape[0]
+    ok = np.empty(k, np.bool_)
+    for i in range(k):
+        area = np.float64(st[i, 4])
+        bw, bh = st[i, 2], st[i, 3]
+        ok[i] = area >= min_area and area <= max_area and area >= min_fill * bw * bh and \
+            max(bw, bh) <= 3 * min(bw, bh) + 2 and st[i, 5] >= min_contrast
+    return ok
+
+
+@nb.njit(**_JIT)
 def flat_regions(image, t, rowmax, med, min_area, max_area, min_fill, min_contrast,
                  max_candidates):
     """The regions ``(K, 6)`` of :func:`find_regions_area` above ``t``, their peaks taken
     over ``med`` (truncated to integers), and whether they are the spots of a dark, flat
-    field: at most ``max_candidates``, each of a spot's area (``min_area``–``max_area``
-    px², at least ``min_fill`` of its box, its box's sides within 3× + 2 px of each other),
-    its peak ``min_contrast`` over ``med`` at least, and no two boxes closer than a pixel's
-    gap (:func:`vsvision.vision.candidates._flat_regions`)."""
+    field: at most ``max_candidates``, each :func:`spot_like`, and no two boxes closer than a
+    pixel's gap (:func:`vsvision.vision.candidates._flat_regions`)."""
     st = find_regions_area(image, t, rowmax)
     k = st.shape[0]
     if k > max_candidates:
         return st, False
-    flat = True
     for i in range(k):
         st[i, 5] = np.int64(st[i, 5] - med)
-        area = np.float64(st[i, 4])
-        bw, bh = st[i, 2], st[i, 3]
-        if not (area >= min_area and area <= max_area and area >= min_fill * bw * bh
-                and max(bw, bh) <= 3 * min(bw, bh) + 2 and st[i, 5] >= min_contrast):
-            flat = False
-    if not flat:
+    if not spot_like(st, min_area, max_area, min_fill, min_contrast).all():
         return st, False
     for i in range(k):
         x0, y0 = st[i, 0], st[i, 1]

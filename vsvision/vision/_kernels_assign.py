@@ -238,31 +238,13 @@ def continue_tracks(uv, vel, ids, age, cand, gate_px, max_speed_px, max_age, nex
             fastest = max(fastest, np.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2))
         blob_of = assign(pos, cand, gate_px + 0.5 * fastest)
         free = np.ones(n, np.bool_)
-        nmiss = 0
         for i in range(m):
             if blob_of[i] >= 0:
                 free[blob_of[i]] = False
-            else:
-                nmiss += 1
-        nleft = 0
-        for j in range(n):
-            if free[j]:
-                nleft += 1
-        if nmiss > 0 and nleft > 0:
-            miss = np.empty(nmiss, np.int64)
-            left = np.empty(nleft, np.int64)
-            a = 0
-            for i in range(m):
-                if blob_of[i] < 0:
-                    miss[a] = i
-                    a += 1
-            b = 0
-            for j in range(n):
-                if free[j]:
-                    left[b] = j
-                    b += 1
+        miss, left = np.flatnonzero(blob_of < 0), np.flatnonzero(free)
+        if len(miss) > 0 and len(left) > 0:
             more = assign(uv[miss], cand[left], gate_px + max_speed_px)
-            for a in range(nmiss):
+            for a in range(len(miss)):
                 if more[a] >= 0:
                     blob_of[miss[a]] = left[more[a]]
         for i in range(m):

@@ -34,6 +34,13 @@ def uncut(s, r):
 
 
 @nb.njit(**_JIT)
+def edge_distance(m, i, w, h):
+    """How far (px) the point ``m[i, :2]`` lies inside the nearest edge of a ``w`` × ``h``
+    image (its pixels' outer border, half a pixel beyond the outer pixels' centres)."""
+    return min(m[i, 0] + 0.5, m[i, 1] + 0.5, w - 0.5 - m[i, 0], h - 0.5 - m[i, 1])
+
+
+@nb.njit(**_JIT)
 def uncut_centre(m, i, r, w, h):
     """A spot cut by the image's edge (``m[i]``, its centroid that of its part inside the
     image, an image of ``w`` × ``h`` px): its centre as that of a disc of radius ``r`` px
@@ -74,7 +81,6 @@ def uncut_spots(uv, area, clipped, ok, h, w):
     for i in range(n):
         if not (ok[i] and clipped[i]) or area[i] >= med:
             continue
-        edge = min(uv[i, 0] + 0.5, uv[i, 1] + 0.5, w - 0.5 - uv[i, 0], h - 0.5 - uv[i, 1])
-        if edge < r:
+        if edge_distance(uv, i, w, h) < r:
             cut[i] = uncut_centre(uv, i, r, w, h)
     return cut

@@ -8,7 +8,7 @@ import numba as nb
 import numpy as np
 
 from ._kernels import _elongation
-from ._kernels_cut import uncut_centre
+from ._kernels_cut import edge_distance, uncut_centre
 from ._kernels_points import (
     CLIPPED,
     N_OUT,
@@ -110,6 +110,22 @@ def _coherent(prev, uv, ok, coherence, fit_tol):
     for i in range(n):
         if k[i]:
             ok[i] = keep[i] if (nk >= 3 or nk0 < 3) else False
+
+
+@nb.njit(**_JIT)
+def _size_change(m, good, ref_area):
+    """The points' common change of size since their reference (the target nearer or
+    farther): the median ratio of area to reference area over the points ``good`` and measured
+    whole in ``m`` (1 without any)."""
+    n = len(good)
+    ratios = np.empty(n)
+    nr = 0
+    for i in range(n):
+        if good[i] and np.isfinite(ref_area[i]) and ref_area[i] > 0 and \
+                not (int(m[i, 8]) & CLIPPED):
+            ratios[nr] = m[i, 2] / ref_area[i]
+            nr += 1
+    return np.median(ratios[:nr]) if nr else 1.0
 
 
 @nb.njit(**_JIT)
@@ -234,16 +250,6 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
                                ref_area, ref_contrast, sign, search, area_f, min_c, sigma, sat,
                                mark, stack, ringbuf):
         suspicious = True
-    # the points' common change of size since their reference (the target nearer or farther):
-    # the median ratio of area to reference area over the points measured whole
-    ratios = np.empty(n)
-    nr = 0
-    for i in range(n):
-        if good[i] and np.isfinite(ref_area[i]) and ref_area[i] > 0 and \
-                not (int(m[i, 8]) & CLIPPED):
-            ratios[nr] = m[i, 2] / ref_area[i]
-            nr += 1
-    scale = np.median(ratios[:nr]) if nr else 1.0
     quality = np.full(n, _MISSING, np.int8)
     for i in range(n):
         if merged[i]:
@@ -254,9 +260,8 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
             continue
         f = int(m[i, 8])
         el = _elongation(m[i, 5], m[i, 6], m[i, 7])
-        edge = min(m[i, 0] + 0.5, m[i, 1] + 0.5, w - 0.5 - m[i, 0], h - 0.5 - m[i, 1])
         # (the radius of its reference area: its own, or the others' for a point without one)
-        at_edge = (f & CLIPPED) and edge < np.sqrt(ref[i] / np.pi) + 1.5
+        at_edge = (f & CLIPPED) and edge_distance(m, i, w, h) < np.sqrt(ref[i] / np.pi) + 1.5
         if m[i, 2] < occl_f * ref[i] and at_edge:
             good[i] = False                             # leaving the image: missing
             found[i] = False
@@ -267,7 +272,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         # cut's, not blur
         cut = at_edge and m[i, 2] < ref[i] and (np.isfinite(ref_area[i]) or
                                                  np.isfinite(ref_med)) and \
-            uncut_centre(m, i, np.sqrt(scale * ref[i] / np.pi), w, h)
+            uncut_centre(m, i, np.sqrt(_size_change(m, good, ref_area) * ref[i] / np.pi), w, h)
         if m[i, 2] < occl_f * ref[i]:
             quality[i] = _OCCLUDED
         elif f & SATURATED:

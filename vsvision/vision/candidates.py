@@ -240,12 +240,11 @@ def _split(st: np.ndarray, hat: np.ndarray, level: float,
 
 
 def _spot_like(st: np.ndarray, params: CandidateParams) -> np.ndarray:
-    """(K,) bool: regions (K, 6) of a spot's size and compactness, and contrast."""
-    area = st[:, 4].astype(float)
-    bw, bh = st[:, 2], st[:, 3]
-    return (area >= params.min_area_px) & (area <= params.max_area_px) & \
-        (area >= params.min_fill * bw * bh) & \
-        (np.maximum(bw, bh) <= 3 * np.minimum(bw, bh) + 2) & (st[:, 5] >= params.min_contrast)
+    """(K,) bool: regions (K, 6) of a spot's size and compactness, and contrast
+    (:func:`._kernels.spot_like`)."""
+    return _k.spot_like(np.ascontiguousarray(st, np.int64), float(params.min_area_px),
+                        float(params.max_area_px), float(params.min_fill),
+                        float(params.min_contrast))
 
 
 def _empty() -> Candidates:
