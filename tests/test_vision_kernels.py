@@ -55,7 +55,7 @@ def test_regions_as_many_runs_as_a_row_holds(dtype):
 def test_flat_regions_is_the_rule_it_states(boxes, med):
     """Filled rectangles over a flat level: the regions above it are flat exactly when each is
     spot-like by the candidates' rule and no two boxes are within a pixel's gap."""
-    from vsvision.vision.candidates import CandidateParams, _spot_like
+    from vsvision.vision.candidates import CandidateParams
 
     img = np.full((64, 104), med, np.uint8)
     for x, y, w, h, v in boxes:
@@ -71,7 +71,10 @@ def test_flat_regions_is_the_rule_it_states(boxes, med):
     near = (x0[:, None] <= x1[None] + 1) & (x1[:, None] + 1 >= x0[None]) & \
         (y0[:, None] <= y1[None] + 1) & (y1[:, None] + 1 >= y0[None])
     np.fill_diagonal(near, False)
-    assert flat == bool(_spot_like(ref, p).all() and not near.any())
+    area, bw, bh = ref[:, 4].astype(float), ref[:, 2], ref[:, 3]
+    spot = (area >= p.min_area_px) & (area <= p.max_area_px) & (area >= p.min_fill * bw * bh) \
+        & (np.maximum(bw, bh) <= 3 * np.minimum(bw, bh) + 2) & (ref[:, 5] >= p.min_contrast)
+    assert flat == bool(spot.all() and not near.any())
 
 
 @given(st.integers(0, 2 ** 32 - 1), st.integers(0, 8), st.integers(0, 8))
