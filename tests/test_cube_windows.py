@@ -152,3 +152,41 @@ def test_an_led_drifting_away_from_the_cube_s_pose_is_dropped(cam, cube):
     drift = moved.copy()
     drift[2] += [5.0, 2.0]
     assert list(win._rigid(ids, drift, lab)) == [True, True, False, True]
+
+
+def test_an_led_sliding_off_the_cube_within_the_pose_s_tolerance_is_dropped(cam, cube):
+    """An LED whose measurement slides onto something bright beside it (a checkerboard's
+    square) moves 0.85 px a field off the cube's motion: the pose fitted to the four still
+    reprojects them within 1 px (it follows the LED), but the LED alone departs from the
+    motion the pose predicts — dropped, so that its track is not led away; 0.2 px is noise."""
+    win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+    pose = invert_pose(cube.nominal_view("front"))
+    ids = cube.face_leds("front")
+    uv = cam.project_image(cube.points_in_camera(pose)[ids])
+    lab.update(uv)
+    slid = uv + [1.0, 0.5]
+    slid[2] += [0.8, 0.3]
+    assert list(win._rigid(ids, slid, lab)) == [True, True, False, True]
+    noisy = uv + [1.0, 0.5]
+    noisy[2] += [0.2, 0.0]
+    assert win._rigid(ids, noisy, lab).all()
+
+
+def test_an_led_found_again_must_be_where_the_others_pose_puts_it(cam, cube):
+    """An LED lost for a field is predicted by the pose of the other three; found again
+    1.5 px from that prediction (on the bright square it slid onto) it is not the LED, at
+    0.1 px it is."""
+    win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+    pose = invert_pose(cube.nominal_view("front"))
+    ids = cube.face_leds("front")
+    uv = cam.project_image(cube.points_in_camera(pose)[ids])
+    lab.update(uv)
+    three = [0, 1, 3]
+    lab.update(uv[three] + [0.5, 0.0], always_model=True)
+    pred = lab.predicted[ids]
+    assert np.isfinite(pred).all()
+    back = pred.copy()
+    back[2] += [1.5, 0.0]
+    assert list(win._rigid(ids, back, lab)) == [True, True, False, True]
+    back[2] -= [1.4, 0.0]
+    assert win._rigid(ids, back, lab).all()

@@ -40,6 +40,7 @@ from .detect import (
     window_origins,
 )
 from .label import solve_pose
+from .motion_checks import DRIFT_WATCH_PX, drifting
 from .points import measure_at
 
 #: Largest coverage error a background interpolation may leave on an LED pixel before the
@@ -214,11 +215,13 @@ class CubeWindows:
 
     def _rigid(self, ids: np.ndarray, uv: np.ndarray, lab) -> np.ndarray:
         """(M,) bool: the LEDs ``ids`` measured at ``uv`` (M, 2) px that stand together as the
-        cube's: with four or more, the cube's pose fitted to them (from the last one) must
-        reproject each within :data:`RIGID_TOL_PX`; if one does not, the LED whose motion
-        since the field before departs most from the others' common motion (one drifting
-        along a room's edge beside it) is dropped — found again where the pose of the others
-        carries it."""
+        cube's. With four or more, the pose fitted to them (from the last one) must reproject
+        each within :data:`RIGID_TOL_PX`, or the LED whose motion departs most from the
+        others' is dropped (found again where the pose of the others carries it). That pose
+        follows one LED's error, so from :data:`.motion_checks.DRIFT_WATCH_PX` of residual
+        on, an LED sliding off the motion the pose predicts (onto a bright square beside
+        it: :func:`.motion_checks.drifting`) is dropped too, and one found again must lie
+        where the others' pose predicts it (within ``RIGID_TOL_PX`` of their offset)."""
         keep = np.ones(len(ids), bool)
         prior = lab.cam_from_cube
         if len(ids) < 4 or prior is None:
@@ -227,11 +230,23 @@ class CubeWindows:
         if pose is None:
             return keep
         rep = self.cam.project_image(self.cube.points_in_camera(pose)[ids])
-        if np.hypot(*(rep - uv).T).max() <= RIGID_TOL_PX:
-            return keep
+        res = np.hypot(*(rep - uv).T).max()
         prev = lab.uv[ids]
         had = np.isfinite(prev[:, 0])
-        if had.sum() < 3:
+        if res <= DRIFT_WATCH_PX or had.sum() < 3:
+            return keep
+        new = ~had & np.isfinite(lab.predicted[ids, 0])
+        if new.any():
+            # found again: where the others' pose predicts it, as they are where predicted
+            off = uv - lab.predicted[ids]
+            keep[new] = np.hypot(*(off[new] - np.median(off[had], axis=0)).T) <= RIGID_TOL_PX
+            if not keep.all():
+                return keep
+        if res <= RIGID_TOL_PX:
+            if had.sum() >= 4:
+                motion = lab.motion
+                step = uv - prev - (motion[ids] if motion is not None else 0.0)
+                keep[had] = ~drifting(step[had])
             return keep
         move = uv - prev
         inn = np.hypot(*(move - np.median(move[had], axis=0)).T)

@@ -239,6 +239,12 @@ class LedLabeller:
         """Whether the next frame is labelled from a prediction."""
         return bool(np.isfinite(self.predicted).all(axis=1).any())
 
+    @property
+    def motion(self) -> np.ndarray | None:
+        """(8, 2) px: the LEDs' image motion from the last frame to the next that the cube's
+        last two poses predict (None without them)."""
+        return None if self._motion is None else self._motion.copy()
+
     def expected(self) -> np.ndarray:
         """(8,) bool: the LEDs predicted to be visible in the next frame (a blob is searched
         for a few more, about to appear, but their absence is no loss)."""

@@ -1,0 +1,38 @@
+"""Checks that points tracked together move together: one point whose measurement slides onto
+something beside it (a bright square of a checkerboard behind an LED) departs from the motion
+the others share, a little more each image, while a pose fitted to all of them follows it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Pose-fit residual, px, from which tracked LEDs are checked for one drifting off the cube
+#: (:meth:`.cube_windows.CubeWindows._rigid`; well-measured LEDs leave 0.01-0.03 px).
+DRIFT_WATCH_PX = 0.1
+#: Largest departure of a point's motion from the one predicted for it, px per image (LEDs
+#: measured in the rendered rooms depart by 0.01-0.2 px a field; one sliding onto a bright
+#: square beside it by 0.5-2.5 px).
+DRIFT_TOL_PX = 0.4
+#: A point drifts when its departure is also this many times every other point's.
+DRIFT_RATIO = 3.0
+
+
+def drifting(step: np.ndarray, tol_px: float = DRIFT_TOL_PX,
+             ratio: float = DRIFT_RATIO) -> np.ndarray:
+    """(M,) bool: the one point (if any) of M >= 4 whose step ``step`` (M, 2) px — its motion
+    since the image before minus the motion predicted for it — departs from the points' median
+    step by more than ``tol_px`` and ``ratio`` times as much as any other; all False
+    otherwise (two departing alike cannot be told apart from the others moving)."""
+    step = np.asarray(step, dtype=float).reshape(-1, 2)
+    out = np.zeros(len(step), bool)
+    if len(step) < 4:
+        return out
+    dep = np.hypot(*(step - np.median(step, axis=0)).T)
+    order = np.argsort(dep)
+    worst, second = dep[order[-1]], dep[order[-2]]
+    if worst > tol_px and worst > ratio * second:
+        out[order[-1]] = True
+    return out
+
+
+__all__ = ["DRIFT_RATIO", "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "drifting"]
