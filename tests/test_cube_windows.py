@@ -190,3 +190,39 @@ def test_an_led_found_again_must_be_where_the_others_pose_puts_it(cam, cube):
     assert list(win._rigid(ids, back, lab)) == [True, True, False, True]
     back[2] -= [1.4, 0.0]
     assert win._rigid(ids, back, lab).all()
+
+
+def _hidden(img, p, value):
+    """A vertical strip of the room at ``value`` behind the LED at ``p`` (px): 5 px wide,
+    brighter than the LED where ``value`` > its level (a window's glare) — it hides the LED
+    but for a pixel's bulge either side."""
+    out = img.copy()
+    x, y = (int(round(c)) for c in p)
+    out[y - 20:y + 21, x - 2:x + 3] = value
+    return out
+
+
+def test_a_side_with_one_led_hidden_by_glare_is_acquired_from_three(cam, cube, rng):
+    """One LED of the side faced in front of a strip of glare as bright as itself: no candidate
+    marks it, so the side's four are never found; its three others are (their pose puts the
+    fourth on the glare), confirmed in the next field, with their ids; the fourth is predicted
+    where that pose shows it."""
+    _, img, uv, _ = _view(cam, cube, "front", rng)
+    hid = _hidden(img, uv[2], 240)
+    win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+    assert len(win.measure(hid, lab)[0]) == 0 and lab.has_prior
+    blobs, ids = win.measure(hid, lab)
+    assert sorted(ids[ids >= 0].tolist()) == [0, 1, 3]
+    for i, p in zip(ids, blobs.uv, strict=True):
+        assert np.hypot(*(p - uv[i])) < VIEW_TOL_PX
+    assert np.hypot(*(lab.predicted[2] - uv[2])) < 1.0
+
+
+def test_three_leds_with_a_dark_place_for_the_fourth_are_no_side(cam, cube, rng):
+    """The same three LEDs with the fourth's place dark (no LED there, nor glare to hide one):
+    three blobs of a rectangle's corners are no side of the cube — nothing is acquired."""
+    _, img, uv, _ = _view(cam, cube, "front", rng, clutter=False)
+    gone = _hidden(img, uv[2], 0)
+    win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+    blobs, _ = win.measure(gone, lab)
+    assert len(blobs) == 0 and not lab.has_prior

@@ -124,3 +124,19 @@ def test_an_led_lost_for_a_while_is_predicted_from_the_three_still_tracked(cube,
             assert np.hypot(*(lab.predicted[1] - truth[1])) < 3.0
         ids = lab.update(truth[seen] + rng.normal(0, 0.05, (len(seen), 2)))
         assert list(ids) == seen
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.15])
+def test_a_start_from_three_leds_and_a_pose_predicts_the_fourth(cube, cam, yaw):
+    """Three LEDs labelled by an acquisition with the pose it fitted: tracked from there, the
+    fourth predicted where the pose shows it, the others where they are."""
+    cam_from_cube = invert_pose(cube.nominal_view("front", yaw_rad=yaw))
+    ids = cube.face_leds("front")
+    uv = cam.project_image(cube.points_in_camera(cam_from_cube)[ids])
+    lab = LedLabeller(cam, cube, "front")
+    assert lab.start(ids[[0, 1, 3]], uv[[0, 1, 3]], cam_from_cube).tolist() == \
+        ids[[0, 1, 3]].tolist()
+    assert lab.has_prior
+    np.testing.assert_allclose(lab.predicted[ids], uv, atol=1e-6)
+    np.testing.assert_allclose(lab.cam_from_cube, cam_from_cube, atol=1e-6)
+    assert np.isnan(lab.uv[ids[2]]).all()

@@ -81,6 +81,7 @@ class Acquisition:
     score : the chosen hypothesis's score (lower is better; inf without one).
     reason : one line saying why when not found.
     n_hypotheses : hypotheses that passed every check (of those scoring low enough to count).
+    cam_from_target : (4, 4) the pose found, where the search fits one (None otherwise).
     """
 
     status: str
@@ -88,6 +89,7 @@ class Acquisition:
     score: float = np.inf
     reason: str = ""
     n_hypotheses: int = 0
+    cam_from_target: np.ndarray | None = None
 
 
 def _emitters(target: PointTarget) -> bool:

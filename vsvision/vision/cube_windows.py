@@ -28,6 +28,7 @@ from ..target import FACE_NORMALS, PointTarget
 from ._kernels import later_duplicates
 from ._kernels_led import led_centroids
 from .acquire import AcquireParams, acquire_planar
+from .acquire_three import acquire_three
 from .candidates import CandidateParams, find_candidates
 from .detect import (
     BORDER,
@@ -40,6 +41,7 @@ from .detect import (
     window_origins,
 )
 from .label import solve_pose
+from .led_shape import LED_TRACKED_SHAPE_RMS, led_like, moved_lines
 from .motion_checks import DRIFT_WATCH_PX, drifting
 from .points import measure_at
 
@@ -55,13 +57,6 @@ RIGID_TOL_PX = 1.0
 #: Largest move of a candidate's centroid re-measured as an LED, px (one merged with a bright
 #: area beside the LED is off by up to an LED's width).
 CANDIDATE_GATE_PX = 4.0
-#: A spot that runs into something wider (an LED half in front of an over-exposed window) is an
-#: LED only if its coverage's area is within these factors of the LED's image and an ellipse of
-#: that size explains its coverage to this RMS.
-LED_AREA_RANGE = (0.5, 2.0)
-LED_SHAPE_RMS = 0.12
-#: The same for an LED tracked (measured within the gate of the labeller's prediction).
-LED_TRACKED_SHAPE_RMS = 0.3
 #: Least level of an LED tracked, as a fraction of the field's LEDs' median level (their
 #: cores' plateaus, grey levels).
 LED_LEVEL_RATIO = 0.6
@@ -154,7 +149,8 @@ class CubeWindows:
                 out = self._acquire(img, lab, restart=True, keep=out) or out
         elif whole:
             got = self._acquire(img, lab, restart=False)
-            if got is not None and int((got[1] >= 0).sum()) >= 4:
+            # (four LEDs labelled; three when the acquisition found three, the fourth in glare)
+            if got is not None and int((got[1] >= 0).sum()) >= min(4, len(got[1])):
                 self._pending = True               # confirmed (and reported) next field
                 self._held = got
         self._n_labelled = 4 if self._pending else int((out[1] >= 0).sum())
@@ -183,7 +179,7 @@ class CubeWindows:
         # median displacement of those that look like LEDs within twice the gate, when two or
         # more agree; each LED is then gated around its prediction moved by it
         disp = from_pred[:, :2] - at
-        like = _led_like(from_pred, radii, LED_TRACKED_SHAPE_RMS)
+        like = led_like(from_pred, radii, LED_TRACKED_SHAPE_RMS)
         alike = np.isfinite(disp[:, 0]) & (np.hypot(*disp.T) <= 2 * REFINE_GATE_PX) & like
         shift = np.median(disp[alike], axis=0) if alike.sum() >= 2 else np.zeros(2)
         near = np.isfinite(from_pred[:, 0]) & \
@@ -206,7 +202,7 @@ class CubeWindows:
                 self._level = float(np.median(level[ok]))
         sel = np.flatnonzero(ok)
         uv = self._refine(img, m["uv"][sel], radii[sel],      # the lines, with the LEDs
-                          _moved(edges[sel], m["uv"][sel] - at[sel]))   # as measured
+                          moved_lines(edges[sel], m["uv"][sel] - at[sel]))   # as measured
         uv = np.where(near[sel, None], from_pred[sel, :2], uv)
         keep = self._rigid(idx[sel], uv, lab)
         sel, uv = sel[keep], uv[keep]
@@ -269,15 +265,36 @@ class CubeWindows:
         face = self._face_now()
         facet = self.facet if face == self.face else face_target(self.cube, face)
         acq = acquire_planar(c, facet, self.cam, _ACQ)
-        if acq.status != "found":
+        got = None
+        if acq.status == "found":
+            got = self._take(img, lab, c, acq, facet, face, restart, keep)
+            if restart or got is None or int((got[1] >= 0).sum()) >= 4:
+                return got
+        elif restart:
             self._fail()
             return None
-        sel = acq.cand_of
+        # a cold acquisition that found no side of four: one LED of the side may be hidden by
+        # glare at least as bright as itself (no candidate marks it)
+        three = acquire_three(c, facet, self.cam, img)
+        if three.status == "found":
+            return self._take(img, lab, c, three, facet, face, False, None)
+        if got is None:
+            self._fail()
+        return got
+
+    def _take(self, img: np.ndarray, lab, c, acq, facet: PointTarget, face: str,
+              restart: bool, keep: tuple[Blobs, np.ndarray] | None
+              ) -> tuple[Blobs, np.ndarray] | None:
+        """The LEDs acquisition ``acq`` found among candidates ``c`` (of side ``face``,
+        ``facet``), labelled (see :meth:`_acquire`); None if they are not where the LEDs
+        still tracked, ``keep``, are."""
+        seen = acq.cand_of >= 0
+        sel, facet_ids = acq.cand_of[seen], facet.ids[seen]
         if keep is not None:
             # the LEDs still tracked must be where the acquisition puts their ids, and those
             # just lost near their predictions (a distractor beside a lost LED is no LED)
             kb, kid = keep
-            at = dict(zip(facet.ids.tolist(), c.uv[sel], strict=True))
+            at = dict(zip(facet_ids.tolist(), c.uv[sel], strict=True))
             for i, p in zip(kid.tolist(), kb.uv, strict=True):
                 if i >= 0 and (i not in at or np.hypot(*(at[i] - p)) > 1.5):
                     return None
@@ -287,8 +304,11 @@ class CubeWindows:
                     return None
         self._backoff = self._wait = 0
         q = np.where(c.saturated[sel], SATURATED, np.where(c.clipped[sel], BORDER, OK))
-        blobs = Blobs(self._refine(img, c.uv[sel], self._radii(facet.ids, None)), c.area[sel],
+        blobs = Blobs(self._refine(img, c.uv[sel], self._radii(facet_ids, None)), c.area[sel],
                       c.peak[sel], q.astype(np.int8))
+        if not seen.all():
+            # three LEDs: labelled by the acquisition itself, posed by its pose
+            return blobs, lab.start(facet_ids, blobs.uv, acq.cam_from_target)
         if restart:
             # LEDs still tracked where the acquisition puts them: the cube moves on as it did
             lab.reset(keep_velocity=keep is not None)
@@ -363,7 +383,7 @@ class CubeWindows:
             # a spot run into something wider is a candidate only as an LED measured so
             # (an LED half over a window: part of its coverage unknown, counted as the
             # ellipse fitted to the rest covers it)
-            c = c.subset(~c.touching | (ok & _led_like(fine, radii, area_col=5)))
+            c = c.subset(~c.touching | (ok & led_like(fine, radii, area_col=5)))
         dup = later_duplicates(np.ascontiguousarray(c.uv), 1.0)
         return c.subset(~dup) if dup.any() else c
 
@@ -393,7 +413,7 @@ class CubeWindows:
         out[ok] = np.stack([a, b, -(a * uv[0, :, 0] + b * uv[0, :, 1])], axis=1)[ok]
         if at is not None:
             led = self.cam.project_image(self.cube.points[ids] @ pose[:3, :3].T + pose[:3, 3])
-            out = _moved(out, np.asarray(at, dtype=float) - led)
+            out = moved_lines(out, np.asarray(at, dtype=float) - led)
         return out
 
     def _radii(self, ids: np.ndarray, lab) -> np.ndarray:
@@ -419,26 +439,6 @@ _GROWS = np.array([1.2, 0.6])
 _GROWS_FROM_PREDICTION = np.array([2.0, 1.2, 0.6])
 #: The window (rows, columns) an LED is measured in, px.
 _WIN = (11, 15)
-
-
-def _moved(lines: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Image lines (M, 3) ``a·u + b·v + c`` moved by ``d`` (M, 2) px (NaN moves: not moved)."""
-    d = np.nan_to_num(d)
-    out = lines.copy()
-    out[:, 2] -= lines[:, 0] * d[:, 0] + lines[:, 1] * d[:, 1]
-    return out
-
-
-def _led_like(fine: np.ndarray, radii: np.ndarray, max_rms: float = LED_SHAPE_RMS,
-              area_col: int = 2) -> np.ndarray:
-    """(M,) bool: measurements (M, 6) of :func:`._kernels_led.led_centroids` whose coverage
-    has an LED's area (radii (M, 2) px; :data:`LED_AREA_RANGE`; column ``area_col``: 5 counts
-    the pixels of unknown coverage as the ellipse covers them) and shape (an ellipse's within
-    ``max_rms``)."""
-    ratio = fine[:, area_col] / (np.pi * radii[:, 0] * radii[:, 1])
-    with np.errstate(invalid="ignore"):
-        return (ratio >= LED_AREA_RANGE[0]) & (ratio <= LED_AREA_RANGE[1]) & \
-            (fine[:, 4] <= max_rms)
 
 
 _DET = DetectorParams()

@@ -239,6 +239,17 @@ class LedLabeller:
         """Whether the next frame is labelled from a prediction."""
         return bool(np.isfinite(self.predicted).all(axis=1).any())
 
+    def start(self, ids: np.ndarray, uv: np.ndarray, cam_from_cube: np.ndarray) -> np.ndarray:
+        """Track LEDs ``ids`` (M,) seen at ``uv`` (M, 2) px afresh, the cube at pose
+        ``cam_from_cube`` (4, 4) (an acquisition's: three LEDs fit a pose only from one);
+        the others are predicted where that pose shows them. Returns ``ids``."""
+        ids = np.asarray(ids, dtype=int)
+        self.reset()
+        self.uv[ids] = np.asarray(uv, dtype=float).reshape(-1, 2)
+        model = self._model(np.asarray(cam_from_cube, dtype=float), None)
+        self._predict(np.full((8, 2), np.nan), model)
+        return ids
+
     @property
     def motion(self) -> np.ndarray | None:
         """(8, 2) px: the LEDs' image motion from the last frame to the next that the cube's
