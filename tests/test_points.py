@@ -165,6 +165,7 @@ def test_a_large_measurement_in_two_threads_is_the_one_thread_one(rng, monkeypat
     monkeypatch.setattr(pts, "PARALLEL_MIN", 10 ** 9)
     one = measure_at(*args)
     monkeypatch.setattr(pts, "PARALLEL_MIN", 8)
+    monkeypatch.setattr(pts._ts, "SPLIT", pts._ts.ThreadSplit())    # (split, whatever before)
     two = measure_at(*args)
     assert np.isfinite(one["uv"][:, 0]).sum() >= 50
     for k in one:
@@ -179,6 +180,7 @@ def _measure_uv(*args):
     import vsvision.vision.points as pts
 
     pts.PARALLEL_MIN = 8
+    pts._ts.SPLIT = pts._ts.ThreadSplit()
     return measure_at(*args)["uv"]
 
 

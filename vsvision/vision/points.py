@@ -23,6 +23,7 @@ cut's, not blur; it is ``missing`` once less than ``occluded_fraction`` of it sh
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import cv2
@@ -32,27 +33,12 @@ from ..target import PointTarget
 from . import _kernels_cut as _kc
 from . import _kernels_points as _kp
 from . import _kernels_track as _kt
+from . import thread_split as _ts
 from .detect import _TYPE_MAX, BORDER, MISSING, OK, SATURATED, elongation
 
 #: Spots measured in one call from which :func:`measure_at` measures half of them in a second
 #: thread (a whole image's candidates; a tracker's few points stay in one).
 PARALLEL_MIN = 32
-
-_POOL: list = []
-
-
-def _pool():
-    """A one-thread executor for the second half of a large measurement, made on first use in
-    each process; None on a one-core machine."""
-    import os
-
-    if not _POOL or _POOL[0] != os.getpid():    # (a forked process has not the thread)
-        from concurrent.futures import ThreadPoolExecutor
-
-        _POOL[:] = [os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="vsvision-measure")
-                    if (os.cpu_count() or 1) > 1 else None]
-    return _POOL[1]
-
 
 def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
                polarity: str | np.ndarray, seed_r: np.ndarray | float,
@@ -101,7 +87,7 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
     args = (pred, np.ascontiguousarray(half, dtype=np.int64).reshape(-1, 2), sign,
             seed_r.copy() if seed_r.shape == (m,) else np.full(m, float(seed_r)), ref)
     rest = (float(min_contrast), float(noise_sigma), sat, int(attempts))
-    pool = _pool() if m >= PARALLEL_MIN else None
+    pool = _ts.pool() if m >= PARALLEL_MIN and _ts.SPLIT.use() else None
     if pool is None:
         out = _kp.measure_points(image, *args, *rest)
     else:
@@ -109,8 +95,11 @@ def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
         # spot's measurement is independent of the others: the same result as one call)
         h = m // 2
         second = pool.submit(_kp.measure_points, image, *(a[h:] for a in args), *rest)
-        out = np.concatenate([_kp.measure_points(image, *(a[:h] for a in args), *rest),
-                              second.result()])
+        t0 = time.perf_counter()
+        own = _kp.measure_points(image, *(a[:h] for a in args), *rest)
+        t1 = time.perf_counter()
+        out = np.concatenate([own, second.result()])
+        _ts.SPLIT.record(t1 - t0, time.perf_counter() - t1)
     f = out[:, 8]
     flags = np.where(f == f, f, 0.0).astype(np.int64)           # (NaN: not measured)
     cov = out[:, 5:8]
