@@ -317,3 +317,34 @@ def test_a_board_entering_the_image_is_acquired_by_its_part_in_view(cam384):
     assert wrong == 0
     assert first <= six + 1 < eight             # (found by its part in view, confirmed)
     assert found >= 0.88 * vis
+
+
+def test_four_emitters_one_in_glare_are_acquired_from_three(cam384):
+    """A board of four LEDs whose LED 2 stands in front of a strip of glare as bright as
+    itself in every image (no candidate marks it): with the intrinsics, the board is acquired
+    from its three other LEDs and tracked, LED 2 never reported; without the intrinsics (no
+    pose to check three points by) nothing is acquired."""
+    from vsvision.files.target import parse_target
+
+    pts = [(-0.06, -0.04), (0.06, -0.04), (-0.06, 0.04), (0.06, 0.04)]
+    board = parse_target({"name": "board4", "polarity": "bright",
+                          "points": [{"id": i, "xyz_m": [x, y, 0.0],
+                                      "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.004,
+                                      "kind": "emitter"} for i, (x, y) in enumerate(pts)]},
+                         "board4")
+    frames = []
+    rng = np.random.default_rng(3)
+    wall = lab_wall(rng, n_windows=0)                   # (the strip is the only glare)
+    for k, img, uv, vis in planar_sequence(board, cam384, rng, 20, "still", wall,
+                                           big_disc_m=None):
+        img = img.copy()
+        x, y = (int(round(c)) for c in uv[2])
+        img[max(y - 30, 0):y + 31, max(x - 4, 0):x + 5] = 240
+        frames.append((k, img, uv, vis))
+    res = _run(PointPipeline(board, cam384), frames)
+    vis, found, wrong = _tally(board, frames, res)
+    assert wrong == 0
+    assert all(2 not in r.ids.tolist() for r in res)
+    assert [r.ids.tolist() for r in res[:3]] == [[0, 1, 3]] * 3    # from the first image
+    assert found >= 0.95 * 3 * len(frames)
+    assert not any(len(r.ids) for r in _run(PointPipeline(board), frames))
