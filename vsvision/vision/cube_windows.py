@@ -255,7 +255,10 @@ class CubeWindows:
                  ) -> tuple[Blobs, np.ndarray] | None:
         """The side's four LEDs found among the field's candidates and labelled afresh
         (``restart``: the labeller's tracks are replaced, if the LEDs still tracked, ``keep``,
-        are where the acquisition puts their ids); None when not found."""
+        are where the acquisition puts their ids); at a cold start (not ``restart``) that
+        finds no side of four, three of its LEDs with the fourth in glare
+        (:func:`.acquire_three.acquire_three`, labelled by that acquisition's pose); None
+        when not found."""
         c = find_candidates(img, "bright", LED_CANDIDATES, self._sigma)
         self.n_searches += 1
         if len(c):

@@ -40,6 +40,7 @@ from .detect import _TYPE_MAX, BORDER, MISSING, OK, SATURATED, elongation
 #: thread (a whole image's candidates; a tracker's few points stay in one).
 PARALLEL_MIN = 32
 
+
 def measure_at(image: np.ndarray, pred: np.ndarray, half: np.ndarray,
                polarity: str | np.ndarray, seed_r: np.ndarray | float,
                min_contrast: float = 20.0, noise_sigma: float = 0.0,
