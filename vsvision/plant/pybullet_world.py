@@ -37,6 +37,11 @@ ROI_PAD_PX = 5
 ROI_MIN_HALF_PX = (10, 8)
 #: Extra half-size (u, v) of the regions of interest in a real scene (:mod:`.scene`), px.
 SCENE_ROI_EXTRA_PX = (10, 7)
+#: In a real scene, regions are also rendered around the LEDs turned away by up to this much
+#: in facing cosine beyond the pipeline's -0.1 (which it applies at a pose a field old: the
+#: cosine changes by under 0.01 a field in the experiments; the helix's far LEDs, at -0.15,
+#: are not rendered).
+SCENE_FACING_MARGIN = 0.04
 #: Regions of at least this many pixels are split with the render helper (when parallel).
 PARALLEL_MIN_PX = 12000
 
@@ -403,9 +408,11 @@ class PyBulletWorld:
             around = draw
             if self.scene is not None:
                 # also around the LEDs about to turn into view, which the pipeline predicts
-                # and measures (as -0.1 in facing cosine; here with a margin)
+                # and measures (from -0.1 in facing cosine, at a pose a field old; here with
+                # a margin of SCENE_FACING_MARGIN)
                 around = draw | ((pts[:, 2] > 0.05) & cam.in_image(uv, -10.0)
-                                 & (self.cube.facing_cos(cube_from_cam) > -0.3))
+                                 & (self.cube.facing_cos(cube_from_cam) >
+                                    -0.1 - SCENE_FACING_MARGIN))
             for cu, cv in np.rint(uv[around]).astype(int).tolist():
                 x0, y0 = max(cu - hu, 0), max(cv - hv, 0)
                 x1, y1 = min(cu + hu + 1, cam.width), min(cv + hv + 1, cam.height)
