@@ -197,6 +197,8 @@ class PointTracker:
         self.params = params or PointTrackerParams()
         self.planar = target.is_planar
         self.q = target.plane_coords() if self.planar else None
+        # (N, 3) the plane coordinates with a column of ones (the homogeneous form, made once)
+        self._q1 = np.column_stack([self.q, np.ones(len(self.q))]) if self.planar else None
         self.polarity = np.array(target.polarity)
         self._sign = np.where(self.polarity == "dark", -1.0, 1.0)
         p = self.params
@@ -364,16 +366,16 @@ class PointTracker:
                 h, _ = cv2.findHomography(q[k], uv[k], 0)
                 if h is None:
                     return None
-                w = np.c_[q, np.ones(len(q))] @ h.T
+                w = self._q1 @ h.T
                 if (w[:, 2] <= 1e-9).any() or (w[k, 2] <= 0).any():
                     return None
                 return w[:, :2] / w[:, 2:]
             if len(k) == 3:                              # the affine map, exactly
                 try:
-                    a = np.linalg.solve(np.c_[q[k], np.ones(3)], uv[k])
+                    a = np.linalg.solve(self._q1[k], uv[k])
                 except np.linalg.LinAlgError:
                     return None
-                return np.c_[q, np.ones(len(q))] @ a
+                return self._q1 @ a
             if len(k) == 2 and predict_only:             # a similarity: a prediction only
                 qa, qb = q[k, 0] + 1j * q[k, 1]
                 ua, ub = uv[k, 0] + 1j * uv[k, 1]
