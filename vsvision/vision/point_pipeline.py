@@ -24,7 +24,7 @@ import numpy as np
 
 from ..target import PointTarget
 from . import _kernels_assign as _ka
-from .acquire import AcquireParams, acquire_planar
+from .acquire import AcquireParams, Acquisition, acquire_planar
 from .acquire_three import acquire_three
 from .acquire_views import acquire_facets, acquire_partial
 from .candidates import CandidateParams, Candidates, find_candidates
@@ -66,6 +66,9 @@ class PointResult:
 STEEP_MATCH_FRACTION = 0.45
 #: The top-hat's element of a last search (dots seen close, wider than the usual one), px.
 BIG_TOPHAT_PX = 101
+#: A whole-field search while some points are still tracked stands only if it puts their ids
+#: within this distance of where they are tracked, px.
+TRACKED_AGREE_PX = 3.0
 
 
 def _noise(image: np.ndarray) -> float:
@@ -194,6 +197,15 @@ class PointPipeline:
             ai = self._search(ci, image, acq_params)
             if ai.status != "none":
                 c, acq = ci, ai
+        if acq.status == "found":
+            # the points still tracked must be where the acquisition puts their ids (a set of
+            # clutter blobs alike elsewhere is no view of the target: ids never jump)
+            tracked = np.isfinite(meas.uv[:, 0]) & (acq.cand_of >= 0)
+            off = np.hypot(*(c.uv[acq.cand_of[tracked]] - meas.uv[tracked]).T)
+            if (off > TRACKED_AGREE_PX).any():
+                acq = Acquisition("none", np.full(len(acq.cand_of), -1),
+                                  reason="the blobs found are not where the points still "
+                                         "tracked are")
         self.last_status = acq.status if acq.status == "found" else f"{acq.status}: {acq.reason}"
         if acq.status != "found":
             self._last_cands = c.uv
