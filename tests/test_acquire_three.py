@@ -16,7 +16,7 @@ def _scene(cam, cube, rng, behind, yaw=0.0, value=240, clutter=True):
     pose = invert_pose(cube.nominal_view("front", yaw_rad=yaw))
     img, uv, _ = render_cube_view(cam, cube, pose, rng)
     if clutter:
-        wall = lab_wall(rng, cam.shape, n_windows=0, n_spots=25).astype(float) * 0.6
+        wall = lab_wall(rng, cam.shape, n_windows=0, n_spots=6).astype(float) * 0.6
         img = np.maximum(img, wall).astype(np.uint8)
     x, y = (int(round(c)) for c in uv[behind])
     img[y - 20:y + 21, x - 2:x + 3] = value
@@ -61,6 +61,29 @@ def test_two_sides_alike_in_glare_are_ambiguous(cam, cube, rng):
     c = find_candidates(twin, "bright", LED_CANDIDATES, 2.0)
     acq = acquire_three(c, facet, cam, twin)
     assert acq.status == "ambiguous" and (acq.cand_of == -1).all()
+
+
+def test_walls_of_lamps_without_the_cube_give_no_side(cam):
+    """Walls with windows and dozens to hundreds of spots of an LED's size and brightness, no
+    cube: three of the spots and a window fit a side by accident, so with more than
+    MAX_CANDIDATES candidates no three-point acquisition is tried; the cube's pipeline reports
+    nothing on any of them, each seen four times."""
+    from vsvision.files.target import load_cube
+    from vsvision.vision.cube_windows import CubeWindows
+    from vsvision.vision.label import LedLabeller
+
+    cube = load_cube()
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        img = lab_wall(rng, cam.shape, n_windows=int(rng.integers(0, 8)),
+                       n_spots=int(rng.integers(50, 600))).astype(np.uint8)
+        win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
+        for _ in range(4):
+            _, ids = win.measure(img, lab)
+            assert not (ids >= 0).any()
+    c = find_candidates(img, "bright", LED_CANDIDATES, 2.0)
+    acq = acquire_three(c, face_target(cube, "front"), cam, img)
+    assert len(c) > 20 and acq.status == "none" and "too many" in acq.reason
 
 
 def test_only_four_point_planar_targets_with_radii(cam, cube):

@@ -13,8 +13,9 @@ as bright as an LED hides it: a dark or grey place holds no LED). Emitters outsh
 sets of three much dimmer than the brightest set that passes are dropped (:data:`LEVEL_RATIO`).
 When two different hypotheses remain, the result is ``ambiguous``. The caller confirms an
 acquisition over the next image (the three points found again where their pose predicts them).
-A search costs 10-300 ms (up to 12 candidates); it runs only where a whole-field search of
-four failed, and backs off as that does.
+With more than :data:`MAX_CANDIDATES` candidates (a wall of lamps) none is tried: the chance
+that three blobs fit by accident grows as their number cubed. A search costs 2-15 ms; it runs
+only where a whole-field search of four failed, and backs off as that does.
 """
 
 from __future__ import annotations
@@ -43,8 +44,9 @@ MIN_FACING_COS = 0.2
 MIN_UPRIGHT = 0.5
 #: Slack of the cheap area test on the affine map's scale (perspective, tilt), factor.
 AREA_SLACK = 1.3
-#: At most this many candidates (the first, by the caller's rank) are combined.
-MAX_CANDIDATES = 24
+#: With more candidates than this (a wall of lamps, a busy room: 24-144 in synthetic walls of
+#: spots, 5-18 in the rendered rooms' fields), no three-point acquisition is tried.
+MAX_CANDIDATES = 20
 #: Reach of the cheap test for glare near the hidden point's affine image, px.
 GLARE_REACH_PX = 4
 #: Largest ratio of the three candidates' areas (max/min).
@@ -72,9 +74,14 @@ def acquire_three(c: Candidates, target: PointTarget, cam, image: np.ndarray) ->
             not np.isfinite(target.radius_m).all():
         return Acquisition("none", none, reason="three of four points need a planar target of "
                                                 "four points with radius_m, and intrinsics")
-    k = min(len(c), MAX_CANDIDATES)
+    k = len(c)
     if k < 3:
         return Acquisition("none", none, reason="fewer than three candidate blobs")
+    if k > MAX_CANDIDATES:
+        # (the chance that three blobs of a busy room fit by accident grows as their number
+        # cubed: three points are no evidence there)
+        return Acquisition("none", none, reason=f"{k} candidate blobs: too many for three "
+                                                "points to tell the target from the room")
     obj = np.ascontiguousarray(target.points, dtype=np.float64)
     normal = target.normals[:, 0]
     r = target.radius_m
