@@ -330,44 +330,15 @@ def _board4():
                         "board4")
 
 
-def _in_glare(board, cam, motion, n, seed=3):
-    """Frames of ``board`` before a wall without windows, its LED 2 in front of a strip of
-    glare as bright as itself in every image."""
-    rng = np.random.default_rng(seed)
-    wall = lab_wall(rng, n_windows=0)                   # (the strip is the only glare)
-    frames = []
-    for k, img, uv, vis in planar_sequence(board, cam, rng, n, motion, wall, big_disc_m=None):
-        img = img.copy()
-        x, y = (int(round(c)) for c in uv[2])
-        img[max(y - 30, 0):y + 31, max(x - 4, 0):x + 5] = 240
-        frames.append((k, img, uv, vis))
-    return frames
-
-
 def test_a_search_that_moves_a_tracked_point_s_id_is_refused(cam384):
-    """The glare board sweeping half out of the image: while one LED is still tracked, a
+    """A 4-LED board sweeping half out of the image: while one LED is still tracked, a
     whole-field search finds four wall spots alike elsewhere; it would move the tracked LED's
-    id onto one of them, so it is refused (41 rows reported wrongly otherwise, 94 with the
-    code before the three-point acquisition)."""
+    id onto one of them, so it is refused (54 rows reported wrongly otherwise)."""
     board = _board4()
-    frames = _in_glare(board, cam384, "sweep", 30)
+    rng = np.random.default_rng(0)
+    frames = list(planar_sequence(board, cam384, rng, 40, "sweep", lab_wall(rng, n_windows=0),
+                                  big_disc_m=None))
     res = _run(PointPipeline(board, cam384), frames)
     vis, found, wrong = _tally(board, frames, res)
     assert wrong == 0
-    assert found >= 0.6 * vis
-
-
-def test_four_emitters_one_in_glare_are_acquired_from_three(cam384):
-    """A board of four LEDs whose LED 2 stands in front of a strip of glare as bright as
-    itself in every image (no candidate marks it): with the intrinsics, the board is acquired
-    from its three other LEDs and tracked, LED 2 never reported; without the intrinsics (no
-    pose to check three points by) nothing is acquired."""
-    board = _board4()
-    frames = _in_glare(board, cam384, "still", 20)
-    res = _run(PointPipeline(board, cam384), frames)
-    _, found, wrong = _tally(board, frames, res)
-    assert wrong == 0
-    assert all(2 not in r.ids.tolist() for r in res)
-    assert [r.ids.tolist() for r in res[:3]] == [[0, 1, 3]] * 3    # from the first image
-    assert found >= 0.95 * 3 * len(frames)
-    assert not any(len(r.ids) for r in _run(PointPipeline(board), frames))
+    assert found >= 0.95 * vis

@@ -25,7 +25,6 @@ import numpy as np
 from ..target import PointTarget
 from . import _kernels_assign as _ka
 from .acquire import AcquireParams, Acquisition, acquire_planar
-from .acquire_three import acquire_three
 from .acquire_views import acquire_facets, acquire_partial
 from .candidates import CandidateParams, Candidates, find_candidates
 from .detect import (
@@ -134,10 +133,6 @@ class PointPipeline:
         self._pending: list[PointResult] = []
         self.n_searches = 0
         self._n_acquired = target.n_points
-        # three of four emitters acquire the target when the fourth is in glare (with the
-        # intrinsics and the points' radius: :mod:`.acquire_three`)
-        self._three = target.n_points == 4 and target.is_planar and cam is not None and \
-            all(k == "emitter" for k in target.kind) and bool(np.isfinite(target.radius_m).all())
         self.ever_found = False
         self.last_status = ""
 
@@ -157,7 +152,7 @@ class PointPipeline:
         meas = tr.step(image, sigma) if tr.n_tracked else _nothing(n)
         if self._tentative:
             good = np.count_nonzero(np.isfinite(meas.uv[:, 0]))
-            if good < max(min(4, self._n_acquired), self._n_acquired - 1):
+            if good < max(4, self._n_acquired - 1):
                 return self._reject(self._result(meas))
             self._tentative -= 1
             res = self._result(meas)
@@ -242,11 +237,6 @@ class PointPipeline:
             part = acquire_partial(c, self.target, image.shape, self.cam, params, image)
             if part.status != "none":
                 return part
-        if partial and acq.status == "none" and self._three:
-            # four emitters, one hidden by glare as bright as itself (no candidate marks it)
-            three = acquire_three(c, self.target, self.cam, image)
-            if three.status != "none":
-                return three
         return acq
 
     def _reject(self, res: PointResult) -> list[PointResult]:
