@@ -28,6 +28,7 @@ import numpy as np
 from ..target import PointTarget
 from .acquire import Acquisition
 from .candidates import Candidates
+from .label import solve_pose_points
 
 #: Accepted ratio of a candidate's area to the area of its point's image at the pose's depth.
 AREA_RANGE = (0.5, 2.0)
@@ -45,7 +46,8 @@ MIN_UPRIGHT = 0.5
 #: Slack of the cheap area test on the affine map's scale (perspective, tilt), factor.
 AREA_SLACK = 1.3
 #: With more candidates than this (a wall of lamps, a busy room: 24-144 in synthetic walls of
-#: spots, 5-18 in the rendered rooms' fields), no three-point acquisition is tried.
+#: spots; 5-18 in the fields of the rendered windows room of scene seed 8), no three-point
+#: acquisition is tried.
 MAX_CANDIDATES = 20
 #: Reach of the cheap test for glare near the hidden point's affine image, px.
 GLARE_REACH_PX = 4
@@ -85,7 +87,6 @@ def acquire_three(c: Candidates, target: PointTarget, cam, image: np.ndarray) ->
     obj = np.ascontiguousarray(target.points, dtype=np.float64)
     normal = target.normals[:, 0]
     r = target.radius_m
-    kmat, dist = cam.K, cam.dist_coeffs
     q = target.plane_coords()
     e1, e2 = target.plane_axes()
     y_q = np.array([e1[1], e2[1]])                  # the target's +y in plane coordinates
@@ -130,16 +131,17 @@ def acquire_three(c: Candidates, target: PointTarget, cam, image: np.ndarray) ->
     bright = cv2.dilate(image, np.ones((reach, reach), np.uint8))
     near = np.zeros(cheap.shape)
     near[inside] = bright[gv[inside].astype(int), gu[inside].astype(int)]
-    cheap &= inside & (near >= GLARE_FRACTION * np.median(pk, axis=1)[:, None])
+    levels = np.median(pk, axis=1)                                        # (T,)
+    cheap &= inside & (near >= GLARE_FRACTION * levels[:, None])
     for t, j in zip(*np.nonzero(cheap), strict=True):
         tri, uv = tris[t], np.ascontiguousarray(uvs[t], dtype=np.float64)
-        level = float(np.median(pk[t]))
+        level = float(levels[t])
         pts, hid = perms[j], int(hidden[j])
-        sol = _pose(obj, pts, hid, uv, np.r_[q[hid], 1.0] @ aff[t, j], kmat, dist)
-        if sol is None:
+        pose = _pose(cam, obj, pts, hid, uv, guess[t, j])
+        if pose is None:
             continue
-        rot, _ = cv2.Rodrigues(sol[0])
-        p_cam = obj @ rot.T + sol[1].ravel()
+        rot = pose[:3, :3]
+        p_cam = obj @ rot.T + pose[:3, 3]
         z = p_cam[:, 2]
         if (z <= 0.05).any() or rot[1, 1] < MIN_UPRIGHT:
             continue
@@ -156,8 +158,6 @@ def acquire_three(c: Candidates, target: PointTarget, cam, image: np.ndarray) ->
             continue
         cand_of = np.full(4, -1)
         cand_of[pts] = tri
-        pose = np.eye(4)
-        pose[:3, :3], pose[:3, 3] = rot, sol[1].ravel()
         found.append((float(np.abs(np.log(ratio)).sum()), cand_of, pose, level))
     if not found:
         return Acquisition("none", none, reason="no three blobs look like three of the "
@@ -175,24 +175,16 @@ def acquire_three(c: Candidates, target: PointTarget, cam, image: np.ndarray) ->
     return Acquisition("found", best[1], best[0], "", 1, best[2])
 
 
-def _pose(obj: np.ndarray, pts: np.ndarray, hid: int, uv: np.ndarray, guess_px: np.ndarray,
-          kmat: np.ndarray, dist) -> tuple[np.ndarray, np.ndarray] | None:
-    """The pose (rvec, tvec) that fits points ``obj[pts]`` (3, 3) m to ``uv`` (3, 2) px: SQPnP
-    on them and the hidden point ``obj[hid]`` put at ``guess_px`` (the parallelogram the
-    three span, as an affine camera sees it), then Levenberg–Marquardt on the three alone from
-    there. (P3P's own solutions are ill-conditioned for a rectangle's corners seen nearly
-    face on: the pair of solutions near the true pose turns complex under 0.1 px of noise.)"""
-    obj4 = np.ascontiguousarray(obj[np.r_[pts, hid]], dtype=np.float64)
-    img4 = np.ascontiguousarray(np.vstack([uv, guess_px]), dtype=np.float64)
-    try:
-        ok, rvec, tvec = cv2.solvePnP(obj4, img4, kmat, dist, flags=cv2.SOLVEPNP_SQPNP)
-        if not ok:
-            return None
-        ok, rvec, tvec = cv2.solvePnP(np.ascontiguousarray(obj[pts]), uv, kmat, dist, rvec,
-                                      tvec, True, flags=cv2.SOLVEPNP_ITERATIVE)
-    except cv2.error:
-        return None
-    return (rvec, tvec) if ok else None
+def _pose(cam, obj: np.ndarray, pts: np.ndarray, hid: int, uv: np.ndarray,
+          guess_px: np.ndarray) -> np.ndarray | None:
+    """The pose ``cam_from_target`` (4, 4) that fits points ``obj[pts]`` (3, 3) m to ``uv``
+    (3, 2) px: SQPnP on them and the hidden point ``obj[hid]`` put at ``guess_px`` (the
+    parallelogram the three span, as an affine camera sees it), then Levenberg–Marquardt on
+    the three alone from there (:func:`.label.solve_pose_points`). (P3P's own solutions are
+    ill-conditioned for a rectangle's corners seen nearly face on: the pair of solutions near
+    the true pose turns complex under 0.1 px of noise.)"""
+    start = solve_pose_points(obj[np.r_[pts, hid]], np.vstack([uv, guess_px]), cam)
+    return None if start is None else solve_pose_points(obj[pts], uv, cam, guess=start)
 
 
 def _glare(image: np.ndarray, q: np.ndarray, ax: np.ndarray, level: float, h: int,

@@ -42,7 +42,7 @@ from .detect import (
 )
 from .label import solve_pose
 from .led_shape import LED_TRACKED_SHAPE_RMS, led_like, moved_lines
-from .motion_checks import DRIFT_WATCH_PX, drifting
+from .motion_checks import DRIFT_WATCH_PX, departures, drifting
 from .points import measure_at
 
 #: Largest coverage error a background interpolation may leave on an LED pixel before the
@@ -244,9 +244,8 @@ class CubeWindows:
                 step = uv - prev - (motion[ids] if motion is not None else 0.0)
                 keep[had] = ~drifting(step[had])
             return keep
-        move = uv - prev
-        inn = np.hypot(*(move - np.median(move[had], axis=0)).T)
-        inn[~had] = -np.inf
+        inn = np.full(len(ids), -np.inf)
+        inn[had] = departures(uv[had] - prev[had])
         keep[int(np.argmax(inn))] = False
         return keep
 

@@ -17,6 +17,13 @@ DRIFT_TOL_PX = 0.4
 DRIFT_RATIO = 3.0
 
 
+def departures(step: np.ndarray) -> np.ndarray:
+    """(M,) px: how far each point's step ``step`` (M, 2) px lies from the points' median
+    step (their common motion, robust to one point's)."""
+    step = np.asarray(step, dtype=float).reshape(-1, 2)
+    return np.hypot(*(step - np.median(step, axis=0)).T)
+
+
 def drifting(step: np.ndarray, tol_px: float = DRIFT_TOL_PX,
              ratio: float = DRIFT_RATIO) -> np.ndarray:
     """(M,) bool: the one point (if any) of M >= 4 whose step ``step`` (M, 2) px — its motion
@@ -27,7 +34,7 @@ def drifting(step: np.ndarray, tol_px: float = DRIFT_TOL_PX,
     out = np.zeros(len(step), bool)
     if len(step) < 4:
         return out
-    dep = np.hypot(*(step - np.median(step, axis=0)).T)
+    dep = departures(step)
     order = np.argsort(dep)
     worst, second = dep[order[-1]], dep[order[-2]]
     if worst > tol_px and worst > ratio * second:
@@ -35,4 +42,4 @@ def drifting(step: np.ndarray, tol_px: float = DRIFT_TOL_PX,
     return out
 
 
-__all__ = ["DRIFT_RATIO", "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "drifting"]
+__all__ = ["DRIFT_RATIO", "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "departures", "drifting"]

@@ -44,11 +44,12 @@ def pool():
     each process; None on a one-core machine."""
     import os
 
-    if not _POOL_STATE or _POOL_STATE[0] != os.getpid():    # (a forked process has not the thread)
+    if not _POOL_STATE or _POOL_STATE[0] != os.getpid():   # (a forked process: no thread)
         from concurrent.futures import ThreadPoolExecutor
 
-        _POOL_STATE[:] = [os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="vsvision-measure")
-                    if (os.cpu_count() or 1) > 1 else None]
+        helper = ThreadPoolExecutor(1, thread_name_prefix="vsvision-measure") \
+            if (os.cpu_count() or 1) > 1 else None
+        _POOL_STATE[:] = [os.getpid(), helper]
     return _POOL_STATE[1]
 
 
