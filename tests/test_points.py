@@ -290,3 +290,88 @@ def test_a_point_first_seen_as_a_sliver_at_the_edge_is_tracked_once_in_view(plat
         m = tr.step(img, 1.5)
     assert (m.quality == OK).all() and np.hypot(*(m.uv - uv).T).max() < 0.05
     assert np.ptp(tr.ref_area) < 0.1 * tr.ref_area.mean()
+
+
+@given(st.floats(2.0, 12.0), st.floats(-0.95, 0.95))
+def test_a_disc_segment_s_area_and_centroid(r, frac):
+    """The part of a disc beyond a chord (:func:`._kernels_cut._segment`) against the closed
+    forms of its area and centroid; skewed towards its round side."""
+    from vsvision.vision._kernels_cut import _segment
+
+    d = frac * r
+    area, off, var_n, var_t, skew = _segment(d, r)
+    exact = 0.5 * np.pi * r * r + d * np.sqrt(r * r - d * d) + r * r * np.arcsin(d / r)
+    assert area == pytest.approx(exact, rel=2e-3)
+    assert off == pytest.approx((2.0 / 3.0) * (r * r - d * d) ** 1.5 / exact, abs=3e-3 * r)
+    assert 0 < var_n < var_t and skew > 0
+
+
+def _covered(img, uv, r, frac, ang, rng):
+    """``img`` with the dot at ``uv`` covered beyond a straight edge ``frac``·r from its centre
+    towards ``ang`` (a dark cover, its edge anti-aliased), noise σ 2."""
+    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]].astype(float)
+    dist = (xx - uv[0]) * np.cos(ang) + (yy - uv[1]) * np.sin(ang) - frac * r
+    cover = np.clip(dist + 0.5, 0, 1) * (np.hypot(xx - uv[0], yy - uv[1]) < r + 5)
+    out = img * (1 - cover) + 15 * cover + rng.normal(0, 2, img.shape)
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+def test_a_dot_partly_covered_is_measured_at_its_disc_s_centre(plate, cam384, rng):
+    """Something in front of a dot covers it up to a straight edge, at 12 angles: the visible
+    part's centroid lies 0.3-3 px off (that is what it was reported at); the tracker places it
+    at the centre of the disc whose visible rim it fits — ``ok`` while half of it or more shows,
+    ``occluded`` below."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    pose = invert_pose(look_at(np.array([0.02, -0.01, -0.55]), np.zeros(3),
+                               np.array([0.0, 1.0, 0.0])))
+    img, uv, _ = render_planar_scene(cam384, plate, pose, rng, None, big_disc_m=None)
+    start = PointTracker(plate)
+    start.start(img, uv)
+    r = np.sqrt(start.ref_area[1] / np.pi)
+    for frac, want, tol in ((-0.3, OCCLUDED, 0.3), (0.1, OK, 0.1), (0.5, OK, 0.1),
+                            (0.7, OK, 0.1)):
+        errs, plain = [], []
+        for ang in np.linspace(0, 2 * np.pi, 12, endpoint=False):
+            im = _covered(img, uv[1], r, frac, ang, rng)
+            tr = PointTracker(plate)
+            tr.start(img, uv)
+            tr.step(img, 1.5)
+            m = tr.step(im, 1.5)
+            assert m.quality[1] == want and (m.quality[[0, 2, 3]] == OK).all()
+            errs.append(np.hypot(*(m.uv[1] - uv[1])))
+            c = measure_at(im, uv[1:2], np.array([[14, 14]]), "bright", 6.0)["uv"][0]
+            plain.append(np.hypot(*(c - uv[1])))
+        assert max(errs) < tol, (frac, max(errs))
+        assert min(plain) > 0.3                         # the visible part's centroid
+
+
+def test_a_whole_dot_foreshortened_in_noise_is_not_taken_for_a_covered_one(rng):
+    """Whole ellipses (a round dot's reference; axes 0.8-0.95 of its radius across, noise
+    σ 6, any orientation): smaller and elongated like a cut disc, but not skewed —
+    :func:`._kernels_cut.uncover` leaves them where they are. A cut disc drawn alike is
+    uncovered."""
+    from vsvision.vision import _kernels_points as kp
+    from vsvision.vision._kernels_cut import uncover
+
+    r = 6.5
+    for k in range(60):
+        c = np.array([30.0, 30.0]) + rng.uniform(-0.5, 0.5, 2)
+        q = rng.uniform(0.8, 0.95)
+        img = draw_spots((61, 61), c, (r * q, r), peak=215.0, background=15.0,
+                         noise_sigma=6.0, rng=rng)
+        if k % 2:
+            img = np.ascontiguousarray(img.T)
+            c = c[::-1]
+        m = kp.measure_points(img, c[None].copy(), np.array([[14, 14]]), np.array([1.0]),
+                              np.array([6.0]), np.array([200.0]), 20.0, 6.0, 255.0)
+        before = m[0, :2].copy()
+        assert not uncover(img, 1.0, m, 0, r, 1.0), (k, q)
+        assert (m[0, :2] == before).all()
+    img = draw_spots((61, 61), np.array([30.2, 29.7]), r, peak=215.0, background=15.0)
+    img[:, 33:] = 15                                    # covered from 2.8 px right of centre
+    m = kp.measure_points(img, np.array([[30.0, 30.0]]), np.array([[14, 14]]),
+                          np.array([1.0]), np.array([6.0]), np.array([200.0]), 20.0, 0.0, 255.0)
+    assert uncover(img, 1.0, m, 0, r, 1.0)
+    assert m[0, :2] == pytest.approx([30.2, 29.7], abs=0.1)

@@ -9,12 +9,14 @@ import numpy as np
 
 _JIT = {"cache": True, "nogil": True}
 
-#: Flag bits of a measurement (column 9 of :func:`measure_points`' output).
-NO_SIGNAL, TOUCHES_WINDOW, CLIPPED, SATURATED, OTHER_BLOB = 1, 2, 4, 8, 16
+#: Flag bits of a measurement (column 9 of :func:`measure_points`' output); ``COVERED`` is set
+#: by the tracker (:func:`._kernels_cut.uncover`): a disc partly covered, placed at its centre.
+NO_SIGNAL, TOUCHES_WINDOW, CLIPPED, SATURATED, OTHER_BLOB, COVERED = 1, 2, 4, 8, 16, 32
 #: Output columns: u, v, area (px² above the half-contrast level), peak (grey levels, of the
 #: input), contrast (peak over the background, grey levels), σuu, σvv, σuv (px²), flags,
-#: background (grey levels), the seed's distance to the prediction (px).
-N_OUT = 11
+#: background (grey levels), the seed's distance to the prediction (px), the third central
+#: moments μuuu, μuuv, μuvv, μvvv (px³, same weights as the second).
+N_OUT = 15
 #: A spot with this many pixels above its level or more has a plateau: its inner pixels at
 #: this fraction of its contrast or more give the light's plane over it.
 PLATEAU_AREA_PX, PLATEAU_FRACTION = 40, 0.8
@@ -326,6 +328,7 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
                 if ga <= 0.5 * contrast:
                     ga = gb = gc = 0.0
     sw = su = sv = suu = svv = suv = 0.0
+    t30 = t21 = t12 = t03 = 0.0
     cw = cu_ = cv_ = 0.0
     peak_raw = image[sy, sx]
     for y in range(gy0, gy1):
@@ -340,6 +343,10 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
                     suu += e * x * x
                     svv += e * y * y
                     suv += e * x * y
+                    t30 += e * x * x * x
+                    t21 += e * x * x * y
+                    t12 += e * x * y * y
+                    t03 += e * y * y * y
                     if ga > 0.0:                    # the coverage, for the centre
                         c = e * ga / max(ga + gb * (x - xc) + gc * (y - yc), 0.5 * ga)
                         cw += c
@@ -361,6 +368,12 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     out[k, 5] = suu / sw - mu * mu
     out[k, 6] = svv / sw - mv * mv
     out[k, 7] = suv / sw - mu * mv
+    # third central moments from the raw ones (E[x³] - 3·x̄·E[x²] + 2·x̄³, and the mixed)
+    euu, euv, evv = suu / sw, suv / sw, svv / sw
+    out[k, 11] = t30 / sw - 3.0 * mu * euu + 2.0 * mu ** 3
+    out[k, 12] = t21 / sw - 2.0 * mu * euv - mv * euu + 2.0 * mu * mu * mv
+    out[k, 13] = t12 / sw - 2.0 * mv * euv - mu * evv + 2.0 * mu * mv * mv
+    out[k, 14] = t03 / sw - 3.0 * mv * evv + 2.0 * mv ** 3
     out[k, 8] = flags
     out[k, 9] = sign * bg
     out[k, 10] = np.sqrt((sx - pu) ** 2 + (sy - pv) ** 2)

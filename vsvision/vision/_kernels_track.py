@@ -8,9 +8,10 @@ import numba as nb
 import numpy as np
 
 from ._kernels import _elongation
-from ._kernels_cut import edge_distance, uncut_centre
+from ._kernels_cut import UNCOVER_MAX_REF_ELONG, edge_distance, uncover, uncut_centre
 from ._kernels_points import (
     CLIPPED,
+    COVERED,
     N_OUT,
     NO_SIGNAL,
     SATURATED,
@@ -273,6 +274,15 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         cut = at_edge and m[i, 2] < ref[i] and (np.isfinite(ref_area[i]) or
                                                  np.isfinite(ref_med)) and \
             uncut_centre(m, i, np.sqrt(_size_change(m, good, ref_area) * ref[i] / np.pi), w, h)
+        # a spot partly covered by something in front of it (a disc cut by a straight edge):
+        # its centre is that of the disc (about its reference area, scaled likewise) whose
+        # visible rim it has (:func:`._kernels_cut.uncover`); it is no reference
+        if not at_edge and np.isfinite(ref_area[i]) and m[i, 2] < ref[i] and \
+                ref_elong[i] <= UNCOVER_MAX_REF_ELONG and \
+                uncover(image, sign[i], m, i,
+                        np.sqrt(_size_change(m, good, ref_area) * ref[i] / np.pi), ref_elong[i]):
+            cut = True
+            m[i, 8] = f | COVERED
         if m[i, 2] < occl_f * ref[i]:
             quality[i] = _OCCLUDED
         elif f & SATURATED:
@@ -378,7 +388,7 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
                 else:
                     vel[i, 0], vel[i, 1] = sx, sy
                 vel_known[i] = True
-            if quality[i] == _OK:
+            if quality[i] == _OK and not (int(m[i, 8]) & COVERED):
                 if np.isfinite(ref_area[i]):
                     ref_area[i] = 0.8 * ref_area[i] + 0.2 * m[i, 2]
                 else:
