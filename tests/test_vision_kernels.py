@@ -479,3 +479,96 @@ def test_an_led_over_a_window_s_edge_beside_the_silhouette():
         errs.append(np.hypot(*(out[:2] - c)))
     errs = np.nan_to_num(np.array(errs), nan=9.0)
     assert np.median(errs) < 0.05 and np.percentile(errs, 90) < 0.1
+
+
+@settings(max_examples=60)
+@given(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(2.0, 4.0), st.floats(1.3, 3.0))
+def test_the_led_s_pixel_model_is_its_coverage(du, dv, rx, ry):
+    """The LED's pixel coverage model (:func:`._kernels_led._model`: box-filtered edges over
+    2 × 2 sub-squares) against the coverage by 32² subsamples, on every pixel of the window:
+    within 0.03 (a ramp one pixel's extent wide over the whole pixel is up to 0.12 off on the
+    rim's diagonals)."""
+    from vsvision.vision._kernels_led import _model
+
+    c = (7.0 + du, 5.0 + dv)
+    exact = (_led_over(np.zeros((11, 15)), c, (rx, ry), peak=1.0, ss=32))
+    model = np.array([[_model(x, y, c[0], c[1], rx, ry)[0] for x in range(15)]
+                      for y in range(11)])
+    assert np.abs(model - exact).max() < 0.03
+
+
+def test_an_led_fitted_to_few_known_pixels_is_where_its_rim_puts_it(rng):
+    """The LED's ellipse fitted (:func:`._kernels_led._fit`) to the coverage of its middle
+    three rows only (its top and bottom rows unknown: an edge of the room under them): within
+    0.03 px of its centre at 200 random sub-pixel places (0.08 px with the ramp model)."""
+    from vsvision.vision._kernels_led import _fit
+
+    rx, ry = 2.93, 1.96
+    yy, xx = np.mgrid[0:11, 0:15]
+    worst = 0.0
+    for _ in range(200):
+        u, v = 7.0 + rng.uniform(-0.5, 0.5), 5.0 + rng.uniform(-0.5, 0.5)
+        cov = _led_over(np.zeros((11, 15)), (u, v), (rx, ry), peak=1.0, ss=16)
+        sup = ((xx - u) / (rx + 0.6)) ** 2 + ((yy - v) / (ry + 0.6)) ** 2 <= 1
+        fitset = ((xx - u) / (rx + 1.6)) ** 2 + ((yy - v) / (ry + 1.6)) ** 2 <= 1
+        known = ~sup | (np.abs(yy - round(v)) <= 1)
+        fu, fv = _fit(np.where(sup, cov, 0.0), known, fitset, u + 0.2, v - 0.2, rx, ry)
+        worst = max(worst, abs(fu - u), abs(fv - v))
+    assert worst < 0.03
+
+
+#: A rendered field's window (`posters` room, scene seed 0, the helix's start at rest, read noise
+#: σ 1): LED 1 centred 1.9 px outside the cube's left silhouette (u = 9.33 in this window), the
+#: poster's squares behind: a dark one behind the LED's upper half, a bright one 2 px wide
+#: standing against the silhouette above it, hidden from the support's ends. Truth: the LED's
+#: centre at (7.4838, 5.2177), semi-axes (2.943, 1.962) px.
+_POSTER_WINDOW = np.array([
+    [123, 148, 155, 155, 156, 154, 146, 106, 57, 33, 51, 49, 50, 51, 49],
+    [78, 64, 59, 58, 60, 59, 65, 87, 113, 127, 49, 50, 51, 50, 50],
+    [56, 22, 12, 13, 13, 13, 28, 78, 142, 168, 50, 50, 51, 49, 51],
+    [56, 19, 11, 11, 10, 12, 30, 112, 162, 171, 50, 50, 49, 49, 49],
+    [56, 18, 13, 11, 12, 84, 218, 230, 229, 225, 104, 50, 51, 50, 49],
+    [60, 26, 19, 20, 20, 214, 229, 231, 229, 230, 204, 51, 50, 50, 51],
+    [101, 107, 106, 109, 110, 192, 232, 230, 230, 230, 163, 51, 50, 49, 50],
+    [128, 165, 169, 172, 171, 171, 187, 183, 161, 100, 53, 50, 49, 50, 50],
+    [131, 170, 175, 176, 177, 174, 163, 109, 43, 15, 50, 49, 50, 50, 51],
+    [129, 169, 174, 174, 177, 175, 161, 110, 45, 14, 49, 50, 51, 48, 50],
+    [130, 163, 169, 169, 168, 167, 156, 108, 49, 21, 50, 50, 51, 48, 50]], dtype=np.uint8)
+
+
+def test_an_led_by_a_bright_square_hidden_against_the_silhouette():
+    """The pixels between the bright square and the silhouette straddle the silhouette and read
+    as coverage (0.67) from the row's ends, dark and the cube's, where the LED has none: 0.25 px
+    off without the ellipse's outliers dropped, within 0.05 px with."""
+    truth = np.array([7.4838, 5.2177])
+    line = np.array([[1.0, 1.675e-4, -9.3339]])
+    out = led_centroids(_POSTER_WINDOW, np.array([[0, 0]]), 11, 15,
+                        np.array([[7.4842, 5.1879]]), np.array([[2.9435, 1.9623]]), 0.04, GROWS,
+                        line, np.array([np.nan]))[0]
+    assert np.hypot(*(out[:2] - truth)) < 0.05
+
+
+def test_outlier_pixels_are_dropped_from_the_led_s_fit():
+    """The exact coverage of an LED with two pixels above it reading 0.67 (a bright feature
+    taken for coverage): fitted with them, the LED is pulled 0.09 px upwards; without
+    them (:func:`._kernels_led._without_outliers`), within 0.01 px. An LED without outliers is
+    left where it is."""
+    from vsvision.vision._kernels_led import _fit, _without_outliers
+
+    rx, ry = 2.94, 1.96
+    yy, xx = np.mgrid[0:11, 0:15]
+    u, v = 7.48, 5.22
+    cov = _led_over(np.zeros((11, 15)), (u, v), (rx, ry), peak=1.0, ss=16)
+    sup = ((xx - u) / (rx + 0.6)) ** 2 + ((yy - v) / (ry + 0.6)) ** 2 <= 1
+    fitset = ((xx - u) / (rx + 1.6)) ** 2 + ((yy - v) / (ry + 1.6)) ** 2 <= 1
+    cov = np.where(sup, cov, 0.0)
+    known = np.ones((11, 15), bool)
+    clean = _without_outliers(cov, known.copy(), sup, fitset.copy(), u, v, rx, ry, 0.6)
+    assert clean == (u, v)
+    bad = cov.copy()
+    bad[3, 8] = bad[3, 9] = 0.67                    # (sup there: the ellipse grown by 0.6)
+    assert sup[3, 8] and sup[3, 9]
+    fu, fv = _fit(bad, known, fitset, u, v, rx, ry)
+    assert fv < v - 0.08
+    gu, gv = _without_outliers(bad, known.copy(), sup, fitset.copy(), fu, fv, rx, ry, 0.6)
+    assert np.hypot(gu - u, gv - v) < 0.01
