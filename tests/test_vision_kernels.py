@@ -411,10 +411,11 @@ def test_an_led_over_any_background_of_crossed_stripes(seed):
 
 
 def test_leds_over_crossed_stripes_are_within_a_tenth_of_a_pixel_mostly():
-    """The same over seeds 0-999: median 0.026 px, 99 % within 0.12 px (measured over 4000
-    seeds: 0.026, 0.105; 0.6 % beyond 0.12)."""
+    """The same over seeds 0-999: median 0.007 px, 99 % within 0.03 px (0.026 and 0.099 px
+    with a coverage ramp one pixel wide as the LED's pixel model, and a pass that cannot fit
+    falling back to the centroid with the unknown pixels uncovered)."""
     errs = np.array([_crossed_stripes_error(s) for s in range(1000)])
-    assert np.median(errs) < 0.035 and np.percentile(errs, 99) < 0.12
+    assert np.median(errs) < 0.012 and np.percentile(errs, 99) < 0.05
 
 
 def _led_in_glare(rng, shape=(25, 40), at=(20.0, 12.0)):
