@@ -289,6 +289,16 @@ def _model(x, y, u, v, rx, ry):
     and its derivatives with respect to (u, v): the mean of :func:`_edge_box` over
     :data:`MODEL_SUBSAMPLES`² sub-squares (the ellipse's curvature across one of them
     neglected)."""
+    qx, qy = (x - u) / rx, (y - v) / ry
+    rho = np.sqrt(qx * qx + qy * qy)
+    if rho < 1e-9:
+        return 1.0, 0.0, 0.0
+    g = np.sqrt((qx / (rho * rx)) ** 2 + (qy / (rho * ry)) ** 2)
+    s = -(rho - 1.0) / g                          # the pixel's centre inside the edge, px
+    if s >= 1.0:                                  # (a pixel's half-diagonal is 0.71 px)
+        return 1.0, 0.0, 0.0
+    if s <= -1.0:
+        return 0.0, 0.0, 0.0
     k = MODEL_SUBSAMPLES
     t = ju = jv = 0.0
     for i in range(k):
@@ -505,13 +515,14 @@ def _without_outliers(cov, known, sup, fitset, u, v, rx, ry, grow):
             for x in range(ww):
                 if sup[y, x] and known[y, x]:
                     n_known += 1
-                    if _outlier(cov[y, x], _model(x, y, u, v, rx, ry)[0]):
+                    if cov[y, x] > OUTLIER_COVERAGE and \
+                            _outlier(cov[y, x], _model(x, y, u, v, rx, ry)[0]):
                         n_out += 1
         if n_out == 0 or n_out > OUTLIER_MAX or n_out > OUTLIER_MAX_FRACTION * n_known:
             return u, v
         for y in range(wh):
             for x in range(ww):
-                if sup[y, x] and known[y, x] and \
+                if sup[y, x] and known[y, x] and cov[y, x] > OUTLIER_COVERAGE and \
                         _outlier(cov[y, x], _model(x, y, u, v, rx, ry)[0]):
                     known[y, x] = False
         ax, ay = rx + grow + 1.0, ry + grow + 1.0
