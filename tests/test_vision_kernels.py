@@ -485,11 +485,11 @@ def test_an_led_over_a_window_s_edge_beside_the_silhouette():
 @settings(max_examples=60)
 @given(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(2.0, 4.0), st.floats(1.3, 3.0))
 def test_the_led_s_pixel_model_is_its_coverage(du, dv, rx, ry):
-    """The LED's pixel coverage model (:func:`._kernels_led._model`: box-filtered edges over
+    """The LED's pixel coverage model (:func:`._kernels_led_fit._model`: box-filtered edges over
     2 × 2 sub-squares) against the coverage by 32² subsamples, on every pixel of the window:
     within 0.03 (a ramp one pixel's extent wide over the whole pixel is up to 0.12 off on the
     rim's diagonals)."""
-    from vsvision.vision._kernels_led import _model
+    from vsvision.vision._kernels_led_fit import _model
 
     c = (7.0 + du, 5.0 + dv)
     exact = (_led_over(np.zeros((11, 15)), c, (rx, ry), peak=1.0, ss=32))
@@ -499,10 +499,10 @@ def test_the_led_s_pixel_model_is_its_coverage(du, dv, rx, ry):
 
 
 def test_an_led_fitted_to_few_known_pixels_is_where_its_rim_puts_it(rng):
-    """The LED's ellipse fitted (:func:`._kernels_led._fit`) to the coverage of its middle
+    """The LED's ellipse fitted (:func:`._kernels_led_fit._fit`) to the coverage of its middle
     three rows only (its top and bottom rows unknown: an edge of the room under them): within
     0.03 px of its centre at 200 random sub-pixel places (0.08 px with the ramp model)."""
-    from vsvision.vision._kernels_led import _fit
+    from vsvision.vision._kernels_led_fit import _fit
 
     rx, ry = 2.93, 1.96
     yy, xx = np.mgrid[0:11, 0:15]
@@ -552,9 +552,9 @@ def test_an_led_by_a_bright_square_hidden_against_the_silhouette():
 def test_outlier_pixels_are_dropped_from_the_led_s_fit():
     """The exact coverage of an LED with two pixels above it reading 0.67 (a bright feature
     taken for coverage): fitted with them, the LED is pulled 0.09 px upwards; without
-    them (:func:`._kernels_led._without_outliers`), within 0.01 px. An LED without outliers is
+    them (:func:`._kernels_led_fit._without_outliers`), within 0.01 px. An LED without outliers is
     left where it is."""
-    from vsvision.vision._kernels_led import _fit, _without_outliers
+    from vsvision.vision._kernels_led_fit import _fit, _without_outliers
 
     rx, ry = 2.94, 1.96
     yy, xx = np.mgrid[0:11, 0:15]
