@@ -15,8 +15,9 @@ exact). A pixel
 whose two ends disagree by more than its coverage can bear is of unknown coverage; when there
 are such pixels, the LED's ellipse (its image semi-axes given) is fitted to the coverage of the
 others instead (Gauss-Newton on the centre: :mod:`._kernels_led_fit`), the pixels just outside
-it, known to be uncovered, included. The support then shrinks around the estimate, pass after pass; the RMS difference
-between the known coverage and the ellipse's tells how much the spot looks like an LED.
+it, known to be uncovered, included. The support then shrinks around the estimate, pass after
+pass; the RMS difference between the known coverage and the ellipse's tells how much the spot
+looks like an LED.
 """
 
 from __future__ import annotations
