@@ -25,7 +25,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._kernels_led_fit import _fit, _model, _residual, _without_outliers
+from ._kernels_led_fit import _model, _residual, _without_outliers, fit_around
 
 _JIT = {"cache": True, "nogil": True}
 
@@ -339,12 +339,7 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines, level
                 continue
             # pixels of unknown coverage: the LED's shape, fitted to the others, places it
             # (pixels just outside the support, known to be uncovered, bound it too)
-            ax, ay = rx + g + 1.0, ry + g + 1.0
-            for y in range(wh):
-                for x in range(ww):
-                    dx, dy = (x - u) / ax, (y - v) / ay
-                    fitset[y, x] = dx * dx + dy * dy <= 1.0
-            fu, fv = _fit(cov, known, fitset, u, v, rx, ry)
+            fu, fv = fit_around(cov, known, fitset, u, v, rx, ry, g)
             if np.isfinite(fu) and abs(fu - u) < 2.0 and abs(fv - v) < 2.0:
                 u, v = fu, fv
             elif not placed:

@@ -119,6 +119,20 @@ def _fit(cov, known, sup, u, v, rx, ry, iters=10):
 
 
 @nb.njit(**_JIT)
+def fit_around(cov, known, fitset, u, v, rx, ry, grow):
+    """:func:`_fit` from (u, v) on the pixels within the ellipse grown by ``grow`` + 1 px
+    around it (set in ``fitset``): the support grown by ``grow`` and the pixels just outside
+    it, known to be uncovered."""
+    wh, ww = cov.shape
+    ax, ay = rx + grow + 1.0, ry + grow + 1.0
+    for y in range(wh):
+        for x in range(ww):
+            dx, dy = (x - u) / ax, (y - v) / ay
+            fitset[y, x] = dx * dx + dy * dy <= 1.0
+    return _fit(cov, known, fitset, u, v, rx, ry)
+
+
+@nb.njit(**_JIT)
 def _residual(cov, known, sup, u, v, rx, ry):
     """RMS of the known support pixels' coverage minus the ellipse's (:func:`_model`)."""
     wh, ww = cov.shape
@@ -172,12 +186,7 @@ def _without_outliers(cov, known, sup, fitset, u, v, rx, ry, grow):
                 if sup[y, x] and known[y, x] and cov[y, x] > OUTLIER_COVERAGE and \
                         _outlier(cov[y, x], _model(x, y, u, v, rx, ry)[0]):
                     known[y, x] = False
-        ax, ay = rx + grow + 1.0, ry + grow + 1.0
-        for y in range(wh):
-            for x in range(ww):
-                dx, dy = (x - u) / ax, (y - v) / ay
-                fitset[y, x] = dx * dx + dy * dy <= 1.0
-        fu, fv = _fit(cov, known, fitset, u, v, rx, ry)
+        fu, fv = fit_around(cov, known, fitset, u, v, rx, ry, grow)
         if not (np.isfinite(fu) and (fu - u0) ** 2 + (fv - v0) ** 2 < OUTLIER_MAX_MOVE ** 2):
             return u, v
         u, v = fu, fv
