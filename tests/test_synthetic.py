@@ -60,3 +60,17 @@ def test_a_shadow_edge_dims_the_left_side_only():
     assert out.dtype == np.uint8 and out.shape == img.shape
     assert out[5, 10] == 90 and out[5, 90] == 200 and 90 < out[5, 50] < 200
     assert (np.diff(out[5].astype(int)) >= 0).all()
+
+
+def test_an_occluding_bar_covers_its_width():
+    """A bar turned 0 or 0.3 rad from the vertical, its left edge at a fractional column: each
+    row's covered fraction sums to its width across the row (1/cos of the turn), and pixels away
+    from its edges are the bar's level or the scene's."""
+    from vsvision.vision.synthetic import occluding_bar
+
+    img = np.full((40, 80), 200, np.uint8)
+    for angle in (0.0, 0.3):
+        out = occluding_bar(img, 30.3, 9.0, angle_rad=angle, level=20.0).astype(float)
+        cover = (200.0 - out) / 180.0
+        assert cover[20].sum() == pytest.approx(9.0 / np.cos(angle), abs=0.05)
+        assert out[20].min() == 20.0 and out[20].max() == 200.0

@@ -283,7 +283,8 @@ def centroid_accuracy(n_fields: int = 100, seed: int = 1) -> Iterator[str]:
 def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
     """The 4-dot plate's sweep in clutter (384×288, ~15 px per frame) under what real cameras
     do (:func:`.synthetic.camera_effect`), with a bright-rimmed plate, dark dots on a white
-    plate, flickering light, a shadow edge sweeping the plate, and an 8-LED board:
+    plate, flickering light, a shadow edge sweeping the plate, a dark bar passing in front of it
+    (dots partly covered), and an 8-LED board:
     visible points found with their id, rows reported more than 3 px off, centroid RMS of the
     ``ok`` rows, per image cost (automatic acquisition; ``seeded``: ``--init``)."""
     from ..camera import CameraIntrinsics
@@ -292,7 +293,13 @@ def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
     from ..resources import resource
     from ..vision.detect import OK
     from ..vision.point_pipeline import PointPipeline
-    from ..vision.synthetic import CAMERA_EFFECTS, camera_effect, planar_sequence, shadow_edge
+    from ..vision.synthetic import (
+        CAMERA_EFFECTS,
+        camera_effect,
+        occluding_bar,
+        planar_sequence,
+        shadow_edge,
+    )
 
     cam = CameraIntrinsics(fx=450.0, fy=450.0, u0=191.5, v0=143.5, width=384, height=288)
     doc = read_toml(resource("sim", "targets/dot_plate.toml"))
@@ -368,6 +375,8 @@ def robustness(n_frames: int = 80, seed: int = 3) -> Iterator[str]:
                scene=lambda k, img: np.clip(img * gains[k], 0, 255).astype(np.uint8))
     yield case("a shadow edge sweeping the plate", plate,
                scene=lambda k, img: shadow_edge(img, 60.0 + 3.0 * k))
+    yield case("a dark bar passing in front of it", plate,
+               scene=lambda k, img: occluding_bar(img, 20.0 + 4.0 * k, 9.0))
     for d in (0.6, 1.2):
         yield case(f"8-LED board at {d} m", board, distance_m=d, led=True)
     # sliding out of the image's side and back (the dots cut by its edge: their disc's centres)

@@ -334,3 +334,20 @@ def shadow_edge(image: np.ndarray, edge_px: float, factor: float = 0.45,
     gain = np.where(np.arange(w) < edge_px, factor, 1.0).astype(np.float32)
     gain = cv2.GaussianBlur(np.tile(gain, (h, 1)), (0, 0), blur_px)
     return np.clip(np.rint(image * gain), 0, 255).astype(np.uint8)
+
+
+def occluding_bar(image: np.ndarray, left_px: float, width_px: float, angle_rad: float = 0.3,
+                  level: float = 20.0) -> np.ndarray:
+    """A dark bar (grey ``level``) in front of the scene: a band ``width_px`` px wide whose left
+    edge crosses row 0 at column ``left_px``, turned ``angle_rad`` from the vertical, its edges
+    anti-aliased (a pixel's fraction covered, one pixel's extent across): a cable or the
+    robot's arm passing between the camera and a target. ``image`` (H, W) uint8; returns a new
+    uint8 image."""
+    h, w = image.shape
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    across = (xx - left_px) * c - yy * s                     # px from the left edge, rightwards
+    ext = abs(c) + abs(s)
+    cover = np.clip(0.5 + across / ext, 0, 1) * np.clip(0.5 + (width_px - across) / ext, 0, 1)
+    out = image * (1.0 - cover) + level * cover
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
