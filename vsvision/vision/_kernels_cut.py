@@ -193,6 +193,16 @@ def uncover(image, sign, m, i, r, ref_elong):
 
 
 @nb.njit(**_JIT)
+def _rim(ex, ey, rho, rr):
+    """A disc of radius ``rr`` px's coverage of the pixel at (ex, ey) = ``rho`` px (> 0) from its
+    centre — a ramp across its rim one pixel's extent along its normal wide, not clipped to
+    [0, 1] — and its derivatives with respect to the centre (u, v) and ``rr``."""
+    gx, gy = ex / rho, ey / rho
+    ext = abs(gx) + abs(gy)                       # a pixel's extent across the rim
+    return 0.5 - (rho - rr) / ext, gx / ext, gy / ext, 1.0 / ext
+
+
+@nb.njit(**_JIT)
 def _fit_rim(image, sign, cu, cv, nx, ny, d, r, bg, free_r):
     """The centre (u, v) px of a disc of radius ``r`` px fitted (Gauss-Newton) to the visible
     part of a spot in ``image`` (``sign``: +1 bright, -1 dark; ``bg`` its background, signed
@@ -238,12 +248,9 @@ def _fit_rim(image, sign, cu, cv, nx, ny, d, r, bg, free_r):
                 rho = np.sqrt(ex * ex + ey * ey)
                 if rho > r + 2.0 or rho < 1e-9:
                     continue
-                gx, gy = ex / rho, ey / rho
-                ext = abs(gx) + abs(gy)           # a pixel's extent across the rim
-                t = 0.5 - (rho - rr) / ext
+                t, jac[0], jac[1], jac[2] = _rim(ex, ey, rho, rr)
                 if t <= 0.0 or t >= 1.0:
                     continue                      # the model flat there: no gradient
-                jac[0], jac[1], jac[2] = gx / ext, gy / ext, 1.0 / ext
                 res = (sign * np.float64(image[y, x]) - bg) / con - t
                 for p in range(3):
                     b[p] += jac[p] * res
@@ -283,10 +290,7 @@ def _fit_rim(image, sign, cu, cv, nx, ny, d, r, bg, free_r):
                 continue
             ex, ey = x - u, y - v
             rho = np.sqrt(ex * ex + ey * ey)
-            if rho < 1e-9:
-                t = 1.0
-            else:
-                t = min(0.5 - (rho - rr) / (abs(ex / rho) + abs(ey / rho)), 1.0)
+            t = 1.0 if rho < 1e-9 else min(_rim(ex, ey, rho, rr)[0], 1.0)
             if t >= 0.75:
                 want += t
                 got += min(max((sign * np.float64(image[y, x]) - bg) / con, 0.0), 1.0)

@@ -328,25 +328,22 @@ def led_centroids(image, origins, wh, ww, start, radii, tol, grows, lines, level
         rx, ry = radii[n, 0], radii[n, 1]
         line[0], line[1] = lines[n, 0], lines[n, 1]
         line[2] = lines[n, 2] + lines[n, 0] * x0 + lines[n, 1] * y0     # window frame
-        placed = False                  # (by a pass's centroid or fit, not the start)
-        for g in grows:
+        for p, g in enumerate(grows):
             if not (np.isfinite(u) and np.isfinite(v)):
                 break
             n_unknown = _coverage(win, u, v, rx, ry, peak, tol, g, cov, known, sup, line)
             if n_unknown == 0:
                 u, v = _centroid(cov, sup)
-                placed = True
                 continue
             # pixels of unknown coverage: the LED's shape, fitted to the others, places it
             # (pixels just outside the support, known to be uncovered, bound it too)
             fu, fv = fit_around(cov, known, fitset, u, v, rx, ry, g)
             if np.isfinite(fu) and abs(fu - u) < 2.0 and abs(fv - v) < 2.0:
                 u, v = fu, fv
-            elif not placed:
+            elif p == 0:
                 u, v = _centroid(cov, sup)
             # (else the last pass's estimate stands: this pass's known pixels do not fix both
             # coordinates, and their centroid counts the unknown ones as uncovered)
-            placed = True
         if np.isfinite(u) and np.isfinite(v):
             out[n, 0], out[n, 1] = x0 + u, y0 + v
             area = full = 0.0
