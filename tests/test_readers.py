@@ -26,6 +26,17 @@ def test_folder_of_mixed_formats(tmp_path, rng):
     assert count_images([tmp_path]) == 4
 
 
+def test_folder_frames_numbered_without_leading_zeros_keep_their_order(tmp_path):
+    for k in (1, 2, 9, 10, 11, 100):
+        write(tmp_path / f"frame{k}.pgm", np.full((4, 5), k, np.uint8))
+    write(tmp_path / "frame_b.png", np.zeros((4, 5), np.uint8))
+    out = list(iter_images([tmp_path]))
+    names = [s.split("/")[-1] for s, _ in out]
+    assert names == ["frame1.pgm", "frame2.pgm", "frame9.pgm", "frame10.pgm", "frame11.pgm",
+                     "frame100.pgm", "frame_b.png"]
+    assert [int(img[0, 0]) for _, img in out[:6]] == [1, 2, 9, 10, 11, 100]
+
+
 def test_stacks(tmp_path, rng):
     stack = rng.integers(0, 255, (3, 8, 10), dtype=np.uint8)
     np.save(tmp_path / "s.npy", stack)

@@ -10,6 +10,7 @@ settings mean the same). A file that cannot be read raises
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -110,10 +111,18 @@ def _complete(path: Path, data: np.ndarray) -> bool:
     return tail.rstrip(b"\x00").endswith(b"\xff\xd9")
 
 
+def _natural_key(path: Path) -> list:
+    """Sort key reading the runs of digits in a file name as numbers: ``img2.png`` before
+    ``img10.png`` (recorders often write frame numbers without leading zeros)."""
+    return [(0, int(t), t) if t.isdigit() else (1, 0, t)
+            for t in re.split(r"(\d+)", path.name) if t]
+
+
 def _folder_files(folder: Path) -> list[Path]:
+    """The folder's image files in frame order (numbers in their names compared as numbers)."""
     try:
-        files = sorted(p for p in folder.iterdir()
-                       if p.suffix.lower() in IMAGE_EXTS and p.is_file())
+        files = sorted((p for p in folder.iterdir()
+                        if p.suffix.lower() in IMAGE_EXTS and p.is_file()), key=_natural_key)
     except OSError as exc:
         raise InputError(f"{folder}: cannot list the folder: {exc.strerror or exc}") from None
     if not files:
