@@ -342,3 +342,43 @@ def test_a_search_that_moves_a_tracked_point_s_id_is_refused(cam384):
     vis, found, wrong = _tally(board, frames, res)
     assert wrong == 0
     assert found >= 0.95 * vis
+
+
+def _lattice12():
+    """Twelve dots on the border of a 4 x 4 grid 2 cm apart (a lattice: local tracking
+    across a jump of more than half its spacing would take a neighbour's dot)."""
+    from vsvision.files.target import parse_target
+
+    grid = [(i, j) for j in range(4) for i in range(4) if i in (0, 3) or j in (0, 3)]
+    return parse_target({"name": "lattice12", "polarity": "bright",
+                         "body": {"kind": "plate", "size_m": [0.1, 0.1, 0.005]},
+                         "points": [{"id": k, "xyz_m": [(i - 1.5) * 0.02, (j - 1.5) * 0.02, 0.0],
+                                     "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.004,
+                                     "kind": "painted"} for k, (i, j) in enumerate(grid)]},
+                        "lattice12")
+
+
+def test_a_lattice_jumping_between_two_images_keeps_its_ids(cam384):
+    """A recording cut: the 12-dot lattice, drifting slowly, jumps back by about three and a
+    half of its spacings between two images. Tracked locally, a few dots land on their
+    neighbours' spots and the rest are lost; fewer than half measured, a whole-field search
+    runs, and its acquisition of all twelve overrules the few that slipped (they kept wrong
+    ids for the rest of the run otherwise)."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    lattice = _lattice12()
+    rng = np.random.default_rng(2)
+    wall = lab_wall(rng, n_windows=6)
+    frames = []
+    for k, x in enumerate([0.004 * j for j in range(12)] + [0.004 * j - 0.02 for j in range(12)]):
+        pose = invert_pose(look_at(np.array([x, -0.02, -0.55]), np.array([x, 0.0, 0.0]),
+                                   np.array([0.1, 1.0, 0.0])))
+        img, uv, vis = render_planar_scene(cam384, lattice, pose, rng, wall)
+        frames.append((k, img, uv, vis))
+    jump = np.median(np.hypot(*(frames[12][2] - frames[11][2]).T))
+    assert 3 * 16.0 < jump < 4 * 16.0              # (the spacing is about 16 px)
+    res = _run(PointPipeline(lattice), frames)
+    vis, found, wrong = _tally(lattice, frames, res)
+    assert wrong == 0
+    assert found >= 0.95 * vis

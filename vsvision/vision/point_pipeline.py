@@ -66,8 +66,13 @@ STEEP_MATCH_FRACTION = 0.45
 #: The top-hat's element of a last search (dots seen close, wider than the usual one), px.
 BIG_TOPHAT_PX = 101
 #: A whole-field search while some points are still tracked stands only if it puts their ids
-#: within this distance of where they are tracked, px.
+#: within this distance of where they are tracked, px ...
 TRACKED_AGREE_PX = 3.0
+#: ... unless it places this many points or more (a homography over-determined by its
+#: points: no set of clutter blobs fits it by chance) and twice as many as are measured:
+#: then the few still measured have slipped onto other dots (the target jumped between two
+#: images by more than half its points' spacing: a dropped frame, a cut in the recording).
+OVERRULE_MIN_POINTS = 5
 
 
 def _noise(image: np.ndarray) -> float:
@@ -162,7 +167,10 @@ class PointPipeline:
             return []
         lost = ~np.isfinite(meas.uv[:, 0])
         if lost.any():
-            if tr.n_tracked < 3:
+            # a search when (nearly) everything is lost, or when fewer than half the points
+            # acquired are measured: those left may have slipped onto the wrong dots (a
+            # lattice of dots jumping by more than its spacing between two images)
+            if tr.n_tracked < 3 or 2 * (n - lost.sum()) < self._n_acquired:
                 if self._search_due(image, sigma):
                     acq = self._acquire(image, sigma, meas)
                     if acq is not None:
@@ -197,7 +205,10 @@ class PointPipeline:
             # clutter blobs alike elsewhere is no view of the target: ids never jump)
             tracked = np.isfinite(meas.uv[:, 0]) & (acq.cand_of >= 0)
             off = np.hypot(*(c.uv[acq.cand_of[tracked]] - meas.uv[tracked]).T)
-            if (off > TRACKED_AGREE_PX).any():
+            n_placed = int((acq.cand_of >= 0).sum())
+            overrules = n_placed >= max(OVERRULE_MIN_POINTS,
+                                        2 * np.count_nonzero(np.isfinite(meas.uv[:, 0])))
+            if (off > TRACKED_AGREE_PX).any() and not overrules:
                 acq = Acquisition("none", np.full(len(acq.cand_of), -1),
                                   reason="the blobs found are not where the points still "
                                          "tracked are")
