@@ -382,3 +382,36 @@ def test_a_lattice_jumping_between_two_images_keeps_its_ids(cam384):
     vis, found, wrong = _tally(lattice, frames, res)
     assert wrong == 0
     assert found >= 0.95 * vis
+
+
+def test_a_lattice_moving_by_nearly_its_spacing_is_acquired_at_once(cam384):
+    """The 12-dot lattice (spacing ~16 px) swept by ~15 px per image: in the image after an
+    acquisition, before the velocities are known, each dot's window meets a neighbour's dot
+    first and the acquisition is not confirmed; searched for again there, the target is found
+    moved as a plausible similarity, and the two acquisitions give the velocities (without
+    this the acquisitions fail until the sweep slows: 576 of 720 found)."""
+    lattice = _lattice12()
+    frames = list(planar_sequence(lattice, cam384, np.random.default_rng(3), 60, "sweep",
+                                  big_disc_m=None))
+    assert np.median(np.hypot(*(frames[1][2] - frames[0][2]).T)) > 14.0
+    pipe = PointPipeline(lattice)
+    res = _run(pipe, frames)
+    vis, found, wrong = _tally(lattice, frames, res)
+    assert wrong == 0
+    assert found >= 0.99 * vis
+    assert pipe.n_searches <= 3
+
+
+def test_two_acquisitions_in_a_row_stand_for_one_motion_only_if_plausible():
+    from vsvision.vision.point_pipeline import _plausible_motion
+
+    a = np.array([[0.0, 0.0], [16.0, 0.0], [16.0, 16.0], [0.0, 16.0], [8.0, 30.0]])
+    turn = np.radians(8.0)
+    rot = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    assert _plausible_motion(a, a @ rot.T * 1.1 + [15.0, -4.0])
+    quarter = np.array([[0.0, -1.0], [1.0, 0.0]])
+    assert not _plausible_motion(a, a @ quarter.T + [15.0, 0.0])    # a symmetry, no motion
+    assert not _plausible_motion(a, 1.5 * a)                          # too large a scale
+    b = a + [15.0, 0.0]
+    b[2] += [16.0, 0.0]                          # (onto its neighbour's place)
+    assert not _plausible_motion(a, b)                                # one point off

@@ -136,6 +136,7 @@ class PointPipeline:
         self._cands: Candidates | None = None
         self._tentative = 0                # images left to confirm an acquisition
         self._pending: list[PointResult] = []
+        self._acq_uv: np.ndarray | None = None    # (N, 2) the last acquisition's positions
         self.n_searches = 0
         self._n_acquired = target.n_points
         self.ever_found = False
@@ -158,6 +159,19 @@ class PointPipeline:
         if self._tentative:
             good = np.count_nonzero(np.isfinite(meas.uv[:, 0]))
             if good < max(4, self._n_acquired - 1):
+                if self._tentative == self.confirm_frames:
+                    # the first image after the acquisition, the velocities not yet known:
+                    # a dense target moving fast (a lattice moving by nearly its spacing)
+                    # meets its neighbours' dots first; found again here, as a plausible
+                    # motion of the first, the two acquisitions give the velocities
+                    again = self._acquire_again(image, sigma)
+                    if again is not None:
+                        meas = again
+                        self._tentative -= 1
+                        if self._tentative == 0:
+                            return self._emit(self._result(meas))
+                        self._pending.append(self._result(meas))
+                        return []
                 return self._reject(self._result(meas))
             self._tentative -= 1
             res = self._result(meas)
@@ -226,6 +240,7 @@ class PointPipeline:
         seen = acq.cand_of >= 0
         self._n_acquired = int(seen.sum())
         seeds = np.where(seen[:, None], c.uv[np.maximum(acq.cand_of, 0)], np.nan)
+        self._acq_uv = seeds
         meas = self.tracker.start(image, seeds, search_px=2.0, noise_sigma=sigma)
         res = self._result(meas)
         if self.confirm_frames <= 0:
@@ -233,6 +248,33 @@ class PointPipeline:
         self._tentative = self.confirm_frames
         self._pending = [res]
         return []
+
+    def _acquire_again(self, image: np.ndarray, sigma: float) -> PointMeasurement | None:
+        """The target searched for again in the image after an acquisition; the tracks
+        restarted there with the velocities the two give, if it places as many points, every
+        one moved as a similarity of at most :data:`AGAIN_MAX_TURN_DEG` and a scale change of
+        at most :data:`AGAIN_MAX_SCALE` moves it (within :data:`AGAIN_FIT_PX`); else ``None``."""
+        first = self._acq_uv
+        if first is None:
+            return None
+        self.n_searches += 1
+        c = self._find(image, sigma)
+        acq = self._search(c, image, partial=True)
+        if acq.status != "found":
+            return None
+        seen = acq.cand_of >= 0
+        if int(seen.sum()) < self._n_acquired:
+            return None
+        uv = np.where(seen[:, None], c.uv[np.maximum(acq.cand_of, 0)], np.nan)
+        both = seen & np.isfinite(first[:, 0])
+        if both.sum() < 3 or not _plausible_motion(first[both], uv[both]):
+            return None
+        meas = self.tracker.start(image, uv, search_px=2.0, noise_sigma=sigma,
+                                  velocity=uv - first)
+        self._acq_uv = None
+        if np.count_nonzero(np.isfinite(meas.uv[:, 0])) < max(4, self._n_acquired - 1):
+            return None
+        return meas
 
     def _search(self, c: Candidates, image: np.ndarray, params: AcquireParams | None = None,
                 partial: bool = False):
@@ -304,6 +346,32 @@ class PointPipeline:
         blobs = Blobs(meas.uv[found], meas.area[found], meas.peak[found],
                       meas.quality[found].astype(np.int8))
         return PointResult(blobs, ids.astype(int), ids.astype(int), self.target.ids[~found])
+
+
+#: Two acquisitions in a row stand for one motion when a similarity turning by at most this
+#: (deg) and scaling by at most :data:`AGAIN_MAX_SCALE` (or its inverse) moves every point of
+#: the first onto the second within :data:`AGAIN_FIT_PX` px (a labelling turned by a
+#: symmetry of the target, a quarter turn of a square lattice, is no motion between images).
+AGAIN_MAX_TURN_DEG = 20.0
+AGAIN_MAX_SCALE = 1.25
+AGAIN_FIT_PX = 3.0
+
+
+def _plausible_motion(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether points ``a`` (K, 2) px moved to ``b`` (K, 2) px as a similarity within the
+    limits above (least squares, complex-number form ``b = s·a + t``)."""
+    za, zb = a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1]
+    ca, cb = za - za.mean(), zb - zb.mean()
+    den = float(np.sum(np.abs(ca) ** 2))
+    if den <= 0:
+        return False
+    sim = complex(np.sum(np.conj(ca) * cb) / den)
+    scale = abs(sim)
+    if not 1.0 / AGAIN_MAX_SCALE <= scale <= AGAIN_MAX_SCALE:
+        return False
+    if abs(np.degrees(np.angle(sim))) > AGAIN_MAX_TURN_DEG:
+        return False
+    return float(np.max(np.abs(cb - sim * ca))) <= AGAIN_FIT_PX
 
 
 def _nothing(n: int) -> PointMeasurement:

@@ -232,10 +232,13 @@ class PointTracker:
         return self._pred.copy()
 
     def start(self, image: np.ndarray, uv: np.ndarray, search_px: float | None = None,
-              noise_sigma: float = 0.0) -> PointMeasurement:
+              noise_sigma: float = 0.0, velocity: np.ndarray | None = None
+              ) -> PointMeasurement:
         """Start tracks at approximate positions ``uv`` (N, 2) px (NaN rows: unknown) in
         ``image``: each spot is searched within ``search_px`` (default ``init_search_px``), in
-        a window grown (doubled, up to three times) until the spot fits in it."""
+        a window grown (doubled, up to three times) until the spot fits in it. ``velocity``
+        (N, 2) px per image (NaN rows: unknown): the points' image velocities where known
+        (from two acquisitions in a row), else they are learnt from the next images."""
         self.reset()
         self._shape = image.shape
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
@@ -264,6 +267,11 @@ class PointTracker:
         q = np.where(ok, OK, MISSING)
         q[ok & m["clipped"]] = BORDER
         q[ok & m["saturated"]] = SATURATED
+        if velocity is not None:
+            vel = np.asarray(velocity, dtype=float).reshape(-1, 2)
+            known = ok & np.isfinite(vel).all(axis=1)
+            self.vel[known] = vel[known]
+            self._vel_known[:] = known
         self._predict_next()
         return PointMeasurement(self.uv.copy(), np.where(ok, m["area"], np.nan),
                                 np.where(ok, m["peak"], np.nan), q.astype(np.int8))
