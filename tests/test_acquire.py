@@ -119,7 +119,8 @@ from vsvision.vision import acquire as _acq  # noqa: E402
 
 def _numpy_hypotheses(c, target, aspect=1.0, match_fraction=0.3):
     """Every hypothesis by brute force: each ordered pair alike, its similarity, then every
-    choice among the (up to 3) nearest candidates within tolerance of each other point."""
+    choice among the (up to 3) nearest candidates within tolerance of each other point that
+    are alike the pair too (areas within 3x, contrasts within 2.5x of both)."""
     from itertools import product
 
     q = target.plane_coords()
@@ -147,6 +148,11 @@ def _numpy_hypotheses(c, target, aspect=1.0, match_fraction=0.3):
             for o in others:
                 d = np.abs(cu[i] + z * (qa[o] - qa[a]) - cu)
                 d[[i, j]] = np.inf
+                amax = np.maximum(c.area, max(ai, aj))
+                amin = np.minimum(c.area, min(ai, aj))
+                cmax = np.maximum(c.contrast, max(pi, pj))
+                cmin = np.minimum(c.contrast, min(pi, pj))
+                d[(amax > 3 * amin) | (cmax > 2.5 * cmin)] = np.inf
                 near = [s for s in np.argsort(d, kind="stable")[:3] if d[s] <= tol]
                 choices.append(near)
             for pick in product(*choices):
@@ -223,7 +229,8 @@ def test_squares_of_a_checkerboard_are_no_dot_plate(plate, cam384):
                                       big_disc_m=(0.0, 0.0, 0.025))
     assert not vis.any()
     c = find_candidates(img, "bright", CandidateParams(split=True))
-    assert acquire_planar(c, plate, cam384).status == "found"         # without the image
+    # without the image, sets of squares pass (one, or several: ambiguous)
+    assert acquire_planar(c, plate, cam384).status in ("found", "ambiguous")
     assert acquire_planar(c, plate, cam384, image=img).status == "none"
 
 

@@ -203,8 +203,8 @@ def test_interlaced_frames_of_another_camera_give_the_field_asked_for(tmp_path, 
     """384x576 interlaced frames (a camera the camera file does not describe) whose two
     fields see the plate 6 px apart (motion between the fields' exposures): ``--field odd``
     measures the odd field, in its own grid (rows halved), stamped half a period later;
-    the default takes the frame as progressive (where the combed plate is not found), with
-    one line saying the frames look interlaced."""
+    the default takes the frame as progressive (each combed dot measured whole, between its
+    fields' places), with one line saying the frames look interlaced."""
     from vsvision.camera import CameraIntrinsics
     from vsvision.files.camera import default_camera
     from vsvision.vision.extract import extract
@@ -232,12 +232,15 @@ def test_interlaced_frames_of_another_camera_give_the_field_asked_for(tmp_path, 
             want = truth[j] + [shift, 0.0]
             assert [float(r["u_px"]), float(r["v_px"])] == pytest.approx(want, abs=0.1)
             assert float(r["t_s"]) == pytest.approx(5 * 0.04 + (0.02 if field == "odd" else 0))
-    # (taken as progressive, the combed frame shows no plate: the one error, the CSV written)
-    from vsvision.errors import InputError
-
+    # taken as progressive (one line saying the frames look interlaced), each combed dot is
+    # measured whole: at the mean of its two fields' places, in the frame's grid
     capsys.readouterr()
-    with pytest.raises(InputError, match="not found in any of the 8 images"):
-        extract([tmp_path / "s.npy"], tmp_path / "auto.csv", default_camera(),
-                progress=False, target=plate)
+    extract([tmp_path / "s.npy"], tmp_path / "auto.csv", default_camera(), progress=False,
+            target=plate)
     assert capsys.readouterr().err.count("looks interlaced") == 1         # one line
-    assert {r["field"] for r in read_extracted(tmp_path / "auto.csv")} == {"frame"}
+    rows = [r for r in read_extracted(tmp_path / "auto.csv") if r["frame"] == "5"]
+    assert {r["field"] for r in rows} == {"frame"} and len(rows) == 4
+    for r in rows:
+        j = int(np.flatnonzero(plate.ids == int(r["led_id"]))[0])
+        want = [truth[j][0] + 3.0, 2.0 * truth[j][1] + 0.5]
+        assert [float(r["u_px"]), float(r["v_px"])] == pytest.approx(want, abs=0.25)

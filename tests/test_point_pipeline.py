@@ -206,7 +206,7 @@ def test_a_non_planar_target_is_acquired_by_its_faces(cam384, yaw0):
     res = _run(pipe, frames)
     vis, found, wrong = _tally(target, frames, res)
     assert wrong <= 1 and found >= 0.975 * vis
-    assert pipe.n_searches <= 2
+    assert pipe.n_searches <= 3         # (one more when a point stays lost in view)
     # a side LED that comes into view merged with a lamp beside it is not followed as the
     # merged blob drifts off it (until it has been measured alone once, a point must fit the
     # others' geometry): 10 rows more than 1 px off and 4 more than 1.5 px (14 and 5 before)
@@ -415,3 +415,85 @@ def test_two_acquisitions_in_a_row_stand_for_one_motion_only_if_plausible():
     b = a + [15.0, 0.0]
     b[2] += [16.0, 0.0]                          # (onto its neighbour's place)
     assert not _plausible_motion(a, b)                                # one point off
+
+
+def _close_view(cam, plate, rng, wall, yaw_deg, pitch_deg, distance_m, hide=None, specks=0):
+    """An image of the plate seen close and turned (strong perspective) in front of ``wall``;
+    ``hide``: a dot id covered by a dark card of the plate's level; ``specks``: faint spots of
+    the plate's texture (contrast 30, radius 1-1.6 px) scattered between the dots."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    y, p = np.radians(yaw_deg), np.radians(pitch_deg)
+    eye = distance_m * np.array([np.sin(y) * np.cos(p), np.sin(p), -np.cos(y) * np.cos(p)])
+    pose = invert_pose(look_at(eye, np.zeros(3), np.array([0.0, 1.0, 0.0])))
+    img, uv, vis = render_planar_scene(cam, plate, pose, rng, wall, big_disc_m=(0.0, 0.0, 0.025))
+    if specks:
+        pts = uv.mean(axis=0) + (rng.random((specks, 2)) - 0.5) * np.ptp(uv, axis=0) * 1.1
+        pts = pts[np.hypot(*(pts[:, None] - uv[None]).transpose(2, 0, 1)).min(axis=1) > 12]
+        spots = draw_spots(img.shape, pts, rng.uniform(1.0, 1.6, len(pts)), 30.0, 0.0)
+        img = np.clip(img.astype(int) + spots, 0, 255).astype(np.uint8)
+    if hide is not None:
+        u, v = uv[hide]
+        r = int(0.012 * cam.fx / distance_m)
+        img = img.copy()
+        img[max(int(v) - r, 0):int(v) + r, max(int(u) - r, 0):int(u) + r] = 15
+        vis = vis.copy()
+        vis[hide] = False
+    return img, uv, vis
+
+
+def test_a_plate_seen_close_and_turned_is_acquired_never_its_texture(plate, cam384):
+    """The plate 22-40 cm from the camera, turned up to 55 deg and pitched up to 40 deg, with
+    faint specks of its texture between the dots: four specks fit a small square as well as
+    the dots fit the large one, and the perspective moves the dots beyond the basis pair's
+    similarity. The specks are never taken for the dots (outshone: blobs alike each other and
+    2.5x more contrasted are there), and the dots are found by the looser looks (without
+    these rules: 36 of 60 found, 12 acquisitions of other blobs)."""
+    found = other = n = 0
+    for seed in range(30):
+        rng = np.random.default_rng(1000 + seed)
+        yaw, pitch, dist = rng.uniform(-55, 55), rng.uniform(-40, 40), rng.uniform(0.22, 0.4)
+        scene = np.random.default_rng(seed)
+        img, uv, vis = _close_view(cam384, plate, scene, lab_wall(scene, n_windows=6), yaw,
+                                   pitch, dist, specks=40)
+        if not vis.all():
+            continue
+        n += 1
+        pipe = PointPipeline(plate, confirm_frames=0)
+        res = pipe.process(img)
+        if pipe.last_status != "found":
+            continue
+        got = res[0].blobs.uv
+        near = np.hypot(*(got[:, None] - uv[None]).transpose(2, 0, 1)).min(axis=1)
+        if (near > 1.0).any():
+            other += 1                  # a blob that is no dot (a rotated labelling is not)
+        else:
+            found += 1
+    assert n >= 25
+    assert other == 0
+    assert found >= 0.8 * n
+
+
+@pytest.mark.parametrize("seed, yaw0, yaw_step, pitch_step, dist",
+                         [(0, -50, 2.5, 1.2, 0.25), (5, -45, 2.0, 1.5, 0.26)])
+def test_a_dot_hidden_while_the_plate_turns_close_by_is_found_again(plate, cam384, seed, yaw0,
+                                                                   yaw_step, pitch_step, dist):
+    """A dark card hides one dot for 20 images while the camera orbits the plate 25 cm away:
+    the three others' affine map drifts off it in the changing perspective, so a dot lost for
+    three images makes searches due; what they find for it while the others are tracked must
+    be whole and near where those place it (a checkerboard's square beyond the plate fits
+    four points as well). Without these rules the dot is not found again, or late, and seed 5
+    puts its id on the square (found 136 / 144 of 180, 0 / 5 rows wrong)."""
+    rng = np.random.default_rng(seed)
+    wall = lab_wall(rng, n_windows=6)
+    frames = []
+    for k in range(50):
+        img, uv, vis = _close_view(cam384, plate, rng, wall, yaw0 + yaw_step * k,
+                                   25 - pitch_step * k, dist, hide=2 if 10 <= k < 30 else None)
+        frames.append((k, img, uv, vis))
+    res = _run(PointPipeline(plate), frames)
+    vis, found, wrong = _tally(plate, frames, res)
+    assert wrong == 0
+    assert found >= 0.98 * vis
+    assert 2 in res[31].ids                         # back within two images of showing

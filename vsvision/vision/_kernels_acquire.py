@@ -12,7 +12,7 @@ _JIT = {"cache": True, "nogil": True}
 
 @nb.njit(**_JIT)
 def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, match_fraction,
-                    r_m, d_basis_m, kk, w):
+                    r_m, d_basis_m, kk, w, area_ratio=3.0):
     """Hypotheses (M, N) int: candidate indices of the target's N points.
 
     Parameters
@@ -31,9 +31,11 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
     w : (N,) each point's squared radius over the median's (1 where unknown): a candidate's
         area over it is the area it would have at the median radius (a target of dots of
         different sizes).
+    area_ratio : the largest ratio of two points' areas (over ``w``).
     """
     k = len(u)
     n = len(qa)
+    app_ratio = 1.5 if emitters else 2.5
     cu, cv = u, v * aspect
     no = len(others)
     dqr, dqi = qa[b, 0] - qa[a, 0], qa[b, 1] - qa[a, 1]
@@ -49,15 +51,12 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
             if i == j:
                 continue
             ai, aj = area[i] / w[a], area[j] / w[b]
-            if max(ai, aj) > 3.0 * min(ai, aj):
+            if max(ai, aj) > area_ratio * min(ai, aj):
                 continue
             pi, pj = app[i], app[j]
-            if emitters:
-                if max(pi, pj) > 1.5 * min(pi, pj):
-                    continue
-            else:
-                if max(pi, pj) > 2.5 * min(pi, pj):
-                    continue
+            if max(pi, pj) > app_ratio * min(pi, pj):
+                continue
+            if not emitters:
                 if abs(bg[i] - bg[j]) > max(25.0, 0.35 * min(pi, pj)):
                     continue
             # the pair's distance in the image's pixels, then in square pixels
@@ -82,12 +81,22 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
                 c = 0
                 for t in range(kk):
                     nd[o, t] = np.inf
-                # the kk nearest candidates (not i, j), kept sorted
+                # the kk nearest candidates (not i, j) alike the pair, kept sorted: areas
+                # within ``area_ratio`` and appearance within the pair's ratio of both (what
+                # the screen asks of every point; clutter specks nearer the prediction than
+                # the point in a perspective view would take its place among the kk otherwise)
                 worst = np.inf
+                wo = w[others[o]]
                 for s in range(k):
                     eu, ev = cu[s] - pu, cv[s] - pv
                     d = eu * eu + ev * ev                       # squared distance
                     if d > tol2 or d >= worst or s == i or s == j:
+                        continue
+                    as_ = area[s] / wo
+                    if max(as_, ai, aj) > area_ratio * min(as_, ai, aj):
+                        continue
+                    ps = app[s]
+                    if max(ps, pi, pj) > app_ratio * min(ps, pi, pj):
                         continue
                     t = kk - 1
                     while t > 0 and nd[o, t - 1] > d:

@@ -296,6 +296,12 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
     return m, found, good, quality, suspicious
 
 
+#: A spot found by the second look has this fraction of the point's reference area at
+#: least, and this fraction of its contrast (a dot entering a shadow keeps a quarter of it).
+SECOND_LOOK_MIN_FRACTION = 0.5
+SECOND_LOOK_MIN_CONTRAST = 0.25
+
+
 @nb.njit(**_JIT)
 def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_area,
                  ref_contrast, sign, search, area_f, min_c, sigma, sat, mark, stack, ringbuf):
@@ -340,6 +346,15 @@ def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_ar
         di = np.sqrt((row[0, 0] - px) ** 2 + (row[0, 1] - py) ** 2)
         ri = ref_area[i] if np.isfinite(ref_area[i]) else row[0, 2]
         if di > sr + r_px[i] or row[0, 2] > area_f * ri:
+            continue
+        # a guess's spot must look like the point: half its area at least (unless the image's
+        # edge cuts it) and a quarter of its contrast (a faint bump of the clutter where a
+        # motion extrapolated from points on one side of the target puts it is no dot)
+        if np.isfinite(ref_area[i]) and row[0, 2] < SECOND_LOOK_MIN_FRACTION * ref_area[i] \
+                and not (int(row[0, 8]) & CLIPPED):
+            continue
+        if np.isfinite(ref_contrast[i]) and \
+                row[0, 4] < SECOND_LOOK_MIN_CONTRAST * ref_contrast[i]:
             continue
         taken = False
         for j in range(n):

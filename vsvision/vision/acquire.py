@@ -82,6 +82,9 @@ class Acquisition:
     reason : one line saying why when not found.
     n_hypotheses : hypotheses that passed every check (of those scoring low enough to count).
     cam_from_target : (4, 4) the pose found, where the search fits one (None otherwise).
+    outshone : ``ambiguous`` because blobs far more salient than those found, alike each
+        other and many enough, could be the target in a view this search did not place (a
+        further search may).
     """
 
     status: str
@@ -90,6 +93,15 @@ class Acquisition:
     reason: str = ""
     n_hypotheses: int = 0
     cam_from_target: np.ndarray | None = None
+    outshone: bool = False
+
+
+#: A set of painted marks is outshone by blobs this many times more contrasted (and as large
+#: at least): a set that passes every check is dropped when another passing set is that much
+#: more contrasted, and the set chosen is ``ambiguous`` when N - 1 candidates alike each other
+#: outshine it (the specks of a plate's texture fit a small square as well as its dots do,
+#: where a view in strong perspective keeps the dots themselves from being placed).
+OUTSHINE_RATIO = 2.5
 
 
 def _emitters(target: PointTarget) -> bool:
@@ -193,7 +205,8 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
         np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), float(aspect),
         c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
         c.background.astype(float), emit, np.ascontiguousarray(q, dtype=float), a, b,
-        others, float(p.match_fraction), float(r_m), float(np.hypot(*(q[b] - q[a]))), kk, w)
+        others, float(p.match_fraction), float(r_m), float(np.hypot(*(q[b] - q[a]))), kk, w,
+        float(p.max_area_ratio))
     hyps = []
     if len(cand):
         # screened first, then in a canonical order (each hypothesis is made once: its basis
@@ -234,6 +247,11 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                     best = min(best, float(sc) + extra)
     if not hyps:
         return Acquisition("none", none, reason="no arrangement of blobs looks like the target")
+    painted = not emit and all(k == "painted" for k in target.kind)
+    if painted:
+        sal = np.array([np.median(c.contrast[h[2]]) for h in hyps])
+        hyps = [h for h, s_ in zip(hyps, sal, strict=True)
+                if s_ * OUTSHINE_RATIO >= sal.max()]
     hyps.sort(key=lambda t: t[0])
     best_set = frozenset(hyps[0][2].tolist())
     same = [h for h in hyps if frozenset(h[2].tolist()) == best_set]
@@ -248,7 +266,30 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
         return Acquisition("ambiguous", none, same[0][0],
                            "a symmetric target seen turned between two of its labellings",
                            len(hyps))
+    if painted and _outshone(c, same[0][2], w):
+        return Acquisition("ambiguous", none, same[0][0],
+                           "blobs far more salient than those found could be the target",
+                           len(hyps), outshone=True)
     return Acquisition("found", same[0][2], same[0][0], "", len(hyps))
+
+
+def _outshone(c: Candidates, idx: np.ndarray, w: np.ndarray) -> bool:
+    """Whether N - 1 candidates not in ``idx`` (N,), alike each other (areas within 3x,
+    contrasts within 2.5x), are each :data:`OUTSHINE_RATIO` times more contrasted than the
+    median of ``idx``'s blobs and at least as large as their median (area over ``w``)."""
+    n = len(idx)
+    con, area = np.median(c.contrast[idx]), np.median(c.area[idx] / w)
+    rest = np.ones(len(c), bool)
+    rest[idx] = False
+    strong = np.flatnonzero(rest & (c.contrast >= OUTSHINE_RATIO * con) & (c.area >= area))
+    if len(strong) < n - 1:
+        return False
+    sa, sc = c.area[strong], c.contrast[strong]
+    for k in range(len(strong)):
+        alike = (sa >= sa[k]) & (sa <= 3.0 * sa[k]) & (sc >= sc[k] / 2.5) & (sc <= 2.5 * sc[k])
+        if alike.sum() >= n - 1:
+            return True
+    return False
 
 
 def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,

@@ -18,6 +18,7 @@ persists from image to image (nearest-neighbour assignment on velocity predictio
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -63,6 +64,12 @@ class PointResult:
 
 #: The match fraction of a second search when the first finds nothing (a target seen steeply).
 STEEP_MATCH_FRACTION = 0.45
+#: The match fraction of a further search, on the split candidates: a target seen in strong
+#: perspective (a plate near the camera, turned), whose basis pair's similarity places the
+#: other points up to half the pair's distance off.
+PERSPECTIVE_MATCH_FRACTION = 0.6
+#: ... and the areas of its dots may differ by this factor (near and far dots).
+PERSPECTIVE_AREA_RATIO = 5.0
 #: The top-hat's element of a last search (dots seen close, wider than the usual one), px.
 BIG_TOPHAT_PX = 101
 #: A whole-field search while some points are still tracked stands only if it puts their ids
@@ -114,17 +121,26 @@ class PointPipeline:
         # - regions that are no spot cut at fractions of their peak: a dot whose top-hat region
         #   runs into compression artefacts (JPEG ringing), a gamma-lifted or over-exposed
         #   surround, a bright neighbour (more clutter candidates too: only as a further look);
-        # - dots seen close, too wide for the top-hat's element: a wider one
+        # - those candidates with a looser match and a wider spread of areas: a target seen
+        #   in strong perspective (close, turned);
+        # - dots seen close, too wide for the top-hat's element: a wider one, then with the
+        #   split candidates and the perspective's looser match (seen close and turned)
         cp, ap = self.cand_params, self.acq_params
         looks: list[tuple[CandidateParams | None, AcquireParams | None]] = []
         if ap.match_fraction < STEEP_MATCH_FRACTION:
             looks.append((None, replace(ap, match_fraction=STEEP_MATCH_FRACTION)))
         if not cp.split:
             looks.append((replace(cp, split=True), None))
+        persp = replace(ap, match_fraction=max(ap.match_fraction, PERSPECTIVE_MATCH_FRACTION),
+                        max_area_ratio=max(ap.max_area_ratio, PERSPECTIVE_AREA_RATIO))
+        looks.append((replace(cp, split=True), persp))
         if cp.tophat_px < BIG_TOPHAT_PX:
             looks.append((replace(cp, tophat_px=BIG_TOPHAT_PX,
                                   max_area_px=max(cp.max_area_px, 0.8 * BIG_TOPHAT_PX ** 2)),
                           None))
+            looks.append((replace(cp, tophat_px=BIG_TOPHAT_PX, split=True,
+                                  max_area_px=max(cp.max_area_px, 0.8 * BIG_TOPHAT_PX ** 2)),
+                          persp))
         self._further_looks = looks
         self.confirm_frames = int(confirm_frames)
         self.max_backoff = int(max_backoff_frames)
@@ -136,7 +152,11 @@ class PointPipeline:
         self._cands: Candidates | None = None
         self._tentative = 0                # images left to confirm an acquisition
         self._pending: list[PointResult] = []
-        self._acq_uv: np.ndarray | None = None    # (N, 2) the last acquisition's positions
+        self._acq_uv: np.ndarray | None = None    # (N, 2) a tentative acquisition's last
+        #                                           positions
+        self._shadow: PointTracker | None = None   # the tracks a tentative acquisition replaced
+        self._shadow_results: list[PointResult] = []
+        self._lost_inside = np.zeros(target.n_points, int)   # images lost, predicted inside
         self.n_searches = 0
         self._n_acquired = target.n_points
         self.ever_found = False
@@ -157,34 +177,41 @@ class PointPipeline:
             return self._emit(self._result(meas))
         meas = tr.step(image, sigma) if tr.n_tracked else _nothing(n)
         if self._tentative:
+            if self._shadow is not None:
+                # the tracks the acquisition replaced go on alongside, in case it is rejected
+                held = self._shadow.step(image, sigma) if self._shadow.n_tracked else \
+                    _nothing(n)
+                self._shadow_results.append(self._result(held))
             good = np.count_nonzero(np.isfinite(meas.uv[:, 0]))
             if good < max(4, self._n_acquired - 1):
-                if self._tentative == self.confirm_frames:
-                    # the first image after the acquisition, the velocities not yet known:
-                    # a dense target moving fast (a lattice moving by nearly its spacing)
-                    # meets its neighbours' dots first; found again here, as a plausible
-                    # motion of the first, the two acquisitions give the velocities
-                    again = self._acquire_again(image, sigma)
-                    if again is not None:
-                        meas = again
-                        self._tentative -= 1
-                        if self._tentative == 0:
-                            return self._emit(self._result(meas))
-                        self._pending.append(self._result(meas))
-                        return []
-                return self._reject(self._result(meas))
+                # not tracked into this image: the velocities not yet known (a dense target
+                # moving fast, a lattice moving by nearly its spacing, meets its neighbours'
+                # dots first) or just learnt from a motion that changes (a robot starting
+                # and slowing down); found again here, as a plausible motion from the last
+                # image, the target is confirmed, the two images giving the velocities
+                again = self._acquire_again(image, sigma)
+                if again is None:
+                    return self._reject(self._result(meas))
+                meas = again
+            self._acq_uv = meas.uv.copy()
             self._tentative -= 1
             res = self._result(meas)
             if self._tentative == 0:
+                self._shadow = None
                 return self._emit(res)
             self._pending.append(res)
             return []
         lost = ~np.isfinite(meas.uv[:, 0])
+        inside = np.isfinite(self.tracker.predicted[:, 0])
+        self._lost_inside = np.where(lost & inside, self._lost_inside + 1, 0)
         if lost.any():
-            # a search when (nearly) everything is lost, or when fewer than half the points
-            # acquired are measured: those left may have slipped onto the wrong dots (a
-            # lattice of dots jumping by more than its spacing between two images)
-            if tr.n_tracked < 3 or 2 * (n - lost.sum()) < self._n_acquired:
+            # a search when (nearly) everything is lost, or when half the points acquired
+            # or fewer are measured: those left may have slipped onto the wrong dots (a
+            # lattice of dots jumping by more than its spacing between two images), and the
+            # others' places that two or three points predict drift off in perspective; and
+            # when a point predicted in the image stays lost (the others' geometry missing it)
+            if tr.n_tracked < 3 or 2 * (n - lost.sum()) <= self._n_acquired or \
+                    (self._lost_inside >= LONG_LOST_FRAMES).any():
                 if self._search_due(image, sigma):
                     acq = self._acquire(image, sigma, meas)
                     if acq is not None:
@@ -203,17 +230,9 @@ class PointPipeline:
     # -- internals ---------------------------------------------------------------------------
     def _acquire(self, image: np.ndarray, sigma: float,
                  meas: PointMeasurement) -> list[PointResult] | None:
-        self.n_searches += 1
         c = self._cands if self._cands is not None else self._find(image, sigma)
         self._cands = None
-        acq = self._search(c, image, partial=True)
-        for cand_params, acq_params in self._further_looks:
-            if acq.status != "none":
-                break
-            ci = c if cand_params is None else self._find(image, sigma, cand_params)
-            ai = self._search(ci, image, acq_params)
-            if ai.status != "none":
-                c, acq = ci, ai
+        c, acq = self._look(c, image, sigma)
         if acq.status == "found":
             # the points still tracked must be where the acquisition puts their ids (a set of
             # clutter blobs alike elsewhere is no view of the target: ids never jump)
@@ -226,6 +245,10 @@ class PointPipeline:
                 acq = Acquisition("none", np.full(len(acq.cand_of), -1),
                                   reason="the blobs found are not where the points still "
                                          "tracked are")
+            elif not overrules and not self._near_predicted(c, acq.cand_of, meas.uv):
+                acq = Acquisition("none", np.full(len(acq.cand_of), -1),
+                                  reason="the blobs found are not where the points still "
+                                         "tracked place the others")
         self.last_status = acq.status if acq.status == "found" else f"{acq.status}: {acq.reason}"
         if acq.status != "found":
             self._last_cands = c.uv
@@ -241,6 +264,10 @@ class PointPipeline:
         self._n_acquired = int(seen.sum())
         seeds = np.where(seen[:, None], c.uv[np.maximum(acq.cand_of, 0)], np.nan)
         self._acq_uv = seeds
+        held = self._result(meas) if np.isfinite(meas.uv[:, 0]).any() else None
+        if held is not None and self.confirm_frames > 0:
+            # points still tracked: their tracks are kept aside until the acquisition stands
+            self._shadow, self._shadow_results = copy.deepcopy(self.tracker), [held]
         meas = self.tracker.start(image, seeds, search_px=2.0, noise_sigma=sigma)
         res = self._result(meas)
         if self.confirm_frames <= 0:
@@ -250,16 +277,15 @@ class PointPipeline:
         return []
 
     def _acquire_again(self, image: np.ndarray, sigma: float) -> PointMeasurement | None:
-        """The target searched for again in the image after an acquisition; the tracks
-        restarted there with the velocities the two give, if it places as many points, every
-        one moved as a similarity of at most :data:`AGAIN_MAX_TURN_DEG` and a scale change of
-        at most :data:`AGAIN_MAX_SCALE` moves it (within :data:`AGAIN_FIT_PX`); else ``None``."""
+        """The target searched for again in an image after an acquisition, not yet
+        confirmed; the tracks restarted there with the velocities the last image's positions
+        and these give, if it places as many points, every one moved as a similarity of at
+        most :data:`AGAIN_MAX_TURN_DEG` and a scale change of at most
+        :data:`AGAIN_MAX_SCALE` moves it (within :data:`AGAIN_FIT_PX`); else ``None``."""
         first = self._acq_uv
         if first is None:
             return None
-        self.n_searches += 1
-        c = self._find(image, sigma)
-        acq = self._search(c, image, partial=True)
+        c, acq = self._look(self._find(image, sigma), image, sigma)
         if acq.status != "found":
             return None
         seen = acq.cand_of >= 0
@@ -271,10 +297,48 @@ class PointPipeline:
             return None
         meas = self.tracker.start(image, uv, search_px=2.0, noise_sigma=sigma,
                                   velocity=uv - first)
-        self._acq_uv = None
         if np.count_nonzero(np.isfinite(meas.uv[:, 0])) < max(4, self._n_acquired - 1):
             return None
         return meas
+
+    def _near_predicted(self, c: Candidates, cand_of: np.ndarray, uv: np.ndarray) -> bool:
+        """Whether an acquisition (``cand_of`` (N,) into candidates ``c``) made while points
+        are measured at ``uv`` (N, 2) px (NaN: lost) places each lost point on a blob seen
+        whole (not cut by the image's edge) and within
+        :data:`PREDICTED_AGREE_FRACTION` of its distance to the nearest measured point (3 px
+        at least) from where the measured ones' geometry (three or more) puts it: four
+        points fit any blob for the fourth, and a clutter spot alike the dots beyond the
+        plate would take a hidden dot's id."""
+        tracked = np.isfinite(uv[:, 0])
+        new = ~tracked & (cand_of >= 0)
+        if not new.any() or tracked.sum() < 3:
+            return True                    # (two points' similarity predicts too loosely)
+        if c.clipped[cand_of[new]].any():
+            return False
+        model = self.tracker._model(uv, tracked)
+        if model is None:
+            return True
+        got = c.uv[cand_of[new]]
+        want = model[new]
+        near = np.min(np.hypot(*(want[:, None] - uv[tracked][None]).transpose(2, 0, 1)),
+                      axis=1)
+        off = np.hypot(*(got - want).T)
+        return bool((off <= np.maximum(3.0, PREDICTED_AGREE_FRACTION * near)).all())
+
+    def _look(self, c: Candidates, image: np.ndarray, sigma: float
+              ) -> tuple[Candidates, Acquisition]:
+        """One whole-field search: the target among candidates ``c``, then the further looks
+        while it is not found (or outshone); the candidates and acquisition that stand."""
+        self.n_searches += 1
+        acq = self._search(c, image, partial=True)
+        for cand_params, acq_params in self._further_looks:
+            if acq.status != "none" and not acq.outshone:
+                break
+            ci = c if cand_params is None else self._find(image, sigma, cand_params)
+            ai = self._search(ci, image, acq_params)
+            if ai.status != "none" and (acq.status == "none" or not ai.outshone):
+                c, acq = ci, ai
+        return c, acq
 
     def _search(self, c: Candidates, image: np.ndarray, params: AcquireParams | None = None,
                 partial: bool = False):
@@ -293,11 +357,17 @@ class PointPipeline:
         return acq
 
     def _reject(self, res: PointResult) -> list[PointResult]:
-        """An acquisition not confirmed: its images become missing rows."""
-        out = [self._result(_nothing(self.target.n_points)) for _ in self._pending]
-        out.append(self._result(_nothing(self.target.n_points)))
+        """An acquisition not confirmed: its images become missing rows, or, where it was
+        made while points were tracked, those points' tracks go on as if it had not been."""
+        if self._shadow is not None:
+            out = self._shadow_results
+            self.tracker = self._shadow
+        else:
+            out = [self._result(_nothing(self.target.n_points)) for _ in self._pending]
+            out.append(self._result(_nothing(self.target.n_points)))
+            self.tracker.reset()
+        self._shadow, self._shadow_results = None, []
         self._pending, self._tentative = [], 0
-        self.tracker.reset()
         self.last_status = "none: an acquisition was not confirmed by the next images"
         self._last_cands = None
         self._fail_count()
@@ -348,6 +418,13 @@ class PointPipeline:
         return PointResult(blobs, ids.astype(int), ids.astype(int), self.target.ids[~found])
 
 
+#: A search while three points or more are measured places each lost one within this
+#: fraction of its distance to the nearest measured point from where their geometry puts it
+#: (an affine map of three drifts off a plate seen in changing perspective).
+PREDICTED_AGREE_FRACTION = 0.35
+#: A point lost this many images in a row while predicted inside the image makes whole-field
+#: searches due (with the back-off): the others' geometry may be placing it off its dot.
+LONG_LOST_FRAMES = 3
 #: Two acquisitions in a row stand for one motion when a similarity turning by at most this
 #: (deg) and scaling by at most :data:`AGAIN_MAX_SCALE` (or its inverse) moves every point of
 #: the first onto the second within :data:`AGAIN_FIT_PX` px (a labelling turned by a

@@ -34,7 +34,7 @@ from . import _kernels_cut as _kc
 from . import _kernels_points as _kp
 from . import _kernels_track as _kt
 from . import thread_split as _ts
-from .detect import _TYPE_MAX, BORDER, MISSING, OK, SATURATED, elongation
+from .detect import _TYPE_MAX, BLURRED, BORDER, MISSING, OCCLUDED, OK, SATURATED, elongation
 
 #: Spots measured in one call from which :func:`measure_at` measures half of them in a second
 #: thread (a whole image's candidates; a tracker's few points stay in one).
@@ -325,6 +325,11 @@ class PointTracker:
                     if fit is not None:
                         res = np.hypot(*(fit - m[:, :2]).T)
                         drop |= new & ~(res <= p.fit_tol_px)
+                elif new.any():
+                    # too few others to check it by: it must at least look like itself
+                    # (clutter where three points' affine map puts a fourth reads as an
+                    # occluded or blurred dot)
+                    drop |= new & ((qual == OCCLUDED) | (qual == BLURRED))
             if drop.any():
                 good &= ~drop
                 found &= ~drop
