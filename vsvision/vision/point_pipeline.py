@@ -469,8 +469,9 @@ class BlobTracks:
     Parameters
     ----------
     polarity : ``bright`` or ``dark`` blobs.
-    candidates : search settings (default: with the flat field's shortcut,
-        :class:`.candidates.CandidateParams`).
+    candidates : search settings (default: with the flat field's shortcut, and the regions
+        that are no spot cut again at fractions of their peak — a dot near a plate's bright
+        edge, whose top-hat region runs into it —, :class:`.candidates.CandidateParams`).
     gate_px : a blob within this distance (plus half its track's speed) of a track's
         prediction continues it.
     max_age : images a track is kept without a blob.
@@ -481,7 +482,7 @@ class BlobTracks:
     def __init__(self, polarity: str = "bright", candidates: CandidateParams | None = None,
                  gate_px: float = 6.0, max_age: int = 2, max_speed_px: float = 16.0) -> None:
         self.polarity = polarity
-        self.params = candidates or CandidateParams(flat_shortcut=True)
+        self.params = candidates or CandidateParams(flat_shortcut=True, split=True)
         self.max_speed_px = float(max_speed_px)
         self.gate_px, self.max_age = float(gate_px), int(max_age)
         self._uv = np.empty((0, 2))
