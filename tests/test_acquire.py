@@ -134,8 +134,9 @@ def _numpy_hypotheses(c, target, aspect=1.0, match_fraction=0.3):
         for j in range(len(c)):
             ai, aj = c.area[i], c.area[j]
             pi, pj = c.contrast[i], c.contrast[j]
+            bi, bj = sorted((c.background[i], c.background[j]))
             if i == j or max(ai, aj) > 3 * min(ai, aj) or max(pi, pj) > 2.5 * min(pi, pj) or \
-                    abs(c.background[i] - c.background[j]) > max(25.0, 0.35 * min(pi, pj)):
+                    (bj - bi > max(25.0, 0.35 * min(pi, pj)) and bj > 1.5 * bi):
                 continue
             dist = np.hypot(*(c.uv[j] - c.uv[i]))
             r_px = np.sqrt(0.5 * (ai + aj) / np.pi)

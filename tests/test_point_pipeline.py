@@ -526,3 +526,45 @@ def test_a_dot_hidden_while_the_plate_turns_close_by_is_found_again(plate, cam38
     assert wrong == 0
     assert found >= 0.98 * vis
     assert 2 in res[31].ids                         # back within two images of showing
+
+
+@pytest.mark.parametrize("distance_m", [0.3, 0.45])
+def test_a_grid_of_dark_dots_in_perspective_is_acquired(distance_m):
+    """A 6 x 6 grid of dark dots (3 cm apart) on a white sheet lit unevenly (0.72-1.05 across
+    the image), seen turned up to 35 deg, pitched up to 30 deg and rolled up to 14 deg, each
+    image a cold start: the similarity of two corners misses the inner dots by more than a
+    spacing, so the four corners are found first and their homography places the others; the
+    sheet's surround level spans 1.4x (without these: none of the images acquired)."""
+    from vsvision.camera import CameraIntrinsics
+    from vsvision.files.target import parse_target
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    cam = CameraIntrinsics(fx=600.0, fy=600.0, u0=319.5, v0=239.5, width=640, height=480)
+    grid = parse_target({"name": "grid36", "polarity": "dark",
+                         "body": {"kind": "plate", "size_m": [0.2, 0.2, 0.001]},
+                         "points": [{"id": 6 * j + i, "xyz_m": [(i - 2.5) * 0.03,
+                                                                (j - 2.5) * 0.03, 0.0],
+                                     "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.011,
+                                     "kind": "painted"} for j in range(6) for i in range(6)]},
+                        "grid36")
+    labelled = 0
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        wall = lab_wall(rng, n_windows=0)
+        yaw, pitch = np.radians(rng.uniform(-35, 35)), np.radians(rng.uniform(-30, 30))
+        roll = rng.uniform(-0.25, 0.25)
+        eye = distance_m * np.array([np.sin(yaw) * np.cos(pitch), np.sin(pitch),
+                                     -np.cos(yaw) * np.cos(pitch)])
+        pose = invert_pose(look_at(eye, np.zeros(3), np.array([np.sin(roll), np.cos(roll), 0])))
+        img, uv, vis = render_planar_scene(cam, grid, pose, rng, wall, plate_level=225.0)
+        assert vis.all()
+        img = np.clip(img * np.linspace(0.72, 1.05, img.shape[1])[None, :], 0, 255)
+        pipe = PointPipeline(grid, confirm_frames=0)
+        res = pipe.process(img.astype(np.uint8))
+        assert pipe.last_status == "found"
+        got = np.full((36, 2), np.nan)
+        got[res[0].ids] = res[0].blobs.uv
+        assert np.hypot(*(got - uv).T).max() < 3.0                 # every id on its dot
+        labelled += 1
+    assert labelled == 4

@@ -10,6 +10,21 @@ import numpy as np
 _JIT = {"cache": True, "nogil": True}
 
 
+#: Painted marks on one body share their surround: its levels differ by at most 25 grey
+#: levels or this fraction of the marks' contrast, or are within :data:`SURROUND_RATIO` of
+#: each other (a large sheet lit unevenly: the level and the contrast scale together).
+SURROUND_FRACTION = 0.35
+SURROUND_RATIO = 1.5
+
+
+@nb.njit(**_JIT)
+def _surrounds_alike(bmin, bmax, contrast):
+    """Whether surround levels from ``bmin`` to ``bmax`` (grey levels) are one body's, for
+    marks of ``contrast``."""
+    return bmax - bmin <= max(25.0, SURROUND_FRACTION * contrast) or \
+        bmax <= SURROUND_RATIO * max(bmin, 1e-9)
+
+
 @nb.njit(**_JIT)
 def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, match_fraction,
                     r_m, d_basis_m, kk, w, area_ratio=3.0):
@@ -56,9 +71,9 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
             pi, pj = app[i], app[j]
             if max(pi, pj) > app_ratio * min(pi, pj):
                 continue
-            if not emitters:
-                if abs(bg[i] - bg[j]) > max(25.0, 0.35 * min(pi, pj)):
-                    continue
+            if not emitters and not _surrounds_alike(min(bg[i], bg[j]), max(bg[i], bg[j]),
+                                                     min(pi, pj)):
+                continue
             # the pair's distance in the image's pixels, then in square pixels
             dist = np.hypot(u[j] - u[i], v[j] - v[i])
             du, dv = cu[j] - cu[i], cv[j] - cv[i]
@@ -181,7 +196,7 @@ def screen_hypotheses(hyp, u, v, area, app, bg, emitters, order, turn_q, r2_mean
             if pmax > max_contrast_ratio * pmin:
                 ok[h] = False
                 continue
-            if bmax - bmin > max(25.0, 0.35 * np.median(ctv)):
+            if not _surrounds_alike(bmin, bmax, np.median(ctv)):
                 ok[h] = False
                 continue
         # the image points' turning in the target's order: never mirrored nor folded

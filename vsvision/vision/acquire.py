@@ -130,6 +130,7 @@ class _TargetConsts:
     turn_q: np.ndarray              # (N,) the turn at each point in that order (sign, or 0)
     hull_q: float                   # the hull's area, m²
     r2: float                       # the median radius squared, m² (NaN unless all given)
+    rim: np.ndarray                 # (R,) the points on the hull's edges, in angular order
 
 
 def _consts(target: PointTarget) -> _TargetConsts:
@@ -165,7 +166,8 @@ def _consts(target: PointTarget) -> _TargetConsts:
         np.array([k for k in range(n) if k not in (a, b)]), _emitters(target),
         float(np.nanmedian(r_m)) if np.isfinite(r_m).any() else np.nan,
         _area_weights(target), order.astype(np.int64), turn_q.astype(float), hull_q,
-        float(np.median(r_m) ** 2) if np.isfinite(r_m).all() else np.nan)
+        float(np.median(r_m) ** 2) if np.isfinite(r_m).all() else np.nan,
+        _rim(q, order).astype(np.int64))
     object.__setattr__(target, "_acquire_consts", out)
     return out
 
@@ -207,6 +209,12 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
         c.background.astype(float), emit, np.ascontiguousarray(q, dtype=float), a, b,
         others, float(p.match_fraction), float(r_m), float(np.hypot(*(q[b] - q[a]))), kk, w,
         float(p.max_area_ratio))
+    if n > 4:
+        # a dense target in perspective: its four corners found first, their homography
+        # places the others (a similarity of two points misses them by more than a spacing)
+        more = _corner_hypotheses(c, target, p)
+        if len(more):
+            cand = np.concatenate([cand, more]) if len(cand) else more
     hyps = []
     if len(cand):
         # screened first, then in a canonical order (each hypothesis is made once: its basis
@@ -221,7 +229,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                 ok, score, tilt = _grade(allh, h, ok, c, target, q)
             if image is not None and target.body.get("kind") == "plate" and \
                     all(k == "painted" for k in target.kind) and ok.any():
-                ok[ok] = _plain_between(allh[ok], c, k_.order, image)
+                ok[ok] = _plain_between(allh[ok], c, k_.rim, image)
             sc_all = (score + fit)[ok]
             rank = np.argsort(sc_all, kind="stable")
             best = np.inf
@@ -271,6 +279,87 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                            "blobs far more salient than those found could be the target",
                            len(hyps), outshone=True)
     return Acquisition("found", same[0][2], same[0][0], "", len(hyps))
+
+
+#: The corner quadrilaterals (the largest in the image first) whose homography places a dense
+#: target's other points, at most.
+CORNER_QUADS = 24
+#: A point placed by the corners' homography takes the nearest candidate within this fraction
+#: of its distance to the nearest other placed point.
+CORNER_MATCH_FRACTION = 0.3
+
+
+def _corners(target: PointTarget) -> np.ndarray:
+    """(4,) indices of the target's four points spanning the largest quadrilateral (a grid's
+    corners), kept on the target."""
+    cached = target.__dict__.get("_acquire_corners")
+    if cached is not None:
+        return cached
+    q = _consts(target).q
+    hull = cv2.convexHull(q.astype(np.float32), returnPoints=False).ravel()
+    best, out = -1.0, np.arange(4)
+    from itertools import combinations
+
+    for quad in combinations(sorted(hull.tolist()), 4):
+        pts = q[list(quad)]
+        order = np.argsort(np.arctan2(*(pts - pts.mean(axis=0)).T[::-1]))
+        x, y = pts[order, 0], pts[order, 1]
+        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+        if area > best:
+            best, out = area, np.array(quad)[order]
+    object.__setattr__(target, "_acquire_corners", out)
+    return out
+
+
+def _corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> np.ndarray:
+    """Hypotheses (M, N) of a target of more than four points from its corners: the corners
+    searched for as a four-point target (pairs, similarity, screen, exact homographies and
+    their checks), then each of the :data:`CORNER_QUADS` largest quadrilaterals' homography
+    places every point, which takes the nearest candidate within
+    :data:`CORNER_MATCH_FRACTION` of its distance to the nearest other placed point."""
+    from .acquire_views import _part
+
+    idx = _corners(target)
+    sub = _part(target, idx)
+    k_ = _consts(sub)
+    qs = k_.q
+    emit = k_.emit
+    cand = _ka.pair_hypotheses(
+        np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), 1.0,
+        c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
+        c.background.astype(float), emit, np.ascontiguousarray(qs, dtype=float), k_.a, k_.b,
+        k_.others, float(p.match_fraction), float(k_.r_m), float(np.hypot(*(qs[k_.b] - qs[k_.a]))),
+        min(3, len(c)), k_.weights, float(p.max_area_ratio))
+    if not len(cand):
+        return np.empty((0, target.n_points), np.int64)
+    quads = _unique_rows(cand[_screen(cand, c, sub, qs, p)])
+    if not len(quads):
+        return np.empty((0, target.n_points), np.int64)
+    ok, _, _, _ = _grade4(quads, c, sub, qs)
+    quads = quads[ok]
+    # the largest first: any four neighbours of a grid fit its corners' square as well
+    x, y = c.uv[quads, 0], c.uv[quads, 1]                       # (M, 4), in corner order
+    area = 0.5 * np.abs((x * np.roll(y, -1, axis=1) - y * np.roll(x, -1, axis=1)).sum(axis=1))
+    quads = quads[np.argsort(-area, kind="stable")][:CORNER_QUADS]
+    q = _consts(target).q
+    src = q[idx].astype(np.float32)
+    out = []
+    for quad in quads:
+        h = cv2.getPerspectiveTransform(src, c.uv[quad].astype(np.float32))
+        w = np.c_[q, np.ones(len(q))] @ h.T
+        if (w[:, 2] <= 1e-9).any():
+            continue
+        uv = w[:, :2] / w[:, 2:]
+        d = np.hypot(*(uv[:, None] - uv[None]).transpose(2, 0, 1))
+        np.fill_diagonal(d, np.inf)
+        tol = CORNER_MATCH_FRACTION * d.min(axis=1)
+        dc = np.hypot(*(uv[:, None] - c.uv[None]).transpose(2, 0, 1))     # (N, K)
+        near = dc.argmin(axis=1)
+        if (dc[np.arange(len(q)), near] > tol).any() or len(set(near.tolist())) < len(q):
+            continue
+        near[idx] = quad
+        out.append(near)
+    return np.array(out, np.int64) if out else np.empty((0, target.n_points), np.int64)
 
 
 def _outshone(c: Candidates, idx: np.ndarray, w: np.ndarray) -> bool:
@@ -417,8 +506,9 @@ def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
 def _plain_between(hyp: np.ndarray, c: Candidates, order: np.ndarray, image: np.ndarray,
                    tol: float = 0.25, samples: int = 16) -> np.ndarray:
     """(M,) bool: whether the plate between each hypothesis' neighbouring points (M, N) is as
-    plain as their surround, all at once: along each edge of their hull (in the target's plane
-    order, ``order`` (N,): :class:`_TargetConsts`), beyond 2.5 blob radii of either end,
+    plain as their surround, all at once: between each two neighbours along the rim of their
+    hull (the points on it in the target's plane order, ``order`` (R,):
+    :class:`_TargetConsts`), beyond 2.5 blob radii of either end,
     80 % of ``samples`` image samples must stay within ``tol`` of the points' median
     contrast from their surround level. Painted dots on
     a plate pass; a checkerboard's or a poster's squares, whose surround is their own
@@ -428,6 +518,23 @@ def _plain_between(hyp: np.ndarray, c: Candidates, order: np.ndarray, image: np.
                              c.area.astype(float), c.background.astype(float),
                              c.contrast.astype(float), np.ascontiguousarray(image), float(tol),
                              int(samples))
+
+
+def _rim(q: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """The points of ``q`` (N, 2) on their hull's edges (corners and those between them),
+    in the angular ``order`` (N,): the neighbours along the rim between which a plate is
+    plain (a grid's inner points lie among dots)."""
+    hull = cv2.convexHull(q.astype(np.float32), returnPoints=False).ravel()
+    if len(hull) < 3:
+        return order
+    poly = q[hull]
+    scale = float(np.ptp(q, axis=0).max())
+    on = np.zeros(len(q), bool)
+    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        e = b - a
+        t = np.clip(((q - a) @ e) / max(float(e @ e), 1e-18), 0.0, 1.0)
+        on |= np.hypot(*(q - (a + t[:, None] * e)).T) <= 1e-6 * scale
+    return order[on[order]]
 
 
 def _unique_rows(h: np.ndarray) -> np.ndarray:
