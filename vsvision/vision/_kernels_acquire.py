@@ -323,7 +323,7 @@ def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w):
 @nb.njit(**_JIT)
 def plain_between(hyp, u, v, area, bg, contrast, image, tol, samples):
     """(M,) bool: whether the image between each hypothesis' neighbouring points is plain
-    (:func:`.acquire._plain_between`, which orders ``hyp`` (M, N) around the hull).
+    (:func:`.acquire_checks.plain_between`, which orders ``hyp`` (M, N) around the hull).
 
     Along each hull edge, beyond 2.5 blob radii (``sqrt(area/π)``) of either end, ``samples``
     nearest-pixel samples; at most 20 % of those inside the image may differ from the points'

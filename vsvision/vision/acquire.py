@@ -39,6 +39,7 @@ import numpy as np
 from ..geometry import fit_homographies
 from ..target import PointTarget
 from . import _kernels_acquire as _ka
+from .acquire_checks import OUTSHINE_RATIO, outshone, plain_between, rim_order
 from .candidates import Candidates
 
 
@@ -96,12 +97,6 @@ class Acquisition:
     outshone: bool = False
 
 
-#: A set of painted marks is outshone by blobs this many times more contrasted (and as large
-#: at least): a set that passes every check is dropped when another passing set is that much
-#: more contrasted, and the set chosen is ``ambiguous`` when N - 1 candidates alike each other
-#: outshine it (the specks of a plate's texture fit a small square as well as its dots do,
-#: where a view in strong perspective keeps the dots themselves from being placed).
-OUTSHINE_RATIO = 2.5
 
 
 def _emitters(target: PointTarget) -> bool:
@@ -167,7 +162,7 @@ def _consts(target: PointTarget) -> _TargetConsts:
         float(np.nanmedian(r_m)) if np.isfinite(r_m).any() else np.nan,
         _area_weights(target), order.astype(np.int64), turn_q.astype(float), hull_q,
         float(np.median(r_m) ** 2) if np.isfinite(r_m).all() else np.nan,
-        _rim(q, order).astype(np.int64))
+        rim_order(q, order).astype(np.int64))
     object.__setattr__(target, "_acquire_consts", out)
     return out
 
@@ -184,7 +179,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     cam : intrinsics of the image (optional; a stronger check when given).
     params : acquisition settings.
     image : (H, W) the image the candidates come from (optional): with it, painted points on
-        a plate body must have plain plate between them (:func:`_plain_between`).
+        a plate body must have plain plate between them (:func:`.acquire_checks.plain_between`).
     """
     p = params or AcquireParams()
     n = target.n_points
@@ -212,7 +207,9 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     if n > 4:
         # a dense target in perspective: its four corners found first, their homography
         # places the others (a similarity of two points misses them by more than a spacing)
-        more = _corner_hypotheses(c, target, p)
+        from .acquire_corners import corner_hypotheses
+
+        more = corner_hypotheses(c, target, p)
         if len(more):
             cand = np.concatenate([cand, more]) if len(cand) else more
     hyps = []
@@ -229,7 +226,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                 ok, score, tilt = _grade(allh, h, ok, c, target, q)
             if image is not None and target.body.get("kind") == "plate" and \
                     all(k == "painted" for k in target.kind) and ok.any():
-                ok[ok] = _plain_between(allh[ok], c, k_.rim, image)
+                ok[ok] = plain_between(allh[ok], c, k_.rim, image)
             sc_all = (score + fit)[ok]
             rank = np.argsort(sc_all, kind="stable")
             best = np.inf
@@ -274,111 +271,11 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
         return Acquisition("ambiguous", none, same[0][0],
                            "a symmetric target seen turned between two of its labellings",
                            len(hyps))
-    if painted and _outshone(c, same[0][2], w):
+    if painted and outshone(c, same[0][2], w):
         return Acquisition("ambiguous", none, same[0][0],
                            "blobs far more salient than those found could be the target",
                            len(hyps), outshone=True)
     return Acquisition("found", same[0][2], same[0][0], "", len(hyps))
-
-
-#: The corner quadrilaterals (the largest in the image first) whose homography places a dense
-#: target's other points, at most.
-CORNER_QUADS = 24
-#: A point placed by the corners' homography takes the nearest candidate within this fraction
-#: of its distance to the nearest other placed point.
-CORNER_MATCH_FRACTION = 0.3
-
-
-def _corners(target: PointTarget) -> np.ndarray:
-    """(4,) indices of the target's four points spanning the largest quadrilateral (a grid's
-    corners), kept on the target."""
-    cached = target.__dict__.get("_acquire_corners")
-    if cached is not None:
-        return cached
-    q = _consts(target).q
-    hull = cv2.convexHull(q.astype(np.float32), returnPoints=False).ravel()
-    best, out = -1.0, np.arange(4)
-    from itertools import combinations
-
-    for quad in combinations(sorted(hull.tolist()), 4):
-        pts = q[list(quad)]
-        order = np.argsort(np.arctan2(*(pts - pts.mean(axis=0)).T[::-1]))
-        x, y = pts[order, 0], pts[order, 1]
-        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
-        if area > best:
-            best, out = area, np.array(quad)[order]
-    object.__setattr__(target, "_acquire_corners", out)
-    return out
-
-
-def _corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> np.ndarray:
-    """Hypotheses (M, N) of a target of more than four points from its corners: the corners
-    searched for as a four-point target (pairs, similarity, screen, exact homographies and
-    their checks), then each of the :data:`CORNER_QUADS` largest quadrilaterals' homography
-    places every point, which takes the nearest candidate within
-    :data:`CORNER_MATCH_FRACTION` of its distance to the nearest other placed point."""
-    from .acquire_views import _part
-
-    idx = _corners(target)
-    sub = _part(target, idx)
-    k_ = _consts(sub)
-    qs = k_.q
-    emit = k_.emit
-    cand = _ka.pair_hypotheses(
-        np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), 1.0,
-        c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
-        c.background.astype(float), emit, np.ascontiguousarray(qs, dtype=float), k_.a, k_.b,
-        k_.others, float(p.match_fraction), float(k_.r_m), float(np.hypot(*(qs[k_.b] - qs[k_.a]))),
-        min(3, len(c)), k_.weights, float(p.max_area_ratio))
-    if not len(cand):
-        return np.empty((0, target.n_points), np.int64)
-    quads = _unique_rows(cand[_screen(cand, c, sub, qs, p)])
-    if not len(quads):
-        return np.empty((0, target.n_points), np.int64)
-    ok, _, _, _ = _grade4(quads, c, sub, qs)
-    quads = quads[ok]
-    # the largest first: any four neighbours of a grid fit its corners' square as well
-    x, y = c.uv[quads, 0], c.uv[quads, 1]                       # (M, 4), in corner order
-    area = 0.5 * np.abs((x * np.roll(y, -1, axis=1) - y * np.roll(x, -1, axis=1)).sum(axis=1))
-    quads = quads[np.argsort(-area, kind="stable")][:CORNER_QUADS]
-    q = _consts(target).q
-    src = q[idx].astype(np.float32)
-    out = []
-    for quad in quads:
-        h = cv2.getPerspectiveTransform(src, c.uv[quad].astype(np.float32))
-        w = np.c_[q, np.ones(len(q))] @ h.T
-        if (w[:, 2] <= 1e-9).any():
-            continue
-        uv = w[:, :2] / w[:, 2:]
-        d = np.hypot(*(uv[:, None] - uv[None]).transpose(2, 0, 1))
-        np.fill_diagonal(d, np.inf)
-        tol = CORNER_MATCH_FRACTION * d.min(axis=1)
-        dc = np.hypot(*(uv[:, None] - c.uv[None]).transpose(2, 0, 1))     # (N, K)
-        near = dc.argmin(axis=1)
-        if (dc[np.arange(len(q)), near] > tol).any() or len(set(near.tolist())) < len(q):
-            continue
-        near[idx] = quad
-        out.append(near)
-    return np.array(out, np.int64) if out else np.empty((0, target.n_points), np.int64)
-
-
-def _outshone(c: Candidates, idx: np.ndarray, w: np.ndarray) -> bool:
-    """Whether N - 1 candidates not in ``idx`` (N,), alike each other (areas within 3x,
-    contrasts within 2.5x), are each :data:`OUTSHINE_RATIO` times more contrasted than the
-    median of ``idx``'s blobs and at least as large as their median (area over ``w``)."""
-    n = len(idx)
-    con, area = np.median(c.contrast[idx]), np.median(c.area[idx] / w)
-    rest = np.ones(len(c), bool)
-    rest[idx] = False
-    strong = np.flatnonzero(rest & (c.contrast >= OUTSHINE_RATIO * con) & (c.area >= area))
-    if len(strong) < n - 1:
-        return False
-    sa, sc = c.area[strong], c.contrast[strong]
-    for k in range(len(strong)):
-        alike = (sa >= sa[k]) & (sa <= 3.0 * sa[k]) & (sc >= sc[k] / 2.5) & (sc <= 2.5 * sc[k])
-        if alike.sum() >= n - 1:
-            return True
-    return False
 
 
 def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
@@ -501,40 +398,6 @@ def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
     if not target.visible(pose).all():
         return None
     return float(err.mean() / tol)
-
-
-def _plain_between(hyp: np.ndarray, c: Candidates, order: np.ndarray, image: np.ndarray,
-                   tol: float = 0.25, samples: int = 16) -> np.ndarray:
-    """(M,) bool: whether the plate between each hypothesis' neighbouring points (M, N) is as
-    plain as their surround, all at once: between each two neighbours along the rim of their
-    hull (the points on it in the target's plane order, ``order`` (R,):
-    :class:`_TargetConsts`), beyond 2.5 blob radii of either end,
-    80 % of ``samples`` image samples must stay within ``tol`` of the points' median
-    contrast from their surround level. Painted dots on
-    a plate pass; a checkerboard's or a poster's squares, whose surround is their own
-    pattern, do not. Compiled: :func:`._kernels_acquire.plain_between`."""
-    return _ka.plain_between(np.ascontiguousarray(hyp[:, order], dtype=np.int64),
-                             np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]),
-                             c.area.astype(float), c.background.astype(float),
-                             c.contrast.astype(float), np.ascontiguousarray(image), float(tol),
-                             int(samples))
-
-
-def _rim(q: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """The points of ``q`` (N, 2) on their hull's edges (corners and those between them),
-    in the angular ``order`` (N,): the neighbours along the rim between which a plate is
-    plain (a grid's inner points lie among dots)."""
-    hull = cv2.convexHull(q.astype(np.float32), returnPoints=False).ravel()
-    if len(hull) < 3:
-        return order
-    poly = q[hull]
-    scale = float(np.ptp(q, axis=0).max())
-    on = np.zeros(len(q), bool)
-    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
-        e = b - a
-        t = np.clip(((q - a) @ e) / max(float(e @ e), 1e-18), 0.0, 1.0)
-        on |= np.hypot(*(q - (a + t[:, None] * e)).T) <= 1e-6 * scale
-    return order[on[order]]
 
 
 def _unique_rows(h: np.ndarray) -> np.ndarray:

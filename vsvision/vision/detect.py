@@ -281,3 +281,23 @@ def _detect(image: np.ndarray, params: DetectorParams,
 
 
 _DEFAULT = DetectorParams()
+
+
+@dataclass
+class PointResult:
+    """One image's measurement of a target's points, or of unlabelled blobs.
+
+    Attributes
+    ----------
+    blobs : the measured blobs (K).
+    ids : (K,) point id per blob (-1: unlabelled).
+    track_ids : (K,) persistent track id per blob.
+    missing : ids of points not measured.
+    missing_quality : the quality written for them (``missing`` or ``ambiguous``).
+    """
+
+    blobs: Blobs
+    ids: np.ndarray
+    track_ids: np.ndarray
+    missing: np.ndarray
+    missing_quality: int = MISSING

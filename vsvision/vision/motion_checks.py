@@ -1,6 +1,7 @@
 """Checks that points tracked together move together: one point whose measurement slides onto
 something beside it (a bright square of a checkerboard behind an LED) departs from the motion
-the others share, a little more each image, while a pose fitted to all of them follows it."""
+the others share, a little more each image, while a pose fitted to all of them follows it;
+and whether two acquisitions of a target in a row are one plausible motion."""
 
 from __future__ import annotations
 
@@ -42,4 +43,31 @@ def drifting(step: np.ndarray, tol_px: float = DRIFT_TOL_PX,
     return out
 
 
-__all__ = ["DRIFT_RATIO", "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "departures", "drifting"]
+#: Two acquisitions in a row stand for one motion when a similarity turning by at most this
+#: (deg) and scaling by at most :data:`AGAIN_MAX_SCALE` (or its inverse) moves every point of
+#: the first onto the second within :data:`AGAIN_FIT_PX` px (a labelling turned by a
+#: symmetry of the target, a quarter turn of a square lattice, is no motion between images).
+AGAIN_MAX_TURN_DEG = 20.0
+AGAIN_MAX_SCALE = 1.25
+AGAIN_FIT_PX = 3.0
+
+
+def plausible_motion(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether points ``a`` (K, 2) px moved to ``b`` (K, 2) px as a similarity within the
+    limits above (least squares, complex-number form ``b = s·a + t``)."""
+    za, zb = a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1]
+    ca, cb = za - za.mean(), zb - zb.mean()
+    den = float(np.sum(np.abs(ca) ** 2))
+    if den <= 0:
+        return False
+    sim = complex(np.sum(np.conj(ca) * cb) / den)
+    scale = abs(sim)
+    if not 1.0 / AGAIN_MAX_SCALE <= scale <= AGAIN_MAX_SCALE:
+        return False
+    if abs(np.degrees(np.angle(sim))) > AGAIN_MAX_TURN_DEG:
+        return False
+    return float(np.max(np.abs(cb - sim * ca))) <= AGAIN_FIT_PX
+
+
+__all__ = ["DRIFT_RATIO", "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "departures", "drifting",
+           "plausible_motion"]

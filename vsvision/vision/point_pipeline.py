@@ -19,48 +19,26 @@ persists from image to image (nearest-neighbour assignment on velocity predictio
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from ..target import PointTarget
-from . import _kernels_assign as _ka
 from .acquire import AcquireParams, Acquisition, acquire_planar
 from .acquire_views import acquire_facets, acquire_partial
+from .blob_tracks import BlobTracks
 from .candidates import CandidateParams, Candidates, find_candidates
 from .detect import (
     AMBIGUOUS,
-    BORDER,
     MISSING,
-    OK,
-    SATURATED,
     Blobs,
     DetectorParams,
+    PointResult,
     _threshold,
     check_image,
 )
+from .motion_checks import plausible_motion
 from .points import PointMeasurement, PointTracker, PointTrackerParams
-
-
-@dataclass
-class PointResult:
-    """One image's measurement of a target's points, or of unlabelled blobs.
-
-    Attributes
-    ----------
-    blobs : the measured blobs (K).
-    ids : (K,) point id per blob (-1: unlabelled).
-    track_ids : (K,) persistent track id per blob.
-    missing : ids of points not measured.
-    missing_quality : the quality written for them (``missing`` or ``ambiguous``).
-    """
-
-    blobs: Blobs
-    ids: np.ndarray
-    track_ids: np.ndarray
-    missing: np.ndarray
-    missing_quality: int = MISSING
-
 
 #: The match fraction of a second search when the first finds nothing (a target seen steeply).
 STEEP_MATCH_FRACTION = 0.45
@@ -280,8 +258,9 @@ class PointPipeline:
         """The target searched for again in an image after an acquisition, not yet
         confirmed; the tracks restarted there with the velocities the last image's positions
         and these give, if it places as many points, every one moved as a similarity of at
-        most :data:`AGAIN_MAX_TURN_DEG` and a scale change of at most
-        :data:`AGAIN_MAX_SCALE` moves it (within :data:`AGAIN_FIT_PX`); else ``None``."""
+        most :data:`.motion_checks.AGAIN_MAX_TURN_DEG` and a scale change of at most
+        :data:`.motion_checks.AGAIN_MAX_SCALE` moves it (within
+        :data:`.motion_checks.AGAIN_FIT_PX`); else ``None``."""
         first = self._acq_uv
         if first is None:
             return None
@@ -293,7 +272,7 @@ class PointPipeline:
             return None
         uv = np.where(seen[:, None], c.uv[np.maximum(acq.cand_of, 0)], np.nan)
         both = seen & np.isfinite(first[:, 0])
-        if both.sum() < 3 or not _plausible_motion(first[both], uv[both]):
+        if both.sum() < 3 or not plausible_motion(first[both], uv[both]):
             return None
         meas = self.tracker.start(image, uv, search_px=2.0, noise_sigma=sigma,
                                   velocity=uv - first)
@@ -425,32 +404,6 @@ PREDICTED_AGREE_FRACTION = 0.35
 #: A point lost this many images in a row while predicted inside the image makes whole-field
 #: searches due (with the back-off): the others' geometry may be placing it off its dot.
 LONG_LOST_FRAMES = 3
-#: Two acquisitions in a row stand for one motion when a similarity turning by at most this
-#: (deg) and scaling by at most :data:`AGAIN_MAX_SCALE` (or its inverse) moves every point of
-#: the first onto the second within :data:`AGAIN_FIT_PX` px (a labelling turned by a
-#: symmetry of the target, a quarter turn of a square lattice, is no motion between images).
-AGAIN_MAX_TURN_DEG = 20.0
-AGAIN_MAX_SCALE = 1.25
-AGAIN_FIT_PX = 3.0
-
-
-def _plausible_motion(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether points ``a`` (K, 2) px moved to ``b`` (K, 2) px as a similarity within the
-    limits above (least squares, complex-number form ``b = s·a + t``)."""
-    za, zb = a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1]
-    ca, cb = za - za.mean(), zb - zb.mean()
-    den = float(np.sum(np.abs(ca) ** 2))
-    if den <= 0:
-        return False
-    sim = complex(np.sum(np.conj(ca) * cb) / den)
-    scale = abs(sim)
-    if not 1.0 / AGAIN_MAX_SCALE <= scale <= AGAIN_MAX_SCALE:
-        return False
-    if abs(np.degrees(np.angle(sim))) > AGAIN_MAX_TURN_DEG:
-        return False
-    return float(np.max(np.abs(cb - sim * ca))) <= AGAIN_FIT_PX
-
-
 def _nothing(n: int) -> PointMeasurement:
     return PointMeasurement(np.full((n, 2), np.nan), np.full(n, np.nan), np.full(n, np.nan),
                             np.full(n, MISSING, dtype=np.int8))
@@ -461,51 +414,6 @@ def _merge(cands: dict[str, Candidates]) -> Candidates:
     return Candidates(*[np.concatenate([getattr(c, f) for c in parts])
                         for f in ("uv", "area", "peak", "contrast", "elongation", "background",
                                   "saturated", "clipped")])
-
-
-class BlobTracks:
-    """Unlabelled blobs with persistent track ids.
-
-    Parameters
-    ----------
-    polarity : ``bright`` or ``dark`` blobs.
-    candidates : search settings (default: with the flat field's shortcut, and the regions
-        that are no spot cut again at fractions of their peak — a dot near a plate's bright
-        edge, whose top-hat region runs into it —, :class:`.candidates.CandidateParams`).
-    gate_px : a blob within this distance (plus half its track's speed) of a track's
-        prediction continues it.
-    max_age : images a track is kept without a blob.
-    max_speed_px : a track not continued within its gate may take a blob left over within
-        this distance of its last position (plus the gate), px.
-    """
-
-    def __init__(self, polarity: str = "bright", candidates: CandidateParams | None = None,
-                 gate_px: float = 6.0, max_age: int = 2, max_speed_px: float = 16.0) -> None:
-        self.polarity = polarity
-        self.params = candidates or CandidateParams(flat_shortcut=True, split=True)
-        self.max_speed_px = float(max_speed_px)
-        self.gate_px, self.max_age = float(gate_px), int(max_age)
-        self._uv = np.empty((0, 2))
-        self._vel = np.empty((0, 2))
-        self._ids = np.empty(0, dtype=np.int64)
-        self._age = np.empty(0, dtype=np.int64)
-        self._next = 0
-
-    def process(self, image: np.ndarray, source: str = "image") -> list[PointResult]:
-        """Every candidate blob of ``image`` with its track id (``source``: unused, as
-        :meth:`PointPipeline.process`)."""
-        c = find_candidates(image, self.polarity, self.params)       # (checks the image)
-        tid, self._uv, self._vel, self._ids, self._age, self._next = _ka.continue_tracks(
-            self._uv, self._vel, self._ids, self._age, np.ascontiguousarray(c.uv, float),
-            self.gate_px, self.max_speed_px, self.max_age, self._next)
-        q = np.where(c.saturated, SATURATED, np.where(c.clipped, BORDER, OK)).astype(np.int8)
-        order = np.lexsort((c.uv[:, 0], c.uv[:, 1]))
-        blobs = Blobs(c.uv[order], c.area[order], c.peak[order], q[order])
-        return [PointResult(blobs, np.full(len(c), -1), tid[order], np.empty(0, dtype=int))]
-
-    def flush(self) -> list[PointResult]:
-        """Nothing is held back."""
-        return []
 
 
 _DET = DetectorParams()

@@ -1,0 +1,46 @@
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vsvision.vision.acquire_checks import outshone, rim_order
+from vsvision.vision.candidates import Candidates
+
+
+def _cands(uv, area, contrast):
+    n = len(uv)
+    return Candidates(np.asarray(uv, float), np.asarray(area, float), np.full(n, 200.0),
+                      np.asarray(contrast, float), np.ones(n), np.full(n, 20.0),
+                      np.zeros(n, bool), np.zeros(n, bool))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(3, 7), st.integers(3, 7), st.floats(-3.0, 3.0))
+def test_the_rim_of_a_grid_is_its_border_in_turning_order(nx, ny, turn):
+    """A grid's rim is its border's points (2 nx + 2 ny - 4 of them), inner ones left out, in
+    angular order about the centre, whatever the grid's orientation."""
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny))
+    q = np.stack([i.ravel(), j.ravel()], 1) * 0.03
+    c, s = np.cos(turn), np.sin(turn)
+    q = (q - q.mean(axis=0)) @ np.array([[c, -s], [s, c]]).T
+    order = np.argsort(np.arctan2(q[:, 1], q[:, 0]))
+    rim = rim_order(q, order)
+    border = (i.ravel() % (nx - 1) == 0) | (j.ravel() % (ny - 1) == 0)
+    assert sorted(rim.tolist()) == sorted(np.flatnonzero(border).tolist())
+    angles = np.arctan2(q[rim, 1], q[rim, 0])
+    assert (np.diff(angles) > 0).all()
+
+
+def test_a_faint_set_is_outshone_by_many_bright_blobs_alike():
+    faint = [[10, 10], [20, 10], [20, 20], [10, 20]]
+    bright = [[100, 100], [180, 100], [180, 180], [100, 180]]
+    c = _cands(faint + bright, [6, 6, 7, 6, 150, 160, 140, 170], [30, 28, 32, 31, 200, 210,
+                                                                   190, 205])
+    assert outshone(c, np.arange(4), np.ones(4))                 # the specks: outshone
+    assert not outshone(c, np.arange(4, 8), np.ones(4))          # the dots: not
+    # two bright blobs (a lamp, a label) are too few to be the target: not outshone
+    c2 = _cands(faint + bright[:2], [6, 6, 7, 6, 150, 160], [30, 28, 32, 31, 200, 210])
+    assert not outshone(c2, np.arange(4), np.ones(4))
+    # bright blobs unlike each other (areas 20x apart) are no second view of the target
+    c3 = _cands(faint + bright, [6, 6, 7, 6, 10, 400, 40, 3000], [30, 28, 32, 31, 200, 210,
+                                                                  190, 205])
+    assert not outshone(c3, np.arange(4), np.ones(4))

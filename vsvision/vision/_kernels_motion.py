@@ -1,0 +1,95 @@
+"""Compiled kernels (numba) of the tracker's motion checks: the similarity a set of points moved
+by, and the points whose motion departs from the one the others share
+(:mod:`._kernels_track`)."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ._kernels_windows import sort_inplace
+
+_JIT = {"cache": True, "nogil": True}
+
+
+@nb.njit(**_JIT)
+def _similarity(prev, uv, keep):
+    """The least-squares similarity from the points ``keep`` (N,) at ``prev`` (N, 2) to their
+    images ``uv`` (N, 2), on centred coordinates: the centroids (ax, ay), (bx, by), and
+    ``z = conj(a)·b`` as (zr, zi) with its normaliser ``den = |a|²`` (z / den maps
+    ``p - a`` to ``q - b``)."""
+    n = len(keep)
+    nk = 0
+    ax = ay = bx = by = 0.0
+    for i in range(n):
+        if keep[i]:
+            nk += 1
+            ax += prev[i, 0]
+            ay += prev[i, 1]
+            bx += uv[i, 0]
+            by += uv[i, 1]
+    ax /= max(nk, 1)
+    ay /= max(nk, 1)
+    bx /= max(nk, 1)
+    by /= max(nk, 1)
+    zr = zi = den = 0.0
+    for i in range(n):
+        if keep[i]:
+            pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
+            qa, qb = uv[i, 0] - bx, uv[i, 1] - by
+            zr += pa * qa + pb * qb
+            zi += pa * qb - pb * qa
+            den += pa * pa + pb * pb
+    return ax, ay, bx, by, zr, zi, den
+
+
+@nb.njit(**_JIT)
+def _coherent(prev, uv, ok, coherence, fit_tol):
+    """Drop, worst first, the points whose motion from ``prev`` departs from the similarity
+    the others moved by (see :meth:`.points.PointTracker._coherent`); in place on ``ok``."""
+    n = len(ok)
+    k = np.zeros(n, np.bool_)
+    for i in range(n):
+        k[i] = ok[i] and np.isfinite(prev[i, 0])
+    keep = k.copy()
+    nk0 = 0
+    for i in range(n):
+        nk0 += k[i]
+    while True:
+        nk = 0
+        for i in range(n):
+            nk += keep[i]
+        if nk < 3:
+            break
+        ax, ay, bx, by, zr, zi, den = _similarity(prev, uv, keep)
+        sp = np.empty(nk)
+        j = 0
+        for i in range(n):
+            if keep[i]:
+                pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
+                sp[j] = np.sqrt(pa * pa + pb * pb)
+                j += 1
+        den = max(den, 1e-12)
+        zr /= den
+        zi /= den
+        sort_inplace(sp)
+        spacing = sp[nk // 2] if nk % 2 else 0.5 * (sp[nk // 2 - 1] + sp[nk // 2])
+        tol = max(fit_tol + 1.0, coherence * spacing)
+        worst, wres = -1, -1.0
+        for i in range(n):
+            if keep[i]:
+                pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
+                fx = pa * zr - pb * zi + bx
+                fy = pa * zi + pb * zr + by
+                r = np.sqrt((fx - uv[i, 0]) ** 2 + (fy - uv[i, 1]) ** 2)
+                if r > wres:
+                    worst, wres = i, r
+        if wres <= tol:
+            break
+        keep[worst] = False
+    nk = 0
+    for i in range(n):
+        nk += keep[i]
+    for i in range(n):
+        if k[i]:
+            ok[i] = keep[i] if (nk >= 3 or nk0 < 3) else False

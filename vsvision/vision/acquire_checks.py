@@ -1,0 +1,74 @@
+"""Appearance checks of acquisition (:mod:`.acquire`): painted marks on a plate have plain
+plate between their neighbours along the rim of their hull, and a set of marks far less
+salient than other blobs alike each other may not stand for the target."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from . import _kernels_acquire as _ka
+from .candidates import Candidates
+
+#: A set of painted marks is outshone by blobs this many times more contrasted (and as large
+#: at least): a set that passes every check is dropped when another passing set is that much
+#: more contrasted, and the set chosen is ``ambiguous`` when N - 1 candidates alike each other
+#: outshine it (the specks of a plate's texture fit a small square as well as its dots do,
+#: where a view in strong perspective keeps the dots themselves from being placed).
+OUTSHINE_RATIO = 2.5
+
+
+def rim_order(q: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """The points of ``q`` (N, 2) on their hull's edges (corners and those between them),
+    in the angular ``order`` (N,): the neighbours along the rim between which a plate is
+    plain (a grid's inner points lie among dots)."""
+    hull = cv2.convexHull(q.astype(np.float32), returnPoints=False).ravel()
+    if len(hull) < 3:
+        return order
+    poly = q[hull]
+    scale = float(np.ptp(q, axis=0).max())
+    on = np.zeros(len(q), bool)
+    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        e = b - a
+        t = np.clip(((q - a) @ e) / max(float(e @ e), 1e-18), 0.0, 1.0)
+        on |= np.hypot(*(q - (a + t[:, None] * e)).T) <= 1e-6 * scale
+    return order[on[order]]
+
+
+def plain_between(hyp: np.ndarray, c: Candidates, order: np.ndarray, image: np.ndarray,
+                   tol: float = 0.25, samples: int = 16) -> np.ndarray:
+    """(M,) bool: whether the plate between each hypothesis' neighbouring points (M, N) is as
+    plain as their surround, all at once: between each two neighbours along the rim of their
+    hull (the points on it in the target's plane order, ``order`` (R,):
+    :class:`_TargetConsts`), beyond 2.5 blob radii of either end,
+    80 % of ``samples`` image samples must stay within ``tol`` of the points' median
+    contrast from their surround level. Painted dots on
+    a plate pass; a checkerboard's or a poster's squares, whose surround is their own
+    pattern, do not. Compiled: :func:`._kernels_acquire.plain_between`."""
+    return _ka.plain_between(np.ascontiguousarray(hyp[:, order], dtype=np.int64),
+                             np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]),
+                             c.area.astype(float), c.background.astype(float),
+                             c.contrast.astype(float), np.ascontiguousarray(image), float(tol),
+                             int(samples))
+
+
+def outshone(c: Candidates, idx: np.ndarray, w: np.ndarray) -> bool:
+    """Whether N - 1 candidates not in ``idx`` (N,), alike each other (areas within 3x,
+    contrasts within 2.5x), are each :data:`OUTSHINE_RATIO` times more contrasted than the
+    median of ``idx``'s blobs and at least as large as their median (area over ``w``)."""
+    n = len(idx)
+    con, area = np.median(c.contrast[idx]), np.median(c.area[idx] / w)
+    rest = np.ones(len(c), bool)
+    rest[idx] = False
+    strong = np.flatnonzero(rest & (c.contrast >= OUTSHINE_RATIO * con) & (c.area >= area))
+    if len(strong) < n - 1:
+        return False
+    sa, sc = c.area[strong], c.contrast[strong]
+    for k in range(len(strong)):
+        alike = (sa >= sa[k]) & (sa <= 3.0 * sa[k]) & (sc >= sc[k] / 2.5) & (sc <= 2.5 * sc[k])
+        if alike.sum() >= n - 1:
+            return True
+    return False
+
+
+__all__ = ["OUTSHINE_RATIO", "outshone", "plain_between", "rim_order"]

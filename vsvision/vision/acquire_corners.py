@@ -1,0 +1,140 @@
+"""Acquisition of a dense planar target in perspective (a grid of dots seen turned): its four
+corners found first, as a four-point target, whose homography places its other points (the
+similarity two points define misses a grid's inner dots by more than their spacing when the
+grid is seen turned). Used by :func:`.acquire.acquire_planar` for targets of more than four
+points."""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import cv2
+import numpy as np
+
+from ..target import PointTarget
+from . import _kernels_acquire as _ka
+from .acquire import AcquireParams, _consts, _grade4, _screen, _unique_rows
+from .acquire_views import _part
+from .candidates import Candidates
+
+#: The corner quadrilaterals whose homography places a dense target's other points, at most:
+#: of those holding enough candidates for them, half the largest in the image, half those
+#: holding the fewest others.
+CORNER_QUADS = 48
+#: The largest corner quadrilaterals (of those with enough candidates alike their corners)
+#: whose inside is counted.
+CORNER_INSIDE_MAX = 2048
+#: A point placed by the corners' homography takes the nearest candidate within this fraction
+#: of its distance to the nearest other placed point.
+CORNER_MATCH_FRACTION = 0.3
+
+
+def _corners(target: PointTarget) -> np.ndarray:
+    """(4,) indices of the target's four points spanning the largest quadrilateral (a grid's
+    corners), kept on the target."""
+    cached = target.__dict__.get("_acquire_corners")
+    if cached is not None:
+        return cached
+    q = _consts(target).q
+    hull = cv2.convexHull(q.astype(np.float32), returnPoints=False).ravel()
+    best, out = -1.0, np.arange(4)
+    for quad in combinations(sorted(hull.tolist()), 4):
+        pts = q[list(quad)]
+        order = np.argsort(np.arctan2(*(pts - pts.mean(axis=0)).T[::-1]))
+        x, y = pts[order, 0], pts[order, 1]
+        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+        if area > best:
+            best, out = area, np.array(quad)[order]
+    object.__setattr__(target, "_acquire_corners", out)
+    return out
+
+
+def _inside_counts(uv: np.ndarray, quads: np.ndarray, alike: np.ndarray | None = None,
+                   margin_px: float = 2.0) -> np.ndarray:
+    """(M,) the candidates ``uv`` (K, 2) px inside each convex quadrilateral ``quads`` (M, 4)
+    (candidate indices in polygon order), or within ``margin_px`` of an edge, its corners
+    not counted; ``alike`` (M, K) bool: only those (alike its corners)."""
+    a = uv[quads]                                              # (M, 4, 2)
+    b = np.roll(a, -1, axis=1)
+    e = b - a
+    length = np.maximum(np.hypot(e[..., 0], e[..., 1]), 1e-9)    # (M, 4)
+    rel = uv[None, None, :, :] - a[:, :, None, :]              # (M, 4, K, 2)
+    cross = (e[..., 0, None] * rel[..., 1] - e[..., 1, None] * rel[..., 0]) / length[..., None]
+    orient = np.sign(np.sum(a[..., 0] * b[..., 1] - b[..., 0] * a[..., 1], axis=1))  # (M,)
+    inside = (cross * orient[:, None, None] >= -margin_px).all(axis=1)          # (M, K)
+    if alike is not None:
+        inside &= alike
+    return inside.sum(axis=1) - 4
+
+
+def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> np.ndarray:
+    """Hypotheses (M, N) of a target of more than four points from its corners: the corners
+    searched for as a four-point target (pairs, similarity, screen, exact homographies and
+    their checks), then each of the :data:`CORNER_QUADS` first quadrilaterals' homography
+    places every point, which takes the nearest candidate within
+    :data:`CORNER_MATCH_FRACTION` of its distance to the nearest other placed point."""
+    idx = _corners(target)
+    sub = _part(target, idx)
+    k_ = _consts(sub)
+    qs = k_.q
+    emit = k_.emit
+    cand = _ka.pair_hypotheses(
+        np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), 1.0,
+        c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
+        c.background.astype(float), emit, np.ascontiguousarray(qs, dtype=float), k_.a, k_.b,
+        k_.others, float(p.match_fraction), float(k_.r_m), float(np.hypot(*(qs[k_.b] - qs[k_.a]))),
+        min(3, len(c)), k_.weights, float(p.max_area_ratio))
+    if not len(cand):
+        return np.empty((0, target.n_points), np.int64)
+    quads = _unique_rows(cand[_screen(cand, c, sub, qs, p)])
+    if not len(quads):
+        return np.empty((0, target.n_points), np.int64)
+    ok, _, _, _ = _grade4(quads, c, sub, qs)
+    quads = quads[ok]
+    # the quadrilaterals that can hold the other points (as many candidates alike the corners
+    # inside, or on an edge, as the target has points besides its corners): the largest (any
+    # four neighbours of a grid fit its corners' square as well), and those holding the
+    # fewest others (blobs alike the dots around the grid make larger ones)
+    app = (c.peak if emit else c.contrast).astype(float)
+    qa, qp = c.area[quads] / k_.weights, app[quads]                    # (M, 4)
+    ratio, app_ratio = float(p.max_area_ratio), 1.5 if emit else float(p.max_contrast_ratio)
+    alike = (c.area[None] * ratio >= qa.max(axis=1)[:, None]) & \
+        (c.area[None] <= ratio * qa.min(axis=1)[:, None]) & \
+        (app[None] * app_ratio >= qp.max(axis=1)[:, None]) & \
+        (app[None] <= app_ratio * qp.min(axis=1)[:, None])
+    enough = alike.sum(axis=1) - 4 >= target.n_points - 4       # (alike anywhere, first)
+    quads, alike = quads[enough], alike[enough]
+    x, y = c.uv[quads, 0], c.uv[quads, 1]                       # (M, 4), in corner order
+    area = 0.5 * np.abs((x * np.roll(y, -1, axis=1) - y * np.roll(x, -1, axis=1)).sum(axis=1))
+    big = np.argsort(-area, kind="stable")[:CORNER_INSIDE_MAX]
+    quads, alike, area = quads[big], alike[big], area[big]
+    inside = np.concatenate([_inside_counts(c.uv, quads[k:k + 512], alike[k:k + 512])
+                             for k in range(0, len(quads), 512)]) if len(quads) else \
+        np.zeros(0, int)
+    keep = inside >= target.n_points - 4
+    quads, inside, area = quads[keep], inside[keep], area[keep]
+    half = CORNER_QUADS // 2
+    pick = np.r_[np.argsort(-area, kind="stable")[:half], np.lexsort((-area, inside))[:half]]
+    quads = quads[np.unique(pick)]
+    q = _consts(target).q
+    src = q[idx].astype(np.float32)
+    out = []
+    for quad in quads:
+        h = cv2.getPerspectiveTransform(src, c.uv[quad].astype(np.float32))
+        w = np.c_[q, np.ones(len(q))] @ h.T
+        if (w[:, 2] <= 1e-9).any():
+            continue
+        uv = w[:, :2] / w[:, 2:]
+        d = np.hypot(*(uv[:, None] - uv[None]).transpose(2, 0, 1))
+        np.fill_diagonal(d, np.inf)
+        tol = CORNER_MATCH_FRACTION * d.min(axis=1)
+        dc = np.hypot(*(uv[:, None] - c.uv[None]).transpose(2, 0, 1))     # (N, K)
+        near = dc.argmin(axis=1)
+        if (dc[np.arange(len(q)), near] > tol).any() or len(set(near.tolist())) < len(q):
+            continue
+        near[idx] = quad
+        out.append(near)
+    return np.array(out, np.int64) if out else np.empty((0, target.n_points), np.int64)
+
+
+__all__ = ["corner_hypotheses"]
