@@ -97,8 +97,6 @@ class Acquisition:
     outshone: bool = False
 
 
-
-
 def _emitters(target: PointTarget) -> bool:
     return all(k == "emitter" for k in target.kind)
 
@@ -192,18 +190,13 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                                                 f"homography places them; give --init")
     if len(c) < n:
         return Acquisition("none", none, reason=f"{len(c)} candidate blobs for {n} points")
-    a, b, others, emit, r_m, w = k_.a, k_.b, k_.others, k_.emit, k_.r_m, k_.weights
+    w = k_.weights
     # image coordinates with square pixels when the intrinsics say how (a field: fy = fx/2)
     aspect = cam.fx / cam.fy if cam is not None else 1.0
     kk = min(3, len(c))
-    if kk ** len(others) > 27:          # with many points, the nearest candidate alone
+    if kk ** len(k_.others) > 27:       # with many points, the nearest candidate alone
         kk = 1
-    cand = _ka.pair_hypotheses(
-        np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), float(aspect),
-        c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
-        c.background.astype(float), emit, np.ascontiguousarray(q, dtype=float), a, b,
-        others, float(p.match_fraction), float(r_m), float(np.hypot(*(q[b] - q[a]))), kk, w,
-        float(p.max_area_ratio))
+    cand = pair_hypotheses(c, target, p, aspect, kk)
     if n > 4:
         # a dense target in perspective: its four corners found first, their homography
         # places the others (a similarity of two points misses them by more than a spacing)
@@ -212,6 +205,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
         more = corner_hypotheses(c, target, p)
         if len(more):
             cand = np.concatenate([cand, more]) if len(cand) else more
+    painted = all(k == "painted" for k in target.kind)
     hyps = []
     if len(cand):
         # screened first, then in a canonical order (each hypothesis is made once: its basis
@@ -224,8 +218,8 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
             else:                                 # least squares (OpenCV), then all at once
                 ok, h, fit = _homographies(allh, c, q, p)
                 ok, score, tilt = _grade(allh, h, ok, c, target, q)
-            if image is not None and target.body.get("kind") == "plate" and \
-                    all(k == "painted" for k in target.kind) and ok.any():
+            if image is not None and target.body.get("kind") == "plate" and painted and \
+                    ok.any():
                 ok[ok] = plain_between(allh[ok], c, k_.rim, image)
             sc_all = (score + fit)[ok]
             rank = np.argsort(sc_all, kind="stable")
@@ -252,7 +246,6 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                     best = min(best, float(sc) + extra)
     if not hyps:
         return Acquisition("none", none, reason="no arrangement of blobs looks like the target")
-    painted = not emit and all(k == "painted" for k in target.kind)
     if painted:
         sal = np.array([np.median(c.contrast[h[2]]) for h in hyps])
         hyps = [h for h, s_ in zip(hyps, sal, strict=True)
@@ -276,6 +269,21 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
                            "blobs far more salient than those found could be the target",
                            len(hyps), outshone=True)
     return Acquisition("found", same[0][2], same[0][0], "", len(hyps))
+
+
+def pair_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams,
+                    aspect: float = 1.0, kk: int = 3) -> np.ndarray:
+    """Hypotheses (M, N) of a planar target among candidates ``c``: each pair alike put on
+    its basis points, the others matched among the ``kk`` nearest candidates alike the pair
+    (:func:`._kernels_acquire.pair_hypotheses`; ``aspect``: ``fx / fy``)."""
+    k_ = _consts(target)
+    q, a, b = k_.q, k_.a, k_.b
+    return _ka.pair_hypotheses(
+        np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), float(aspect),
+        c.area.astype(float), (c.peak if k_.emit else c.contrast).astype(float),
+        c.background.astype(float), k_.emit, np.ascontiguousarray(q, dtype=float), a, b,
+        k_.others, float(p.match_fraction), float(k_.r_m), float(np.hypot(*(q[b] - q[a]))),
+        min(int(kk), len(c)), k_.weights, float(p.max_area_ratio))
 
 
 def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,

@@ -12,8 +12,7 @@ import cv2
 import numpy as np
 
 from ..target import PointTarget
-from . import _kernels_acquire as _ka
-from .acquire import AcquireParams, _consts, _grade4, _screen, _unique_rows
+from .acquire import AcquireParams, _consts, _grade4, _screen, _unique_rows, pair_hypotheses
 from .acquire_views import _part
 from .candidates import Candidates
 
@@ -41,15 +40,21 @@ def _corners(target: PointTarget) -> np.ndarray:
     for quad in combinations(sorted(hull.tolist()), 4):
         pts = q[list(quad)]
         order = np.argsort(np.arctan2(*(pts - pts.mean(axis=0)).T[::-1]))
-        x, y = pts[order, 0], pts[order, 1]
-        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+        area = float(_quad_areas(pts[order][None])[0])
         if area > best:
             best, out = area, np.array(quad)[order]
     object.__setattr__(target, "_acquire_corners", out)
     return out
 
 
-def _inside_counts(uv: np.ndarray, quads: np.ndarray, alike: np.ndarray | None = None,
+def _quad_areas(pts: np.ndarray) -> np.ndarray:
+    """(M,) the areas of quadrilaterals ``pts`` (M, 4, 2), their corners in polygon order
+    (the shoelace formula)."""
+    x, y = pts[..., 0], pts[..., 1]
+    return 0.5 * np.abs((x * np.roll(y, -1, axis=1) - y * np.roll(x, -1, axis=1)).sum(axis=1))
+
+
+def _inside_counts(uv: np.ndarray, quads: np.ndarray, alike: np.ndarray,
                    margin_px: float = 2.0) -> np.ndarray:
     """(M,) the candidates ``uv`` (K, 2) px inside each convex quadrilateral ``quads`` (M, 4)
     (candidate indices in polygon order), or within ``margin_px`` of an edge, its corners
@@ -61,9 +66,7 @@ def _inside_counts(uv: np.ndarray, quads: np.ndarray, alike: np.ndarray | None =
     rel = uv[None, None, :, :] - a[:, :, None, :]              # (M, 4, K, 2)
     cross = (e[..., 0, None] * rel[..., 1] - e[..., 1, None] * rel[..., 0]) / length[..., None]
     orient = np.sign(np.sum(a[..., 0] * b[..., 1] - b[..., 0] * a[..., 1], axis=1))  # (M,)
-    inside = (cross * orient[:, None, None] >= -margin_px).all(axis=1)          # (M, K)
-    if alike is not None:
-        inside &= alike
+    inside = (cross * orient[:, None, None] >= -margin_px).all(axis=1) & alike  # (M, K)
     return inside.sum(axis=1) - 4
 
 
@@ -78,12 +81,7 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
     k_ = _consts(sub)
     qs = k_.q
     emit = k_.emit
-    cand = _ka.pair_hypotheses(
-        np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), 1.0,
-        c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
-        c.background.astype(float), emit, np.ascontiguousarray(qs, dtype=float), k_.a, k_.b,
-        k_.others, float(p.match_fraction), float(k_.r_m), float(np.hypot(*(qs[k_.b] - qs[k_.a]))),
-        min(3, len(c)), k_.weights, float(p.max_area_ratio))
+    cand = pair_hypotheses(c, sub, p)
     if not len(cand):
         return np.empty((0, target.n_points), np.int64)
     quads = _unique_rows(cand[_screen(cand, c, sub, qs, p)])
@@ -102,10 +100,9 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
         (c.area[None] <= ratio * qa.min(axis=1)[:, None]) & \
         (app[None] * app_ratio >= qp.max(axis=1)[:, None]) & \
         (app[None] <= app_ratio * qp.min(axis=1)[:, None])
-    enough = alike.sum(axis=1) - 4 >= target.n_points - 4       # (alike anywhere, first)
+    enough = alike.sum(axis=1) >= target.n_points              # (alike anywhere, first)
     quads, alike = quads[enough], alike[enough]
-    x, y = c.uv[quads, 0], c.uv[quads, 1]                       # (M, 4), in corner order
-    area = 0.5 * np.abs((x * np.roll(y, -1, axis=1) - y * np.roll(x, -1, axis=1)).sum(axis=1))
+    area = _quad_areas(c.uv[quads])
     big = np.argsort(-area, kind="stable")[:CORNER_INSIDE_MAX]
     quads, alike, area = quads[big], alike[big], area[big]
     inside = np.concatenate([_inside_counts(c.uv, quads[k:k + 512], alike[k:k + 512])

@@ -58,6 +58,13 @@ TRACKED_AGREE_PX = 3.0
 #: then the few still measured have slipped onto other dots (the target jumped between two
 #: images by more than half its points' spacing: a dropped frame, a cut in the recording).
 OVERRULE_MIN_POINTS = 5
+#: A search while three points or more are measured places each lost one within this
+#: fraction of its distance to the nearest measured point from where their geometry puts it
+#: (an affine map of three drifts off a plate seen in changing perspective).
+PREDICTED_AGREE_FRACTION = 0.35
+#: A point lost this many images in a row while predicted inside the image makes whole-field
+#: searches due (with the back-off): the others' geometry may be placing it off its dot.
+LONG_LOST_FRAMES = 3
 
 
 def _noise(image: np.ndarray) -> float:
@@ -160,8 +167,7 @@ class PointPipeline:
                 held = self._shadow.step(image, sigma) if self._shadow.n_tracked else \
                     _nothing(n)
                 self._shadow_results.append(self._result(held))
-            good = np.count_nonzero(np.isfinite(meas.uv[:, 0]))
-            if good < max(4, self._n_acquired - 1):
+            if not self._confirms(meas):
                 # not tracked into this image: the velocities not yet known (a dense target
                 # moving fast, a lattice moving by nearly its spacing, meets its neighbours'
                 # dots first) or just learnt from a motion that changes (a robot starting
@@ -240,7 +246,7 @@ class PointPipeline:
         self._backoff, self._wait = 0, 0
         seen = acq.cand_of >= 0
         self._n_acquired = int(seen.sum())
-        seeds = np.where(seen[:, None], c.uv[np.maximum(acq.cand_of, 0)], np.nan)
+        seeds = _placed(c, acq.cand_of)
         self._acq_uv = seeds
         held = self._result(meas) if np.isfinite(meas.uv[:, 0]).any() else None
         if held is not None and self.confirm_frames > 0:
@@ -270,15 +276,18 @@ class PointPipeline:
         seen = acq.cand_of >= 0
         if int(seen.sum()) < self._n_acquired:
             return None
-        uv = np.where(seen[:, None], c.uv[np.maximum(acq.cand_of, 0)], np.nan)
+        uv = _placed(c, acq.cand_of)
         both = seen & np.isfinite(first[:, 0])
         if both.sum() < 3 or not plausible_motion(first[both], uv[both]):
             return None
         meas = self.tracker.start(image, uv, search_px=2.0, noise_sigma=sigma,
                                   velocity=uv - first)
-        if np.count_nonzero(np.isfinite(meas.uv[:, 0])) < max(4, self._n_acquired - 1):
-            return None
-        return meas
+        return meas if self._confirms(meas) else None
+
+    def _confirms(self, meas: PointMeasurement) -> bool:
+        """Whether ``meas`` tracks a tentative acquisition on: all the points acquired but
+        one, four at least."""
+        return np.count_nonzero(np.isfinite(meas.uv[:, 0])) >= max(4, self._n_acquired - 1)
 
     def _near_predicted(self, c: Candidates, cand_of: np.ndarray, uv: np.ndarray) -> bool:
         """Whether an acquisition (``cand_of`` (N,) into candidates ``c``) made while points
@@ -397,13 +406,12 @@ class PointPipeline:
         return PointResult(blobs, ids.astype(int), ids.astype(int), self.target.ids[~found])
 
 
-#: A search while three points or more are measured places each lost one within this
-#: fraction of its distance to the nearest measured point from where their geometry puts it
-#: (an affine map of three drifts off a plate seen in changing perspective).
-PREDICTED_AGREE_FRACTION = 0.35
-#: A point lost this many images in a row while predicted inside the image makes whole-field
-#: searches due (with the back-off): the others' geometry may be placing it off its dot.
-LONG_LOST_FRAMES = 3
+def _placed(c: Candidates, cand_of: np.ndarray) -> np.ndarray:
+    """(N, 2) the positions an acquisition (``cand_of`` (N,) into ``c``) gives the points,
+    px (NaN rows where it places none)."""
+    return np.where((cand_of >= 0)[:, None], c.uv[np.maximum(cand_of, 0)], np.nan)
+
+
 def _nothing(n: int) -> PointMeasurement:
     return PointMeasurement(np.full((n, 2), np.nan), np.full(n, np.nan), np.full(n, np.nan),
                             np.full(n, MISSING, dtype=np.int8))
