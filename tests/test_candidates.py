@@ -126,3 +126,28 @@ def test_the_flat_fields_shortcut_finds_what_the_top_hat_finds(rng):
     pair = draw_spots((256, 512), [[100.0, 60.0], [108.5, 60.0]], 4.0, 200.0, 5.0, 1.0, rng)
     for field in (lit, big, pair):
         _same(find_candidates(field, "bright", fast), find_candidates(field, "bright"))
+
+
+def test_searches_sharing_a_memo_find_what_each_finds_alone(rng):
+    """One image searched with several settings in turn (both polarities, split or not, two
+    elements, a contrast that keeps the threshold but loses a dim dot), sharing one memo:
+    each gets exactly the candidates it finds alone; a memo is per image: a new image with
+    its own memo gets its own."""
+    from dataclasses import replace
+
+    img = draw_spots((200, 300), [[50.3, 60.7], [250.2, 150.4], [150.0, 40.0]], 4.0, 200.0,
+                     20.0, 2.0, rng)
+    img = np.maximum(img, draw_spots((200, 300), [[30.0, 170.0]], 4.0, 22.0, 20.0))  # a dim dot
+    img[120:, 140:] = 240                            # a bright area a dot touches
+    img = np.clip(img - draw_spots((200, 300), [[80.0, 150.0]], 5.0, 150.0, 0.0), 0, 255
+                  ).astype(np.uint8)                 # a dark dot
+    p = CandidateParams()
+    settings = [("bright", p), ("bright", replace(p, split=True)), ("dark", p),
+                ("bright", replace(p, tophat_px=61, split=True)),
+                ("bright", replace(p, split=True, min_contrast=24.0)), ("bright", p)]
+    for image in (img, img[::-1].copy()):
+        memo: dict = {}
+        for pol, params in settings:
+            _same(find_candidates(image, pol, params, 2.0, memo),
+                  find_candidates(image, pol, params, 2.0))
+        assert len(memo) >= 4

@@ -123,7 +123,7 @@ class Candidates:
 
 def find_candidates(image: np.ndarray, polarity: str = "bright",
                     params: CandidateParams | None = None,
-                    noise_sigma: float | None = None) -> Candidates:
+                    noise_sigma: float | None = None, memo: dict | None = None) -> Candidates:
     """Candidate spots of one polarity in a whole image.
 
     Parameters
@@ -132,6 +132,10 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     polarity : ``bright`` or ``dark`` spots.
     params : search settings.
     noise_sigma : the image's noise, grey levels (default: :func:`.detect.auto_threshold`'s).
+    memo : an empty dict for each new image, passed to every search of that image: the
+        top-hat, its regions and the measurements of its spot-like ones are kept there for
+        the next search with the same element and thresholds (a search with ``split`` then
+        measures only the regions cut again). The same candidates as without it.
 
     Returns
     -------
@@ -149,24 +153,43 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
         noise_sigma = stats[3]
     level = max(params.min_contrast * 0.5, 6.0 * float(noise_sigma))
     st = _flat_regions(image, level, params, stats[0], stats[2]) if flat else None
+    memo = {} if memo is None else memo
+
+    def measure(st: np.ndarray) -> dict:
+        # each region's box centre seeds its measurement, searched over the whole box
+        half = np.maximum(st[:, 2], st[:, 3]) // 2 + 4
+        return measure_at(image, st[:, :2] + (st[:, 2:4] - 1) / 2.0,
+                          np.stack([half, half], 1), polarity,
+                          np.maximum(st[:, 2], st[:, 3]) / 2.0 + 0.5, params.min_contrast,
+                          float(noise_sigma), attempts=params.attempts)
+
     if st is None:
         k = int(min(params.tophat_px, max(3, min(image.shape) | 1)))
-        ker = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
-        op = cv2.MORPH_TOPHAT if polarity == "bright" else cv2.MORPH_BLACKHAT
-        hat = cv2.morphologyEx(image, op, ker)
-        # regions of the top-hat (a compiled scan that skips empty rows and blocks)
-        hat = np.ascontiguousarray(hat)
-        st = _k.find_regions_area(hat, hat.dtype.type(level), _k._row_maxima(hat))
-        st = _split(st, hat, level, params)
-    if len(st) == 0:
+        key = (polarity, k, level)
+        if key not in memo:
+            ker = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
+            op = cv2.MORPH_TOPHAT if polarity == "bright" else cv2.MORPH_BLACKHAT
+            hat = np.ascontiguousarray(cv2.morphologyEx(image, op, ker))
+            # regions of the top-hat (a compiled scan that skips empty rows and blocks)
+            memo[key] = hat, _k.find_regions_area(hat, hat.dtype.type(level),
+                                                  _k._row_maxima(hat))
+        hat, regions = memo[key]
+        ok = _spot_like(regions, params)
+        key = key + (params.min_area_px, params.max_area_px, params.min_fill,
+                     params.min_contrast, params.attempts, float(noise_sigma))
+        if key not in memo:                 # the spot-like regions, measured
+            memo[key] = regions[ok], measure(regions[ok]) if ok.any() else None
+        st, m = memo[key]
+        more = _split(regions, ok, hat, level, params)
+        if len(more):                       # and those cut again
+            st, m2 = np.concatenate([st, more]), measure(more)
+            m = m2 if m is None else {name: np.concatenate([m[name], m2[name]]) for name in m}
+    else:
+        m = measure(st) if len(st) else None
+    if m is None:
         return _empty()
-    bw, bh = st[:, 2], st[:, 3]
-    # each region's box centre seeds its measurement, searched over the whole box
     seeds = st[:, :2] + (st[:, 2:4] - 1) / 2.0
-    half = np.maximum(bw, bh) // 2 + 4
-    seed_r = np.maximum(bw, bh) / 2.0 + 0.5
-    m = measure_at(image, seeds, np.stack([half, half], 1), polarity, seed_r,
-                   params.min_contrast, float(noise_sigma), attempts=params.attempts)
+    m = dict(m)                             # (a memo's measurement stays as it is)
     # a spot is whole: its region in the image (not only in the top-hat) must fit its window
     # and its size — the rim of a disc wider than the element is no candidate
     ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"] & (m["area"] <= params.max_area_px)
@@ -216,14 +239,13 @@ def _flat_regions(image: np.ndarray, level: float, params: CandidateParams,
     return st if flat else None
 
 
-def _split(st: np.ndarray, hat: np.ndarray, level: float,
+def _split(st: np.ndarray, ok: np.ndarray, hat: np.ndarray, level: float,
            params: CandidateParams) -> np.ndarray:
-    """The spot-like regions (K, 6) of the top-hat ``hat``'s regions ``st``, with those cut
-    again from the others: a spot joined to a narrow bright structure (a strip of the wall
-    beside an LED, a panel it touches) makes one region too large or too thin, so such a
-    region is cut again at ``split_fractions`` of its peak (duplicates go after the
-    measurement)."""
-    ok = _spot_like(st, params)
+    """The regions (K', 6) cut again from those of the top-hat ``hat``'s regions ``st`` that
+    are not spot-like (``~ok``) with ``params.split``: a spot joined to a narrow bright
+    structure (a strip of the wall beside an LED, a panel it touches) makes one region too
+    large or too thin, so such a region is cut again at ``split_fractions`` of its peak (its
+    spot-like parts are kept; duplicates go after the measurement)."""
     redo = np.flatnonzero(~ok & (st[:, 5] >= 2 * level)) if params.split else np.empty(0, int)
     more = []
     for r in redo[:50]:
@@ -236,7 +258,7 @@ def _split(st: np.ndarray, hat: np.ndarray, level: float,
             sub[:, 0] += x0
             sub[:, 1] += y0
             more.append(sub[_spot_like(sub, params)])
-    return np.concatenate([st[ok], *more]) if more else st[ok]
+    return np.concatenate(more) if more else st[:0]
 
 
 def _spot_like(st: np.ndarray, params: CandidateParams) -> np.ndarray:

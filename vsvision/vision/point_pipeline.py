@@ -142,6 +142,7 @@ class PointPipeline:
         self._shadow: PointTracker | None = None   # the tracks a tentative acquisition replaced
         self._shadow_results: list[PointResult] = []
         self._lost_inside = np.zeros(target.n_points, int)   # images lost, predicted inside
+        self._memo: dict = {}
         self.n_searches = 0
         self._n_acquired = target.n_points
         self.ever_found = False
@@ -154,6 +155,7 @@ class PointPipeline:
         rejected)."""
         image = check_image(image)
         sigma = _noise(image)
+        self._memo = {}          # this image's top-hats and candidates (:func:`find_candidates`)
         tr = self.tracker
         n = self.target.n_points
         if self.init is not None:
@@ -369,8 +371,12 @@ class PointPipeline:
 
     def _find(self, image: np.ndarray, sigma: float,
               params: CandidateParams | None = None) -> Candidates:
-        cands = {pol: find_candidates(image, pol, params or self.cand_params, sigma)
-                 for pol in self.polarities}
+        params = params or self.cand_params
+        key = ("candidates", params)
+        if key not in self._memo:
+            self._memo[key] = {pol: find_candidates(image, pol, params, sigma, self._memo)
+                               for pol in self.polarities}
+        cands = self._memo[key]
         return cands[self.polarities[0]] if len(self.polarities) == 1 else _merge(cands)
 
     def _search_due(self, image: np.ndarray, sigma: float) -> bool:
