@@ -521,3 +521,25 @@ def test_a_grid_of_dark_dots_in_perspective_is_acquired(distance_m):
         assert np.hypot(*(got - uv).T).max() < 3.0                 # every id on its dot
         labelled += 1
     assert labelled == 4
+
+
+def test_a_glint_beside_a_dot_is_not_taken_while_the_velocities_are_unknown(plate):
+    """The plate starting fast (22 px in the first image, slowing down) and turning, a glint
+    alike a dot lighting up 9 px from where a dot was acquired: tracked before any velocity is
+    known, that dot takes the glint (nearer its last place) within the points' coherence; as
+    a motion, the four no plausible similarity, so the target searched for again there stands
+    (without this the glint is followed as the dot: 19 wrong rows)."""
+    rng = np.random.default_rng(0)
+    start = np.array([[140.0, 90.0], [240.0, 90.0], [240.0, 190.0], [140.0, 190.0]])
+    uv, frames = start.copy(), []
+    for k in range(20):
+        if k:
+            uv = uv + 22.0 * 0.55 ** (k - 1) * np.array([[1.0], [1.0], [1.15], [1.3]]) * [1, 0]
+        img = draw_spots((288, 384), uv, 6.0, 200.0, 20.0, 2.0, rng)
+        if k:
+            img = np.maximum(img, draw_spots((288, 384), start[3:] + [9.0, 0.0], 4.5, 200.0))
+        frames.append((k, img, uv.copy(), np.ones(4, bool)))
+    res = _run(PointPipeline(plate), frames)
+    vis, found, wrong = _tally(plate, frames, res)
+    assert wrong == 0
+    assert found == vis == 80

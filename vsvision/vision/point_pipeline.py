@@ -169,16 +169,20 @@ class PointPipeline:
                 held = self._shadow.step(image, sigma) if self._shadow.n_tracked else \
                     _nothing(n)
                 self._shadow_results.append(self._result(held))
-            if not self._confirms(meas):
+            tracked = self._confirms(meas)
+            if not tracked or not self._plausible(meas):
                 # not tracked into this image: the velocities not yet known (a dense target
                 # moving fast, a lattice moving by nearly its spacing, meets its neighbours'
                 # dots first) or just learnt from a motion that changes (a robot starting
                 # and slowing down); found again here, as a plausible motion from the last
-                # image, the target is confirmed, the two images giving the velocities
+                # image, the target is confirmed, the two images giving the velocities.
+                # Tracked, but not as a plausible motion: a point may have taken another
+                # spot on the way (no velocity known yet); found again plausibly, the search
+                # stands (else the tracks: a motion in perspective no similarity describes)
                 again = self._acquire_again(image, sigma)
-                if again is None:
+                if again is None and not tracked:
                     return self._reject(self._result(meas))
-                meas = again
+                meas = meas if again is None else again
             self._acq_uv = meas.uv.copy()
             self._tentative -= 1
             res = self._result(meas)
@@ -285,6 +289,14 @@ class PointPipeline:
         meas = self.tracker.start(image, uv, search_px=2.0, noise_sigma=sigma,
                                   velocity=uv - first)
         return meas if self._confirms(meas) else None
+
+    def _plausible(self, meas: PointMeasurement) -> bool:
+        """Whether the points ``meas`` tracks a tentative acquisition's last positions into
+        moved as a plausible similarity (:func:`.motion_checks.plausible_motion`; fewer than
+        three points: yes)."""
+        first = self._acq_uv
+        both = np.isfinite(meas.uv[:, 0]) & np.isfinite(first[:, 0])
+        return both.sum() < 3 or plausible_motion(first[both], meas.uv[both])
 
     def _confirms(self, meas: PointMeasurement) -> bool:
         """Whether ``meas`` tracks a tentative acquisition on: all the points acquired but
