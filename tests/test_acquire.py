@@ -3,6 +3,7 @@ import pytest
 
 from vsvision.geometry import invert_pose, look_at
 from vsvision.vision.acquire import acquire_planar
+from vsvision.vision.acquire_target import _basis
 from vsvision.vision.candidates import Candidates, find_candidates
 from vsvision.vision.synthetic import lab_wall, render_planar_scene
 
@@ -124,7 +125,7 @@ def _numpy_hypotheses(c, target, aspect=1.0, match_fraction=0.3):
     from itertools import product
 
     q = target.plane_coords()
-    a, b = _acq._basis(q)
+    a, b = _basis(q)
     qa = q[:, 0] + 1j * q[:, 1]
     cu = c.uv[:, 0] + 1j * c.uv[:, 1] * aspect
     r_m = float(np.nanmedian(target.radius_m))
@@ -167,7 +168,7 @@ def test_compiled_hypotheses_are_the_brute_force_ones(plate, sweep):
     for _, img, _, _ in sweep[::15]:
         c = find_candidates(img, "bright")
         q = plate.plane_coords()
-        a, b = _acq._basis(q)
+        a, b = _basis(q)
         others = np.array([k for k in range(4) if k not in (a, b)])
         got = _ka.pair_hypotheses(
             np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), 1.0, c.area,
@@ -206,8 +207,8 @@ def test_compiled_grading_is_the_general_paths(plate, sweep):
         c = find_candidates(img, "bright")
         hyp = np.array(sorted(_numpy_hypotheses(c, plate)))
         ok, h = _numpy_homographies4(hyp, c, q)
-        ok, score, tilt = _acq._grade(hyp, h, ok, c, plate, q)
-        ok4, score4, tilt4, h4 = _acq._grade4(hyp, c, plate, q)
+        ok, score, tilt = _acq._grade(hyp, h, ok, c, plate, q, _acq.AcquireParams())
+        ok4, score4, tilt4, h4 = _acq._grade4(hyp, c, plate, q, _acq.AcquireParams())
         assert np.array_equal(ok, ok4)
         assert score4[ok] == pytest.approx(score[ok], abs=1e-9)
         assert tilt4[ok] == pytest.approx(tilt[ok], abs=1e-6)

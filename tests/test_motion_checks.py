@@ -30,3 +30,35 @@ def test_drifting_tells_one_point_from_two():
     assert not drifting(two).any()                     # which one? none is dropped
     assert not drifting(base + [[0.3, 0.0]] * 5).any()
     assert not drifting(one[:3]).any()                 # fewer than four: no common motion
+
+
+def test_a_search_places_lost_points_where_the_others_put_them_never_on_a_merged_blob():
+    """Three points tracked, the fourth lost: a blob where the tracked ones' geometry puts it
+    stands, one a spacing off does not, nor one cut by the image's edge; and a point just
+    lost (its track coasting) may not be put on a blob 1.5 times its area."""
+    from vsvision.files.target import parse_target
+    from vsvision.vision.candidates import Candidates
+    from vsvision.vision.motion_checks import places_lost_points
+    from vsvision.vision.points import PointTracker
+
+    sq = [[-0.05, -0.05], [0.05, -0.05], [0.05, 0.05], [-0.05, 0.05]]
+    target = parse_target({"name": "sq", "polarity": "bright", "points": [
+        {"id": i, "xyz_m": [x, y, 0.0], "normals": [[0.0, 0.0, -1.0]]}
+        for i, (x, y) in enumerate(sq)]}, "sq")
+    uv = np.array([[100.0, 100.0], [200.0, 100.0], [200.0, 200.0], [np.nan, np.nan]])
+    tracker = PointTracker(target)
+
+    def cands(p3, area3=30.0, clipped=False):
+        pts = np.array([[100.0, 100.0], [200.0, 100.0], [200.0, 200.0], p3])
+        z = np.zeros(4)
+        return Candidates(pts, np.array([30.0, 30.0, 30.0, area3]), z + 200, z + 150, z + 1,
+                          z + 20, np.zeros(4, bool), np.array([False] * 3 + [clipped]))
+
+    cand_of = np.arange(4)
+    assert places_lost_points(tracker, cands([101.0, 199.0]), cand_of, uv)
+    assert not places_lost_points(tracker, cands([100.0, 260.0]), cand_of, uv)
+    assert not places_lost_points(tracker, cands([101.0, 199.0], clipped=True), cand_of, uv)
+    tracker.uv = np.array([[100.0, 100.0], [200.0, 100.0], [200.0, 200.0], [100.5, 199.5]])
+    tracker.ref_area = np.full(4, 30.0)               # the fourth coasting, 30 px² alone
+    assert places_lost_points(tracker, cands([101.0, 199.0], 40.0), cand_of, uv)
+    assert not places_lost_points(tracker, cands([101.0, 199.0], 50.0), cand_of, uv)

@@ -543,3 +543,73 @@ def test_a_glint_beside_a_dot_is_not_taken_while_the_velocities_are_unknown(plat
     vis, found, wrong = _tally(plate, frames, res)
     assert wrong == 0
     assert found == vis == 80
+
+
+def _led_board():
+    """The 4-dot plate's square as LEDs 3 mm in radius on a dark board (emitters)."""
+    from vsvision.files.target import parse_target
+    from vsvision.io import read_toml
+    from vsvision.resources import resource
+
+    doc = read_toml(resource("sim", "targets/dot_plate.toml"))
+    for p in doc["points"]:
+        p["kind"], p["radius_m"] = "emitter", 0.003
+    return parse_target(doc, "led_board")
+
+
+def _led_frames(board, cam, n, core_px, bloom_px, distractors=(), seed=0, yaw_deg=0.0,
+                slow=False):
+    """The board 0.55 m away sliding up past ``distractors`` (K, 2) px, fixed in the image
+    (lamps, reflections: LEDs alike), in front of a cluttered wall, seen turned by
+    ``yaw_deg``; ``slow``: slowing down from 2 px per image and back (a robot reversing);
+    LEDs drawn as a camera exposed for the room shows them
+    (:func:`vsvision.vision.synthetic.add_leds`)."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import add_leds
+
+    rng = np.random.default_rng(seed)
+    wall = (lab_wall(rng, (288, 384), n_windows=1, n_posters=2, n_spots=20) * 0.5
+            ).astype(np.uint8)
+    out = []
+    yaw = np.radians(yaw_deg)
+    for k in range(n):
+        y = -0.03 + (0.0025 * k if not slow else 0.05 * np.sin(k / 20.0))
+        eye = np.array([0.02 + 0.55 * np.sin(yaw), y, -0.55 * np.cos(yaw)])
+        pose = invert_pose(look_at(eye, np.array([0.0, y, 0.0]), np.array([0.05, 1.0, 0.0])))
+        uv, vis = board.image(pose, cam)
+        img = add_leds(wall.copy(), np.r_[uv, np.reshape(distractors, (-1, 2))], core_px,
+                       bloom_px)
+        img = np.clip(img + rng.normal(0, 1.5, img.shape), 0, 255).astype(np.uint8)
+        out.append((k, img, uv, vis))
+    return out
+
+
+@pytest.mark.parametrize("core_px, bloom_px", [(7.0, 8.0), (1.0, 1.5)])
+def test_leds_bloomed_or_faint_are_acquired_whatever_their_radius(cam384, core_px, bloom_px):
+    """An LED's image is sized by its brightness and the exposure, not by its radius: LEDs
+    3 mm in radius seen 0.55 m away (an image radius of 2.5 px) shown with a core of 7 px in a
+    wide bloom, or of 1 px, are acquired and tracked (held to their radius, none: the
+    radius-to-spacing check refuses every true set)."""
+    board = _led_board()
+    frames = _led_frames(board, cam384, 30, core_px, bloom_px)
+    res = _run(PointPipeline(board), frames)
+    vis, found, wrong = _tally(board, frames, res)
+    assert wrong == 0
+    assert found >= 0.95 * vis
+
+
+@pytest.mark.parametrize("seeded", [True, False])
+def test_an_led_alike_passing_over_a_target_led_never_takes_its_id(cam384, seeded):
+    """The board (tracked from given positions, or acquired) slides up past a lamp alike its
+    LEDs, fixed
+    in the image, which one LED crosses: while they overlap (partly merged: larger and drawn
+    out) the LED is missing, coasting on the others' motion, and after it is the LED again,
+    never the lamp (without this the LED's track stays on the lamp as it leaves)."""
+    board = _led_board()
+    probe = _led_frames(board, cam384, 1, 3.0, 4.0)[0][2]
+    lamp = probe[0] + [1.0, -30.0]             # on LED 0's way, 15 images up
+    frames = _led_frames(board, cam384, 40, 3.0, 4.0, [lamp])
+    res = _run(PointPipeline(board, init=frames[0][2] if seeded else None), frames)
+    vis, found, wrong = _tally(board, frames, res)
+    assert wrong == 0
+    assert found >= 0.85 * vis

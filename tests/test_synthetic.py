@@ -74,3 +74,15 @@ def test_an_occluding_bar_covers_its_width():
         cover = (200.0 - out) / 180.0
         assert cover[20].sum() == pytest.approx(9.0 / np.cos(angle), abs=0.05)
         assert out[20].min() == 20.0 and out[20].max() == 200.0
+
+
+def test_leds_have_a_saturated_core_in_a_bloom_centred_where_drawn():
+    from vsvision.vision.synthetic import add_leds
+
+    img = add_leds(np.full((60, 80), 30, np.uint8), [[40.3, 30.7]], 3.0, 4.0, 90.0)
+    assert img.dtype == np.uint8 and img[31, 40] == 255
+    assert 30 < img[31, 48] < img[31, 45] < 255         # the bloom falls off
+    w = np.clip(img.astype(float) - 30, 0, None)
+    yy, xx = np.mgrid[0:60, 0:80]
+    assert (w * xx).sum() / w.sum() == pytest.approx(40.3, abs=0.05)
+    assert (w * yy).sum() / w.sum() == pytest.approx(30.7, abs=0.05)

@@ -27,7 +27,7 @@ def _surrounds_alike(bmin, bmax, contrast):
 
 @nb.njit(**_JIT)
 def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, match_fraction,
-                    r_m, d_basis_m, kk, w, area_ratio=3.0):
+                    r_m, d_basis_m, kk, w, area_ratio=3.0, size_f=1.0):
     """Hypotheses (M, N) int: candidate indices of the target's N points.
 
     Parameters
@@ -47,6 +47,8 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
         area over it is the area it would have at the median radius (a target of dots of
         different sizes).
     area_ratio : the largest ratio of two points' areas (over ``w``).
+    size_f : the factor by which a blob's radius may be larger or smaller than the radius's
+        image (1: painted marks; emitters: their bloom or faintness).
     """
     k = len(u)
     n = len(qa)
@@ -82,7 +84,7 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
                 continue
             if np.isfinite(r_m):
                 expect = r_px / r_m * d_basis_m
-                if dist < 0.3 * expect or dist > 1.8 * expect:
+                if dist < 0.3 / size_f * expect or dist > 1.8 * size_f * expect:
                     continue
             # the similarity z = (c_j - c_i) / (q_b - q_a), complex
             zr = (du * dqr + dv * dqi) / den
@@ -150,7 +152,7 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
 
 @nb.njit(**_JIT)
 def screen_hypotheses(hyp, u, v, area, app, bg, emitters, order, turn_q, r2_mean, hull_q,
-                      max_area_ratio, max_contrast_ratio, w):
+                      max_area_ratio, max_contrast_ratio, w, size_f=1.0):
     """(M,) bool: the hypotheses (M, N) that pass the cheap checks (see
     :func:`vsvision.vision.acquire._screen`, whose definitions these are).
 
@@ -159,7 +161,7 @@ def screen_hypotheses(hyp, u, v, area, app, bg, emitters, order, turn_q, r2_mean
     more than 1.5 px off the line); ``r2_mean``: the mean squared radius, m²
     (NaN: not every point has one); ``hull_q``: the target's hull area in that order, m²;
     ``w`` (N,): as :func:`pair_hypotheses` (areas compared as at the median radius, whose
-    square ``r2_mean`` then is).
+    square ``r2_mean`` then is); ``size_f``: as :func:`pair_hypotheses`.
     """
     m, n = hyp.shape
     ok = np.ones(m, np.bool_)
@@ -218,7 +220,7 @@ def screen_hypotheses(hyp, u, v, area, app, bg, emitters, order, turn_q, r2_mean
         if np.isfinite(r2_mean):
             scale2 = 0.5 * abs(hull) / max(hull_q, 1e-12)
             ratio = (asum / n) / (np.pi * r2_mean * scale2)
-            if ratio < 0.25 or ratio > 4.0:
+            if ratio < 0.25 / size_f ** 2 or ratio > 4.0 * size_f ** 2:
                 ok[h] = False
     return ok
 
@@ -241,14 +243,15 @@ def _square_to_quad(x, y, h):
 
 
 @nb.njit(**_JIT)
-def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w):
+def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w, size_f=1.0):
     """The homography checks of four-point hypotheses (M, 4), all at once (see
     :func:`vsvision.vision.acquire._grade`, whose definitions these are): each hypothesis'
     homography (M, 3, 3) from the target's plane (closed form through the unit square;
     ``q_from_square_inv`` (3, 3) undoes the square's map onto the target's points ``q``
     (4, 2)), then (M,) passed, appearance score and tilt from upright (deg). ``r_m`` (4,)
     radii, m (NaN: unknown); ``cq``, ``e2`` (2,): the target's centre and +y in its plane;
-    ``w`` (4,): as :func:`pair_hypotheses` (the areas' spread is judged as at one radius)."""
+    ``w`` (4,): as :func:`pair_hypotheses` (the areas' spread is judged as at one radius);
+    ``size_f``: as :func:`pair_hypotheses` (above 1 the radii are a gate, not a score)."""
     m = hyp.shape[0]
     hs = np.zeros((m, 3, 3))
     ok = np.zeros(m, np.bool_)
@@ -293,7 +296,7 @@ def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w):
             lc[k] = np.log(max(app[hyp[n, k]], 1e-9))
             if radius:
                 ratio = a / (np.pi * r_m[k] ** 2 * max(det, 1e-12))
-                if ratio < 0.3 or ratio > 3.0:
+                if ratio < 0.3 / size_f ** 2 or ratio > 3.0 * size_f ** 2:
                     good = False
                     break
                 lr[k] = np.log(max(ratio, 1e-12))
@@ -301,7 +304,8 @@ def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w):
             continue
         sc = np.std(la) + np.std(lc)
         if radius:
-            sc += np.std(lr) + 0.5 * abs(np.median(lr))
+            if size_f == 1.0:                # (a loose gate only: no score)
+                sc += np.std(lr) + 0.5 * abs(np.median(lr))
         ok[n] = True
         score[n] = sc
         # uprightness: the image direction of the target's +y at its centre vs image down

@@ -24,6 +24,10 @@ _JIT = {"cache": True, "nogil": True}
 
 # Quality codes (as in :mod:`.detect`).
 _OK, _MERGED, _BORDER, _SATURATED, _MISSING, _OCCLUDED, _BLURRED = 0, 1, 2, 3, 4, 5, 6
+#: (internal) missing, merged with clutter: the point is there, behind its blob; it coasts on
+#: the others' motion for up to :data:`BLENDED_COAST_FRAMES` images (reported missing)
+_BLENDED = 7
+BLENDED_COAST_FRAMES = 50
 #: Order of the settings vector of :func:`track_points` (:class:`.points.PointTrackerParams`).
 PARAM_NAMES = ("search_px", "max_speed_px", "max_area_factor", "occluded_fraction",
                "blur_factor", "min_contrast", "noise_sigma", "saturation", "coherence",
@@ -110,6 +114,8 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
     found = np.zeros(n, np.bool_)
     big = np.zeros(n, np.bool_)
     merged = np.zeros(n, np.bool_)
+    blended = np.zeros(n, np.bool_)
+    partly = np.zeros(n, np.bool_)
     d = np.full(n, np.inf)
     ref = np.empty(n)
     suspicious = False
@@ -130,18 +136,27 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         ref[i] = ref_area[i] if np.isfinite(ref_area[i]) else \
             (ref_med if np.isfinite(ref_med) else m[i, 2])
         touches = (int(m[i, 8]) & TOUCHES_WINDOW) > 0
+        # larger than the point, or partly merged: larger and drawn out (two spots side by
+        # side: a blob alike passing by, which the point's own track would follow as it
+        # leaves; measured in the meantime the point's place would be the pair's centre)
         big[i] = m[i, 2] > area_f * ref[i] or touches
+        partly[i] = not big[i] and np.isfinite(ref_area[i]) and \
+            _partly_merged(m, i, ref[i], ref_elong[i])
     for i in range(n):
-        if not big[i]:
+        if not big[i] and not partly[i]:
             continue
         touches = (int(m[i, 8]) & TOUCHES_WINDOW) > 0
         rad = np.sqrt(m[i, 2] / np.pi) + 1.0
+        other = False
         for j in range(n):
             if j != i and has[j] and not touches and \
                     (pred[j, 0] - m[i, 0]) ** 2 + (pred[j, 1] - m[i, 1]) ** 2 <= rad * rad:
-                merged[i] = True
-        if not merged[i]:
+                other = True
+        if other and big[i]:
+            merged[i] = True
+        elif not other:
             found[i] = False                            # merged with clutter: missing
+            blended[i] = True
     for i in range(n):                                  # two points on one spot
         if not found[i] or merged[i]:
             continue
@@ -165,8 +180,8 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
     for i in range(n):
         missed = missed or (has[i] and not good[i] and not merged[i])
     if missed and _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px,
-                               ref_area, ref_contrast, sign, search, area_f, min_c, sigma, sat,
-                               mark, stack, ringbuf):
+                               ref_area, ref_contrast, ref_elong, sign, search, area_f, min_c,
+                               sigma, sat, mark, stack, ringbuf):
         suspicious = True
     quality = np.full(n, _MISSING, np.int8)
     for i in range(n):
@@ -175,6 +190,8 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
             continue
         if not good[i]:
             found[i] = False
+            if blended[i]:
+                quality[i] = _BLENDED
             continue
         f = int(m[i, 8])
         el = _elongation(m[i, 5], m[i, 6], m[i, 7])
@@ -213,6 +230,10 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
     return m, found, good, quality, suspicious
 
 
+#: A spot this many times the point's reference area and this many times more elongated is
+#: the point partly merged with another (a blob alike passing by).
+PARTLY_MERGED_AREA = 1.5
+PARTLY_MERGED_ELONG = 1.3
 #: A spot found by the second look has this fraction of the point's reference area at
 #: least, and this fraction of its contrast (a dot entering a shadow keeps a quarter of it).
 SECOND_LOOK_MIN_FRACTION = 0.5
@@ -220,8 +241,17 @@ SECOND_LOOK_MIN_CONTRAST = 0.25
 
 
 @nb.njit(**_JIT)
+def _partly_merged(m, i, ref_i, ref_elong_i):
+    """Whether measurement row ``m[i]`` is :data:`PARTLY_MERGED_AREA` times the reference
+    area ``ref_i`` and :data:`PARTLY_MERGED_ELONG` times the reference elongation."""
+    return m[i, 2] > PARTLY_MERGED_AREA * ref_i and \
+        _elongation(m[i, 5], m[i, 6], m[i, 7]) > PARTLY_MERGED_ELONG * ref_elong_i
+
+
+@nb.njit(**_JIT)
 def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_area,
-                 ref_contrast, sign, search, area_f, min_c, sigma, sat, mark, stack, ringbuf):
+                 ref_contrast, ref_elong, sign, search, area_f, min_c, sigma, sat, mark, stack,
+                 ringbuf):
     """The second look of :func:`track_points` (in place on its arrays); whether some point
     was found by it."""
     n = len(good)
@@ -262,7 +292,8 @@ def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_ar
             continue
         di = np.sqrt((row[0, 0] - px) ** 2 + (row[0, 1] - py) ** 2)
         ri = ref_area[i] if np.isfinite(ref_area[i]) else row[0, 2]
-        if di > sr + r_px[i] or row[0, 2] > area_f * ri:
+        if di > sr + r_px[i] or row[0, 2] > area_f * ri or \
+                (np.isfinite(ref_area[i]) and _partly_merged(row, 0, ri, ref_elong[i])):
             continue
         # a guess's spot must look like the point: half its area at least (unless the image's
         # edge cuts it) and a quarter of its contrast (a faint bump of the clutter where a
@@ -305,8 +336,20 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
     for i in range(n):
         n_good += good[i]
     back = np.zeros(n, np.bool_)          # found again: placed by the geometry, or lost before
+    steady = np.zeros(n, np.bool_)        # measured now and tracked before
     for i in range(n):
         back[i] = good[i] and (from_model[i] or lost_age[i] > 0)
+        steady[i] = good[i] and not back[i] and np.isfinite(uv[i, 0])
+    # the motion of those since the last image (a similarity; two of them at least): a point
+    # coasting moves as they did
+    ax, ay, bx, by, zr, zi, den = _similarity(uv, m[:, :2], steady)
+    n_steady = 0
+    for i in range(n):
+        n_steady += steady[i]
+    moves = n_steady >= 2 and den > 1e-9
+    if moves:
+        zr /= den
+        zi /= den
     for i in range(n):
         has = np.isfinite(pred[i, 0])
         if good[i]:
@@ -337,9 +380,12 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
             # a point coasts (merged, or just lost) while others are measured; with none
             # measured there is no telling where the target went, and a track searched ever
             # wider could take another point's spot: every track ends
-            coast = n_good > 0 and (quality[i] == _MERGED or
-                                    (has and lost_age[i] < coast_frames))
-            if coast:
+            coast = n_good > 0 and (quality[i] == _MERGED or (has and lost_age[i] < (
+                BLENDED_COAST_FRAMES if quality[i] == _BLENDED else coast_frames)))
+            if coast and moves and np.isfinite(uv[i, 0]):
+                pa, pb = uv[i, 0] - ax, uv[i, 1] - ay
+                uv[i, 0], uv[i, 1] = pa * zr - pb * zi + bx, pa * zi + pb * zr + by
+            elif coast:
                 uv[i, 0], uv[i, 1] = pred[i, 0], pred[i, 1]
             else:
                 uv[i, 0] = uv[i, 1] = np.nan

@@ -7,7 +7,8 @@ hypothesis must also *look* like the target:
    farthest-apart points; the similarity transform they define (in square pixels, when the
    intrinsics give the pixels' aspect) places the other points, and each is matched to one of
    its three nearest candidates within 30 % of the pair's distance. When the target gives
-   ``radius_m``, the pair's distance must agree with its blobs' radii (the radius-to-spacing ratio).
+   ``radius_m``, the pair's distance must agree with its blobs' radii (the radius-to-spacing ratio;
+   emitters loosely: ``emitter_size_factor``).
 2. Checks: a homography fitted to all N points (residuals within ``fit_tol_px`` when N > 4) must
    keep every point in front (no fold) and not mirror the target (its seen side faces the
    camera); areas (against the homography's local scale and ``radius_m`` when given) must agree
@@ -39,7 +40,8 @@ import numpy as np
 from ..geometry import fit_homographies
 from ..target import PointTarget
 from . import _kernels_acquire as _ka
-from .acquire_checks import OUTSHINE_RATIO, outshone, plain_between, rim_order
+from .acquire_checks import OUTSHINE_RATIO, outshone, plain_between
+from .acquire_target import _consts, _emitters, _median_radius, _plane_y
 from .candidates import Candidates
 
 
@@ -61,6 +63,12 @@ class AcquireParams:
         Symmetric labellings closer than this in uprightness are ambiguous.
     ambiguity_ratio : float
         Another candidate set scoring within this factor of the best makes the result ambiguous.
+    emitter_size_factor : float
+        An emitter's blob may be up to this factor larger or smaller in radius than the
+        image of its ``radius_m`` (the radius-to-spacing ratio, each blob's area against
+        the disc's image there): a real LED's image is sized by its brightness and the
+        exposure — bloom around a saturated core, a dim LED's few pixels — more than by its
+        radius. 1: as painted marks (the simulator's LEDs, drawn at their size).
     """
 
     match_fraction: float = 0.3
@@ -69,6 +77,7 @@ class AcquireParams:
     fit_tol_px: float = 2.0
     upright_margin_deg: float = 20.0
     ambiguity_ratio: float = 1.5
+    emitter_size_factor: float = 3.0
 
 
 @dataclass
@@ -97,72 +106,15 @@ class Acquisition:
     outshone: bool = False
 
 
-def _emitters(target: PointTarget) -> bool:
-    return all(k == "emitter" for k in target.kind)
+def _size_factor(target: PointTarget, p: AcquireParams) -> float:
+    """How much larger or smaller a blob's radius may be than its ``radius_m``'s image:
+    ``p.emitter_size_factor`` for a target of emitters, else 1."""
+    return float(p.emitter_size_factor) if _emitters(target) else 1.0
 
 
-def _basis(q: np.ndarray) -> tuple[int, int]:
-    d = np.linalg.norm(q[:, None] - q[None], axis=2)
-    a, b = np.unravel_index(int(np.argmax(d)), d.shape)
-    return int(a), int(b)
-
-
-@dataclass(frozen=True)
-class _TargetConsts:
-    """What acquisition derives from a planar target alone (computed once per target)."""
-
-    q: np.ndarray                   # (N, 2) plane coordinates, m
-    on_a_line: bool                 # all points, or three of four: no homography fits them
-    a: int                          # the basis pair: the two farthest-apart points
-    b: int
-    others: np.ndarray              # the other points' indices
-    emit: bool
-    r_m: float                      # the median radius, m (NaN: not given)
-    weights: np.ndarray             # (N,) :func:`_area_weights`
-    order: np.ndarray               # (N,) the points in angular order about their centre
-    turn_q: np.ndarray              # (N,) the turn at each point in that order (sign, or 0)
-    hull_q: float                   # the hull's area, m²
-    r2: float                       # the median radius squared, m² (NaN unless all given)
-    rim: np.ndarray                 # (R,) the points on the hull's edges, in angular order
-
-
-def _consts(target: PointTarget) -> _TargetConsts:
-    """The target's :class:`_TargetConsts`, cached on the (frozen) target."""
-    cached = target.__dict__.get("_acquire_consts")
-    if cached is not None:
-        return cached
-    q = np.ascontiguousarray(target.plane_coords(), dtype=float)
-    n = len(q)
-    span = np.linalg.svd(q - q.mean(axis=0), compute_uv=False)
-    a, b = _basis(q)
-    order = np.argsort(np.arctan2(*(q - q.mean(axis=0)).T[::-1]))
-    qq = q[order]
-    nxt = np.r_[np.arange(1, n), 0]                            # the next point around
-    e = qq[nxt] - qq
-    en_q = e[nxt]
-    cross = e[:, 0] * en_q[:, 1] - e[:, 1] * en_q[:, 0]
-    # collinear points (a row of a grid) make no turn: exactly 0, not a rounding error's sign
-    scale2 = float(np.max(np.abs(e))) ** 2
-    turn_q = np.where(np.abs(cross) > 1e-6 * scale2, np.sign(cross), 0.0)
-    hull_q = 0.5 * abs(float((qq[:, 0] * qq[nxt, 1] - qq[nxt, 0] * qq[:, 1]).sum()))
-    r_m = target.radius_m
-    on_a_line = bool(span[-1] <= 1e-3 * span[0])
-    if n == 4 and not on_a_line:
-        # three of four points on a line: their four-point homography is undetermined
-        for i in range(4):
-            t = np.delete(q, i, axis=0)
-            d1, d2 = t[1] - t[0], t[2] - t[0]
-            if abs(d1[0] * d2[1] - d1[1] * d2[0]) <= 1e-3 * span[0] ** 2:
-                on_a_line = True
-    out = _TargetConsts(
-        q, on_a_line, a, b,
-        np.array([k for k in range(n) if k not in (a, b)]), _emitters(target),
-        float(np.nanmedian(r_m)) if np.isfinite(r_m).any() else np.nan,
-        _area_weights(target), order.astype(np.int64), turn_q.astype(float), hull_q,
-        float(np.median(r_m) ** 2) if np.isfinite(r_m).all() else np.nan,
-        rim_order(q, order).astype(np.int64))
-    object.__setattr__(target, "_acquire_consts", out)
-    return out
+#: Scores (lower is better) within this of the best, beyond ``ambiguity_ratio`` times it,
+#: are as good.
+AMBIGUITY_MARGIN = 0.05
 
 
 def acquire_planar(c: Candidates, target: PointTarget, cam=None,
@@ -206,6 +158,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
         if len(more):
             cand = np.concatenate([cand, more]) if len(cand) else more
     painted = all(k == "painted" for k in target.kind)
+    margin = AMBIGUITY_MARGIN
     hyps = []
     if len(cand):
         # screened first, then in a canonical order (each hypothesis is made once: its basis
@@ -213,11 +166,11 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
         allh = _unique_rows(cand[_screen(cand, c, target, q, p)])
         if len(allh):
             if n == 4:                            # exact homographies, compiled
-                ok, score, tilt, _ = _grade4(allh, c, target, q)
+                ok, score, tilt, _ = _grade4(allh, c, target, q, p)
                 fit = np.zeros(len(allh))
             else:                                 # least squares (OpenCV), then all at once
                 ok, h, fit = _homographies(allh, c, q, p)
-                ok, score, tilt = _grade(allh, h, ok, c, target, q)
+                ok, score, tilt = _grade(allh, h, ok, c, target, q, p)
             if image is not None and target.body.get("kind") == "plate" and painted and \
                     ok.any():
                 ok[ok] = plain_between(allh[ok], c, k_.rim, image)
@@ -232,7 +185,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
             rotations = target.plane_rotations() if cam is not None else []
             checked: dict[tuple, float | None] = {}
             for idx, sc, ti in zip(allh[ok][rank], sc_all[rank], tilt[ok][rank], strict=True):
-                if sc > p.ambiguity_ratio * best + 0.05:
+                if sc > p.ambiguity_ratio * best + margin:
                     break
                 if cam is None:
                     extra = 0.0
@@ -254,13 +207,13 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     best_set = frozenset(hyps[0][2].tolist())
     same = [h for h in hyps if frozenset(h[2].tolist()) == best_set]
     other = [h for h in hyps if frozenset(h[2].tolist()) != best_set]
-    if other and other[0][0] <= p.ambiguity_ratio * hyps[0][0] + 0.05:
+    if other and other[0][0] <= p.ambiguity_ratio * hyps[0][0] + margin:
         return Acquisition("ambiguous", none, hyps[0][0],
                            "two sets of blobs look like the target", len(hyps))
     # symmetric labellings of the same blobs: the most upright one, if clearly so
     same.sort(key=lambda t: t[1])
     if len(same) > 1 and same[1][1] - same[0][1] < p.upright_margin_deg and \
-            same[1][0] <= p.ambiguity_ratio * same[0][0] + 0.05:
+            same[1][0] <= p.ambiguity_ratio * same[0][0] + margin:
         return Acquisition("ambiguous", none, same[0][0],
                            "a symmetric target seen turned between two of its labellings",
                            len(hyps))
@@ -282,8 +235,9 @@ def pair_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams,
         np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), float(aspect),
         c.area.astype(float), (c.peak if k_.emit else c.contrast).astype(float),
         c.background.astype(float), k_.emit, np.ascontiguousarray(q, dtype=float), a, b,
-        k_.others, float(p.match_fraction), float(k_.r_m), float(np.hypot(*(q[b] - q[a]))),
-        min(int(kk), len(c)), k_.weights, float(p.max_area_ratio))
+        k_.others, float(p.match_fraction), _median_radius(target),
+        float(np.hypot(*(q[b] - q[a]))),
+        min(int(kk), len(c)), k_.weights, float(p.max_area_ratio), _size_factor(target, p))
 
 
 def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
@@ -300,8 +254,9 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
         np.ascontiguousarray(hyp, dtype=np.int64), np.ascontiguousarray(c.uv[:, 0]),
         np.ascontiguousarray(c.uv[:, 1]), c.area.astype(float),
         (c.peak if emit else c.contrast).astype(float), c.background.astype(float), emit,
-        k_.order, k_.turn_q, k_.r2, k_.hull_q, float(p.max_area_ratio),
-        float(p.max_contrast_ratio), k_.weights)
+        k_.order, k_.turn_q, _median_radius(target, all_given=True) ** 2, k_.hull_q,
+        float(p.max_area_ratio), float(p.max_contrast_ratio), k_.weights,
+        _size_factor(target, p))
 
 
 def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParams
@@ -325,8 +280,8 @@ def _homographies(hyp: np.ndarray, c: Candidates, q: np.ndarray, p: AcquireParam
     return ok, np.where(ok[:, None, None], h, 0.0), fit
 
 
-def _grade4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _grade4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
+            p: AcquireParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The exact homographies and :func:`_grade` of four-point hypotheses (M, 4), compiled
     (:func:`._kernels_acquire.grade4`): (M,) passed, score, tilt (deg), and the (M, 3, 3)
     homographies."""
@@ -340,11 +295,12 @@ def _grade4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray
                       c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
                       np.ascontiguousarray(q, dtype=float), np.linalg.inv(sq),
                       np.asarray(target.radius_m, dtype=float), q.mean(axis=0),
-                      _plane_y(target, q), _consts(target).weights)
+                      _plane_y(target, q), _consts(target).weights, _size_factor(target, p))
 
 
 def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,
-           target: PointTarget, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           target: PointTarget, q: np.ndarray, p: AcquireParams
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The homography checks of hypotheses (M, N) with homographies ``h`` (M, 3, 3), all at
     once: every point in front, unmirrored (the local Jacobian's determinant > 0) and, with
     ``radius_m``, each blob's area within [0.3, 3] of the disc's image there. Returns (M,) bool
@@ -364,10 +320,12 @@ def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,
         np.log(np.maximum(ct, 1e-9)).std(axis=1)
     r_m = target.radius_m
     if np.isfinite(r_m).all():
+        f2 = _size_factor(target, p) ** 2
         ratio = (area.T / (np.pi * r_m[:, None] ** 2 * np.maximum(det, 1e-12))).T
-        ok &= ((ratio >= 0.3) & (ratio <= 3.0)).all(axis=1)
-        lr = np.log(np.maximum(ratio, 1e-12))
-        score = score + lr.std(axis=1) + 0.5 * np.abs(np.median(lr, axis=1))
+        ok &= ((ratio >= 0.3 / f2) & (ratio <= 3.0 * f2)).all(axis=1)
+        if f2 == 1.0:            # (emitters held loosely: a gate, no score: their sizes vary)
+            lr = np.log(np.maximum(ratio, 1e-12))
+            score = score + lr.std(axis=1) + 0.5 * np.abs(np.median(lr, axis=1))
     # uprightness: the image direction of the target's +y at its centre vs image down
     cq = q.mean(axis=0)
     e2 = _plane_y(target, q)
@@ -419,22 +377,6 @@ def _unique_rows(h: np.ndarray) -> np.ndarray:
     return hs[keep]
 
 
-def _area_weights(target: PointTarget) -> np.ndarray:
-    """(N,) each point's squared radius over the median's, 1 where a radius is unknown: the
-    areas of dots of different sizes are compared as at one size."""
-    r = np.asarray(target.radius_m, dtype=float)
-    if not np.isfinite(r).any():
-        return np.ones(len(r))
-    w = (r / np.nanmedian(r)) ** 2
-    return np.ascontiguousarray(np.where(np.isfinite(w), w, 1.0))
-
-
-def _plane_y(target: PointTarget, q: np.ndarray) -> np.ndarray:
-    """The target frame's +y in the plane coordinates (2,), unit."""
-    e1, e2 = target.plane_axes()
-    v = np.array([e1[1], e2[1]])
-    nv = np.linalg.norm(v)
-    return v / nv if nv > 1e-9 else np.array([0.0, 1.0])
 
 
 __all__ = ["AcquireParams", "Acquisition", "acquire_planar"]

@@ -40,7 +40,7 @@ def plain_between(hyp: np.ndarray, c: Candidates, order: np.ndarray, image: np.n
     """(M,) bool: whether the plate between each hypothesis' neighbouring points (M, N) is as
     plain as their surround, all at once: between each two neighbours along the rim of their
     hull (the points on it in the target's plane order, ``order`` (R,):
-    :class:`.acquire._TargetConsts`), beyond 2.5 blob radii of either end,
+    :class:`.acquire_target._TargetConsts`), beyond 2.5 blob radii of either end,
     80 % of ``samples`` image samples must stay within ``tol`` of the points' median
     contrast from their surround level. Painted dots on
     a plate pass; a checkerboard's or a poster's squares, whose surround is their own

@@ -87,7 +87,7 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
     quads = _unique_rows(cand[_screen(cand, c, sub, qs, p)])
     if not len(quads):
         return np.empty((0, target.n_points), np.int64)
-    ok, _, _, _ = _grade4(quads, c, sub, qs)
+    ok, _, _, _ = _grade4(quads, c, sub, qs, p)
     quads = quads[ok]
     # the quadrilaterals that can hold the other points (as many candidates alike the corners
     # inside, or on an edge, as the target has points besides its corners): the largest (any

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..geometry import fit_homographies
 from ..target import PointTarget
-from .acquire import AcquireParams, Acquisition, _consts, acquire_planar
+from .acquire import AMBIGUITY_MARGIN, AcquireParams, Acquisition, _consts, acquire_planar
 from .candidates import Candidates
 
 
@@ -110,7 +110,7 @@ def acquire_partial(c: Candidates, target: PointTarget, shape: tuple[int, int], 
     first = best[0]
     for other in best[1:]:
         if not np.array_equal(other[2], first[2]) and \
-                other[1] <= p.ambiguity_ratio * first[1] + 0.05:
+                other[1] <= p.ambiguity_ratio * first[1] + AMBIGUITY_MARGIN:
             return Acquisition("ambiguous", none, first[1],
                                "two parts of the target look alike at the image's border",
                                len(best))
@@ -186,7 +186,7 @@ def acquire_facets(c: Candidates, target: PointTarget, cam,
     best = results[0]
     for other in results[1:]:
         if other[0] == best[0] and not np.array_equal(other[2], best[2]) and \
-                other[1] <= p.ambiguity_ratio * best[1] + 0.05:
+                other[1] <= p.ambiguity_ratio * best[1] + AMBIGUITY_MARGIN:
             return Acquisition("ambiguous", none, best[1],
                                "two faces of the target look alike with their points",
                                len(results))

@@ -7,7 +7,8 @@ black top-hat) removes every structure wider than that — bright areas, edges, 
 keeps dots and LEDs whatever the level around them. Its connected regions above
 ``max(min_contrast, 6·noise)`` of the right size and compactness are candidates, each measured
 by the point kernel (:func:`.points.measure_at`): centroid, half-contrast area, peak, contrast,
-elongation and the background of its surround.
+elongation and the background of its surround. A spot-like region much larger than the spot
+measured in it (two LEDs whose blooms touch) is cut again for the others it holds.
 """
 
 from __future__ import annotations
@@ -19,6 +20,10 @@ import numpy as np
 
 from . import _kernels as _k
 from .detect import check_image, field_stats
+
+#: A spot-like region of the top-hat this many times the area of the spot measured in it is
+#: cut again for other spots in it (:func:`_crowded`; an LED's bloom alone: about 6).
+CROWDED_AREA_RATIO = 3.0
 
 
 @dataclass(frozen=True)
@@ -181,6 +186,8 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
             memo[key] = regions[ok], measure(regions[ok]) if ok.any() else None
         st, m = memo[key]
         more = _split(regions, ok, hat, level, params)
+        if m is not None:                   # the spots beside those measured in one region
+            more = np.concatenate([more, _crowded(st, m, hat, level, params)])
         if len(more):                       # and those cut again
             st, m2 = np.concatenate([st, more]), measure(more)
             m = m2 if m is None else {name: np.concatenate([m[name], m2[name]]) for name in m}
@@ -247,8 +254,37 @@ def _split(st: np.ndarray, ok: np.ndarray, hat: np.ndarray, level: float,
     large or too thin, so such a region is cut again at ``split_fractions`` of its peak (its
     spot-like parts are kept; duplicates go after the measurement)."""
     redo = np.flatnonzero(~ok & (st[:, 5] >= 2 * level)) if params.split else np.empty(0, int)
-    more = []
-    for r in redo[:50]:
+    return _cut(st[redo[:50]], hat, level, params)
+
+
+def _crowded(st: np.ndarray, m: dict, hat: np.ndarray, level: float,
+             params: CandidateParams) -> np.ndarray:
+    """The other spots (K', 6) of spot-like regions ``st`` (measured: ``m``) that hold more
+    than the spot measured: two LEDs whose blooms touch, a dot beside a glint, make one
+    region of the top-hat, and its measurement finds the spot nearest the box's centre. A
+    region :data:`CROWDED_AREA_RATIO` times the spot's area or more is cut again at
+    ``split_fractions`` of its peak; its spot-like parts that do not hold the measured
+    centroid are the others."""
+    found = np.isfinite(m["uv"][:, 0])
+    redo = np.flatnonzero(found & (st[:, 4] >= CROWDED_AREA_RATIO * np.where(found, m["area"],
+                                                                            np.inf))
+                          & (st[:, 5] >= 2 * level))
+    if not len(redo):
+        return st[:0]
+    sub, parent = _cut(st[redo[:50]], hat, level, params, parents=True)
+    uv = np.floor(m["uv"][redo[:50]][parent] + 0.5)
+    inside = (uv[:, 0] >= sub[:, 0]) & (uv[:, 0] < sub[:, 0] + sub[:, 2]) & \
+        (uv[:, 1] >= sub[:, 1]) & (uv[:, 1] < sub[:, 1] + sub[:, 3])
+    return sub[~inside]
+
+
+def _cut(st: np.ndarray, hat: np.ndarray, level: float, params: CandidateParams,
+         parents: bool = False):
+    """The spot-like regions (K', 6) of the top-hat ``hat`` within each region of ``st``'s
+    box, cut at each of ``split_fractions`` of its peak (and, with ``parents``, (K',) the
+    row of ``st`` each comes from)."""
+    more, rows = [], []
+    for r in range(len(st)):
         x0, y0, bw, bh = st[r, :4]
         crop = np.ascontiguousarray(hat[y0:y0 + bh, x0:x0 + bw])
         rowmax = _k._row_maxima(crop)
@@ -258,7 +294,9 @@ def _split(st: np.ndarray, ok: np.ndarray, hat: np.ndarray, level: float,
             sub[:, 0] += x0
             sub[:, 1] += y0
             more.append(sub[_spot_like(sub, params)])
-    return np.concatenate(more) if more else st[:0]
+            rows.append(np.full(len(more[-1]), r))
+    out = np.concatenate(more) if more else st[:0]
+    return (out, np.concatenate(rows) if rows else np.zeros(0, int)) if parents else out
 
 
 def _spot_like(st: np.ndarray, params: CandidateParams) -> np.ndarray:

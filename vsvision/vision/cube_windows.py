@@ -444,5 +444,5 @@ _WIN = (11, 15)
 
 
 _DET = DetectorParams()
-_ACQ = AcquireParams(fit_tol_px=1.5)
+_ACQ = AcquireParams(fit_tol_px=1.5, emitter_size_factor=1.0)   # (rendered LEDs: their size)
 __all__ = ["LED_CANDIDATES", "CubeWindows", "face_target"]

@@ -71,3 +71,41 @@ def plausible_motion(a: np.ndarray, b: np.ndarray) -> bool:
 
 __all__ = ["DRIFT_RATIO", "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "departures", "drifting",
            "plausible_motion"]
+
+
+#: A search while three points or more are measured places each lost one within this
+#: fraction of its distance to the nearest measured point from where their geometry puts it
+#: (an affine map of three drifts off a plate seen in changing perspective).
+PREDICTED_AGREE_FRACTION = 0.35
+
+
+def places_lost_points(tracker, c, cand_of: np.ndarray, uv: np.ndarray) -> bool:
+    """Whether an acquisition (``cand_of`` (N,) into candidates ``c``) made while a
+    :class:`.points.PointTracker` measures points at ``uv`` (N, 2) px (NaN: lost) places each
+    lost point on a blob seen whole (not cut by the image's edge) and within
+    :data:`PREDICTED_AGREE_FRACTION` of its distance to the nearest measured point (3 px at
+    least) from where the measured ones' geometry (three or more) puts it — four points fit
+    any blob for the fourth, and a clutter spot alike the dots beyond the plate would take a
+    hidden dot's id — and never a point just lost (its track coasting) on a blob
+    :data:`._kernels_track.PARTLY_MERGED_AREA` times its area (merged with a blob alike
+    passing by)."""
+    from ._kernels_track import PARTLY_MERGED_AREA
+
+    tracked = np.isfinite(uv[:, 0])
+    new = ~tracked & (cand_of >= 0)
+    if not new.any():
+        return True
+    ref = np.where(new & np.isfinite(tracker.uv[:, 0]), tracker.ref_area, np.nan)
+    if (c.area[np.maximum(cand_of, 0)] > PARTLY_MERGED_AREA * ref).any():
+        return False
+    if tracked.sum() < 3:
+        return True                    # (two points' similarity predicts too loosely)
+    if c.clipped[cand_of[new]].any():
+        return False
+    model = tracker.model(uv, tracked)
+    if model is None:
+        return True
+    want = model[new]
+    near = np.min(np.hypot(*(want[:, None] - uv[tracked][None]).transpose(2, 0, 1)), axis=1)
+    off = np.hypot(*(c.uv[cand_of[new]] - want).T)
+    return bool((off <= np.maximum(3.0, PREDICTED_AGREE_FRACTION * near)).all())

@@ -2,9 +2,9 @@
 
 :class:`PointPipeline` measures a target's points image after image: seeded by the user
 (``--init``) or acquired automatically (:mod:`.acquire`) among the candidate blobs of a whole
-field (:mod:`.candidates`; when that finds nothing, again with a looser match for a target seen
-steeply, then with regions cut at fractions of their peak, then with a wider top-hat for dots
-seen close) — a planar target whole, a
+field (:mod:`.candidates`; when that finds nothing, again with regions cut at fractions of
+their peak, then with a looser match for a target seen steeply, then with a wider top-hat for
+dots seen close) — a planar target whole, a
 non-planar one face by face — then tracked in windows
 (:mod:`.points`). An automatic acquisition is *tentative* until the points are tracked over
 ``confirm_frames`` more images (all the points acquired but one, four at least); the images of a
@@ -24,6 +24,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..target import PointTarget
+from . import _kernels_track as _kt
 from .acquire import AcquireParams, Acquisition, acquire_planar
 from .acquire_views import acquire_facets, acquire_partial
 from .blob_tracks import BlobTracks
@@ -37,7 +38,7 @@ from .detect import (
     _threshold,
     check_image,
 )
-from .motion_checks import plausible_motion
+from .motion_checks import places_lost_points, plausible_motion
 from .points import PointMeasurement, PointTracker, PointTrackerParams
 
 #: The match fraction of a second search when the first finds nothing (a target seen steeply).
@@ -58,10 +59,10 @@ TRACKED_AGREE_PX = 3.0
 #: then the few still measured have slipped onto other dots (the target jumped between two
 #: images by more than half its points' spacing: a dropped frame, a cut in the recording).
 OVERRULE_MIN_POINTS = 5
-#: A search while three points or more are measured places each lost one within this
-#: fraction of its distance to the nearest measured point from where their geometry puts it
-#: (an affine map of three drifts off a plate seen in changing perspective).
-PREDICTED_AGREE_FRACTION = 0.35
+#: An acquired emitter's blob this many times the median area of the target's blobs is
+#: two spots on one another (its track starts lost: placed by the others until it stands
+#: alone).
+MERGED_EMITTER_AREA = 2.0
 #: A point lost this many images in a row while predicted inside the image makes whole-field
 #: searches due (with the back-off): the others' geometry may be placing it off its dot.
 LONG_LOST_FRAMES = 3
@@ -101,21 +102,23 @@ class PointPipeline:
         self.acq_params = acquire or AcquireParams()
         # the further looks of a search that finds nothing, in order, as (candidate settings
         # or None: the same candidates, acquisition settings or None: the usual ones):
-        # - the target seen steeply (50-65 deg off its normal): the similarity the basis pair
-        #   defines places the other points farther off their blobs;
         # - regions that are no spot cut at fractions of their peak: a dot whose top-hat region
         #   runs into compression artefacts (JPEG ringing), a gamma-lifted or over-exposed
         #   surround, a bright neighbour (more clutter candidates too: only as a further look);
+        #   before a looser match: with one point merged into a lit area, a looser match
+        #   completes the others with a blob alike (LEDs among lamps);
+        # - the target seen steeply (50-65 deg off its normal): the similarity the basis pair
+        #   defines places the other points farther off their blobs;
         # - those candidates with a looser match and a wider spread of areas: a target seen
         #   in strong perspective (close, turned);
         # - dots seen close, too wide for the top-hat's element: a wider one, then with the
         #   split candidates and the perspective's looser match (seen close and turned)
         cp, ap = self.cand_params, self.acq_params
         looks: list[tuple[CandidateParams | None, AcquireParams | None]] = []
-        if ap.match_fraction < STEEP_MATCH_FRACTION:
-            looks.append((None, replace(ap, match_fraction=STEEP_MATCH_FRACTION)))
         if not cp.split:
             looks.append((replace(cp, split=True), None))
+        if ap.match_fraction < STEEP_MATCH_FRACTION:
+            looks.append((None, replace(ap, match_fraction=STEEP_MATCH_FRACTION)))
         persp = replace(ap, match_fraction=max(ap.match_fraction, PERSPECTIVE_MATCH_FRACTION),
                         max_area_ratio=max(ap.max_area_ratio, PERSPECTIVE_AREA_RATIO))
         looks.append((replace(cp, split=True), persp))
@@ -235,7 +238,8 @@ class PointPipeline:
                 acq = Acquisition("none", np.full(len(acq.cand_of), -1),
                                   reason="the blobs found are not where the points still "
                                          "tracked are")
-            elif not overrules and not self._near_predicted(c, acq.cand_of, meas.uv):
+            elif not overrules and not places_lost_points(self.tracker, c, acq.cand_of,
+                                                          meas.uv):
                 acq = Acquisition("none", np.full(len(acq.cand_of), -1),
                                   reason="the blobs found are not where the points still "
                                          "tracked place the others")
@@ -259,6 +263,18 @@ class PointPipeline:
             # points still tracked: their tracks are kept aside until the acquisition stands
             self._shadow, self._shadow_results = copy.deepcopy(self.tracker), [held]
         meas = self.tracker.start(image, seeds, search_px=2.0, noise_sigma=sigma)
+        # a point whose track starts on a blob larger than its candidate (cut from a pair of
+        # spots side by side: the point and a blob alike passing by), or an LED twice the
+        # others' median area (one with an LED alike on it; painted marks' areas vary more
+        # in perspective, and their checks hold them to their radius), starts lost: placed
+        # by the others' geometry until it stands alone
+        area = np.where(seen, c.area[np.maximum(acq.cand_of, 0)], np.nan)
+        grown = seen & ((meas.area > _kt.PARTLY_MERGED_AREA * area) | (
+            (np.asarray(self.target.kind) == "emitter") &
+            (area > MERGED_EMITTER_AREA * np.nanmedian(area))))
+        if grown.any() and np.count_nonzero(seen & ~grown) >= 3:
+            seeds[grown] = np.nan
+            meas = self.tracker.start(image, seeds, search_px=2.0, noise_sigma=sigma)
         res = self._result(meas)
         if self.confirm_frames <= 0:
             return self._emit(res)
@@ -302,30 +318,6 @@ class PointPipeline:
         """Whether ``meas`` tracks a tentative acquisition on: all the points acquired but
         one, four at least."""
         return np.count_nonzero(np.isfinite(meas.uv[:, 0])) >= max(4, self._n_acquired - 1)
-
-    def _near_predicted(self, c: Candidates, cand_of: np.ndarray, uv: np.ndarray) -> bool:
-        """Whether an acquisition (``cand_of`` (N,) into candidates ``c``) made while points
-        are measured at ``uv`` (N, 2) px (NaN: lost) places each lost point on a blob seen
-        whole (not cut by the image's edge) and within
-        :data:`PREDICTED_AGREE_FRACTION` of its distance to the nearest measured point (3 px
-        at least) from where the measured ones' geometry (three or more) puts it: four
-        points fit any blob for the fourth, and a clutter spot alike the dots beyond the
-        plate would take a hidden dot's id."""
-        tracked = np.isfinite(uv[:, 0])
-        new = ~tracked & (cand_of >= 0)
-        if not new.any() or tracked.sum() < 3:
-            return True                    # (two points' similarity predicts too loosely)
-        if c.clipped[cand_of[new]].any():
-            return False
-        model = self.tracker._model(uv, tracked)
-        if model is None:
-            return True
-        got = c.uv[cand_of[new]]
-        want = model[new]
-        near = np.min(np.hypot(*(want[:, None] - uv[tracked][None]).transpose(2, 0, 1)),
-                      axis=1)
-        off = np.hypot(*(got - want).T)
-        return bool((off <= np.maximum(3.0, PREDICTED_AGREE_FRACTION * near)).all())
 
     def _look(self, c: Candidates, image: np.ndarray, sigma: float
               ) -> tuple[Candidates, Acquisition]:

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..target import PointTarget
 from . import _kernels_cut as _kc
+from . import _kernels_motion as _km
 from . import _kernels_points as _kp
 from . import _kernels_track as _kt
 from . import thread_split as _ts
@@ -321,7 +322,7 @@ class PointTracker:
                     # a point found where the others' geometry placed it (coming into view,
                     # or back) must fit that geometry, fitted without it, within fit_tol_px:
                     # a neighbour's spot or clutter nearby would pull the next images' off
-                    fit = self._model(m[:, :2], good & ~placed & ~drop)
+                    fit = self.model(m[:, :2], good & ~placed & ~drop)
                     if fit is not None:
                         res = np.hypot(*(fit - m[:, :2]).T)
                         drop |= new & ~(res <= p.fit_tol_px)
@@ -343,6 +344,7 @@ class PointTracker:
             self._predict_next()                       # some predicted from the geometry
         else:
             self._pred = nxt                           # (the kernel cleared _from_model)
+        qual[qual == _kt._BLENDED] = MISSING
         # (rows of points not found: NaN, set by the kernel in its own array)
         return PointMeasurement(m[:, :2], m[:, 2], m[:, 3], qual)
 
@@ -363,10 +365,10 @@ class PointTracker:
 
     def _residuals(self, uv: np.ndarray, keep: np.ndarray) -> np.ndarray | None:
         """(N,) distance of each point from the geometry fitted to the ``keep`` ones, px."""
-        fit = self._model(uv, keep)
+        fit = self.model(uv, keep)
         return None if fit is None else np.hypot(*(fit - uv).T)
 
-    def _model(self, uv: np.ndarray, keep: np.ndarray,
+    def model(self, uv: np.ndarray, keep: np.ndarray,
                predict_only: bool = False) -> np.ndarray | None:
         """(N, 2) every point's image from the geometry fitted to the ``keep`` ones (a
         homography with 4+, an affine map with 3 — and, with ``predict_only``, a similarity
@@ -411,17 +413,29 @@ class PointTracker:
 
     def _predict_next(self) -> None:
         """Predictions for the next image: tracked points move on at their velocity; points
-        lost are placed by the geometry of the tracked ones (moved on at their mean velocity)."""
+        just lost (coasting) move on as the tracked ones do (their similarity motion to the
+        next image applied to the place they coast at: the geometry of three points misses
+        a fourth by the perspective); points lost longer are placed by the geometry of the
+        tracked ones (moved on at their velocity)."""
         tracked = np.isfinite(self.uv[:, 0])
         nxt = self.uv + self.vel
         self._from_model = np.zeros(len(nxt), bool)
         real = tracked & (self._lost_age == 0)
         if (~real).any() and real.sum() >= 2:
-            fit = self._model(nxt, real, predict_only=True)
+            fit = self.model(nxt, real, predict_only=True)
+            lost = ~real
+            coasting = lost & tracked
+            if coasting.any():
+                ax, ay, bx, by, zr, zi, den = _km._similarity(self.uv, nxt, real)
+                if den > 1e-9:
+                    z = (zr + 1j * zi) / den
+                    moved = (self.uv[coasting, 0] - ax + 1j * (self.uv[coasting, 1] - ay)) * z
+                    nxt[coasting] = np.stack([moved.real + bx, moved.imag + by], 1)
+                    lost = lost & ~coasting
+                    self._from_model |= coasting
             if fit is not None:
-                lost = ~real
                 nxt[lost] = fit[lost]
-                self._from_model = lost & np.isfinite(fit[:, 0])
+                self._from_model |= lost & np.isfinite(fit[:, 0])
         if self._shape is not None:
             h, w = self._shape
             out = (nxt[:, 0] < -0.5) | (nxt[:, 1] < -0.5) | (nxt[:, 0] > w - 0.5) | \

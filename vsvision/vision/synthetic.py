@@ -66,6 +66,24 @@ def draw_spots(shape: tuple[int, int], centers_uv: np.ndarray, radii_px: np.ndar
     return img.astype(dtype)
 
 
+def add_leds(image: np.ndarray, centers_uv: np.ndarray, core_px: float = 3.0,
+             bloom_px: float = 4.0, bloom: float = 90.0) -> np.ndarray:
+    """LEDs as a camera exposed for the scene shows them: a saturated core of radius
+    ``core_px`` (anti-aliased) in a Gaussian bloom of ``bloom_px`` standard deviation and
+    ``bloom`` grey levels at its centre, added to ``image`` (H, W) (any dtype; the result is
+    clipped to it). ``centers_uv`` (K, 2) px."""
+    h, w = image.shape
+    top = float(np.iinfo(image.dtype).max) if image.dtype.kind in "ui" else 255.0
+    img = image.astype(float)
+    yy, xx = np.mgrid[0:h, 0:w]
+    for cu, cv in np.atleast_2d(np.asarray(centers_uv, dtype=float)):
+        d2 = (xx - cu) ** 2 + (yy - cv) ** 2
+        img += bloom * np.exp(-d2 / (2.0 * bloom_px ** 2))
+        cover = np.clip(core_px + 0.5 - np.sqrt(d2), 0.0, 1.0)
+        img = img * (1.0 - cover) + 2.0 * top * cover
+    return np.clip(np.rint(img), 0, top).astype(image.dtype)
+
+
 def random_layout(rng: np.random.Generator, n: int, shape: tuple[int, int], min_sep_px: float,
                   margin_px: float = 12.0) -> np.ndarray:
     """``n`` random sub-pixel centres ``(n, 2)`` (px) at least ``min_sep_px`` apart."""

@@ -1,0 +1,103 @@
+"""What acquisition derives from a target alone: its plane coordinates, basis pair, turning
+order, hull, rim and area weights (computed once per target and kept on it), and its radii."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..target import PointTarget
+from .acquire_checks import rim_order
+
+
+def _emitters(target: PointTarget) -> bool:
+    return all(k == "emitter" for k in target.kind)
+
+
+
+def _median_radius(target: PointTarget, all_given: bool = False) -> float:
+    """The median of the points' ``radius_m``, m: NaN when none is given (or, with
+    ``all_given``, when one is not)."""
+    r = np.asarray(target.radius_m, dtype=float)
+    if not np.isfinite(r).any() or (all_given and not np.isfinite(r).all()):
+        return np.nan
+    return float(np.nanmedian(r))
+
+
+def _basis(q: np.ndarray) -> tuple[int, int]:
+    d = np.linalg.norm(q[:, None] - q[None], axis=2)
+    a, b = np.unravel_index(int(np.argmax(d)), d.shape)
+    return int(a), int(b)
+
+
+@dataclass(frozen=True)
+class _TargetConsts:
+    """What acquisition derives from a planar target alone (computed once per target)."""
+
+    q: np.ndarray                   # (N, 2) plane coordinates, m
+    on_a_line: bool                 # all points, or three of four: no homography fits them
+    a: int                          # the basis pair: the two farthest-apart points
+    b: int
+    others: np.ndarray              # the other points' indices
+    emit: bool
+    weights: np.ndarray             # (N,) :func:`_area_weights`
+    order: np.ndarray               # (N,) the points in angular order about their centre
+    turn_q: np.ndarray              # (N,) the turn at each point in that order (sign, or 0)
+    hull_q: float                   # the hull's area, m²
+    rim: np.ndarray                 # (R,) the points on the hull's edges, in angular order
+
+
+def _consts(target: PointTarget) -> _TargetConsts:
+    """The target's :class:`_TargetConsts`, cached on the (frozen) target."""
+    cached = target.__dict__.get("_acquire_consts")
+    if cached is not None:
+        return cached
+    q = np.ascontiguousarray(target.plane_coords(), dtype=float)
+    n = len(q)
+    span = np.linalg.svd(q - q.mean(axis=0), compute_uv=False)
+    a, b = _basis(q)
+    order = np.argsort(np.arctan2(*(q - q.mean(axis=0)).T[::-1]))
+    qq = q[order]
+    nxt = np.r_[np.arange(1, n), 0]                            # the next point around
+    e = qq[nxt] - qq
+    en_q = e[nxt]
+    cross = e[:, 0] * en_q[:, 1] - e[:, 1] * en_q[:, 0]
+    # collinear points (a row of a grid) make no turn: exactly 0, not a rounding error's sign
+    scale2 = float(np.max(np.abs(e))) ** 2
+    turn_q = np.where(np.abs(cross) > 1e-6 * scale2, np.sign(cross), 0.0)
+    hull_q = 0.5 * abs(float((qq[:, 0] * qq[nxt, 1] - qq[nxt, 0] * qq[:, 1]).sum()))
+    on_a_line = bool(span[-1] <= 1e-3 * span[0])
+    if n == 4 and not on_a_line:
+        # three of four points on a line: their four-point homography is undetermined
+        for i in range(4):
+            t = np.delete(q, i, axis=0)
+            d1, d2 = t[1] - t[0], t[2] - t[0]
+            if abs(d1[0] * d2[1] - d1[1] * d2[0]) <= 1e-3 * span[0] ** 2:
+                on_a_line = True
+    out = _TargetConsts(
+        q, on_a_line, a, b,
+        np.array([k for k in range(n) if k not in (a, b)]), _emitters(target),
+        _area_weights(target), order.astype(np.int64), turn_q.astype(float), hull_q,
+        rim_order(q, order).astype(np.int64))
+    object.__setattr__(target, "_acquire_consts", out)
+    return out
+
+
+
+def _area_weights(target: PointTarget) -> np.ndarray:
+    """(N,) each point's squared radius over the median's, 1 where a radius is unknown: the
+    areas of dots of different sizes are compared as at one size."""
+    r = np.asarray(target.radius_m, dtype=float)
+    if not np.isfinite(r).any():
+        return np.ones(len(r))
+    w = (r / np.nanmedian(r)) ** 2
+    return np.ascontiguousarray(np.where(np.isfinite(w), w, 1.0))
+
+
+def _plane_y(target: PointTarget, q: np.ndarray) -> np.ndarray:
+    """The target frame's +y in the plane coordinates (2,), unit."""
+    e1, e2 = target.plane_axes()
+    v = np.array([e1[1], e2[1]])
+    nv = np.linalg.norm(v)
+    return v / nv if nv > 1e-9 else np.array([0.0, 1.0])
