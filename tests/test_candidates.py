@@ -155,15 +155,16 @@ def test_searches_sharing_a_memo_find_what_each_finds_alone(rng):
 
 def test_two_leds_whose_blooms_touch_are_two_candidates():
     """Two LEDs 18 px apart whose blooms join above the threshold: one region of the top-hat,
-    spot-like, whose measurement finds one LED; cut again at fractions of its peak, the other
-    is a candidate too, and each is measured as itself."""
+    spot-like, whose measurement finds one LED; cut again at fractions of its peak
+    (``crowded``), the other is a candidate too, and each is measured as itself."""
     from vsvision.vision.synthetic import add_leds
 
     rng = np.random.default_rng(1)
     img = (np.full((120, 200), 40.0) + rng.normal(0, 1.5, (120, 200))).astype(np.uint8)
     leds = np.array([[90.3, 60.2], [108.1, 58.7]])
     img = add_leds(img, leds, 3.5, 4.0)
-    c = find_candidates(img, "bright", noise_sigma=1.5)
+    assert len(find_candidates(img, "bright", noise_sigma=1.5)) == 1
+    c = find_candidates(img, "bright", CandidateParams(crowded=True), noise_sigma=1.5)
     assert len(c) == 2
     got = c.uv[np.argsort(c.uv[:, 0])]
     assert got == pytest.approx(leds, abs=0.1)

@@ -7,8 +7,9 @@ black top-hat) removes every structure wider than that — bright areas, edges, 
 keeps dots and LEDs whatever the level around them. Its connected regions above
 ``max(min_contrast, 6·noise)`` of the right size and compactness are candidates, each measured
 by the point kernel (:func:`.points.measure_at`): centroid, half-contrast area, peak, contrast,
-elongation and the background of its surround. A spot-like region much larger than the spot
-measured in it (two LEDs whose blooms touch) is cut again for the others it holds.
+elongation and the background of its surround. With ``crowded``, a spot-like region much
+larger than the spot measured in it (two LEDs whose blooms touch) is cut again for the others
+it holds.
 """
 
 from __future__ import annotations
@@ -60,6 +61,9 @@ class CandidateParams:
         the intrinsics' check follows).
     split_fractions : tuple of float
         The levels of those cuts, fractions of the region's peak.
+    crowded : bool
+        Cut a spot-like region :data:`CROWDED_AREA_RATIO` times the spot measured in it again
+        for the other spots it holds (two LEDs whose blooms touch make one region).
     flat_shortcut : bool
         Bright spots on a dark, flat field (every region above the field's median plus the
         threshold spot-like, and none touching another: nothing wide for the top-hat to
@@ -78,6 +82,7 @@ class CandidateParams:
     split_fractions: tuple[float, ...] = (0.5, 0.75)
     rank_by: str = "contrast"
     keep_touching: bool = False
+    crowded: bool = False
     flat_shortcut: bool = False
 
     def __post_init__(self) -> None:
@@ -186,7 +191,7 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
             memo[key] = regions[ok], measure(regions[ok]) if ok.any() else None
         st, m = memo[key]
         more = _split(regions, ok, hat, level, params)
-        if m is not None:                   # the spots beside those measured in one region
+        if m is not None and params.crowded:      # the spots beside those measured
             more = np.concatenate([more, _crowded(st, m, hat, level, params)])
         if len(more):                       # and those cut again
             st, m2 = np.concatenate([st, more]), measure(more)

@@ -98,7 +98,8 @@ class PointPipeline:
                              f"camera's intrinsics for these images (--camera FILE)")
         self.target, self.cam = target, cam
         self.tracker = PointTracker(target, cam, tracker)
-        self.cand_params = candidates or CandidateParams()
+        # (emitters' blooms join: their regions are cut again for the LEDs beside one)
+        self.cand_params = candidates or CandidateParams(crowded="emitter" in target.kind)
         self.acq_params = acquire or AcquireParams()
         # the further looks of a search that finds nothing, in order, as (candidate settings
         # or None: the same candidates, acquisition settings or None: the usual ones):
