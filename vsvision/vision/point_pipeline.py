@@ -24,7 +24,6 @@ from dataclasses import replace
 import numpy as np
 
 from ..target import PointTarget
-from . import _kernels_track as _kt
 from .acquire import AcquireParams, Acquisition, acquire_planar
 from .acquire_views import acquire_facets, acquire_partial
 from .blob_tracks import BlobTracks
@@ -59,10 +58,6 @@ TRACKED_AGREE_PX = 3.0
 #: then the few still measured have slipped onto other dots (the target jumped between two
 #: images by more than half its points' spacing: a dropped frame, a cut in the recording).
 OVERRULE_MIN_POINTS = 5
-#: An acquired emitter's blob this many times the median area of the target's blobs is
-#: two spots on one another (its track starts lost: placed by the others until it stands
-#: alone).
-MERGED_EMITTER_AREA = 2.0
 #: A point lost this many images in a row while predicted inside the image makes whole-field
 #: searches due (with the back-off): the others' geometry may be placing it off its dot.
 LONG_LOST_FRAMES = 3
@@ -264,18 +259,6 @@ class PointPipeline:
             # points still tracked: their tracks are kept aside until the acquisition stands
             self._shadow, self._shadow_results = copy.deepcopy(self.tracker), [held]
         meas = self.tracker.start(image, seeds, search_px=2.0, noise_sigma=sigma)
-        # a point whose track starts on a blob larger than its candidate (cut from a pair of
-        # spots side by side: the point and a blob alike passing by), or an LED twice the
-        # others' median area (one with an LED alike on it; painted marks' areas vary more
-        # in perspective, and their checks hold them to their radius), starts lost: placed
-        # by the others' geometry until it stands alone
-        area = np.where(seen, c.area[np.maximum(acq.cand_of, 0)], np.nan)
-        grown = seen & ((meas.area > _kt.PARTLY_MERGED_AREA * area) | (
-            (np.asarray(self.target.kind) == "emitter") &
-            (area > MERGED_EMITTER_AREA * np.nanmedian(area))))
-        if grown.any() and np.count_nonzero(seen & ~grown) >= 3:
-            seeds[grown] = np.nan
-            meas = self.tracker.start(image, seeds, search_px=2.0, noise_sigma=sigma)
         res = self._result(meas)
         if self.confirm_frames <= 0:
             return self._emit(res)
