@@ -324,8 +324,9 @@ def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_ar
 def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model, lost_age,
                   ref_area, ref_contrast, ref_elong, gain, coast_frames, nxt, h, w):
     """The tracks after one image (in place): accepted positions, velocities, reference
-    appearance (from ``ok`` measurements only), coasting of points just lost (none when no
-    point is measured: the tracks end); ``nxt`` (N, 2) gets the next image's predictions
+    appearance (from ``ok`` measurements only), coasting of points just lost or merged (moved
+    as the points measured now and before moved: their similarity; none when no point is
+    measured: the tracks end); ``nxt`` (N, 2) gets the next image's predictions
     (position + velocity; NaN where the centre leaves an ``h`` × ``w`` image by more than half
     the point's radius); the rows of ``m`` of points not ``found`` get NaN in their first four
     columns (position, area, peak). Returns whether some point lacks a measurement of

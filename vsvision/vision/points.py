@@ -297,9 +297,12 @@ class PointTracker:
         a second look where the others' common motion (one point's translation) puts it (its
         own prediction may have
         met something else first: a plate's bright edge beside a dot, before its velocity is
-        known). A point just lost coasts on its prediction for ``coast_frames`` images while
-        others are measured; an image with no point measured ends every track (the pipeline
-        then searches the whole image). Compiled (:mod:`._kernels_track`).
+        known). A spot partly merged (1.5× the point's area and 1.3× as drawn out: a blob
+        alike passing by) is missing too. A point just lost coasts for ``coast_frames``
+        images (one merged with clutter for up to 50) while others are measured, moved as
+        they moved since the last image (their similarity); an image with no point measured
+        ends every track (the pipeline then searches the whole image). Compiled
+        (:mod:`._kernels_track`).
         """
         p = self.params
         self._shape = image.shape
