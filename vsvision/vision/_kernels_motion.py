@@ -44,6 +44,14 @@ def _similarity(prev, uv, keep):
 
 
 @nb.njit(**_JIT)
+def _moved(x, y, ax, ay, bx, by, zr, zi):
+    """The image of (x, y) under the similarity of :func:`_similarity` (centroids (ax, ay),
+    (bx, by); ``z = (zr, zi)`` already divided by its normaliser)."""
+    pa, pb = x - ax, y - ay
+    return pa * zr - pb * zi + bx, pa * zi + pb * zr + by
+
+
+@nb.njit(**_JIT)
 def _coherent(prev, uv, ok, coherence, fit_tol):
     """Drop, worst first, the points whose motion from ``prev`` departs from the similarity
     the others moved by (see :meth:`.points.PointTracker._coherent`); in place on ``ok``."""
@@ -78,9 +86,7 @@ def _coherent(prev, uv, ok, coherence, fit_tol):
         worst, wres = -1, -1.0
         for i in range(n):
             if keep[i]:
-                pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
-                fx = pa * zr - pb * zi + bx
-                fy = pa * zi + pb * zr + by
+                fx, fy = _moved(prev[i, 0], prev[i, 1], ax, ay, bx, by, zr, zi)
                 r = np.sqrt((fx - uv[i, 0]) ** 2 + (fy - uv[i, 1]) ** 2)
                 if r > wres:
                     worst, wres = i, r

@@ -9,7 +9,7 @@ import numpy as np
 
 from ._kernels import _elongation
 from ._kernels_cut import UNCOVER_MAX_REF_ELONG, edge_distance, uncover, uncut_centre
-from ._kernels_motion import _coherent, _similarity
+from ._kernels_motion import _coherent, _moved, _similarity
 from ._kernels_points import (
     CLIPPED,
     COVERED,
@@ -276,9 +276,7 @@ def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_ar
         if good[i] or merged[i] or not np.isfinite(prev[i, 0]) or \
                 not np.isfinite(pred[i, 0]):
             continue
-        pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
-        px = pa * zr - pb * zi + bx
-        py = pa * zi + pb * zr + by
+        px, py = _moved(prev[i, 0], prev[i, 1], ax, ay, bx, by, zr, zi)
         if (px - pred[i, 0]) ** 2 + (py - pred[i, 1]) ** 2 < 1.0:
             continue                                    # where it was looked for already
         if px < -0.5 or py < -0.5 or px > w - 0.5 or py > h - 0.5:
@@ -384,8 +382,7 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
             coast = n_good > 0 and (quality[i] == _MERGED or (has and lost_age[i] < (
                 BLENDED_COAST_FRAMES if quality[i] == _BLENDED else coast_frames)))
             if coast and moves and np.isfinite(uv[i, 0]):
-                pa, pb = uv[i, 0] - ax, uv[i, 1] - ay
-                uv[i, 0], uv[i, 1] = pa * zr - pb * zi + bx, pa * zi + pb * zr + by
+                uv[i, 0], uv[i, 1] = _moved(uv[i, 0], uv[i, 1], ax, ay, bx, by, zr, zi)
             elif coast:
                 uv[i, 0], uv[i, 1] = pred[i, 0], pred[i, 1]
             else:

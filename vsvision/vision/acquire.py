@@ -41,7 +41,7 @@ from ..geometry import fit_homographies
 from ..target import PointTarget
 from . import _kernels_acquire as _ka
 from .acquire_checks import OUTSHINE_RATIO, outshone, plain_between
-from .acquire_target import _consts, _emitters, _median_radius, _plane_y
+from .acquire_target import _consts, _emitters, _plane_y
 from .candidates import Candidates
 
 
@@ -235,7 +235,7 @@ def pair_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams,
         np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), float(aspect),
         c.area.astype(float), (c.peak if k_.emit else c.contrast).astype(float),
         c.background.astype(float), k_.emit, np.ascontiguousarray(q, dtype=float), a, b,
-        k_.others, float(p.match_fraction), _median_radius(target),
+        k_.others, float(p.match_fraction), k_.r_m,
         float(np.hypot(*(q[b] - q[a]))),
         min(int(kk), len(c)), k_.weights, float(p.max_area_ratio), _size_factor(target, p))
 
@@ -254,7 +254,7 @@ def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
         np.ascontiguousarray(hyp, dtype=np.int64), np.ascontiguousarray(c.uv[:, 0]),
         np.ascontiguousarray(c.uv[:, 1]), c.area.astype(float),
         (c.peak if emit else c.contrast).astype(float), c.background.astype(float), emit,
-        k_.order, k_.turn_q, _median_radius(target, all_given=True) ** 2, k_.hull_q,
+        k_.order, k_.turn_q, k_.r2, k_.hull_q,
         float(p.max_area_ratio), float(p.max_contrast_ratio), k_.weights,
         _size_factor(target, p))
 

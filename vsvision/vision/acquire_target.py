@@ -41,6 +41,8 @@ class _TargetConsts:
     b: int
     others: np.ndarray              # the other points' indices
     emit: bool
+    r_m: float                      # the median radius, m (NaN: not given)
+    r2: float                       # the median radius squared, m² (NaN unless all given)
     weights: np.ndarray             # (N,) :func:`_area_weights`
     order: np.ndarray               # (N,) the points in angular order about their centre
     turn_q: np.ndarray              # (N,) the turn at each point in that order (sign, or 0)
@@ -78,6 +80,7 @@ def _consts(target: PointTarget) -> _TargetConsts:
     out = _TargetConsts(
         q, on_a_line, a, b,
         np.array([k for k in range(n) if k not in (a, b)]), _emitters(target),
+        _median_radius(target), _median_radius(target, all_given=True) ** 2,
         _area_weights(target), order.astype(np.int64), turn_q.astype(float), hull_q,
         rim_order(q, order).astype(np.int64))
     object.__setattr__(target, "_acquire_consts", out)

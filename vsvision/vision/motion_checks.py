@@ -5,7 +5,15 @@ and whether two acquisitions of a target in a row are one plausible motion."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+from ._kernels_track import PARTLY_MERGED_AREA
+
+if TYPE_CHECKING:
+    from .candidates import Candidates
+    from .points import PointTracker
 
 #: Pose-fit residual, px, from which tracked LEDs are checked for one drifting off the cube
 #: (:meth:`.cube_windows.CubeWindows._rigid`; well-measured LEDs leave 0.01-0.03 px).
@@ -69,17 +77,14 @@ def plausible_motion(a: np.ndarray, b: np.ndarray) -> bool:
     return float(np.max(np.abs(cb - sim * ca))) <= AGAIN_FIT_PX
 
 
-__all__ = ["DRIFT_RATIO", "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "departures", "drifting",
-           "plausible_motion"]
-
-
 #: A search while three points or more are measured places each lost one within this
 #: fraction of its distance to the nearest measured point from where their geometry puts it
 #: (an affine map of three drifts off a plate seen in changing perspective).
 PREDICTED_AGREE_FRACTION = 0.35
 
 
-def places_lost_points(tracker, c, cand_of: np.ndarray, uv: np.ndarray) -> bool:
+def places_lost_points(tracker: PointTracker, c: Candidates, cand_of: np.ndarray,
+                       uv: np.ndarray) -> bool:
     """Whether an acquisition (``cand_of`` (N,) into candidates ``c``) made while a
     :class:`.points.PointTracker` measures points at ``uv`` (N, 2) px (NaN: lost) places each
     lost point on a blob seen whole (not cut by the image's edge) and within
@@ -89,8 +94,6 @@ def places_lost_points(tracker, c, cand_of: np.ndarray, uv: np.ndarray) -> bool:
     hidden dot's id — and never a point just lost (its track coasting) on a blob
     :data:`._kernels_track.PARTLY_MERGED_AREA` times its area (merged with a blob alike
     passing by)."""
-    from ._kernels_track import PARTLY_MERGED_AREA
-
     tracked = np.isfinite(uv[:, 0])
     new = ~tracked & (cand_of >= 0)
     if not new.any():
@@ -109,3 +112,8 @@ def places_lost_points(tracker, c, cand_of: np.ndarray, uv: np.ndarray) -> bool:
     near = np.min(np.hypot(*(want[:, None] - uv[tracked][None]).transpose(2, 0, 1)), axis=1)
     off = np.hypot(*(c.uv[cand_of[new]] - want).T)
     return bool((off <= np.maximum(3.0, PREDICTED_AGREE_FRACTION * near)).all())
+
+
+__all__ = ["AGAIN_FIT_PX", "AGAIN_MAX_SCALE", "AGAIN_MAX_TURN_DEG", "DRIFT_RATIO",
+           "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "PREDICTED_AGREE_FRACTION", "departures",
+           "drifting", "places_lost_points", "plausible_motion"]

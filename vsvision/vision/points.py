@@ -425,17 +425,17 @@ class PointTracker:
         self._from_model = np.zeros(len(nxt), bool)
         real = tracked & (self._lost_age == 0)
         if (~real).any() and real.sum() >= 2:
-            fit = self.model(nxt, real, predict_only=True)
             lost = ~real
             coasting = lost & tracked
             if coasting.any():
                 ax, ay, bx, by, zr, zi, den = _km._similarity(self.uv, nxt, real)
                 if den > 1e-9:
-                    z = (zr + 1j * zi) / den
-                    moved = (self.uv[coasting, 0] - ax + 1j * (self.uv[coasting, 1] - ay)) * z
-                    nxt[coasting] = np.stack([moved.real + bx, moved.imag + by], 1)
+                    for i in np.flatnonzero(coasting):
+                        nxt[i] = _km._moved(self.uv[i, 0], self.uv[i, 1], ax, ay, bx, by,
+                                            zr / den, zi / den)
                     lost = lost & ~coasting
                     self._from_model |= coasting
+            fit = self.model(nxt, real, predict_only=True) if lost.any() else None
             if fit is not None:
                 nxt[lost] = fit[lost]
                 self._from_model |= lost & np.isfinite(fit[:, 0])
