@@ -169,3 +169,24 @@ def test_two_leds_whose_blooms_touch_are_two_candidates():
     got = c.uv[np.argsort(c.uv[:, 0])]
     assert got == pytest.approx(leds, abs=0.1)
     assert c.area[0] == pytest.approx(c.area[1], rel=0.1)
+
+
+def test_dots_wider_than_any_element_are_found_on_the_image_averaged_down(rng):
+    """Discs 60 and 90 px in radius (a camera of many pixels, close): no element of the
+    usual width finds them; averaged down 4x (element 164 px) they are found and measured
+    on the image itself, as precisely as small dots; a dot of the usual size is kept too."""
+    centres = np.array([[200.3, 180.7], [560.6, 400.2], [900.1, 200.9]])
+    img = draw_spots((640, 1100), centres[:2], np.array([[60.0, 60.0], [90.0, 90.0]]), 200.0,
+                     20.0, 1.5, rng)
+    img = np.maximum(img, draw_spots((640, 1100), centres[2:], 5.0, 200.0, 20.0))
+    usual = find_candidates(img, "bright", noise_sigma=1.5)
+    assert not (np.hypot(*(usual.uv[:, None] - centres[None, :2]).T) < 3).any()
+    c = find_candidates(img, "bright", CandidateParams(downscale=4, max_area_px=30000.0),
+                        noise_sigma=1.5)
+    assert len(c) == 3
+    got = c.uv[np.argsort(c.uv[:, 0])]
+    assert got == pytest.approx(centres, abs=0.05)
+    area = c.area[np.argsort(c.uv[:, 0])]
+    assert area == pytest.approx(np.pi * np.array([60.0, 90.0, 5.0]) ** 2, rel=0.1)
+    with pytest.raises(ValueError, match="downscale"):
+        CandidateParams(downscale=0)

@@ -613,3 +613,40 @@ def test_an_led_alike_passing_over_a_target_led_never_takes_its_id(cam384, seede
     vis, found, wrong = _tally(board, frames, res)
     assert wrong == 0
     assert found >= 0.85 * vis
+
+
+@pytest.mark.parametrize("seeded", [False, True])
+def test_dots_wider_than_any_element_are_acquired_and_tracked(seeded):
+    """A camera of many pixels close to a plate: dots 55 px in radius, 500 px apart
+    in a 1024x768 image of a cluttered lab, the plate sliding by 14 px per image. No
+    top-hat element of the usual widths holds them; the image averaged down does."""
+    from vsvision.camera import CameraIntrinsics
+    from vsvision.files.target import parse_target
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.points import measure_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    cam = CameraIntrinsics(fx=1200.0, fy=1200.0, u0=511.5, v0=383.5, width=1024, height=768)
+    corners = [(-0.025, -0.025), (0.025, -0.025), (0.025, 0.025), (-0.025, 0.025)]
+    plate = parse_target({"name": "close", "polarity": "bright",
+                          "body": {"kind": "plate", "size_m": [0.09, 0.09, 0.005]},
+                          "points": [{"id": i, "xyz_m": [x, y, 0.0],
+                                      "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.0055,
+                                      "kind": "painted"} for i, (x, y) in enumerate(corners)]},
+                         "close")
+    wall = lab_wall(np.random.default_rng(4))
+    frames = []
+    for k in range(5):
+        eye = np.array([0.0014 * k - 0.003, 0.0005 * k, -0.12])
+        pose = invert_pose(look_at(eye, eye * [1, 1, 0], np.array([0.1, 1.0, 0.0])))
+        img, uv, vis = render_planar_scene(cam, plate, pose, np.random.default_rng(k), wall)
+        frames.append((k, img, uv, vis))
+    pipe = PointPipeline(plate, cam, init=frames[0][2] if seeded else None)
+    res = _run(pipe, frames)
+    vis, found, wrong = _tally(plate, frames, res)
+    assert wrong == 0 and found == vis == 20
+    # as precise as the point kernel measuring each dot where it is (the renderer's discs
+    # this wide are 0.07-0.09 px off their projected centres, the same in both)
+    for (_, img, uv, _), r in zip(frames, res, strict=True):
+        alone = measure_at(img, uv, np.full((4, 2), 70), "bright", np.full(4, 56.0), 20.0, 1.5)
+        assert r.blobs.uv == pytest.approx(alone["uv"][r.ids], abs=0.01)

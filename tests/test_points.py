@@ -375,3 +375,19 @@ def test_a_whole_dot_foreshortened_in_noise_is_not_taken_for_a_covered_one(rng):
                           np.array([1.0]), np.array([6.0]), np.array([200.0]), 20.0, 0.0, 255.0)
     assert uncover(img, 1.0, m, 0, r, 1.0)
     assert m[0, :2] == pytest.approx([30.2, 29.7], abs=0.1)
+
+
+def test_a_start_s_windows_grow_to_dots_known_to_be_wide(plate, rng):
+    """Discs 100 px in radius (a camera of many pixels, close): a start's window (from an
+    acquisition: 2 px off) doubled three times lies inside them and they are missing; told
+    how wide they are (an acquisition's candidates, a quarter of the image for seeds) the
+    windows grow until they fit."""
+    uv = np.array([[300.4, 250.6], [800.2, 260.3], [790.7, 720.1], [310.5, 710.8]])
+    img = draw_spots((1000, 1100), uv, 100.0, 200.0, 20.0, 1.5, rng)
+    m = PointTracker(plate).start(img, uv + 1.0, search_px=2.0, noise_sigma=1.5)
+    assert not np.isfinite(m.uv).any()
+    for grow in (250.0, np.full(4, 208.0)):
+        m = PointTracker(plate).start(img, uv + 1.0, search_px=2.0, noise_sigma=1.5,
+                                      grow_to_px=grow)
+        assert m.uv == pytest.approx(uv, abs=0.05)
+        assert (m.quality == OK).all()

@@ -14,7 +14,7 @@ it holds.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import cv2
 import numpy as np
@@ -69,6 +69,11 @@ class CandidateParams:
         threshold spot-like, and none touching another: nothing wide for the top-hat to
         remove) are found on the image itself, without the top-hat (about 150 us of a
         512x256 field); any other field takes the top-hat.
+    downscale : int
+        Find the regions on the image averaged down by this factor (its top-hat's element
+        ``tophat_px`` times as wide in the image: dots seen close, or by a camera of many
+        pixels, wider than any element that is quick at full size), then measure them on the
+        image itself; no ``split`` or ``crowded`` cut then. Areas are full-size px² all the same.
     """
 
     tophat_px: int = 41
@@ -84,8 +89,11 @@ class CandidateParams:
     keep_touching: bool = False
     crowded: bool = False
     flat_shortcut: bool = False
+    downscale: int = 1
 
     def __post_init__(self) -> None:
+        if self.downscale < 1:
+            raise ValueError(f"downscale must be >= 1, got {self.downscale}")
         if self.tophat_px < 3:
             raise ValueError(f"tophat_px must be >= 3, got {self.tophat_px}")
         if not 0 < self.min_area_px <= self.max_area_px:
@@ -157,7 +165,8 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     image = check_image(image)
     if polarity not in ("bright", "dark"):
         raise ValueError(f"polarity must be bright or dark, got {polarity!r}")
-    flat = params.flat_shortcut and not params.keep_touching and polarity == "bright"
+    flat = params.flat_shortcut and not params.keep_touching and polarity == "bright" \
+        and params.downscale == 1
     stats = field_stats(image) if flat or noise_sigma is None else None
     if noise_sigma is None:
         noise_sigma = stats[3]
@@ -165,26 +174,36 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     st = _flat_regions(image, level, params, stats[0], stats[2]) if flat else None
     memo = {} if memo is None else memo
 
+    s = int(params.downscale)
+
     def measure(st: np.ndarray) -> dict:
-        # each region's box centre seeds its measurement, searched over the whole box
-        half = np.maximum(st[:, 2], st[:, 3]) // 2 + 4
+        # each region's box centre seeds its measurement, searched over the whole box (and
+        # the pixels a box found averaged down may miss)
+        half = np.maximum(st[:, 2], st[:, 3]) // 2 + 4 + (s if s > 1 else 0)
         return measure_at(image, st[:, :2] + (st[:, 2:4] - 1) / 2.0,
                           np.stack([half, half], 1), polarity,
                           np.maximum(st[:, 2], st[:, 3]) / 2.0 + 0.5, params.min_contrast,
                           float(noise_sigma), attempts=params.attempts)
 
     if st is None:
-        k = int(min(params.tophat_px, max(3, min(image.shape) | 1)))
-        key = (polarity, k, level)
+        small = image if s == 1 else cv2.resize(
+            image, (image.shape[1] // s, image.shape[0] // s), interpolation=cv2.INTER_AREA)
+        k = int(min(params.tophat_px, max(3, min(small.shape) | 1)))
+        key = (polarity, k, level, s)
         if key not in memo:
             ker = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
             op = cv2.MORPH_TOPHAT if polarity == "bright" else cv2.MORPH_BLACKHAT
-            hat = np.ascontiguousarray(cv2.morphologyEx(image, op, ker))
+            hat = np.ascontiguousarray(cv2.morphologyEx(small, op, ker))
             # regions of the top-hat (a compiled scan that skips empty rows and blocks)
-            memo[key] = hat, _k.find_regions_area(hat, hat.dtype.type(level),
-                                                  _k._row_maxima(hat))
+            regions = _k.find_regions_area(hat, hat.dtype.type(level), _k._row_maxima(hat))
+            if s > 1:                       # boxes and areas in the image's own pixels
+                regions[:, :4] *= s
+                regions[:, 4] *= s * s
+            memo[key] = hat, regions
         hat, regions = memo[key]
         ok = _spot_like(regions, params)
+        if s > 1:
+            params = replace(params, split=False, crowded=False, keep_touching=False)
         key = key + (params.min_area_px, params.max_area_px, params.min_fill,
                      params.min_contrast, params.attempts, float(noise_sigma))
         if key not in memo:                 # the spot-like regions, measured

@@ -3,14 +3,13 @@
 :class:`PointPipeline` measures a target's points image after image: seeded by the user
 (``--init``) or acquired automatically (:mod:`.acquire`) among the candidate blobs of a whole
 field (:mod:`.candidates`; when that finds nothing, again with regions cut at fractions of
-their peak, then with a looser match for a target seen steeply, then with a wider top-hat for
-dots seen close) — a planar target whole, a
-non-planar one face by face — then tracked in windows
-(:mod:`.points`). An automatic acquisition is *tentative* until the points are tracked over
-``confirm_frames`` more images (all the points acquired but one, four at least); the images of a
-rejected acquisition are reported as missing. Whole-field search runs only while points are
-lost, with a back-off: after a failed search the next one waits 1, 2, 4 … up to
-``max_backoff_frames`` images, or less when the image's set of blobs changes.
+their peak, a looser match for a target seen steeply, a wider top-hat and the image averaged
+down for dots seen close) — a planar target whole, a non-planar one face by face — then
+tracked in windows (:mod:`.points`). An automatic acquisition is *tentative* until the points
+are tracked over ``confirm_frames`` more images (all the points acquired but one, four at
+least); the images of a rejected acquisition are reported as missing. Whole-field search
+runs only while points are lost, with a back-off: after a failed search the next one waits
+1, 2, 4 … up to ``max_backoff_frames`` images, or less when the image's set of blobs changes.
 
 :class:`BlobTracks` is the mode without a target: every candidate blob with a ``track_id`` that
 persists from image to image (nearest-neighbour assignment on velocity predictions).
@@ -48,8 +47,12 @@ STEEP_MATCH_FRACTION = 0.45
 PERSPECTIVE_MATCH_FRACTION = 0.6
 #: ... and the areas of its dots may differ by this factor (near and far dots).
 PERSPECTIVE_AREA_RATIO = 5.0
-#: The top-hat's element of a last search (dots seen close, wider than the usual one), px.
+#: The top-hat's element of a further search (dots seen close, wider than the usual one), px.
 BIG_TOPHAT_PX = 101
+#: The factors the last searches average the image down by (dots wider still: seen closer,
+#: or by a camera of many pixels), each while the image is at least twice as wide as its
+#: element there (:attr:`.candidates.CandidateParams.downscale`).
+DOWNSCALES = (4, 8, 16)
 #: A whole-field search while some points are still tracked stands only if it puts their ids
 #: within this distance of where they are tracked, px ...
 TRACKED_AGREE_PX = 3.0
@@ -108,7 +111,8 @@ class PointPipeline:
         # - those candidates with a looser match and a wider spread of areas: a target seen
         #   in strong perspective (close, turned);
         # - dots seen close, too wide for the top-hat's element: a wider one, then with the
-        #   split candidates and the perspective's looser match (seen close and turned)
+        #   split candidates and the perspective's looser match (seen close and turned);
+        # - dots wider still: the image averaged down (usual, then looser match)
         cp, ap = self.cand_params, self.acq_params
         looks: list[tuple[CandidateParams | None, AcquireParams | None]] = []
         if not cp.split:
@@ -125,6 +129,13 @@ class PointPipeline:
             looks.append((replace(cp, tophat_px=BIG_TOPHAT_PX, split=True,
                                   max_area_px=max(cp.max_area_px, 0.8 * BIG_TOPHAT_PX ** 2)),
                           persp))
+        self._n_usual_looks = len(looks)
+        for f in DOWNSCALES:
+            if cp.tophat_px * f > BIG_TOPHAT_PX:
+                looks.append((replace(cp, downscale=f, split=False,
+                                      max_area_px=max(cp.max_area_px,
+                                                      0.8 * (f * cp.tophat_px) ** 2)), None))
+                looks.append((None, persp))
         self._further_looks = looks
         self.confirm_frames = int(confirm_frames)
         self.max_backoff = int(max_backoff_frames)
@@ -158,7 +169,8 @@ class PointPipeline:
         tr = self.tracker
         n = self.target.n_points
         if self.init is not None:
-            meas = tr.start(image, self.init, noise_sigma=sigma)
+            # (the user's seeds may be dots of any size: the windows grow to a quarter image)
+            meas = tr.start(image, self.init, noise_sigma=sigma, grow_to_px=min(image.shape) / 4)
             self.init = None
             return self._emit(self._result(meas))
         meas = tr.step(image, sigma) if tr.n_tracked else _nothing(n)
@@ -258,7 +270,8 @@ class PointPipeline:
         if held is not None and self.confirm_frames > 0:
             # points still tracked: their tracks are kept aside until the acquisition stands
             self._shadow, self._shadow_results = copy.deepcopy(self.tracker), [held]
-        meas = self.tracker.start(image, seeds, search_px=2.0, noise_sigma=sigma)
+        meas = self.tracker.start(image, seeds, search_px=2.0, noise_sigma=sigma,
+                                  grow_to_px=_grow_to(c, acq.cand_of))
         res = self._result(meas)
         if self.confirm_frames <= 0:
             return self._emit(res)
@@ -287,7 +300,7 @@ class PointPipeline:
         if both.sum() < 3 or not plausible_motion(first[both], uv[both]):
             return None
         meas = self.tracker.start(image, uv, search_px=2.0, noise_sigma=sigma,
-                                  velocity=uv - first)
+                                  velocity=uv - first, grow_to_px=_grow_to(c, acq.cand_of))
         return meas if self._confirms(meas) else None
 
     def _plausible(self, meas: PointMeasurement) -> bool:
@@ -309,12 +322,21 @@ class PointPipeline:
         while it is not found (or outshone); the candidates and acquisition that stand."""
         self.n_searches += 1
         acq = self._search(c, image, partial=True)
-        for cand_params, acq_params in self._further_looks:
-            if acq.status != "none" and not acq.outshone:
+        for i, (cand_params, acq_params) in enumerate(self._further_looks):
+            # the downscaled looks follow an ambiguous one too (specks on the rims of dots
+            # wider than the element fit a target without radius_m)
+            wide = i >= self._n_usual_looks
+            if acq.status in (("found",) if wide else ("found", "ambiguous")) and \
+                    not acq.outshone:
                 break
+            if cand_params is not None and wide and \
+                    min(image.shape) < 2 * cand_params.downscale * cand_params.tophat_px:
+                break                   # (none of the downscaled looks fits this image)
             ci = c if cand_params is None else self._find(image, sigma, cand_params)
             ai = self._search(ci, image, acq_params)
-            if ai.status != "none" and (acq.status == "none" or not ai.outshone):
+            stands = ai.status == "found" and not ai.outshone if wide else \
+                ai.status != "none" and not ai.outshone
+            if stands or (ai.status != "none" and acq.status == "none"):
                 c, acq = ci, ai
         return c, acq
 
@@ -404,6 +426,12 @@ def _placed(c: Candidates, cand_of: np.ndarray) -> np.ndarray:
     """(N, 2) the positions an acquisition (``cand_of`` (N,) into ``c``) gives the points,
     px (NaN rows where it places none)."""
     return np.where((cand_of >= 0)[:, None], c.uv[np.maximum(cand_of, 0)], np.nan)
+
+
+def _grow_to(c: Candidates, cand_of: np.ndarray) -> np.ndarray:
+    """(N,) half-sides a start's windows may grow to: twice the placed candidates' radii, px."""
+    area = np.where(cand_of >= 0, c.area[np.maximum(cand_of, 0)], 0.0)
+    return 2.0 * np.sqrt(np.nan_to_num(area) / np.pi) + 8.0
 
 
 def _nothing(n: int) -> PointMeasurement:

@@ -233,24 +233,24 @@ class PointTracker:
         return self._pred.copy()
 
     def start(self, image: np.ndarray, uv: np.ndarray, search_px: float | None = None,
-              noise_sigma: float = 0.0, velocity: np.ndarray | None = None
-              ) -> PointMeasurement:
+              noise_sigma: float = 0.0, velocity: np.ndarray | None = None,
+              grow_to_px: np.ndarray | float | None = None) -> PointMeasurement:
         """Start tracks at approximate positions ``uv`` (N, 2) px (NaN rows: unknown) in
         ``image``: each spot is searched within ``search_px`` (default ``init_search_px``), in
-        a window grown (doubled, up to three times) until the spot fits in it. ``velocity``
-        (N, 2) px per image (NaN rows: unknown): the points' image velocities where known
-        (from two acquisitions in a row), else they are learnt from the next images."""
+        a window doubled until the spot fits (three times, or until its half-side reaches
+        ``grow_to_px``, scalar or (N,) px). ``velocity`` (N, 2) px per image (NaN: unknown):
+        the image velocities where known (two acquisitions in a row), else learnt later."""
         self.reset()
         self._shape = image.shape
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         r = self.params.init_search_px if search_px is None else float(search_px)
         half = np.full((len(uv), 2), int(np.ceil(2 * r + 6)))
         m = measure_at(image, uv, half, self.polarity, r, self.params.min_contrast, noise_sigma)
-        # a spot larger than its window (a dot seen close: it runs out of the window, or the
-        # window lies inside it, its ring as bright as it): the window doubled, up to 3 times
-        # (the spot is still searched within r of the position given)
-        for _ in range(3):
+        # a spot larger than its window (it runs out, or the window lies inside it): doubled
+        grow = np.broadcast_to(0.0 if grow_to_px is None else grow_to_px, (len(uv),))
+        for k in range(12):
             big = np.isfinite(uv[:, 0]) & (m["touches"] | ~np.isfinite(m["uv"][:, 0]))
+            big &= (k < 3) | (half[:, 0] < grow)
             if not big.any():
                 break
             half[big] *= 2
