@@ -244,3 +244,60 @@ def test_interlaced_frames_of_another_camera_give_the_field_asked_for(tmp_path, 
         j = int(np.flatnonzero(plate.ids == int(r["led_id"]))[0])
         want = [truth[j][0] + 3.0, 2.0 * truth[j][1] + 0.5]
         assert [float(r["u_px"]), float(r["v_px"])] == pytest.approx(want, abs=0.25)
+
+
+def test_stills_are_each_measured_on_their_own(tmp_path, cam, cam384, plate, capsys):
+    """Separate views of the plate (a folder of calibration shots: near, far, turned): as a
+    sequence each acquisition waits for the next images' confirmation, which such views
+    never give (and a line says so); with ``stills`` each view stands on its own, exactly as
+    measured alone."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import lab_wall, render_planar_scene
+
+    wall = lab_wall(np.random.default_rng(1))
+    views = []
+    for k, (dist, up) in enumerate([(0.45, (0.0, 1.0)), (0.8, (0.5, 1.0)), (0.35, (-0.3, 1.0)),
+                                    (0.6, (0.0, 1.0))]):
+        pose = invert_pose(look_at(np.array([0.01 * k, 0.0, -dist]), np.zeros(3),
+                                   np.array([*up, 0.0])))
+        views.append((k, *render_planar_scene(cam384, plate, pose, np.random.default_rng(k),
+                                              wall)))
+    np.save(tmp_path / "s.npy", np.stack([f[1] for f in views]))
+    _truth_csv(tmp_path / "truth.csv", views, plate)
+    out = tmp_path / "x.csv"
+    extract([tmp_path / "s.npy"], out, cam, target=plate, progress=False)
+    assert "give --stills" in capsys.readouterr().err
+    assert score_files(out, tmp_path / "truth.csv").missed >= 4
+    extract([tmp_path / "s.npy"], out, cam, target=plate, progress=False, stills=True)
+    sc = score_files(out, tmp_path / "truth.csv")
+    assert sc.missed == sc.label_errors == sc.spurious == 0
+    rows = read_extracted(out)
+    for k, f in enumerate(views):
+        np.save(tmp_path / "one.npy", f[1][None])
+        extract([tmp_path / "one.npy"], tmp_path / "one.csv", cam, target=plate,
+                progress=False)
+        alone = [(r["led_id"], r["u_px"], r["v_px"]) for r in read_extracted(tmp_path /
+                                                                              "one.csv")]
+        assert [(r["led_id"], r["u_px"], r["v_px"]) for r in rows if r["frame"] == str(k)] \
+            == alone
+    with pytest.raises(InputError, match="--stills"):
+        extract([tmp_path / "s.npy"], out, cam, target=plate, progress=False, stills=True,
+                init=";".join(f"{u},{v}" for u, v in views[0][2]))
+
+
+def test_stills_of_the_cube_in_clutter(tmp_path, cam):
+    """Fields of the committed cluttered sample out of order, as separate images: the cube's
+    windows mode acquires each on its own with ``stills`` (without, each acquisition waits
+    for a next field that shows the cube elsewhere)."""
+    import shutil
+
+    src = resource("data", "sample_clutter")
+    picks = ["f000011_even.png", "f000002_even.png", "f000007_even.png"]
+    for k, name in enumerate(picks):
+        shutil.copy(src / name, tmp_path / f"view{k}.png")
+    out = tmp_path / "x.csv"
+    extract([tmp_path], out, cam, progress=False, stills=True)
+    rows = read_extracted(out)
+    for k in range(len(picks)):
+        assert sorted(int(r["led_id"]) for r in rows if r["frame"] == str(k)
+                      and r["quality"] != "missing" and int(r["led_id"]) >= 0) == [0, 1, 2, 3]

@@ -44,7 +44,7 @@ def cmd_extract(args: argparse.Namespace) -> int:
     tally = _ExtractTally()
     n = extract(inputs, args.out, _camera(args.camera), field=args.field, face=args.face,
                 overlay_dir=args.overlay, progress=_progress(args), topic=args.topic,
-                target=target, init=args.init, on_result=tally)
+                target=target, init=args.init, stills=args.stills, on_result=tally)
     _say(args, f"{n} images -> {args.out}{tally.summary()}")
     return EXIT_OK
 

@@ -76,6 +76,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--init", metavar="POINTS",
                    help="the target's points in the first image: 'u,v;u,v;...' in id order, "
                         "or a CSV file led_id,u_px,v_px (default: acquired automatically)")
+    e.add_argument("--stills", action="store_true",
+                   help="the images are no sequence (calibration shots, separate views): "
+                        "each is searched on its own, an acquisition standing without the "
+                        "next images' confirmation, nothing tracked between them")
     e.add_argument("--face", default="front", choices=["front", "right", "back", "left"],
                    help="the cube side faced in the first image (default: front)")
     e.add_argument("--overlay", metavar="DIR", help="write each image with centroids drawn")

@@ -112,8 +112,13 @@ class CubeWindows:
 
     @property
     def pending(self) -> bool:
-        """Whether the last field measured holds an acquisition to confirm in the next one."""
+        """The last field holds an acquisition to confirm in the next one (:attr:`held`)."""
         return self._pending
+
+    @property
+    def held(self) -> tuple[Blobs, np.ndarray] | None:
+        """The blobs and ids of the acquisition :attr:`pending` holds, else None."""
+        return self._held if self._pending else None
 
     def measure(self, img: np.ndarray, lab) -> tuple[Blobs, np.ndarray]:
         """Blobs measured in ``img`` and the labeller's ids for them (none in a field that

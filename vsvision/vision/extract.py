@@ -41,8 +41,8 @@ class _Adapter:
     """One image's measurement by whichever pipeline the input needs, as FieldResults."""
 
     def __init__(self, make: Callable[[CameraIntrinsics | None], object],
-                 field_cam: CameraIntrinsics | None, field: str) -> None:
-        self.make, self.field_cam, self.field = make, field_cam, field
+                 field_cam: CameraIntrinsics | None, field: str, stills: bool = False) -> None:
+        self.make, self.field_cam, self.field, self.stills = make, field_cam, field, stills
         self.pipes: dict[str, object] = {}
         self.queues: dict[str, list] = {}
 
@@ -64,10 +64,12 @@ class _Adapter:
         if stamp is not None and stamps is not None:
             stamps[(frame, name)] = stamp
         pipe = self.pipes.get(name)
-        if pipe is None:
+        if pipe is None or self.stills:          # (stills: each image on its own)
             pipe = self.pipes[name] = self.make(cam)
         try:
             out = pipe.process(img, source=source)
+            if self.stills:
+                out += pipe.flush()
         except InputError as exc:
             msg = str(exc)
             raise InputError(msg if msg.startswith(source) else f"{source}: {msg}") from None
@@ -97,9 +99,10 @@ class _CubeStep:
     """The cube's pipeline (one field parity) behind the generic interface."""
 
     def __init__(self, cam: CameraIntrinsics, cube: LedCube, face: str,
-                 detector: DetectorParams | None) -> None:
+                 detector: DetectorParams | None, stills: bool = False) -> None:
         self.pipe = VisionPipeline(cam, cube, "even", face, detector)
         self._held = None
+        self.stills = stills            # a held acquisition stands unconfirmed at the end
 
     def process(self, img: np.ndarray, source: str = "image") -> list:
         """Results ready after ``img``: an image that acquires the cube waits for the next
@@ -120,6 +123,9 @@ class _CubeStep:
 
     def flush(self) -> list:
         held, self._held = self._held, None
+        if held is not None and self.stills and held.held is not None:
+            held.blobs, held.ids = held.held
+            held.missing = np.empty(0, dtype=int)
         return [] if held is None else [self._all_missing(held)]
 
     def _all_missing(self, res):
@@ -193,7 +199,8 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
             detector: DetectorParams | None = None, progress=True,
             on_result: Callable[[FieldResult], None] | None = None,
             frame_period_s: float = FRAME_PERIOD_S, topic: str | None = None,
-            target: PointTarget | str | None = None, init: str | None = None) -> int:
+            target: PointTarget | str | None = None, init: str | None = None,
+            stills: bool = False) -> int:
     """Run the pipeline over recorded images and write the blob table.
 
     Parameters
@@ -214,6 +221,9 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
         frames whose field is measured (in its own pixel grid; a file named as a field is one).
     init : seed positions of the target's points in the first image (see :func:`parse_init`);
         without it, the target is acquired automatically.
+    stills : the images are no sequence (calibration shots, a folder of views): each is
+        measured on its own, its acquisition standing without the next images' confirmation
+        and nothing tracked from one to the next (not with ``init``).
     field, face, detector : see :class:`VisionPipeline`.
     overlay_dir : if given, each measured image is written there as ``fNNNNNN_<field>.png``
         with centroids and ids drawn.
@@ -248,6 +258,8 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
         else None
     if init is not None and seeds is None:
         raise InputError("--init needs --target FILE (the points it seeds)")
+    if init is not None and stills:
+        raise InputError("--init seeds tracks through a sequence: not with --stills")
     adapter: _Adapter | None = None
     stamps: dict[tuple[int, str], float] = {}
     fails: dict[str, list[int]] = {}         # per field parity: a run of images without it
@@ -266,14 +278,16 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
 
                 c = the_cube or load_cube()
                 watch = True
-                return _Adapter(lambda cam: _CubeStep(cam, c, face, detector), field_cam, field)
+                return _Adapter(lambda cam: _CubeStep(cam, c, face, detector, stills),
+                                field_cam, field, stills)
             warn(f"{source}: {shape[1]}x{shape[0]} images match neither the camera's field "
                  f"nor its frame: unlabelled blobs with track ids (give --target FILE)")
-            return _Adapter(lambda cam: BlobTracks(), None, field)
+            return _Adapter(lambda cam: BlobTracks(), None, field, stills)
         if isinstance(target, str):
             if target != "none":
                 raise InputError(f"--target: {target!r} is neither a target file nor 'none'")
-            return _Adapter(lambda cam: BlobTracks(), field_cam if fits else None, field)
+            return _Adapter(lambda cam: BlobTracks(), field_cam if fits else None, field,
+                            stills)
         if seeds is not None:
             if not fits:
                 split = field in ("even", "odd") and named is None
@@ -284,8 +298,9 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
         if not target.is_planar and not fits:
             raise InputError(f"{source}: target '{target.name}' is not planar: tracking it needs "
                              f"the intrinsics of these {shape[1]}x{shape[0]} images (--camera)")
-        return _Adapter(lambda cam: PointPipeline(target, cam, seeds), field_cam if fits
-                        else None, field)
+        return _Adapter(lambda cam: PointPipeline(target, cam, seeds,
+                                                  confirm_frames=0 if stills else 2),
+                        field_cam if fits else None, field, stills)
 
     def emit(res: FieldResult) -> None:
         nonlocal n_found
@@ -340,6 +355,11 @@ def extract(inputs: list[str | os.PathLike], out_csv: str | os.PathLike,
     for name, run in fails.items():
         if run:
             _warn_fails(run, name)
+    withdrawn = sum(getattr(p, "n_withdrawn", 0) for p in
+                    (adapter.pipes.values() if adapter is not None else ()))
+    if withdrawn and 4 * withdrawn >= n_done and not stills:     # (one in four images)
+        warn(f"{withdrawn} acquisition(s) not confirmed by the next images: if the images "
+             f"are no sequence (separate views), give --stills")
     if isinstance(target, PointTarget) and n_done and not n_found:
         why = {getattr(p, "last_status", "") for p in adapter.pipes.values()} - {""}
         raise InputError(f"target '{target.name}' not found in any of the {n_done} images "

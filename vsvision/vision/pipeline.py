@@ -69,6 +69,7 @@ class FieldResult:
         (nothing reported yet).
     confirmed_previous : (blobs, ids) of the previous image of this field, its acquisition
         now confirmed (for a reader that reports it late).
+    held : with ``pending``, the (blobs, ids) of that acquisition, not yet confirmed.
     """
 
     frame: int
@@ -81,6 +82,7 @@ class FieldResult:
     missing_quality: int = MISSING
     pending: bool = False
     confirmed_previous: tuple | None = None
+    held: tuple | None = None
 
     def led_uv(self) -> np.ndarray:
         """(8, 2) positions by LED id, px (NaN where not measured)."""
@@ -150,7 +152,7 @@ class VisionPipeline:
             lab = self._labellers[name] = LedLabeller(cam, self.cube, self.face, self.gate_px,
                                                       cold_start_tol_px=self.cold_start_tol_px)
         expected = lab.expected()
-        pending, confirmed = False, None
+        pending, confirmed, held = False, None, None
         if self.mode == "windows":
             try:
                 img = check_image(img)
@@ -160,7 +162,7 @@ class VisionPipeline:
             if win is None:
                 win = self._windows[name] = CubeWindows(cam, self.cube, self.face)
             blobs, ids = win.measure(img, lab)
-            pending, confirmed = win.pending, win.confirmed
+            pending, confirmed, held = win.pending, win.confirmed, win.held
         else:
             try:
                 blobs = detect(img, self.detector)
@@ -189,7 +191,7 @@ class VisionPipeline:
         found[ids[ids >= 0]] = True
         missing = np.flatnonzero(expected & ~found)
         return FieldResult(frame, name, blobs, ids, missing, img, pending=pending,
-                           confirmed_previous=confirmed)
+                           confirmed_previous=confirmed, held=held)
 
 
     def _to_windows(self, image, frame, source, field) -> FieldResult:

@@ -154,6 +154,7 @@ class PointPipeline:
         self._lost_inside = np.zeros(target.n_points, int)   # images lost, predicted inside
         self._memo: dict = {}
         self.n_searches = 0
+        self.n_withdrawn = 0               # acquisitions the next images did not confirm
         self._n_acquired = target.n_points
         self.ever_found = False
         self.last_status = ""
@@ -359,6 +360,7 @@ class PointPipeline:
     def _reject(self, res: PointResult) -> list[PointResult]:
         """An acquisition not confirmed: its images become missing rows, or, where it was
         made while points were tracked, those points' tracks go on as if it had not been."""
+        self.n_withdrawn += 1
         if self._shadow is not None:
             out = self._shadow_results
             self.tracker = self._shadow
