@@ -118,10 +118,11 @@ from vsvision.vision import _kernels_acquire as _ka  # noqa: E402
 from vsvision.vision import acquire as _acq  # noqa: E402
 
 
-def _numpy_hypotheses(c, target, aspect=1.0, match_fraction=0.3):
+def _numpy_hypotheses(c, target, aspect=1.0, match_fraction=0.3, kk=3, reach_m=None):
     """Every hypothesis by brute force: each ordered pair alike, its similarity, then every
-    choice among the (up to 3) nearest candidates within tolerance of each other point that
-    are alike the pair too (areas within 3x, contrasts within 2.5x of both)."""
+    choice among the (up to ``kk``) nearest candidates within tolerance (and ``reach_m`` (N,)
+    m, scaled) of each other point that are alike the pair too (areas within 3x, contrasts
+    within 2.5x of both)."""
     from itertools import product
 
     q = target.plane_coords()
@@ -148,6 +149,7 @@ def _numpy_hypotheses(c, target, aspect=1.0, match_fraction=0.3):
             tol = match_fraction * abs(cu[j] - cu[i])
             choices = []
             for o in others:
+                tol_o = tol if reach_m is None else min(tol, reach_m[o] * abs(z))
                 d = np.abs(cu[i] + z * (qa[o] - qa[a]) - cu)
                 d[[i, j]] = np.inf
                 amax = np.maximum(c.area, max(ai, aj))
@@ -155,7 +157,7 @@ def _numpy_hypotheses(c, target, aspect=1.0, match_fraction=0.3):
                 cmax = np.maximum(c.contrast, max(pi, pj))
                 cmin = np.minimum(c.contrast, min(pi, pj))
                 d[(amax > 3 * amin) | (cmax > 2.5 * cmin)] = np.inf
-                near = [s for s in np.argsort(d, kind="stable")[:3] if d[s] <= tol]
+                near = [s for s in np.argsort(d, kind="stable")[:kk] if d[s] <= tol_o]
                 choices.append(near)
             for pick in product(*choices):
                 h = np.empty(len(q), int)
@@ -177,6 +179,40 @@ def test_compiled_hypotheses_are_the_brute_force_ones(plate, sweep):
             np.ones(4))
         assert {tuple(h) for h in got.tolist()} == _numpy_hypotheses(c, plate)
         assert len(got) == len({tuple(h) for h in got.tolist()})       # each made once
+
+
+def test_a_dense_target_s_points_are_matched_within_their_neighbours_reach(cam384):
+    """A 3x3 grid of dots in clutter, seen turned: the compiled hypotheses (candidates
+    searched by column) are the brute force ones, each point matched within its nearest
+    neighbour's distance of its prediction, and the grid is still found."""
+    from vsvision.files.target import parse_target
+    from vsvision.vision.acquire_target import _consts
+
+    grid = parse_target({"name": "grid9", "polarity": "bright",
+                         "body": {"kind": "plate", "size_m": [0.1, 0.1, 0.005]},
+                         "points": [{"id": 3 * r + k, "xyz_m": [0.03 * k - 0.03,
+                                                                0.03 * r - 0.03, 0.0],
+                                     "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.004,
+                                     "kind": "painted"} for r in range(3) for k in range(3)]},
+                        "grid9")
+    k_ = _consts(grid)
+    assert k_.reach_m == pytest.approx(np.full(9, 0.03))
+    wall = lab_wall(np.random.default_rng(3))
+    pose = invert_pose(look_at(np.array([0.08, -0.05, -0.4]), np.zeros(3),
+                               np.array([0.3, 1.0, 0.0])))
+    img, uv, _ = render_planar_scene(cam384, grid, pose, np.random.default_rng(0), wall)
+    c = find_candidates(img, "bright")
+    q, a, b = k_.q, k_.a, k_.b
+    for mf, kk in ((0.3, 1), (0.6, 3)):
+        got = _ka.pair_hypotheses(
+            np.ascontiguousarray(c.uv[:, 0]), np.ascontiguousarray(c.uv[:, 1]), 1.0, c.area,
+            c.contrast, c.background, False, q, a, b, k_.others, mf, k_.r_m,
+            float(np.hypot(*(q[b] - q[a]))), kk, np.ones(9), 3.0, 1.0, k_.reach_m)
+        want = _numpy_hypotheses(c, grid, match_fraction=mf, kk=kk, reach_m=k_.reach_m)
+        assert {tuple(h) for h in got.tolist()} == want and len(want)
+    acq = acquire_planar(c, grid, None, image=img)
+    assert acq.status == "found"
+    assert c.uv[acq.cand_of] == pytest.approx(uv, abs=0.3)
 
 
 def _numpy_homographies4(hyp, c, q):

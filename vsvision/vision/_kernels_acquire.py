@@ -27,7 +27,7 @@ def _surrounds_alike(bmin, bmax, contrast):
 
 @nb.njit(**_JIT)
 def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, match_fraction,
-                    r_m, d_basis_m, kk, w, area_ratio=3.0, size_f=1.0):
+                    r_m, d_basis_m, kk, w, area_ratio=3.0, size_f=1.0, reach_m=None):
     """Hypotheses (M, N) int: candidate indices of the target's N points.
 
     Parameters
@@ -49,6 +49,8 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
     area_ratio : the largest ratio of two points' areas (over ``w``).
     size_f : the factor by which a blob's radius may be larger or smaller than the radius's
         image (1: painted marks; emitters: their bloom or faintness).
+    reach_m : (N,) each point is matched within this of its prediction too, m (None: no
+        such limit).
     """
     k = len(u)
     n = len(qa)
@@ -63,6 +65,11 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
     near = np.empty((no, kk), np.int64)
     nd = np.empty((no, kk))
     cnt = np.empty(no, np.int64)
+    # the candidates in order of their column: a prediction looks only at those within its
+    # tolerance of its column (ties between equal distances go to the lower index, as in
+    # index order)
+    order = np.argsort(cu, kind="mergesort")
+    scu = cu[order]
     for i in range(k):
         for j in range(k):
             if i == j:
@@ -89,9 +96,14 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
             # the similarity z = (c_j - c_i) / (q_b - q_a), complex
             zr = (du * dqr + dv * dqi) / den
             zi = (dv * dqr - du * dqi) / den
-            tol2 = match_fraction * match_fraction * (du * du + dv * dv)
+            tol2_pair = match_fraction * match_fraction * (du * du + dv * dv)
+            z2 = zr * zr + zi * zi                          # the scale squared, px² per m²
             full = True
             for o in range(no):
+                tol2 = tol2_pair
+                if reach_m is not None:
+                    tol2 = min(tol2, reach_m[others[o]] ** 2 * z2)
+                tol = np.sqrt(tol2) + 1e-6
                 ox, oy = qa[others[o], 0] - qa[a, 0], qa[others[o], 1] - qa[a, 1]
                 pu = cu[i] + zr * ox - zi * oy
                 pv = cv[i] + zr * oy + zi * ox
@@ -103,11 +115,15 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
                 # the screen asks of every point; clutter specks nearer the prediction than
                 # the point in a perspective view would take its place among the kk otherwise)
                 worst = np.inf
+                ws = -1
                 wo = w[others[o]]
-                for s in range(k):
+                lo = np.searchsorted(scu, pu - tol)
+                hi = np.searchsorted(scu, pu + tol, side="right")
+                for x in range(lo, hi):
+                    s = order[x]
                     eu, ev = cu[s] - pu, cv[s] - pv
                     d = eu * eu + ev * ev                       # squared distance
-                    if d > tol2 or d >= worst or s == i or s == j:
+                    if d > tol2 or d > worst or (d == worst and s > ws) or s == i or s == j:
                         continue
                     as_ = area[s] / wo
                     if max(as_, ai, aj) > area_ratio * min(as_, ai, aj):
@@ -116,7 +132,8 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
                     if max(ps, pi, pj) > app_ratio * min(ps, pi, pj):
                         continue
                     t = kk - 1
-                    while t > 0 and nd[o, t - 1] > d:
+                    while t > 0 and (nd[o, t - 1] > d or
+                                     (nd[o, t - 1] == d and near[o, t - 1] > s)):
                         nd[o, t] = nd[o, t - 1]
                         near[o, t] = near[o, t - 1]
                         t -= 1
@@ -124,6 +141,7 @@ def pair_hypotheses(u, v, aspect, area, app, bg, emitters, qa, a, b, others, mat
                     near[o, t] = s
                     c = min(c + 1, kk)
                     worst = nd[o, kk - 1]
+                    ws = near[o, kk - 1]
                 cnt[o] = c
                 if c == 0:
                     full = False

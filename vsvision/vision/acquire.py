@@ -237,7 +237,8 @@ def pair_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams,
         c.background.astype(float), k_.emit, np.ascontiguousarray(q, dtype=float), a, b,
         k_.others, float(p.match_fraction), k_.r_m,
         float(np.hypot(*(q[b] - q[a]))),
-        min(int(kk), len(c)), k_.weights, float(p.max_area_ratio), _size_factor(target, p))
+        min(int(kk), len(c)), k_.weights, float(p.max_area_ratio), _size_factor(target, p),
+        k_.reach_m)
 
 
 def _screen(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,

@@ -48,6 +48,9 @@ class _TargetConsts:
     turn_q: np.ndarray              # (N,) the turn at each point in that order (sign, or 0)
     hull_q: float                   # the hull's area, m²
     rim: np.ndarray                 # (R,) the points on the hull's edges, in angular order
+    reach_m: np.ndarray             # (N,) a similarity's prediction of each point is matched
+    #                                 within this of it, m (beyond 4 points: its nearest
+    #                                 neighbour's distance; inf for 4)
 
 
 def _consts(target: PointTarget) -> _TargetConsts:
@@ -82,10 +85,23 @@ def _consts(target: PointTarget) -> _TargetConsts:
         np.array([k for k in range(n) if k not in (a, b)]), _emitters(target),
         _median_radius(target), _median_radius(target, all_given=True) ** 2,
         _area_weights(target), order.astype(np.int64), turn_q.astype(float), hull_q,
-        rim_order(q, order).astype(np.int64))
+        rim_order(q, order).astype(np.int64), _reach(q))
     object.__setattr__(target, "_acquire_consts", out)
     return out
 
+
+
+def _reach(q: np.ndarray) -> np.ndarray:
+    """(N,) how far from its prediction by a basis pair's similarity a point of a target of
+    plane coordinates ``q`` (N, 2) m is matched, m: for more than four points, its nearest
+    neighbour's distance (a dense target: a blob farther off is a neighbour's as likely, and
+    a wider reach matches any blob; in perspective its corners place it instead); inf for
+    four."""
+    if len(q) <= 4:
+        return np.full(len(q), np.inf)
+    d = np.linalg.norm(q[:, None] - q[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    return np.ascontiguousarray(d.min(axis=1))
 
 
 def _area_weights(target: PointTarget) -> np.ndarray:
