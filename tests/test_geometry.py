@@ -135,3 +135,31 @@ def test_fit_homographies_recovers_the_homography_of_exact_points(n, seed):
     back = np.einsum("nj,mij->mni", qh, fit)
     assert np.abs(back[..., :2] / back[..., 2:] - uv).max() < 1e-6
     assert fit[:, 2, 2] == pytest.approx(1.0)
+
+
+@given(st.floats(-0.5, 0.5), st.floats(0.5, 3.0), st.floats(-50, 50), st.floats(-50, 50),
+       st.floats(-1e-3, 1e-3), st.floats(-1e-3, 1e-3))
+def test_plane_image_recovers_the_map_it_is_fitted_to(angle, scale, tx, ty, g, h):
+    """A plane's points mapped by a homography (a similarity with a perspective row): fitted
+    to four or more, every point's image is recovered; to three, the affine map's; to two
+    (``predict_only``), the similarity's; to one, none."""
+    from vsvision.geometry import plane_image
+
+    q = np.array([[-0.1, -0.1], [0.1, -0.1], [0.1, 0.1], [-0.1, 0.1], [0.0, 0.05],
+                  [0.05, 0.0]]) * 1000.0
+    c, s = scale * np.cos(angle), scale * np.sin(angle)
+    hm = np.array([[c, -s, tx], [s, c, ty], [g, h, 1.0]])
+    w = np.c_[q, np.ones(len(q))] @ hm.T
+    uv = w[:, :2] / w[:, 2:]
+    for n in (4, 6):
+        keep = np.arange(6) < n
+        assert plane_image(q, uv, keep) == pytest.approx(uv, rel=1e-5, abs=1e-4)
+    aff = np.c_[q, np.ones(6)] @ np.linalg.solve(np.c_[q[:3], np.ones(3)], uv[:3])
+    assert plane_image(q, uv, np.arange(6) < 3) == pytest.approx(aff, abs=1e-6)
+    two = np.arange(6) < 2
+    assert plane_image(q, uv, two) is None
+    z = complex(*(uv[1] - uv[0])) / complex(*(q[1] - q[0]))
+    sim = complex(*uv[0]) + z * (q[:, 0] + 1j * q[:, 1] - complex(*q[0]))
+    assert plane_image(q, uv, two, predict_only=True) == pytest.approx(
+        np.c_[sim.real, sim.imag], abs=1e-6)
+    assert plane_image(q, uv, np.arange(6) < 1, predict_only=True) is None

@@ -391,3 +391,55 @@ def test_a_start_s_windows_grow_to_dots_known_to_be_wide(plate, rng):
                                       grow_to_px=grow)
         assert m.uv == pytest.approx(uv, abs=0.05)
         assert (m.quality == OK).all()
+
+
+def _square(c, side=45.0):
+    return np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * side + c
+
+
+def test_a_target_jumping_from_rest_is_searched_again_as_if_its_velocity_were_unknown(plate,
+                                                                                     rng):
+    """Small LEDs (2 px) at rest, then the whole target jumps 12 px in one image (a jerk of
+    the robot, an image dropped) and turns its view a little: every point is beyond its
+    search, so all are searched again as if no velocity were known, and kept as they moved
+    as one similarity (within 5 % of their spread)."""
+    tr = PointTracker(plate)
+    uv = _square([160.0, 120.0])
+    tr.start(draw_spots((240, 320), uv, 2.0, 230.0, 20.0, 1.5, rng), uv, noise_sigma=1.5)
+    for _ in range(4):
+        m = tr.step(draw_spots((240, 320), uv, 2.0, 230.0, 20.0, 1.5, rng), 1.5)
+    assert np.isfinite(m.uv).all()
+    jumped = uv + [3.0, -12.0] + np.array([[0.0, 0.0], [1.5, 0.0], [2.0, 1.0], [0.0, 1.5]])
+    m = tr.step(draw_spots((240, 320), jumped, 2.0, 230.0, 20.0, 1.5, rng), 1.5)
+    assert m.uv == pytest.approx(jumped, abs=0.1)
+    # clutter, not the target: four spots each near a point, moved unlike one view (sheared)
+    tr2 = PointTracker(plate)
+    tr2.start(draw_spots((240, 320), uv, 2.0, 230.0, 20.0, 1.5, rng), uv, noise_sigma=1.5)
+    for _ in range(4):
+        tr2.step(draw_spots((240, 320), uv, 2.0, 230.0, 20.0, 1.5, rng), 1.5)
+    scattered = uv + np.array([[12.0, 0.0], [12.0, 0.0], [-12.0, 0.0], [-12.0, 0.0]])
+    m = tr2.step(draw_spots((240, 320), scattered, 2.0, 230.0, 20.0, 1.5, rng), 1.5)
+    assert not np.isfinite(m.uv).any()
+
+
+def test_a_small_spot_where_a_point_jumped_from_never_takes_its_track(plate, rng):
+    """The target jumps 11 px; beside one point, on the other side, a spot a quarter of its
+    area (a lamp's reflection, a speck of clutter) lies within its search while its own dot
+    is beyond: the small spot moved unlike the others is not the point (missing, then found
+    again where the others' motion puts it)."""
+    tr = PointTracker(plate)
+    uv = _square([160.0, 120.0])
+    img = draw_spots((240, 320), uv, 4.0, 220.0, 20.0, 1.5, rng)
+    tr.start(img, uv, noise_sigma=1.5)
+    for _ in range(4):
+        tr.step(draw_spots((240, 320), uv, 4.0, 220.0, 20.0, 1.5, rng), 1.5)
+    speck = uv[2] + [-4.0, 5.0]
+    for k in range(1, 4):
+        now = uv + [0.0, -11.0 * k]
+        img = np.maximum(draw_spots((240, 320), now, 4.0, 220.0, 20.0, 1.5, rng),
+                         draw_spots((240, 320), [speck], 2.0, 220.0, 20.0))
+        m = tr.step(img, 1.5)
+        got = np.isfinite(m.uv[:, 0])
+        assert got[[0, 1, 3]].all()
+        assert m.uv[got] == pytest.approx(now[got], abs=0.3)
+    assert got.all()

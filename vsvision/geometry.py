@@ -278,3 +278,38 @@ def fit_homographies(q: np.ndarray, uv: np.ndarray) -> np.ndarray:
     h = np.linalg.inv(tu) @ hn @ tq
     s = h[:, 2:3, 2:3]
     return h / np.where(np.abs(s) > 1e-12, s, np.nan)
+
+
+def plane_image(q: np.ndarray, uv: np.ndarray, keep: np.ndarray,
+                predict_only: bool = False) -> np.ndarray | None:
+    """The image (N, 2) px of plane points ``q`` (N, 2) m under the map fitted to the points
+    ``keep`` (N,) bool, whose images are ``uv`` (N, 2) px: a homography with four or more
+    (least squares), the affine map with three, and with ``predict_only`` the similarity of
+    two; None when too few, degenerate, or when it puts a point behind the camera."""
+    k = np.flatnonzero(keep)
+    q1 = np.column_stack([q, np.ones(len(q))])
+    if len(k) >= 4:
+        import cv2
+
+        h, _ = cv2.findHomography(q[k], uv[k], 0)
+        if h is None:
+            return None
+        w = q1 @ h.T
+        if (w[:, 2] <= 1e-9).any() or (w[k, 2] <= 0).any():
+            return None
+        return w[:, :2] / w[:, 2:]
+    if len(k) == 3:                              # the affine map, exactly
+        try:
+            a = np.linalg.solve(q1[k], uv[k])
+        except np.linalg.LinAlgError:
+            return None
+        return q1 @ a
+    if len(k) == 2 and predict_only:             # a similarity: a prediction only
+        qa, qb = q[k, 0] + 1j * q[k, 1]
+        ua, ub = uv[k, 0] + 1j * uv[k, 1]
+        if abs(qb - qa) < 1e-12:
+            return None
+        z = (ub - ua) / (qb - qa)
+        p = ua + z * (q[:, 0] + 1j * q[:, 1] - qa)
+        return np.stack([p.real, p.imag], 1)
+    return None

@@ -99,3 +99,43 @@ def _coherent(prev, uv, ok, coherence, fit_tol):
     for i in range(n):
         if k[i]:
             ok[i] = keep[i] if (nk >= 3 or nk0 < 3) else False
+
+
+#: A spot smaller than half its point's reference (``occluded``) stands only if its motion
+#: departs from the similarity the others moved by (three or more, fitted without it) by at
+#: most this fraction of their spacing: a part of something else near a point that jumped
+#: (the point's own spot beyond its search) takes its track off otherwise.
+SMALL_COHERENCE = 0.1
+
+
+@nb.njit(**_JIT)
+def _small_coherent(prev, uv, ok, small, fit_tol):
+    """Drop the points ``small`` (N,) bool (spots under half their reference area) whose
+    motion from ``prev`` departs from the similarity of the other ``ok`` points by more than
+    :data:`SMALL_COHERENCE` of their spacing (``fit_tol`` + 1 px at least); in place on
+    ``ok``."""
+    n = len(ok)
+    for i in range(n):
+        if not (ok[i] and small[i] and np.isfinite(prev[i, 0])):
+            continue
+        keep = np.zeros(n, np.bool_)
+        nk = 0
+        for j in range(n):
+            keep[j] = j != i and ok[j] and np.isfinite(prev[j, 0])
+            nk += keep[j]
+        if nk < 3:
+            continue
+        ax, ay, bx, by, zr, zi, den = _similarity(prev, uv, keep)
+        den = max(den, 1e-12)
+        sp = np.empty(nk)
+        k = 0
+        for j in range(n):
+            if keep[j]:
+                sp[k] = np.sqrt((prev[j, 0] - ax) ** 2 + (prev[j, 1] - ay) ** 2)
+                k += 1
+        sort_inplace(sp)
+        spacing = sp[nk // 2] if nk % 2 else 0.5 * (sp[nk // 2 - 1] + sp[nk // 2])
+        fx, fy = _moved(prev[i, 0], prev[i, 1], ax, ay, bx, by, zr / den, zi / den)
+        if np.sqrt((fx - uv[i, 0]) ** 2 + (fy - uv[i, 1]) ** 2) > \
+                max(fit_tol + 1.0, SMALL_COHERENCE * spacing):
+            ok[i] = False

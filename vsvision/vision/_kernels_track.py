@@ -9,7 +9,7 @@ import numpy as np
 
 from ._kernels import _elongation
 from ._kernels_cut import UNCOVER_MAX_REF_ELONG, edge_distance, uncover, uncut_centre
-from ._kernels_motion import _coherent, _moved, _similarity
+from ._kernels_motion import _coherent, _moved, _similarity, _small_coherent
 from ._kernels_points import (
     CLIPPED,
     COVERED,
@@ -183,6 +183,10 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
                                ref_area, ref_contrast, ref_elong, sign, search, area_f, min_c,
                                sigma, sat, mark, stack, ringbuf):
         suspicious = True
+    small = np.zeros(n, np.bool_)          # (after the second look: its points judge too)
+    for i in range(n):
+        small[i] = good[i] and m[i, 2] < occl_f * ref[i] and not (int(m[i, 8]) & CLIPPED)
+    _small_coherent(prev, m[:, :2], good, small, ftol)
     quality = np.full(n, _MISSING, np.int8)
     for i in range(n):
         if merged[i]:

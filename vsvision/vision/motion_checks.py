@@ -60,9 +60,10 @@ AGAIN_MAX_SCALE = 1.25
 AGAIN_FIT_PX = 3.0
 
 
-def plausible_motion(a: np.ndarray, b: np.ndarray) -> bool:
+def plausible_motion(a: np.ndarray, b: np.ndarray, fit_px: float | None = None) -> bool:
     """Whether points ``a`` (K, 2) px moved to ``b`` (K, 2) px as a similarity within the
-    limits above (least squares, complex-number form ``b = s·a + t``)."""
+    limits above (least squares, complex-number form ``b = s·a + t``; each point within
+    ``fit_px`` of it, default :data:`AGAIN_FIT_PX`)."""
     za, zb = a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1]
     ca, cb = za - za.mean(), zb - zb.mean()
     den = float(np.sum(np.abs(ca) ** 2))
@@ -74,7 +75,28 @@ def plausible_motion(a: np.ndarray, b: np.ndarray) -> bool:
         return False
     if abs(np.degrees(np.angle(sim))) > AGAIN_MAX_TURN_DEG:
         return False
-    return float(np.max(np.abs(cb - sim * ca))) <= AGAIN_FIT_PX
+    return float(np.max(np.abs(cb - sim * ca))) <= (AGAIN_FIT_PX if fit_px is None else fit_px)
+
+
+#: A target whose every point was lost at once and is found again as if no velocity were
+#: known stands if its points moved as a plausible similarity within this fraction of their
+#: spread (:data:`AGAIN_FIT_PX` at least: the view's perspective may change in a jerk).
+JUMP_FIT_FRACTION = 0.05
+
+
+def jumped(tracker: PointTracker, image: np.ndarray, pred: np.ndarray) -> tuple | None:
+    """The measurement of :meth:`.points.PointTracker.step` (the kernel's tuple) of an image
+    in which the tracker lost every point at once, searched again as if no velocity were
+    known — the whole target jumped (a jerk of the robot from rest, an image dropped) —
+    if three or more points are found and moved as a plausible similarity (within
+    :data:`JUMP_FIT_FRACTION` of their spread); else None. ``pred`` (N, 2) px: the
+    predictions."""
+    again = tracker._measure(image, pred, np.zeros_like(tracker._vel_known))
+    ok = again[2] & np.isfinite(tracker.uv[:, 0])
+    if ok.sum() < 3:
+        return None
+    tol = max(AGAIN_FIT_PX, JUMP_FIT_FRACTION * float(np.ptp(tracker.uv[ok], axis=0).max()))
+    return again if plausible_motion(tracker.uv[ok], again[0][ok, :2], tol) else None
 
 
 #: A search while three points or more are measured places each lost one within this
@@ -115,5 +137,5 @@ def places_lost_points(tracker: PointTracker, c: Candidates, cand_of: np.ndarray
 
 
 __all__ = ["AGAIN_FIT_PX", "AGAIN_MAX_SCALE", "AGAIN_MAX_TURN_DEG", "DRIFT_RATIO",
-           "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "PREDICTED_AGREE_FRACTION", "departures",
-           "drifting", "places_lost_points", "plausible_motion"]
+           "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "JUMP_FIT_FRACTION", "PREDICTED_AGREE_FRACTION",
+           "departures", "drifting", "jumped", "places_lost_points", "plausible_motion"]

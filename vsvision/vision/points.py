@@ -26,9 +26,9 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
+from ..geometry import plane_image
 from ..target import PointTarget
 from . import _kernels_cut as _kc
 from . import _kernels_motion as _km
@@ -198,8 +198,6 @@ class PointTracker:
         self.params = params or PointTrackerParams()
         self.planar = target.is_planar
         self.q = target.plane_coords() if self.planar else None
-        # (N, 3) the plane coordinates with a column of ones (the homogeneous form, made once)
-        self._q1 = np.column_stack([self.q, np.ones(len(self.q))]) if self.planar else None
         self.polarity = np.array(target.polarity)
         self._sign = np.where(self.polarity == "dark", -1.0, 1.0)
         p = self.params
@@ -295,10 +293,12 @@ class PointTracker:
         within ``fit_tol_px``, and so must a point not yet measured ``ok`` once (an LED coming
         into view merged with a lamp beside it). A point missed while others are measured gets
         a second look where the others' common motion (one point's translation) puts it (its
-        own prediction may have
-        met something else first: a plate's bright edge beside a dot, before its velocity is
-        known). A spot partly merged (1.5× the point's area and 1.3× as drawn out: a blob
-        alike passing by) is missing too. A point just lost coasts for ``coast_frames``
+        own prediction may have met something else first: a plate's bright edge beside a dot,
+        before its velocity is known). A spot partly merged (1.5× the point's area and 1.3×
+        as drawn out: a blob alike passing by) is missing too, and so is a spot under half
+        the point's area that moved unlike the others (:func:`._kernels_motion._small_coherent`).
+        When every point is lost at once, the image is searched again as if no velocity were
+        known (:func:`.motion_checks.jumped`). A point just lost coasts for ``coast_frames``
         images (one merged with clutter for up to 50) while others are measured, moved as
         they moved since the last image (their similarity); an image with no point measured
         ends every track (the pipeline then searches the whole image). Compiled
@@ -307,12 +307,15 @@ class PointTracker:
         p = self.params
         self._shape = image.shape
         pred = self._pred
-        prm = self._prm
-        prm[6] = noise_sigma
-        prm[7] = _TYPE_MAX.get(image.dtype, np.inf)
-        m, found, good, qual, suspicious = _kt.track_points(
-            image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
-            self.ref_area, self.ref_contrast, self.ref_elong, self._sign, prm)
+        self._prm[6] = noise_sigma
+        self._prm[7] = _TYPE_MAX.get(image.dtype, np.inf)
+        out = self._measure(image, pred, self._vel_known)
+        if not out[1].any() and np.isfinite(self.uv[:, 0]).sum() >= 3 and \
+                self._vel_known.any():                   # every point lost at once
+            from .motion_checks import jumped
+
+            out = jumped(self, image, pred) or out
+        m, found, good, qual, suspicious = out
         if suspicious:
             # points placed by the geometry, and points never measured ``ok`` (no reference
             # yet: a first sighting merged with a lamp beside it stays unconfirmed)
@@ -351,6 +354,13 @@ class PointTracker:
         # (rows of points not found: NaN, set by the kernel in its own array)
         return PointMeasurement(m[:, :2], m[:, 2], m[:, 3], qual)
 
+    def _measure(self, image: np.ndarray, pred: np.ndarray, vel_known: np.ndarray) -> tuple:
+        """One image's measurement of the points predicted at ``pred`` (N, 2) px
+        (:func:`._kernels_track.track_points`), their velocities known where ``vel_known``."""
+        return _kt.track_points(image, pred, self.uv, self.vel, vel_known, self._from_model,
+                                self._lost_age, self.ref_area, self.ref_contrast,
+                                self.ref_elong, self._sign, self._prm)
+
     def _consistent(self, uv: np.ndarray, ok: np.ndarray) -> np.ndarray:
         """(N,) bool: False for points that do not fit the target's geometry fitted to the
         others (dropped worst first while five or more remain)."""
@@ -377,32 +387,9 @@ class PointTracker:
         homography with 4+, an affine map with 3 — and, with ``predict_only``, a similarity
         with 2 — of a planar target; a pose of a non-planar target with intrinsics and 4+,
         NaN rows for the points it turns away); ``None`` when too few."""
-        k = np.flatnonzero(keep)
         if self.planar:
-            q = self.q
-            if len(k) >= 4:
-                h, _ = cv2.findHomography(q[k], uv[k], 0)
-                if h is None:
-                    return None
-                w = self._q1 @ h.T
-                if (w[:, 2] <= 1e-9).any() or (w[k, 2] <= 0).any():
-                    return None
-                return w[:, :2] / w[:, 2:]
-            if len(k) == 3:                              # the affine map, exactly
-                try:
-                    a = np.linalg.solve(self._q1[k], uv[k])
-                except np.linalg.LinAlgError:
-                    return None
-                return self._q1 @ a
-            if len(k) == 2 and predict_only:             # a similarity: a prediction only
-                qa, qb = q[k, 0] + 1j * q[k, 1]
-                ua, ub = uv[k, 0] + 1j * uv[k, 1]
-                if abs(qb - qa) < 1e-12:
-                    return None
-                z = (ub - ua) / (qb - qa)
-                p = ua + z * (q[:, 0] + 1j * q[:, 1] - qa)
-                return np.stack([p.real, p.imag], 1)
-            return None
+            return plane_image(self.q, uv, keep, predict_only)
+        k = np.flatnonzero(keep)
         if self.cam is None or len(k) < 4:
             return None
         from .label import solve_pose_points
