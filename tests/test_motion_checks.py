@@ -62,3 +62,25 @@ def test_a_search_places_lost_points_where_the_others_put_them_never_on_a_merged
     tracker.ref_area = np.full(4, 30.0)               # the fourth coasting, 30 px² alone
     assert places_lost_points(tracker, cands([101.0, 199.0], 40.0), cand_of, uv)
     assert not places_lost_points(tracker, cands([101.0, 199.0], 50.0), cand_of, uv)
+
+
+def test_a_point_that_did_not_move_with_the_others_is_told_apart():
+    """Four points turned, scaled and moved together (and a little perspective): none moved
+    apart; one of them left where it was (a lamp fixed in the image): moved apart; one 12 px
+    off but moving (perspective): not; fewer than four in both images: never."""
+    from vsvision.vision.motion_checks import moved_apart
+
+    first = np.array([[100.0, 100.0], [200.0, 100.0], [200.0, 200.0], [100.0, 200.0]])
+    z = 1.05 * np.exp(1j * np.radians(8.0))
+    c = first.mean(axis=0)
+    w = (first[:, 0] - c[0] + 1j * (first[:, 1] - c[1])) * z + complex(*c) + 14 - 9j
+    now = np.c_[w.real, w.imag] + [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
+    assert not moved_apart(first, now)
+    stuck = now.copy()
+    stuck[3] = first[3]
+    assert moved_apart(first, stuck)
+    off = now.copy()
+    off[1] += [0.0, 12.0]
+    assert not moved_apart(first, off)
+    stuck[0] = np.nan
+    assert not moved_apart(first, stuck)

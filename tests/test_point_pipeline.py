@@ -650,3 +650,24 @@ def test_dots_wider_than_any_element_are_acquired_and_tracked(seeded):
     for (_, img, uv, _), r in zip(frames, res, strict=True):
         alone = measure_at(img, uv, np.full((4, 2), 70), "bright", np.full(4, 56.0), 20.0, 1.5)
         assert r.blobs.uv == pytest.approx(alone["uv"][r.ids], abs=0.01)
+
+
+def test_a_lamp_fixed_in_the_image_taken_for_a_hidden_dot_is_never_confirmed(plate):
+    """The plate rises 7 px per image past a lamp alike its dots, fixed in the image, while
+    the dot beside the lamp is hidden: the four blobs fit the plate and are tracked into the
+    next images, but the lamp stays put while the others move, so the acquisition is never
+    confirmed; the dot once in view, the plate is acquired with it. No row is wrong."""
+    sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 45.0
+    lamp = np.array([[118.0, 200.0]])
+    frames = []
+    rng = np.random.default_rng(4)
+    for k in range(14):
+        uv = sq + [160.0, 170.0 - 7.0 * k]
+        shown = uv if k >= 5 else uv[:3]
+        img = draw_spots((288, 384), np.r_[shown, lamp], 7.0, 200.0, 20.0, 1.5, rng)
+        vis = np.r_[np.ones(3, bool), [k >= 5]]
+        frames.append((k, img, uv, vis))
+    res = _run(PointPipeline(plate), frames)
+    vis, found, wrong = _tally(plate, frames, res)
+    assert wrong == 0
+    assert found >= 4 * 6                       # acquired with the dot once past the lamp

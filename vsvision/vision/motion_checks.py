@@ -78,6 +78,41 @@ def plausible_motion(a: np.ndarray, b: np.ndarray, fit_px: float | None = None) 
     return float(np.max(np.abs(cb - sim * ca))) <= (AGAIN_FIT_PX if fit_px is None else fit_px)
 
 
+#: An acquisition confirmed stands only if, from the image it was made in to the last one
+#: confirming it, no point stayed put — moved less than this fraction of the others' median
+#: motion — while departing from the similarity the others moved by (fitted without it) by
+#: more than :data:`CONFIRM_FIT_FRACTION` of their spread (:data:`AGAIN_FIT_PX` at least): a
+#: lamp fixed in the image, taken for an LED of a board moving past it (a camera watching a
+#: robot). A view's perspective changing moves no point that way.
+CONFIRM_STILL_FRACTION = 0.3
+CONFIRM_FIT_FRACTION = 0.1
+
+
+def moved_apart(first: np.ndarray, now: np.ndarray) -> bool:
+    """Whether one of the points at ``first`` (N, 2) px and now at ``now`` (N, 2) px (NaN
+    rows: not in both; four or more) stayed put while the others moved, as
+    :data:`CONFIRM_STILL_FRACTION` and :data:`CONFIRM_FIT_FRACTION` say."""
+    both = np.flatnonzero(np.isfinite(first[:, 0]) & np.isfinite(now[:, 0]))
+    if len(both) < 4:
+        return False
+    za, zb = first[both, 0] + 1j * first[both, 1], now[both, 0] + 1j * now[both, 1]
+    step = np.abs(zb - za)
+    for k in range(len(both)):
+        o = np.arange(len(both)) != k
+        if step[k] >= CONFIRM_STILL_FRACTION * float(np.median(step[o])):
+            continue
+        ca, cb = za[o] - za[o].mean(), zb[o] - zb[o].mean()
+        den = float(np.sum(np.abs(ca) ** 2))
+        if den <= 0:
+            continue
+        sim = np.sum(np.conj(ca) * cb) / den
+        spread = float(np.max(np.abs(ca)))
+        if abs(zb[o].mean() + sim * (za[k] - za[o].mean()) - zb[k]) > \
+                max(AGAIN_FIT_PX, CONFIRM_FIT_FRACTION * spread):
+            return True
+    return False
+
+
 #: A target whose every point was lost at once and is found again as if no velocity were
 #: known stands if its points moved as a plausible similarity within this fraction of their
 #: spread (:data:`AGAIN_FIT_PX` at least: the view's perspective may change in a jerk).
@@ -136,6 +171,7 @@ def places_lost_points(tracker: PointTracker, c: Candidates, cand_of: np.ndarray
     return bool((off <= np.maximum(3.0, PREDICTED_AGREE_FRACTION * near)).all())
 
 
-__all__ = ["AGAIN_FIT_PX", "AGAIN_MAX_SCALE", "AGAIN_MAX_TURN_DEG", "DRIFT_RATIO",
-           "DRIFT_TOL_PX", "DRIFT_WATCH_PX", "JUMP_FIT_FRACTION", "PREDICTED_AGREE_FRACTION",
-           "departures", "drifting", "jumped", "places_lost_points", "plausible_motion"]
+__all__ = ["AGAIN_FIT_PX", "AGAIN_MAX_SCALE", "AGAIN_MAX_TURN_DEG", "CONFIRM_FIT_FRACTION",
+           "CONFIRM_STILL_FRACTION", "DRIFT_RATIO", "DRIFT_TOL_PX", "DRIFT_WATCH_PX",
+           "JUMP_FIT_FRACTION", "PREDICTED_AGREE_FRACTION", "departures", "drifting", "jumped",
+           "moved_apart", "places_lost_points", "plausible_motion"]

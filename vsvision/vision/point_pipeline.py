@@ -36,7 +36,7 @@ from .detect import (
     _threshold,
     check_image,
 )
-from .motion_checks import places_lost_points, plausible_motion
+from .motion_checks import moved_apart, places_lost_points, plausible_motion
 from .points import PointMeasurement, PointTracker, PointTrackerParams
 
 #: The match fraction of a second search when the first finds nothing (a target seen steeply).
@@ -148,7 +148,7 @@ class PointPipeline:
         self._tentative = 0                # images left to confirm an acquisition
         self._pending: list[PointResult] = []
         self._acq_uv: np.ndarray | None = None    # (N, 2) a tentative acquisition's last
-        #                                           positions
+        self._acq_first: np.ndarray | None = None  # and first positions
         self._shadow: PointTracker | None = None   # the tracks a tentative acquisition replaced
         self._shadow_results: list[PointResult] = []
         self._lost_inside = np.zeros(target.n_points, int)   # images lost, predicted inside
@@ -199,6 +199,8 @@ class PointPipeline:
             self._tentative -= 1
             res = self._result(meas)
             if self._tentative == 0:
+                if moved_apart(self._acq_first, meas.uv):
+                    return self._reject(res)   # (a point did not move with the others)
                 self._shadow = None
                 return self._emit(res)
             self._pending.append(res)
@@ -266,7 +268,7 @@ class PointPipeline:
         seen = acq.cand_of >= 0
         self._n_acquired = int(seen.sum())
         seeds = _placed(c, acq.cand_of)
-        self._acq_uv = seeds
+        self._acq_uv = self._acq_first = seeds
         held = self._result(meas) if np.isfinite(meas.uv[:, 0]).any() else None
         if held is not None and self.confirm_frames > 0:
             # points still tracked: their tracks are kept aside until the acquisition stands
