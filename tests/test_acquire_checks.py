@@ -44,3 +44,19 @@ def test_a_faint_set_is_outshone_by_many_bright_blobs_alike():
     c3 = _cands(faint + bright, [6, 6, 7, 6, 10, 400, 40, 3000], [30, 28, 32, 31, 200, 210,
                                                                   190, 205])
     assert not outshone(c3, np.arange(4), np.ones(4))
+
+
+def test_specks_are_outshone_by_three_dots_far_larger_and_as_bright():
+    """Four specks of a poster's print (8-40 px²) fit a small plate; three of the plate's dots
+    in view (the fourth cut by the image's edge), 4x larger or more and at least as
+    contrasted: the specks are outshone. Dots larger but fainter, or only two, do not."""
+    specks = [[40, 256], [69, 257], [83, 276], [41, 280]]
+    dots = [[100, 89], [228, 87], [101, 175]]
+    c = _cands(specks + dots, [30, 8, 39, 16, 128, 127, 195], [160, 128, 122, 155, 211, 197,
+                                                                209])
+    assert outshone(c, np.arange(4), np.ones(4))
+    faint = _cands(specks + dots, [30, 8, 39, 16, 128, 127, 195], [160, 128, 122, 155, 90,
+                                                                    95, 100])
+    assert not outshone(faint, np.arange(4), np.ones(4))
+    two = _cands(specks + dots[:2], [30, 8, 39, 16, 128, 127], [160, 128, 122, 155, 211, 197])
+    assert not outshone(two, np.arange(4), np.ones(4))

@@ -671,3 +671,19 @@ def test_a_lamp_fixed_in_the_image_taken_for_a_hidden_dot_is_never_confirmed(pla
     vis, found, wrong = _tally(plate, frames, res)
     assert wrong == 0
     assert found >= 4 * 6                       # acquired with the dot once past the lamp
+
+
+def test_specks_small_in_the_image_are_no_plate_seen_in_perspective(plate):
+    """Four bright specks of unequal size (areas 5x apart) on a dark patch, 30 px apart, and no
+    plate in view: a view in strong perspective would fit them, but strong perspective is a
+    target seen close, large in the image; a small set is held to the usual area ratio, and
+    nothing is reported."""
+    rng = np.random.default_rng(2)
+    specks = np.array([[60.0, 230.0], [90.0, 231.0], [93.0, 259.0], [61.0, 262.0]])
+    radii = np.array([[3.0, 3.0], [1.5, 1.5], [3.3, 3.3], [2.0, 2.0]])
+    frames = []
+    for k in range(4):
+        img = draw_spots((288, 384), specks + [k, 0.0], radii, 160.0, 30.0, 1.5, rng)
+        frames.append((k, img, np.full((4, 2), np.nan), np.zeros(4, bool)))
+    res = _run(PointPipeline(plate), frames)
+    assert not any(len(r.ids) for r in res)

@@ -16,6 +16,8 @@ from .candidates import Candidates
 #: outshine it (the specks of a plate's texture fit a small square as well as its dots do,
 #: where a view in strong perspective keeps the dots themselves from being placed).
 OUTSHINE_RATIO = 2.5
+#: ... or this many times larger and at least as contrasted.
+OUTSIZE_RATIO = 3.0
 
 
 def rim_order(q: np.ndarray, order: np.ndarray) -> np.ndarray:
@@ -55,20 +57,32 @@ def plain_between(hyp: np.ndarray, c: Candidates, order: np.ndarray, image: np.n
 def outshone(c: Candidates, idx: np.ndarray, w: np.ndarray) -> bool:
     """Whether N - 1 candidates not in ``idx`` (N,), alike each other (areas within 3x,
     contrasts within 2.5x), are each :data:`OUTSHINE_RATIO` times more contrasted than the
-    median of ``idx``'s blobs and at least as large as their median (area over ``w``)."""
+    median of ``idx``'s blobs and at least as large as their median (area over ``w``), or
+    each :data:`OUTSIZE_RATIO` times larger and at least as contrasted (specks of a poster's
+    print fit a small plate as well as the plate's dots, one cut by the image's edge, fit
+    the large one)."""
     n = len(idx)
     con, area = np.median(c.contrast[idx]), np.median(c.area[idx] / w)
     rest = np.ones(len(c), bool)
     rest[idx] = False
-    strong = np.flatnonzero(rest & (c.contrast >= OUTSHINE_RATIO * con) & (c.area >= area))
-    if len(strong) < n - 1:
-        return False
-    sa, sc = c.area[strong], c.contrast[strong]
-    for k in range(len(strong)):
-        alike = (sa >= sa[k]) & (sa <= 3.0 * sa[k]) & (sc >= sc[k] / 2.5) & (sc <= 2.5 * sc[k])
-        if alike.sum() >= n - 1:
+    for strong in (rest & (c.contrast >= OUTSHINE_RATIO * con) & (c.area >= area),
+                   rest & (c.area >= OUTSIZE_RATIO * area) & (c.contrast >= con)):
+        if _alike_group(c, np.flatnonzero(strong), n - 1):
             return True
     return False
 
 
-__all__ = ["OUTSHINE_RATIO", "outshone", "plain_between", "rim_order"]
+def _alike_group(c: Candidates, strong: np.ndarray, m: int) -> bool:
+    """Whether ``m`` of the candidates ``strong`` are alike each other (areas within 3x,
+    contrasts within 2.5x)."""
+    if len(strong) < m:
+        return False
+    sa, sc = c.area[strong], c.contrast[strong]
+    for k in range(len(strong)):
+        alike = (sa >= sa[k]) & (sa <= 3.0 * sa[k]) & (sc >= sc[k] / 2.5) & (sc <= 2.5 * sc[k])
+        if alike.sum() >= m:
+            return True
+    return False
+
+
+__all__ = ["OUTSHINE_RATIO", "OUTSIZE_RATIO", "outshone", "plain_between", "rim_order"]

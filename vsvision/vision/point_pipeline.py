@@ -18,7 +18,6 @@ persists from image to image (nearest-neighbour assignment on velocity predictio
 from __future__ import annotations
 
 import copy
-from dataclasses import replace
 
 import numpy as np
 
@@ -38,21 +37,8 @@ from .detect import (
 )
 from .motion_checks import moved_apart, places_lost_points, plausible_motion
 from .points import PointMeasurement, PointTracker, PointTrackerParams
+from .search_looks import further_looks, small_for_perspective
 
-#: The match fraction of a second search when the first finds nothing (a target seen steeply).
-STEEP_MATCH_FRACTION = 0.45
-#: The match fraction of a further search, on the split candidates: a target seen in strong
-#: perspective (a plate near the camera, turned), whose basis pair's similarity places the
-#: other points up to half the pair's distance off.
-PERSPECTIVE_MATCH_FRACTION = 0.6
-#: ... and the areas of its dots may differ by this factor (near and far dots).
-PERSPECTIVE_AREA_RATIO = 5.0
-#: The top-hat's element of a further search (dots seen close, wider than the usual one), px.
-BIG_TOPHAT_PX = 101
-#: The factors the last searches average the image down by (dots wider still: seen closer,
-#: or by a camera of many pixels), each while the image is at least twice as wide as its
-#: element there (:attr:`.candidates.CandidateParams.downscale`).
-DOWNSCALES = (4, 8, 16)
 #: A whole-field search while some points are still tracked stands only if it puts their ids
 #: within this distance of where they are tracked, px ...
 TRACKED_AGREE_PX = 3.0
@@ -99,44 +85,9 @@ class PointPipeline:
         # (emitters' blooms join: their regions are cut again for the LEDs beside one)
         self.cand_params = candidates or CandidateParams(crowded="emitter" in target.kind)
         self.acq_params = acquire or AcquireParams()
-        # the further looks of a search that finds nothing, in order, as (candidate settings
-        # or None: the same candidates, acquisition settings or None: the usual ones):
-        # - regions that are no spot cut at fractions of their peak: a dot whose top-hat region
-        #   runs into compression artefacts (JPEG ringing), a gamma-lifted or over-exposed
-        #   surround, a bright neighbour (more clutter candidates too: only as a further look);
-        #   before a looser match: with one point merged into a lit area, a looser match
-        #   completes the others with a blob alike (LEDs among lamps);
-        # - the target seen steeply (50-65 deg off its normal): the similarity the basis pair
-        #   defines places the other points farther off their blobs;
-        # - those candidates with a looser match and a wider spread of areas: a target seen
-        #   in strong perspective (close, turned);
-        # - dots seen close, too wide for the top-hat's element: a wider one, then with the
-        #   split candidates and the perspective's looser match (seen close and turned);
-        # - dots wider still: the image averaged down (usual, then looser match)
-        cp, ap = self.cand_params, self.acq_params
-        looks: list[tuple[CandidateParams | None, AcquireParams | None]] = []
-        if not cp.split:
-            looks.append((replace(cp, split=True), None))
-        if ap.match_fraction < STEEP_MATCH_FRACTION:
-            looks.append((None, replace(ap, match_fraction=STEEP_MATCH_FRACTION)))
-        persp = replace(ap, match_fraction=max(ap.match_fraction, PERSPECTIVE_MATCH_FRACTION),
-                        max_area_ratio=max(ap.max_area_ratio, PERSPECTIVE_AREA_RATIO))
-        looks.append((replace(cp, split=True), persp))
-        if cp.tophat_px < BIG_TOPHAT_PX:
-            looks.append((replace(cp, tophat_px=BIG_TOPHAT_PX,
-                                  max_area_px=max(cp.max_area_px, 0.8 * BIG_TOPHAT_PX ** 2)),
-                          None))
-            looks.append((replace(cp, tophat_px=BIG_TOPHAT_PX, split=True,
-                                  max_area_px=max(cp.max_area_px, 0.8 * BIG_TOPHAT_PX ** 2)),
-                          persp))
-        self._n_usual_looks = len(looks)
-        for f in DOWNSCALES:
-            if cp.tophat_px * f > BIG_TOPHAT_PX:
-                looks.append((replace(cp, downscale=f, split=False,
-                                      max_area_px=max(cp.max_area_px,
-                                                      0.8 * (f * cp.tophat_px) ** 2)), None))
-                looks.append((None, persp))
-        self._further_looks = looks
+        # the further looks of a search that finds nothing (:mod:`.search_looks`)
+        self._further_looks, self._n_usual_looks = further_looks(self.cand_params,
+                                                                 self.acq_params)
         self.confirm_frames = int(confirm_frames)
         self.max_backoff = int(max_backoff_frames)
         self.init = None if init is None else np.asarray(init, dtype=float).reshape(-1, 2)
@@ -337,6 +288,7 @@ class PointPipeline:
                 break                   # (none of the downscaled looks fits this image)
             ci = c if cand_params is None else self._find(image, sigma, cand_params)
             ai = self._search(ci, image, acq_params)
+            ai = small_for_perspective(ai, ci, acq_params, image.shape)
             stands = ai.status == "found" and not ai.outshone if wide else \
                 ai.status != "none" and not ai.outshone
             if stands or (ai.status != "none" and acq.status == "none"):
