@@ -52,3 +52,31 @@ def test_a_set_small_in_the_image_is_no_view_in_perspective():
     assert small_for_perspective(found, large, persp, (288, 384)).status == "found"
     assert small_for_perspective(found, small, None, (288, 384)).status == "found"
     assert small_for_perspective(found, small, AcquireParams(), (288, 384)).status == "found"
+
+
+def test_a_view_in_perspective_has_its_near_dots_larger(plate):
+    """Four blobs where a plate seen in strong perspective puts its dots, 200 px across: with
+    areas as the view's local scale makes them (the near ones 4x the far ones) the set
+    stands; with the same areas swapped (far dots large: clutter) it is none."""
+    from vsvision.vision.acquire_target import _consts
+
+    q = _consts(plate).q
+    h = np.array([[1500.0, 0.0, 190.0], [0.0, 1500.0, 140.0], [4.0, 0.0, 1.0]])
+    w = q @ h[2, :2] + h[2, 2]
+    uv = (np.c_[q, np.ones(4)] @ h[:2].T) / w[:, None]
+    scale = abs(np.linalg.det(h)) / np.abs(w) ** 3
+    area = 60.0 * scale / scale.min()
+    assert area.max() / area.min() > 3.0
+    found = Acquisition("found", np.arange(4), 0.1, "", 1)
+    persp = AcquireParams(match_fraction=PERSPECTIVE_MATCH_FRACTION, max_area_ratio=5.0)
+
+    def cands(a):
+        c = _cands(uv)
+        c.area = np.asarray(a, float)
+        return c
+
+    assert np.ptp(uv, axis=0).max() > 100
+    assert small_for_perspective(found, cands(area), persp, (288, 384), plate).status == "found"
+    swapped = np.sort(area)[::-1][np.argsort(np.argsort(area))]     # largest where smallest
+    out = small_for_perspective(found, cands(swapped), persp, (288, 384), plate)
+    assert out.status == "none" and "perspective" in out.reason

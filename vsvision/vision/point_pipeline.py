@@ -288,7 +288,7 @@ class PointPipeline:
                 break                   # (none of the downscaled looks fits this image)
             ci = c if cand_params is None else self._find(image, sigma, cand_params)
             ai = self._search(ci, image, acq_params)
-            ai = small_for_perspective(ai, ci, acq_params, image.shape)
+            ai = small_for_perspective(ai, ci, acq_params, image.shape, self.target)
             stands = ai.status == "found" and not ai.outshone if wide else \
                 ai.status != "none" and not ai.outshone
             if stands or (ai.status != "none" and acq.status == "none"):

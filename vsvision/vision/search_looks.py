@@ -25,6 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..target import PointTarget
 from .acquire import AcquireParams, Acquisition
 from .candidates import CandidateParams, Candidates
 
@@ -78,16 +79,49 @@ def further_looks(cp: CandidateParams, ap: AcquireParams
 
 
 def small_for_perspective(acq: Acquisition, c: Candidates, params: AcquireParams | None,
-                          shape: tuple[int, int]) -> Acquisition:
+                          shape: tuple[int, int], target: PointTarget | None = None
+                          ) -> Acquisition:
     """``acq`` (found among candidates ``c`` with acquisition ``params``), or none if
     ``params`` is the perspective's looser match and the set spans less than
-    :data:`PERSPECTIVE_MIN_SPAN` of the image's larger side (``shape`` (H, W))."""
+    :data:`PERSPECTIVE_MIN_SPAN` of the image's larger side (``shape`` (H, W)), or (with the
+    planar ``target``) its blobs' areas, each over the area its point's neighbourhood takes
+    in the image (the fitted homography's local scale), spread more than the usual
+    ``max_area_ratio`` (:class:`.acquire.AcquireParams`): near dots are larger, as the
+    perspective says, not any blob alike."""
     if acq.status != "found" or params is None or \
-            params.match_fraction < PERSPECTIVE_MATCH_FRACTION or \
-            _span(c, acq.cand_of) >= PERSPECTIVE_MIN_SPAN * max(shape):
+            params.match_fraction < PERSPECTIVE_MATCH_FRACTION:
         return acq
-    return replace(acq, status="none", cand_of=np.full_like(acq.cand_of, -1),
-                   reason="a set too small in the image for a view in perspective")
+    why = ""
+    if _span(c, acq.cand_of) < PERSPECTIVE_MIN_SPAN * max(shape):
+        why = "a set too small in the image for a view in perspective"
+    elif target is not None and target.is_planar and \
+            _area_spread(c, acq.cand_of, target) > AcquireParams().max_area_ratio:
+        why = "blob areas unlike the perspective of the view"
+    if not why:
+        return acq
+    return replace(acq, status="none", cand_of=np.full_like(acq.cand_of, -1), reason=why)
+
+
+def _area_spread(c: Candidates, cand_of: np.ndarray, target: PointTarget) -> float:
+    """The largest ratio of two placed blobs' areas, each over its point's weight
+    (:func:`.acquire_target._area_weights`) and the local area scale of the homography from
+    the target's plane to the blobs (|det J| = |det H| / w³ at the point); 1 if none fits."""
+    import cv2
+
+    from .acquire_target import _consts
+
+    k_ = _consts(target)
+    seen = np.flatnonzero(cand_of >= 0)
+    if len(seen) < 4:
+        return 1.0
+    q, uv = k_.q[seen], c.uv[cand_of[seen]]
+    h, _ = cv2.findHomography(q, uv, 0)
+    if h is None:
+        return 1.0
+    w = q @ h[2, :2] + h[2, 2]
+    scale = np.abs(np.linalg.det(h)) / np.abs(w) ** 3
+    a = c.area[cand_of[seen]] / k_.weights[seen] / scale
+    return float(a.max() / max(a.min(), 1e-12))
 
 
 def _span(c: Candidates, cand_of: np.ndarray) -> float:
