@@ -65,17 +65,24 @@ def plausible_motion(a: np.ndarray, b: np.ndarray, fit_px: float | None = None) 
     limits above (least squares, complex-number form ``b = s·a + t``; each point within
     ``fit_px`` of it, default :data:`AGAIN_FIT_PX`)."""
     za, zb = a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1]
-    ca, cb = za - za.mean(), zb - zb.mean()
-    den = float(np.sum(np.abs(ca) ** 2))
-    if den <= 0:
+    sim = _similarity(za, zb)
+    if sim is None:
         return False
-    sim = complex(np.sum(np.conj(ca) * cb) / den)
+    ca, cb = za - za.mean(), zb - zb.mean()
     scale = abs(sim)
     if not 1.0 / AGAIN_MAX_SCALE <= scale <= AGAIN_MAX_SCALE:
         return False
     if abs(np.degrees(np.angle(sim))) > AGAIN_MAX_TURN_DEG:
         return False
     return float(np.max(np.abs(cb - sim * ca))) <= (AGAIN_FIT_PX if fit_px is None else fit_px)
+
+
+def _similarity(za: np.ndarray, zb: np.ndarray) -> complex | None:
+    """The least-squares similarity's factor ``s`` of points ``za`` (K,) moved to ``zb`` (K,)
+    (complex px; ``zb - mean(zb) = s · (za - mean(za))``), None when the points coincide."""
+    ca = za - za.mean()
+    den = float(np.sum(np.abs(ca) ** 2))
+    return None if den <= 0 else complex(np.sum(np.conj(ca) * (zb - zb.mean())) / den)
 
 
 #: An acquisition confirmed stands only if, from the image it was made in to the last one
@@ -101,12 +108,10 @@ def moved_apart(first: np.ndarray, now: np.ndarray) -> bool:
         o = np.arange(len(both)) != k
         if step[k] >= CONFIRM_STILL_FRACTION * float(np.median(step[o])):
             continue
-        ca, cb = za[o] - za[o].mean(), zb[o] - zb[o].mean()
-        den = float(np.sum(np.abs(ca) ** 2))
-        if den <= 0:
+        sim = _similarity(za[o], zb[o])
+        if sim is None:
             continue
-        sim = np.sum(np.conj(ca) * cb) / den
-        spread = float(np.max(np.abs(ca)))
+        spread = float(np.max(np.abs(za[o] - za[o].mean())))
         if abs(zb[o].mean() + sim * (za[k] - za[o].mean()) - zb[k]) > \
                 max(AGAIN_FIT_PX, CONFIRM_FIT_FRACTION * spread):
             return True
