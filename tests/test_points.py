@@ -443,3 +443,41 @@ def test_a_small_spot_where_a_point_jumped_from_never_takes_its_track(plate, rng
         assert got[[0, 1, 3]].all()
         assert m.uv[got] == pytest.approx(now[got], abs=0.3)
     assert got.all()
+
+
+def test_a_dot_back_in_view_is_predicted_by_the_others_motion_since_it_left(plate, rng):
+    """A plate seen in strong perspective rises until one dot leaves the image's top and comes
+    back: with three dots tracked, their plane's affine map puts it 30 px off, where a blob
+    alike lies; their motion since it was last seen puts it on its dot, found again there
+    and never on the blob."""
+    q = plate.plane_coords()
+    h0 = np.array([[1500.0, 0.0, 190.0], [-600.0, 1500.0, 0.0], [3.0, 0.0, 1.0]])
+
+    def view(dv):
+        h = h0.copy()
+        h[1, 2] = dv
+        w = np.c_[q, np.ones(4)] @ h.T
+        return w[:, :2] / w[:, 2:]
+
+    shifts = np.r_[np.linspace(150.0, 95.0, 8), np.linspace(95.0, 150.0, 8)]
+    top = int(np.argmin(view(140.0)[:, 1]))
+    others = np.arange(4) != top
+    uv = view(shifts[0])
+    tr = PointTracker(plate)
+    tr.start(draw_spots((330, 384), uv, 5.0, 220.0, 20.0, 1.5, rng), uv, noise_sigma=1.5)
+    seen_again = None
+    for k, dv in enumerate(shifts[1:], 1):
+        uv = view(dv)
+        a = np.linalg.solve(np.c_[q[others], np.ones(3)], uv[others])
+        decoy = np.r_[q[top], 1.0] @ a                    # where the plane's affine map puts it
+        assert np.hypot(*(decoy - uv[top])) > 20.0
+        inside = uv[top, 1] > 6.0
+        spots = uv if inside else uv[others]
+        img = np.maximum(draw_spots((330, 384), spots, 5.0, 220.0, 20.0, 1.5, rng),
+                         draw_spots((330, 384), [decoy], 5.0, 220.0, 20.0))
+        m = tr.step(img, 1.5)
+        if np.isfinite(m.uv[top, 0]):
+            assert np.hypot(*(m.uv[top] - uv[top])) < 1.0
+            if k > 8 and seen_again is None:
+                seen_again = k
+    assert seen_again is not None and seen_again <= 14

@@ -14,11 +14,11 @@ Quality of each point's row, in order of precedence (:data:`.detect.QUALITY_PREC
 ``occluded_fraction`` of its reference), ``saturated``, ``blurred`` (elongation above
 ``blur_factor`` times its reference shape's), ``border`` (window clipped by the image edge),
 ``ok``. The reference area and shape are running averages over the point's ``ok`` frames (a
-field's 3×2 px LED is elongated by interlacing, and that is its reference, not blur). A point
-cut by the image's edge is reported at the centre of the whole disc of its reference area
-(scaled by the points' common change of size) whose part in the image has the measured
-centroid — that centroid alone lies up to half a radius inward — and its elongation is the
-cut's, not blur; it is ``missing`` once less than ``occluded_fraction`` of it shows.
+field's 3×2 px LED is elongated by interlacing: its reference, not blur). A point cut by the
+image's edge is reported at the centre of the whole disc of its reference area (scaled by
+the points' common change of size) whose part in the image has the measured centroid (that
+alone lies up to half a radius inward), its elongation the cut's; it is ``missing`` once
+less than ``occluded_fraction`` of it shows.
 """
 
 from __future__ import annotations
@@ -218,6 +218,7 @@ class PointTracker:
         self._pred = np.full((n, 2), np.nan)
         self._from_model = np.zeros(n, bool)
         self._lost_age = np.zeros(n, dtype=int)
+        self._last_seen = np.full((n, n, 2), np.nan)   # (N, N, 2) all as each left the image
         self._shape: tuple[int, int] | None = None
 
     @property
@@ -307,8 +308,7 @@ class PointTracker:
         p = self.params
         self._shape = image.shape
         pred = self._pred
-        self._prm[6] = noise_sigma
-        self._prm[7] = _TYPE_MAX.get(image.dtype, np.inf)
+        self._prm[6:8] = noise_sigma, _TYPE_MAX.get(image.dtype, np.inf)
         out = self._measure(image, pred, self._vel_known)
         if not out[1].any() and np.isfinite(self.uv[:, 0]).sum() >= 3 and \
                 self._vel_known.any():                   # every point lost at once
@@ -343,10 +343,18 @@ class PointTracker:
                 qual[drop] = MISSING
         nxt = np.empty_like(pred)
         h, w = image.shape
-        if _kt.update_tracks(m, found, good, qual, pred, self.uv, self.vel, self._vel_known,
-                             self._from_model, self._lost_age, self.ref_area,
-                             self.ref_contrast, self.ref_elong, p.velocity_gain,
-                             p.coast_frames, nxt, h, w):
+        before = self.uv.copy()
+        some = _kt.update_tracks(m, found, good, qual, pred, self.uv, self.vel,
+                                 self._vel_known, self._from_model, self._lost_age,
+                                 self.ref_area, self.ref_contrast, self.ref_elong,
+                                 p.velocity_gain, p.coast_frames, nxt, h, w)
+        # a point lost at the image's edge: every point where it was last seen (else none)
+        gone = np.isfinite(before[:, 0]) & ~np.isfinite(self.uv[:, 0])
+        edge = np.min([before[:, 0], before[:, 1], w - 1 - before[:, 0], h - 1 - before[:, 1]], 0)
+        self._last_seen[gone] = np.nan
+        self._last_seen[gone & (edge <= np.sqrt(np.nan_to_num(self.ref_area, nan=12.0) / np.pi)
+                                + 3)] = before
+        if some:
             self._predict_next()                       # some predicted from the geometry
         else:
             self._pred = nxt                           # (the kernel cleared _from_model)
@@ -355,8 +363,7 @@ class PointTracker:
         return PointMeasurement(m[:, :2], m[:, 2], m[:, 3], qual)
 
     def _measure(self, image: np.ndarray, pred: np.ndarray, vel_known: np.ndarray) -> tuple:
-        """One image's measurement of the points predicted at ``pred`` (N, 2) px
-        (:func:`._kernels_track.track_points`), their velocities known where ``vel_known``."""
+        """The kernel's measurement (:func:`._kernels_track.track_points`) at ``pred``."""
         return _kt.track_points(image, pred, self.uv, self.vel, vel_known, self._from_model,
                                 self._lost_age, self.ref_area, self.ref_contrast,
                                 self.ref_elong, self._sign, self._prm)
@@ -403,10 +410,9 @@ class PointTracker:
 
     def _predict_next(self) -> None:
         """Predictions for the next image: tracked points move on at their velocity; points
-        just lost (coasting) move on as the tracked ones do (their similarity motion to the
-        next image applied to the place they coast at: the geometry of three points misses
-        a fourth by the perspective); points lost longer are placed by the geometry of the
-        tracked ones (moved on at their velocity)."""
+        just lost (coasting) move on as the tracked ones do (their similarity motion applied
+        to where they coast); points lost longer are placed by the tracked ones' geometry
+        (moved on at their velocity; with three, their motion since it left the image)."""
         tracked = np.isfinite(self.uv[:, 0])
         nxt = self.uv + self.vel
         self._from_model = np.zeros(len(nxt), bool)
@@ -423,6 +429,13 @@ class PointTracker:
                     lost = lost & ~coasting
                     self._from_model |= coasting
             fit = self.model(nxt, real, predict_only=True) if lost.any() else None
+            if fit is not None and real.sum() == 3:
+                # three tracked, one back from beyond the image's edge: their motion since it
+                # left carries it (their plane's affine map misses it by the perspective)
+                for i in np.flatnonzero(lost & np.isfinite(self._last_seen[:, :, 0]).any(1)):
+                    at = self._last_seen[i]
+                    carried = plane_image(np.nan_to_num(at), nxt, real & np.isfinite(at[:, 0]))
+                    fit[i] = fit[i] if carried is None else carried[i]
             if fit is not None:
                 nxt[lost] = fit[lost]
                 self._from_model |= lost & np.isfinite(fit[:, 0])
