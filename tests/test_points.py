@@ -481,3 +481,19 @@ def test_a_dot_back_in_view_is_predicted_by_the_others_motion_since_it_left(plat
             if k > 8 and seen_again is None:
                 seen_again = k
     assert seen_again is not None and seen_again <= 14
+
+
+def test_a_seeded_start_on_wide_dots_follows_a_motion_of_two_radii(plate, rng):
+    """Dots 60 px in radius (a camera of many pixels), seeded, then moving 125 px per image
+    before any velocity is known: each is searched within 1.5 radii beyond the usual reach
+    (16 px would miss every one), and all are followed."""
+    uv = _square([420.0, 520.0], 250.0)
+    tr = PointTracker(plate)
+    m = tr.start(draw_spots((1100, 1400), uv, 60.0, 220.0, 20.0, 1.5, rng, supersample=4),
+                 uv + 2.0, noise_sigma=1.5, grow_to_px=275.0)
+    assert np.isfinite(m.uv).all()
+    for k in (1, 2):
+        now = uv + [125.0 * k, 0.0]
+        m = tr.step(draw_spots((1100, 1400), now, 60.0, 220.0, 20.0, 1.5, rng, supersample=4),
+                    1.5)
+        assert m.uv == pytest.approx(now, abs=0.1)

@@ -77,7 +77,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         r_px[i] = np.sqrt(a / np.pi)
         speed = np.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2)
         seed_r[i] = search + 0.5 * speed + 0.5 * r_px[i] + (2.0 if from_model[i] else 0.0) \
-            + 2.0 * min(lost_age[i], 3) + (0.0 if vel_known[i] else vmax)
+            + 2.0 * min(lost_age[i], 3) + (0.0 if vel_known[i] else max(vmax, 1.5 * r_px[i]))
         hw = int(np.ceil(r_px[i] + seed_r[i] + 2))         # the spot, and a ring beyond
         half[i, 0] = hw
         half[i, 1] = hw

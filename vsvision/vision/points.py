@@ -138,7 +138,7 @@ class PointTrackerParams:
         Frames a lost point is still searched for at its own extrapolated position.
     max_speed_px : float
         The largest image motion between two images expected before a point's velocity is
-        known (the search radius it adds after a start), px.
+        known (the search radius it adds after a start; for wider dots 1.5 radii), px.
     coherence : float
         Largest departure of a point's motion from the others' common similarity motion, as a
         fraction of their spacing.
