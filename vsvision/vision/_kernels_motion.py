@@ -52,6 +52,23 @@ def _moved(x, y, ax, ay, bx, by, zr, zi):
 
 
 @nb.njit(**_JIT)
+def _spacing(prev, keep, ax, ay):
+    """The median distance of the points ``keep`` (N,) at ``prev`` (N, 2) px from their
+    centroid (ax, ay), px (one or more kept)."""
+    nk = 0
+    for i in range(len(keep)):
+        nk += keep[i]
+    sp = np.empty(nk)
+    j = 0
+    for i in range(len(keep)):
+        if keep[i]:
+            sp[j] = np.sqrt((prev[i, 0] - ax) ** 2 + (prev[i, 1] - ay) ** 2)
+            j += 1
+    sort_inplace(sp)
+    return sp[nk // 2] if nk % 2 else 0.5 * (sp[nk // 2 - 1] + sp[nk // 2])
+
+
+@nb.njit(**_JIT)
 def _coherent(prev, uv, ok, coherence, fit_tol):
     """Drop, worst first, the points whose motion from ``prev`` departs from the similarity
     the others moved by (see :meth:`.points.PointTracker._coherent`); in place on ``ok``."""
@@ -70,19 +87,10 @@ def _coherent(prev, uv, ok, coherence, fit_tol):
         if nk < 3:
             break
         ax, ay, bx, by, zr, zi, den = _similarity(prev, uv, keep)
-        sp = np.empty(nk)
-        j = 0
-        for i in range(n):
-            if keep[i]:
-                pa, pb = prev[i, 0] - ax, prev[i, 1] - ay
-                sp[j] = np.sqrt(pa * pa + pb * pb)
-                j += 1
         den = max(den, 1e-12)
         zr /= den
         zi /= den
-        sort_inplace(sp)
-        spacing = sp[nk // 2] if nk % 2 else 0.5 * (sp[nk // 2 - 1] + sp[nk // 2])
-        tol = max(fit_tol + 1.0, coherence * spacing)
+        tol = max(fit_tol + 1.0, coherence * _spacing(prev, keep, ax, ay))
         worst, wres = -1, -1.0
         for i in range(n):
             if keep[i]:
@@ -127,15 +135,7 @@ def _small_coherent(prev, uv, ok, small, fit_tol):
             continue
         ax, ay, bx, by, zr, zi, den = _similarity(prev, uv, keep)
         den = max(den, 1e-12)
-        sp = np.empty(nk)
-        k = 0
-        for j in range(n):
-            if keep[j]:
-                sp[k] = np.sqrt((prev[j, 0] - ax) ** 2 + (prev[j, 1] - ay) ** 2)
-                k += 1
-        sort_inplace(sp)
-        spacing = sp[nk // 2] if nk % 2 else 0.5 * (sp[nk // 2 - 1] + sp[nk // 2])
         fx, fy = _moved(prev[i, 0], prev[i, 1], ax, ay, bx, by, zr / den, zi / den)
         if np.sqrt((fx - uv[i, 0]) ** 2 + (fy - uv[i, 1]) ** 2) > \
-                max(fit_tol + 1.0, SMALL_COHERENCE * spacing):
+                max(fit_tol + 1.0, SMALL_COHERENCE * _spacing(prev, keep, ax, ay)):
             ok[i] = False

@@ -111,13 +111,9 @@ class CubeWindows:
         return (not lab.has_prior or self._n_labelled < 4) and self._wait <= 0
 
     @property
-    def pending(self) -> bool:
-        """The last field holds an acquisition to confirm in the next one (:attr:`held`)."""
-        return self._pending
-
-    @property
     def held(self) -> tuple[Blobs, np.ndarray] | None:
-        """The blobs and ids of the acquisition :attr:`pending` holds, else None."""
+        """The blobs and ids of an acquisition the last field made, to confirm in the next
+        one; None when it made none."""
         return self._held if self._pending else None
 
     def measure(self, img: np.ndarray, lab) -> tuple[Blobs, np.ndarray]:

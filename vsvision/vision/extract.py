@@ -123,7 +123,7 @@ class _CubeStep:
 
     def flush(self) -> list:
         held, self._held = self._held, None
-        if held is not None and self.stills and held.held is not None:
+        if held is not None and self.stills:
             held.blobs, held.ids = held.held
             held.missing = np.empty(0, dtype=int)
         return [] if held is None else [self._all_missing(held)]

@@ -65,11 +65,10 @@ class FieldResult:
     track_ids : (K,) persistent track id per blob (default: the point id, -1 unlabelled).
     missing_quality : quality code written for the missing points (``missing`` or
         ``ambiguous``).
-    pending : the image acquired the target, to be confirmed by the next one of its field
-        (nothing reported yet).
+    held : (blobs, ids) of an acquisition this image made, to be confirmed by the next one of
+        its field (nothing reported yet: :attr:`pending`); None otherwise.
     confirmed_previous : (blobs, ids) of the previous image of this field, its acquisition
         now confirmed (for a reader that reports it late).
-    held : with ``pending``, the (blobs, ids) of that acquisition, not yet confirmed.
     """
 
     frame: int
@@ -80,9 +79,13 @@ class FieldResult:
     image: np.ndarray | None = None
     track_ids: np.ndarray | None = None
     missing_quality: int = MISSING
-    pending: bool = False
-    confirmed_previous: tuple | None = None
     held: tuple | None = None
+    confirmed_previous: tuple | None = None
+
+    @property
+    def pending(self) -> bool:
+        """Whether the image acquired the target, to be confirmed by the next one."""
+        return self.held is not None
 
     def led_uv(self) -> np.ndarray:
         """(8, 2) positions by LED id, px (NaN where not measured)."""
@@ -152,7 +155,7 @@ class VisionPipeline:
             lab = self._labellers[name] = LedLabeller(cam, self.cube, self.face, self.gate_px,
                                                       cold_start_tol_px=self.cold_start_tol_px)
         expected = lab.expected()
-        pending, confirmed, held = False, None, None
+        confirmed, held = None, None
         if self.mode == "windows":
             try:
                 img = check_image(img)
@@ -162,7 +165,7 @@ class VisionPipeline:
             if win is None:
                 win = self._windows[name] = CubeWindows(cam, self.cube, self.face)
             blobs, ids = win.measure(img, lab)
-            pending, confirmed, held = win.pending, win.confirmed, win.held
+            confirmed, held = win.confirmed, win.held
         else:
             try:
                 blobs = detect(img, self.detector)
@@ -190,8 +193,8 @@ class VisionPipeline:
         found = np.zeros(8, bool)
         found[ids[ids >= 0]] = True
         missing = np.flatnonzero(expected & ~found)
-        return FieldResult(frame, name, blobs, ids, missing, img, pending=pending,
-                           confirmed_previous=confirmed, held=held)
+        return FieldResult(frame, name, blobs, ids, missing, img, held=held,
+                           confirmed_previous=confirmed)
 
 
     def _to_windows(self, image, frame, source, field) -> FieldResult:
