@@ -1,7 +1,10 @@
 import cv2
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vsvision.files.target import parse_target
+from vsvision.vision import _kernels_acquire as _ka
 from vsvision.vision.acquire import AcquireParams, _consts
 from vsvision.vision.acquire_corners import _corners, corner_hypotheses
 from vsvision.vision.candidates import Candidates
@@ -50,3 +53,58 @@ def test_the_corners_homography_places_a_grid_seen_in_perspective():
     assert any(any((h[p] == truth).all() for p in rotations) or (h == truth).all()
                for h in hyps)
     assert all((h < 36).all() for h in hyps)                      # never a clutter blob
+
+
+def _inside_reference(uv, quads, alike, margin_px):
+    """Each candidate's signed distances to a quadrilateral's four edge lines, all at once."""
+    a = uv[quads]
+    b = np.roll(a, -1, axis=1)
+    e = b - a
+    length = np.maximum(np.hypot(e[..., 0], e[..., 1]), 1e-9)
+    rel = uv[None, None, :, :] - a[:, :, None, :]
+    cross = (e[..., 0, None] * rel[..., 1] - e[..., 1, None] * rel[..., 0]) / length[..., None]
+    orient = np.sign(np.sum(a[..., 0] * b[..., 1] - b[..., 0] * a[..., 1], axis=1))
+    inside = (cross * orient[:, None, None] >= -margin_px).all(axis=1) & alike
+    return inside.sum(axis=1) - 4
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([0.0, 2.0, 10.0]))
+def test_the_inside_counts_are_the_edge_half_planes(seed, margin):
+    """Candidates inside a convex quadrilateral (either turn) or within the margin of its
+    edges' lines, among those alike its corners, its corners not counted."""
+    rng = np.random.default_rng(seed)
+    uv = rng.uniform(0, 200, (40, 2))
+    quads = np.array([rng.choice(40, 4, replace=False) for _ in range(30)])
+    # convex, in polygon order: the four sorted by angle about their centre, some reversed
+    for q in quads:
+        c = uv[q].mean(axis=0)
+        q[:] = q[np.argsort(np.arctan2(*(uv[q] - c).T[::-1]))]
+        if rng.random() < 0.5:
+            q[:] = q[::-1]
+    alike = rng.random((30, 40)) < 0.8
+    alike[np.arange(30)[:, None], quads] = True
+    got = _ka.inside_counts(uv[:, 0].copy(), uv[:, 1].copy(), quads, alike, margin)
+    assert got.tolist() == _inside_reference(uv, quads, alike, margin).tolist()
+
+
+def test_homography_places_each_point_on_its_own_nearest_candidate():
+    """A homography placing the points on candidates takes them; one placing two points
+    nearest the same candidate, or one beyond its tolerance, or behind the camera, does
+    not."""
+    q = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5]])
+    h = np.array([[100.0, 0.0, 50.0], [0.0, 100.0, 40.0], [0.0, 0.0, 1.0]])
+    uv = np.r_[q * 100 + [50, 40], [[300.0, 300.0]]]
+    uv[4] += 3.0                                   # within 0.3 of its 70.7 px spacing
+    far = uv.copy()
+    far[4] = [150.0, 150.0]                        # the middle point's candidate gone
+    shrunk = h.copy()
+    shrunk[:2, :2] *= 0.02                         # every point nearest one candidate
+    behind = h.copy()
+    behind[2] = [0.0, 0.0, -1.0]
+    hs = np.stack([h, shrunk, behind])
+    near, ok = _ka.homography_places(q, hs, uv[:, 0].copy(), uv[:, 1].copy(), 0.3)
+    assert ok.tolist() == [True, False, False]
+    assert near[0].tolist() == [0, 1, 2, 3, 4]
+    _, ok = _ka.homography_places(q, h[None], far[:, 0].copy(), far[:, 1].copy(), 0.3)
+    assert not ok[0]

@@ -382,3 +382,82 @@ def plain_between(hyp, u, v, area, bg, contrast, image, tol, samples):
                         n_far += 1
         out[i] = n_far <= 0.2 * n_valid
     return out
+
+
+@nb.njit(**_JIT)
+def inside_counts(u, v, quads, alike, margin_px):
+    """(M,) the candidates at ``u, v`` (K,) px inside each convex quadrilateral ``quads``
+    (M, 4) (candidate indices in polygon order), or within ``margin_px`` of an edge, its
+    corners not counted; ``alike`` (M, K) bool: only those."""
+    m, k = quads.shape[0], len(u)
+    out = np.empty(m, np.int64)
+    ex, ey, length = np.empty(4), np.empty(4), np.empty(4)
+    for i in range(m):
+        turn = 0.0
+        for j in range(4):
+            p0, p1 = quads[i, j], quads[i, (j + 1) % 4]
+            ex[j], ey[j] = u[p1] - u[p0], v[p1] - v[p0]
+            length[j] = max(np.hypot(ex[j], ey[j]), 1e-9)
+            turn += u[p0] * v[p1] - u[p1] * v[p0]
+        orient = np.sign(turn)
+        n_in = 0
+        for c in range(k):
+            if not alike[i, c]:
+                continue
+            inside = True
+            for j in range(4):
+                p0 = quads[i, j]
+                cross = (ex[j] * (v[c] - v[p0]) - ey[j] * (u[c] - u[p0])) / length[j]
+                if cross * orient < -margin_px:
+                    inside = False
+                    break
+            n_in += inside
+        out[i] = n_in - 4
+    return out
+
+
+@nb.njit(**_JIT)
+def homography_places(q, hs, u, v, frac):
+    """Each homography ``hs`` (M, 3, 3) (plane to image) places the target's points ``q``
+    (N, 2), and each takes its nearest candidate (``u, v`` (K,) px) if it lies within
+    ``frac`` of its distance to the nearest other placed point: (M, N) the candidates and
+    (M,) whether every point took one of its own (all in front, all distinct)."""
+    m, n, k = hs.shape[0], q.shape[0], len(u)
+    near = np.full((m, n), -1, np.int64)
+    ok = np.zeros(m, np.bool_)
+    pu, pv = np.empty(n), np.empty(n)
+    for i in range(m):
+        h = hs[i]
+        front = True
+        for j in range(n):
+            x, y = q[j, 0], q[j, 1]
+            w = h[2, 0] * x + h[2, 1] * y + h[2, 2]
+            if w <= 1e-9:
+                front = False
+                break
+            pu[j] = (h[0, 0] * x + h[0, 1] * y + h[0, 2]) / w
+            pv[j] = (h[1, 0] * x + h[1, 1] * y + h[1, 2]) / w
+        if not front:
+            continue
+        good = True
+        for j in range(n):
+            dmin = np.inf
+            for o in range(n):
+                if o != j:
+                    dmin = min(dmin, np.hypot(pu[j] - pu[o], pv[j] - pv[o]))
+            best, arg = np.inf, -1
+            for c in range(k):
+                d = np.hypot(pu[j] - u[c], pv[j] - v[c])
+                if d < best:
+                    best, arg = d, c
+            if best > frac * dmin:
+                good = False
+                break
+            for o in range(j):
+                if near[i, o] == arg:
+                    good = False
+            if not good:
+                break
+            near[i, j] = arg
+        ok[i] = good
+    return near, ok

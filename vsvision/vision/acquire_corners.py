@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 
 from ..target import PointTarget
+from . import _kernels_acquire as _ka
 from .acquire import AcquireParams, _consts, _grade4, _screen, _unique_rows, pair_hypotheses
 from .acquire_views import _part
 from .candidates import Candidates
@@ -26,6 +27,8 @@ CORNER_INSIDE_MAX = 2048
 #: A point placed by the corners' homography takes the nearest candidate within this fraction
 #: of its distance to the nearest other placed point.
 CORNER_MATCH_FRACTION = 0.3
+#: A candidate within this of a corner quadrilateral's edge counts as inside it, px.
+CORNER_EDGE_MARGIN_PX = 2.0
 
 
 def _corners(target: PointTarget) -> np.ndarray:
@@ -52,22 +55,6 @@ def _quad_areas(pts: np.ndarray) -> np.ndarray:
     (the shoelace formula)."""
     x, y = pts[..., 0], pts[..., 1]
     return 0.5 * np.abs((x * np.roll(y, -1, axis=1) - y * np.roll(x, -1, axis=1)).sum(axis=1))
-
-
-def _inside_counts(uv: np.ndarray, quads: np.ndarray, alike: np.ndarray,
-                   margin_px: float = 2.0) -> np.ndarray:
-    """(M,) the candidates ``uv`` (K, 2) px inside each convex quadrilateral ``quads`` (M, 4)
-    (candidate indices in polygon order), or within ``margin_px`` of an edge, its corners
-    not counted; ``alike`` (M, K) bool: only those (alike its corners)."""
-    a = uv[quads]                                              # (M, 4, 2)
-    b = np.roll(a, -1, axis=1)
-    e = b - a
-    length = np.maximum(np.hypot(e[..., 0], e[..., 1]), 1e-9)    # (M, 4)
-    rel = uv[None, None, :, :] - a[:, :, None, :]              # (M, 4, K, 2)
-    cross = (e[..., 0, None] * rel[..., 1] - e[..., 1, None] * rel[..., 0]) / length[..., None]
-    orient = np.sign(np.sum(a[..., 0] * b[..., 1] - b[..., 0] * a[..., 1], axis=1))  # (M,)
-    inside = (cross * orient[:, None, None] >= -margin_px).all(axis=1) & alike  # (M, K)
-    return inside.sum(axis=1) - 4
 
 
 def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> np.ndarray:
@@ -105,9 +92,9 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
     area = _quad_areas(c.uv[quads])
     big = np.argsort(-area, kind="stable")[:CORNER_INSIDE_MAX]
     quads, alike, area = quads[big], alike[big], area[big]
-    inside = np.concatenate([_inside_counts(c.uv, quads[k:k + 512], alike[k:k + 512])
-                             for k in range(0, len(quads), 512)]) if len(quads) else \
-        np.zeros(0, int)
+    inside = _ka.inside_counts(c.uv[:, 0].copy(), c.uv[:, 1].copy(), quads, alike,
+                              CORNER_EDGE_MARGIN_PX) \
+        if len(quads) else np.zeros(0, int)
     keep = inside >= target.n_points - 4
     quads, inside, area = quads[keep], inside[keep], area[keep]
     half = CORNER_QUADS // 2
@@ -115,23 +102,13 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
     quads = quads[np.unique(pick)]
     q = _consts(target).q
     src = q[idx].astype(np.float32)
-    out = []
-    for quad in quads:
-        h = cv2.getPerspectiveTransform(src, c.uv[quad].astype(np.float32))
-        w = np.c_[q, np.ones(len(q))] @ h.T
-        if (w[:, 2] <= 1e-9).any():
-            continue
-        uv = w[:, :2] / w[:, 2:]
-        d = np.hypot(*(uv[:, None] - uv[None]).transpose(2, 0, 1))
-        np.fill_diagonal(d, np.inf)
-        tol = CORNER_MATCH_FRACTION * d.min(axis=1)
-        dc = np.hypot(*(uv[:, None] - c.uv[None]).transpose(2, 0, 1))     # (N, K)
-        near = dc.argmin(axis=1)
-        if (dc[np.arange(len(q)), near] > tol).any() or len(set(near.tolist())) < len(q):
-            continue
-        near[idx] = quad
-        out.append(near)
-    return np.array(out, np.int64) if out else np.empty((0, target.n_points), np.int64)
+    hs = np.array([cv2.getPerspectiveTransform(src, c.uv[quad].astype(np.float32))
+                   for quad in quads]).reshape(-1, 3, 3)
+    near, ok = _ka.homography_places(q.astype(float), hs, c.uv[:, 0].copy(),
+                                     c.uv[:, 1].copy(), CORNER_MATCH_FRACTION)
+    near, quads = near[ok], quads[ok]
+    near[:, idx] = quads
+    return near
 
 
 __all__ = ["corner_hypotheses"]
