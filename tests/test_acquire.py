@@ -369,3 +369,14 @@ def test_three_of_four_points_on_a_line_say_to_seed_them():
     uv = [[100.0, 120.0], [140.0, 120.0], [180.0, 120.0], [160.0, 170.0]]
     acq = acquire_planar(_cands(uv), bar)
     assert acq.status == "none" and "three of four" in acq.reason
+
+
+@pytest.mark.parametrize("shape, k", [((4000, 4), 60), ((800, 12), 9), ((500, 4), 3),
+                                      ((1, 4), 5), ((300, 3), 2 ** 21)])
+def test_unique_rows_are_numpys(shape, k):
+    """Distinct rows in lexicographic order, whether they fit one key (few indices) or not
+    (many points, or indices too large)."""
+    h = np.random.default_rng(k).integers(0, k, shape)
+    got = _acq._unique_rows(h)
+    want = np.unique(h, axis=0)
+    assert got.shape == want.shape and (got == want).all()

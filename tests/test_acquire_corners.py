@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 from vsvision.files.target import parse_target
 from vsvision.vision import _kernels_acquire as _ka
 from vsvision.vision.acquire import AcquireParams, _consts
-from vsvision.vision.acquire_corners import _corners, corner_hypotheses
+from vsvision.vision.acquire_corners import _corners, _largest_first, corner_hypotheses
 from vsvision.vision.candidates import Candidates
 
 
@@ -108,3 +108,15 @@ def test_homography_places_each_point_on_its_own_nearest_candidate():
     assert near[0].tolist() == [0, 1, 2, 3, 4]
     _, ok = _ka.homography_places(q, h[None], far[:, 0].copy(), far[:, 1].copy(), 0.3)
     assert not ok[0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 50), st.integers(0, 300))
+def test_largest_first_is_a_prefix_of_the_stable_sort(seed, k, m):
+    """The k largest areas first (ties included, in index order): a prefix of the stable
+    sort from the largest down, at least k long (or all)."""
+    area = np.random.default_rng(seed).integers(0, 20, m).astype(float)   # many ties
+    full = np.argsort(-area, kind="stable")
+    got = _largest_first(area, k)
+    assert len(got) >= min(k, m)
+    assert got.tolist() == full[:len(got)].tolist()

@@ -368,16 +368,25 @@ def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
 
 
 def _unique_rows(h: np.ndarray) -> np.ndarray:
-    """The distinct rows of ``h`` (M, N), in lexicographic order (``np.unique(h, axis=0)``,
-    without its structured view's cost)."""
+    """The distinct rows of ``h`` (M, N) of non-negative indices, in lexicographic order
+    (``np.unique(h, axis=0)``, without its structured view's cost: rows whose indices fit
+    one 63-bit key are sorted as that key)."""
     if len(h) < 2:
         return h.copy()
+    base = int(h.max()) + 1
+    if h.min() >= 0 and base ** h.shape[1] < 2 ** 63:
+        key = np.zeros(len(h), np.int64)
+        for col in h.T.astype(np.int64):
+            key = key * base + col
+        order = np.argsort(key)             # (equal keys: equal rows, any one will do)
+        ks = key[order]
+        keep = np.ones(len(ks), bool)
+        keep[1:] = ks[1:] != ks[:-1]
+        return h[order[keep]]
     hs = h[np.lexsort(h.T[::-1])]
     keep = np.ones(len(hs), bool)
     keep[1:] = (hs[1:] != hs[:-1]).any(axis=1)
     return hs[keep]
-
-
 
 
 __all__ = ["AcquireParams", "Acquisition", "acquire_planar"]

@@ -57,6 +57,15 @@ def _quad_areas(pts: np.ndarray) -> np.ndarray:
     return 0.5 * np.abs((x * np.roll(y, -1, axis=1) - y * np.roll(x, -1, axis=1)).sum(axis=1))
 
 
+def _largest_first(area: np.ndarray, k: int) -> np.ndarray:
+    """Indices of ``area`` (M,) from the largest down, ties in index order (a stable sort):
+    the first ``k`` at least (and every one tied with the k-th), or all."""
+    if len(area) <= 2 * k:
+        return np.argsort(-area, kind="stable")
+    top = np.flatnonzero(area >= np.partition(area, len(area) - k)[len(area) - k])
+    return top[np.argsort(-area[top], kind="stable")]
+
+
 def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> np.ndarray:
     """Hypotheses (M, N) of a target of more than four points from its corners: the corners
     searched for as a four-point target (pairs, similarity, screen, exact homographies and
@@ -74,24 +83,36 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
     quads = _unique_rows(cand[_screen(cand, c, sub, qs, p)])
     if not len(quads):
         return np.empty((0, target.n_points), np.int64)
-    ok, _, _, _ = _grade4(quads, c, sub, qs, p)
-    quads = quads[ok]
     # the quadrilaterals that can hold the other points (as many candidates alike the corners
     # inside, or on an edge, as the target has points besides its corners): the largest (any
     # four neighbours of a grid fit its corners' square as well), and those holding the
     # fewest others (blobs alike the dots around the grid make larger ones)
     app = (c.peak if emit else c.contrast).astype(float)
-    qa, qp = c.area[quads] / k_.weights, app[quads]                    # (M, 4)
+    area_c = c.area.astype(float)
     ratio, app_ratio = float(p.max_area_ratio), 1.5 if emit else float(p.max_contrast_ratio)
+    enough = _ka.alike_counts(quads, area_c, app, k_.weights, ratio, app_ratio) >= \
+        target.n_points                                     # (alike anywhere, first)
+    quads = quads[enough]
+    area = _quad_areas(c.uv[quads])
+    # the largest that pass the homography's checks: graded in order of area, as many as
+    # needed (a grid's many squares of alike dots pass them nearly all)
+    order = _largest_first(area, 2 * CORNER_INSIDE_MAX)
+    big: list[int] = []
+    for k in range(0, len(area), CORNER_INSIDE_MAX):
+        if k + CORNER_INSIDE_MAX > len(order) < len(area):
+            order = _largest_first(area, len(area))
+        chunk = order[k:k + CORNER_INSIDE_MAX]
+        ok, _, _, _ = _grade4(quads[chunk], c, sub, qs, p)
+        big.extend(chunk[ok][:CORNER_INSIDE_MAX - len(big)].tolist())
+        if len(big) >= CORNER_INSIDE_MAX:
+            break
+    big = np.array(big, np.int64)
+    quads, area = quads[big], area[big]
+    qa, qp = c.area[quads] / k_.weights, app[quads]                    # (M, 4)
     alike = (c.area[None] * ratio >= qa.max(axis=1)[:, None]) & \
         (c.area[None] <= ratio * qa.min(axis=1)[:, None]) & \
         (app[None] * app_ratio >= qp.max(axis=1)[:, None]) & \
         (app[None] <= app_ratio * qp.min(axis=1)[:, None])
-    enough = alike.sum(axis=1) >= target.n_points              # (alike anywhere, first)
-    quads, alike = quads[enough], alike[enough]
-    area = _quad_areas(c.uv[quads])
-    big = np.argsort(-area, kind="stable")[:CORNER_INSIDE_MAX]
-    quads, alike, area = quads[big], alike[big], area[big]
     inside = _ka.inside_counts(c.uv[:, 0].copy(), c.uv[:, 1].copy(), quads, alike,
                               CORNER_EDGE_MARGIN_PX) \
         if len(quads) else np.zeros(0, int)
