@@ -623,7 +623,7 @@ def test_dots_wider_than_any_element_are_acquired_and_tracked(seeded):
     from vsvision.camera import CameraIntrinsics
     from vsvision.files.target import parse_target
     from vsvision.geometry import invert_pose, look_at
-    from vsvision.vision.points import measure_at
+    from vsvision.vision.spot_measure import measure_at
     from vsvision.vision.synthetic import render_planar_scene
 
     cam = CameraIntrinsics(fx=1200.0, fy=1200.0, u0=511.5, v0=383.5, width=1024, height=768)

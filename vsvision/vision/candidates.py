@@ -6,10 +6,10 @@ reflections. Candidates are the spots *smaller than a structuring element*: the 
 black top-hat) removes every structure wider than that — bright areas, edges, large discs — and
 keeps dots and LEDs whatever the level around them. Its connected regions above
 ``max(min_contrast, 6·noise)`` of the right size and compactness are candidates, each measured
-by the point kernel (:func:`.points.measure_at`): centroid, half-contrast area, peak, contrast,
-elongation and the background of its surround. With ``crowded``, a spot-like region much
-larger than the spot measured in it (two LEDs whose blooms touch) is cut again for the others
-it holds.
+by the point kernel (:func:`.spot_measure.measure_at`): centroid, half-contrast area, peak,
+contrast, elongation and the background of its surround. With ``crowded``, a spot-like region
+much larger than the spot measured in it (two LEDs whose blooms touch) is cut again for the
+others it holds.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 
 from . import _kernels as _k
 from .detect import check_image, field_stats
+from .spot_measure import measure_at
 
 #: A spot-like region of the top-hat this many times the area of the spot measured in it is
 #: cut again for other spots in it (:func:`_crowded`; an LED's bloom alone: about 6).
@@ -54,7 +55,7 @@ class CandidateParams:
         that measures them otherwise.
     attempts : int
         Measurements tried per candidate whose region runs out of its window (see
-        :func:`.points.measure_at`: 2 for dots, 4 for LEDs on the cube's silhouette).
+        :func:`.spot_measure.measure_at`: 2 for dots, 4 for LEDs on the cube's silhouette).
     split : bool
         Cut regions that are not spot-like again at each of ``split_fractions`` of their peak
         (an LED touching a bright panel or strip; more clutter candidates too, so only where
@@ -159,8 +160,6 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     -------
     Candidates, highest contrast (or peak, see ``rank_by``) first.
     """
-    from .points import measure_at
-
     params = params or CandidateParams()
     image = check_image(image)
     if polarity not in ("bright", "dark"):

@@ -3,20 +3,21 @@
 On the paper's black fields the whole-field detection finds only LEDs; in a real scene it finds
 dozens of blobs (lamps, reflections, posters) and merges LEDs with bright areas behind them.
 This mode measures each LED predicted by the labeller (:class:`.label.LedLabeller`) in a window
-of its own with the window's background and threshold (:func:`.points.measure_at`), then by its
-coverage over the background under it (:mod:`._kernels_led`; also an LED half in front of an
-over-exposed window, if its coverage has an LED's area and shape), and looks
-at the whole field only when no LED is tracked: the four LEDs of the side faced (``face``; the
-four sides look alike, so which one is faced is a setting, as it was for WINDIS) are acquired
-among the field's candidate blobs as a planar target (:func:`.acquire.acquire_planar`, with the
+of its own with the window's background and threshold (:func:`.spot_measure.measure_at`), then
+by its coverage over the background under it (:mod:`._kernels_led`; also an LED half in front
+of an over-exposed window, if its coverage has an LED's area and shape), and looks at the whole
+field only when no LED is tracked: the four LEDs of the side faced (``face``; the four sides
+look alike, so which one is faced is a setting, as it was for WINDIS) are acquired among the
+field's candidate blobs as a planar target (:func:`.acquire.acquire_planar`, with the
 intrinsics' check), then labelled by the labeller's cold start and reported from the next field
 on, once three or more of its four LEDs are found again where the labeller predicts them (an
-acquisition not seen again is withdrawn, and the search backs off) — once the LEDs were tracked,
-the side acquired is the one that faced the camera best at the last pose fitted; and while fewer
-than four are tracked (too few for the labeller's pose to predict the others), an acquisition
-that agrees with the LEDs tracked and predicted restarts the labelling. A whole-field search
-runs only in a field announced beforehand (:meth:`CubeWindows.needs_full_field`: a renderer of
-regions of interest renders that one whole); failed searches back off (1, 2, 4 … 32 fields).
+acquisition not seen again is withdrawn, and the search backs off) — once the LEDs were
+tracked, the side acquired is the one that faced the camera best at the last pose fitted; and
+while fewer than four are tracked (too few for the labeller's pose to predict the others), an
+acquisition that agrees with the LEDs tracked and predicted restarts the labelling. A whole-
+field search runs only in a field announced beforehand (:meth:`CubeWindows.needs_full_field`: a
+renderer of regions of interest renders that one whole); failed searches back off (1, 2, 4 … 32
+fields).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ from .detect import (
 from .label import solve_pose
 from .led_shape import LED_TRACKED_SHAPE_RMS, led_like, moved_lines
 from .motion_checks import DRIFT_WATCH_PX, departures, drifting
-from .points import measure_at
+from .spot_measure import measure_at
 
 #: Largest coverage error a background interpolation may leave on an LED pixel before the
 #: pixel's coverage counts as unknown (and the LED's shape is fitted: :mod:`._kernels_led`).

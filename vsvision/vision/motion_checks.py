@@ -131,7 +131,7 @@ def jumped(tracker: PointTracker, image: np.ndarray, pred: np.ndarray) -> tuple 
     if three or more points are found and moved as a plausible similarity (within
     :data:`JUMP_FIT_FRACTION` of their spread); else None. ``pred`` (N, 2) px: the
     predictions."""
-    again = tracker._measure(image, pred, np.zeros_like(tracker._vel_known))
+    again = tracker.measure_unknown_velocity(image, pred)
     ok = again[2] & np.isfinite(tracker.uv[:, 0])
     if ok.sum() < 3:
         return None

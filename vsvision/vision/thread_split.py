@@ -1,4 +1,4 @@
-"""The second thread of a large measurement (:func:`.points.measure_at`): the point kernel
+"""The second thread of a large measurement (:func:`.spot_measure.measure_at`): the point kernel
 releases the GIL, so half of a whole image's candidates is measured beside the caller."""
 
 from __future__ import annotations
