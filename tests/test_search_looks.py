@@ -11,7 +11,7 @@ from vsvision.vision.search_looks import (
     PERSPECTIVE_MATCH_FRACTION,
     STEEP_MATCH_FRACTION,
     further_looks,
-    small_for_perspective,
+    perspective_view_checked,
 )
 
 
@@ -47,11 +47,11 @@ def test_a_set_small_in_the_image_is_no_view_in_perspective():
     large = _cands([[60, 100], [200, 110], [210, 190], [70, 200]])
     found = Acquisition("found", np.arange(4), 0.1, "", 1)
     persp = AcquireParams(match_fraction=PERSPECTIVE_MATCH_FRACTION, max_area_ratio=5.0)
-    out = small_for_perspective(found, small, persp, (288, 384))
+    out = perspective_view_checked(found, small, persp, (288, 384))
     assert out.status == "none" and (out.cand_of == -1).all()
-    assert small_for_perspective(found, large, persp, (288, 384)).status == "found"
-    assert small_for_perspective(found, small, None, (288, 384)).status == "found"
-    assert small_for_perspective(found, small, AcquireParams(), (288, 384)).status == "found"
+    assert perspective_view_checked(found, large, persp, (288, 384)).status == "found"
+    assert perspective_view_checked(found, small, None, (288, 384)).status == "found"
+    assert perspective_view_checked(found, small, AcquireParams(), (288, 384)).status == "found"
 
 
 def test_a_view_in_perspective_has_its_near_dots_larger(plate):
@@ -76,7 +76,7 @@ def test_a_view_in_perspective_has_its_near_dots_larger(plate):
         return c
 
     assert np.ptp(uv, axis=0).max() > 100
-    assert small_for_perspective(found, cands(area), persp, (288, 384), plate).status == "found"
+    assert perspective_view_checked(found, cands(area), persp, (288, 384), plate).status == "found"
     swapped = np.sort(area)[::-1][np.argsort(np.argsort(area))]     # largest where smallest
-    out = small_for_perspective(found, cands(swapped), persp, (288, 384), plate)
+    out = perspective_view_checked(found, cands(swapped), persp, (288, 384), plate)
     assert out.status == "none" and "perspective" in out.reason

@@ -37,7 +37,7 @@ from .detect import (
 )
 from .motion_checks import moved_apart, places_lost_points, plausible_motion
 from .points import PointMeasurement, PointTracker, PointTrackerParams
-from .search_looks import further_looks, small_for_perspective
+from .search_looks import further_looks, perspective_view_checked
 
 #: A whole-field search while some points are still tracked stands only if it puts their ids
 #: within this distance of where they are tracked, px ...
@@ -288,7 +288,7 @@ class PointPipeline:
                 break                   # (none of the downscaled looks fits this image)
             ci = c if cand_params is None else self._find(image, sigma, cand_params)
             ai = self._search(ci, image, acq_params)
-            ai = small_for_perspective(ai, ci, acq_params, image.shape, self.target)
+            ai = perspective_view_checked(ai, ci, acq_params, image.shape, self.target)
             stands = ai.status == "found" and not ai.outshone if wide else \
                 ai.status != "none" and not ai.outshone
             if stands or (ai.status != "none" and acq.status == "none"):

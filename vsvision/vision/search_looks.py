@@ -23,10 +23,12 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 
 from ..target import PointTarget
 from .acquire import AcquireParams, Acquisition
+from .acquire_target import _consts
 from .candidates import CandidateParams, Candidates
 
 #: The match fraction of a second search when the first finds nothing (a target seen steeply).
@@ -78,9 +80,9 @@ def further_looks(cp: CandidateParams, ap: AcquireParams
     return looks, n_usual
 
 
-def small_for_perspective(acq: Acquisition, c: Candidates, params: AcquireParams | None,
-                          shape: tuple[int, int], target: PointTarget | None = None
-                          ) -> Acquisition:
+def perspective_view_checked(acq: Acquisition, c: Candidates, params: AcquireParams | None,
+                             shape: tuple[int, int], target: PointTarget | None = None
+                             ) -> Acquisition:
     """``acq`` (found among candidates ``c`` with acquisition ``params``), or none if
     ``params`` is the perspective's looser match and the set spans less than
     :data:`PERSPECTIVE_MIN_SPAN` of the image's larger side (``shape`` (H, W)), or (with the
@@ -106,10 +108,6 @@ def _area_spread(c: Candidates, cand_of: np.ndarray, target: PointTarget) -> flo
     """The largest ratio of two placed blobs' areas, each over its point's weight
     (:func:`.acquire_target._area_weights`) and the local area scale of the homography from
     the target's plane to the blobs (|det J| = |det H| / w³ at the point); 1 if none fits."""
-    import cv2
-
-    from .acquire_target import _consts
-
     k_ = _consts(target)
     seen = np.flatnonzero(cand_of >= 0)
     if len(seen) < 4:
@@ -132,4 +130,4 @@ def _span(c: Candidates, cand_of: np.ndarray) -> float:
 
 __all__ = ["BIG_TOPHAT_PX", "DOWNSCALES", "PERSPECTIVE_AREA_RATIO", "PERSPECTIVE_MATCH_FRACTION",
            "PERSPECTIVE_MIN_SPAN", "STEEP_MATCH_FRACTION", "further_looks",
-           "small_for_perspective"]
+           "perspective_view_checked"]
