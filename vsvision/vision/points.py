@@ -273,10 +273,12 @@ class PointTracker:
                                  p.velocity_gain, p.coast_frames, nxt, h, w)
         # a point lost at the image's edge: every point where it was last seen (else none)
         gone = np.isfinite(before[:, 0]) & ~np.isfinite(self.uv[:, 0])
-        edge = np.min([before[:, 0], before[:, 1], w - 1 - before[:, 0], h - 1 - before[:, 1]], 0)
-        self._last_seen[gone] = np.nan
-        self._last_seen[gone & (edge <= np.sqrt(np.nan_to_num(self.ref_area, nan=12.0) / np.pi)
-                                + 3)] = before
+        if gone.any():
+            edge = np.min([before[:, 0], before[:, 1], w - 1 - before[:, 0],
+                           h - 1 - before[:, 1]], 0)
+            self._last_seen[gone] = np.nan
+            near = edge <= np.sqrt(np.nan_to_num(self.ref_area, nan=12.0) / np.pi) + 3
+            self._last_seen[gone & near] = before
         if some:
             self._predict_next()                       # some predicted from the geometry
         else:
