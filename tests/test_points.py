@@ -159,6 +159,39 @@ def test_a_dot_leaving_the_image_keeps_its_centre_and_comes_back(plate, cam384, 
     assert np.sqrt(np.mean(np.square(cut_err))) < 0.3 and max(cut_err) < 0.5
 
 
+def test_a_dot_seen_obliquely_leaving_the_image_keeps_its_ellipse_s_centre(plate, cam384,
+                                                                          rng):
+    """The plate tilted 55 deg about its x axis (dots 1.7 times as wide as tall) slides out of
+    the image's left edge: a cut dot's centre is that of its reference ellipse's, whose half-
+    width across the edge is 1.3 times the radius of the disc of its area (0.42 px RMS, up to
+    0.74 px off; that disc put them 1.26 px RMS, up to 2.2 px, off)."""
+    from vsvision.geometry import invert_pose, look_at
+    from vsvision.vision.synthetic import render_planar_scene
+
+    tilt = np.radians(55.0)
+
+    def frame(x):
+        eye = np.array([x, -0.5 * np.sin(tilt), -0.5 * np.cos(tilt)])
+        pose = invert_pose(look_at(eye, np.array([x, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])))
+        return render_planar_scene(cam384, plate, pose, rng, None, big_disc_m=None)[:2]
+
+    xs = np.linspace(0.0, 0.19, 160)
+    img, uv = frame(xs[0])
+    tr = PointTracker(plate)
+    tr.start(img, uv)
+    cut_err = []
+    for x in xs[1:]:
+        img, uv = frame(x)
+        m = tr.step(img, 1.5)
+        got = np.isfinite(m.uv[:, 0])
+        half_width = np.sqrt(tr.ref_area / np.pi) * tr.ref_shape[:, 0]
+        cut = got & (uv[:, 0] + 0.5 < half_width)
+        cut_err.extend(np.hypot(*(m.uv[cut] - uv[cut]).T))
+    assert tr.ref_elong.min() > 1.5 and tr.ref_shape[:, 0].min() > 1.2
+    assert len(cut_err) >= 12
+    assert np.sqrt(np.mean(np.square(cut_err))) < 0.6 and max(cut_err) < 1.1
+
+
 def test_a_point_first_seen_as_a_sliver_at_the_edge_is_tracked_once_in_view(plate, cam384,
                                                                                rng):
     """Tracks started with two dots a tenth in view at the image's edge (the plate entering):

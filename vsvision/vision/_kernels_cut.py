@@ -7,6 +7,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ._kernels import _elongation
+
 _JIT = {"cache": True, "nogil": True}
 
 
@@ -40,49 +42,76 @@ def edge_distance(m, i, w, h):
     return min(m[i, 0] + 0.5, m[i, 1] + 0.5, w - 0.5 - m[i, 0], h - 0.5 - m[i, 1])
 
 
+#: A reference shape elongated beyond this is an ellipse, not a disc, where the image's edge
+#: cuts it (a dot seen obliquely: its extent across the edge is its ellipse's).
+ROUND_MAX_ELONG = 1.2
+
+
 @nb.njit(**_JIT)
-def uncut_centre(m, i, r, w, h):
+def shape_factors(suu, svv, suv):
+    """The half-extents along u and along v of a uniform ellipse of second moments ``suu,
+    svv, suv`` (px²), over the radius of the disc of its area: ``sqrt(s_cc) / det^(1/4)``
+    (1, 1 for a disc, or for moments of no ellipse)."""
+    det = suu * svv - suv * suv
+    if not (det > 0.0) or not (suu > 0.0) or not (svv > 0.0):
+        return 1.0, 1.0
+    q = det ** 0.25
+    return np.sqrt(suu) / q, np.sqrt(svv) / q
+
+
+@nb.njit(**_JIT)
+def uncut_centre(m, i, r, w, h, fu=1.0, fv=1.0):
     """A spot cut by the image's edge (``m[i]``, its centroid that of its part inside the
     image, an image of ``w`` × ``h`` px): its centre as that of a disc of radius ``r`` px
-    (:func:`uncut` across each edge it is cut by, in place); whether it was cut."""
+    (:func:`uncut` across each edge it is cut by, in place), or of an ellipse of that disc's
+    area whose half-extents along u and v are ``fu`` and ``fv`` times ``r`` (a vertical or
+    horizontal cut of an ellipse is one of a disc scaled along the cut's normal and
+    sheared along the cut); whether it was cut."""
     cut = False
-    for c, size in ((0, w), (1, h)):
+    for c, size, f in ((0, w, fu), (1, h, fv)):
+        rc = r * f
         lo = m[i, c] + 0.5                          # inside the low edge (-0.5 px)
         hi = size - 0.5 - m[i, c]                   # inside the high edge
-        if lo < r:
-            m[i, c] = uncut(lo, r) - 0.5
+        if lo < rc:
+            m[i, c] = uncut(lo, rc) - 0.5
             cut = True
-        elif hi < r:
-            m[i, c] = size - 0.5 - uncut(hi, r)
+        elif hi < rc:
+            m[i, c] = size - 0.5 - uncut(hi, rc)
             cut = True
     return cut
 
 
 @nb.njit(**_JIT)
-def uncut_spots(uv, area, clipped, ok, h, w):
+def uncut_spots(uv, area, cov, clipped, ok, h, w):
     """(N,) bool: the spots measured when tracks start (centroids ``uv`` (N, 2) px, areas
-    (N,) px², windows ``clipped`` by the image's edge, ``ok`` measured) that the image's edge
-    cuts, each placed (in place on ``uv``) at the centre of the disc of the whole spots' median
-    area whose part in the ``h`` × ``w`` image has its centroid (:func:`uncut_centre`). Such a
-    spot's area and shape are no reference: a point seen first as a sliver at the edge would
-    be taken for clutter once in view."""
+    (N,) px², second moments ``cov`` (N, 3) px², windows ``clipped`` by the image's edge,
+    ``ok`` measured) that the image's edge cuts, each placed (in place on ``uv``) at the
+    centre of the disc of the whole spots' median area (of the ellipse of that area and their
+    median shape, if they are elongated beyond :data:`ROUND_MAX_ELONG`: a plate seen
+    obliquely) whose part in the ``h`` × ``w`` image has its centroid (:func:`uncut_centre`).
+    Such a spot's area and shape are no reference: a point seen first as a sliver at the edge
+    would be taken for clutter once in view."""
     n = uv.shape[0]
     cut = np.zeros(n, np.bool_)
-    whole = np.empty(n)
+    whole = np.empty((n, 4))
     k = 0
     for i in range(n):
         if ok[i] and not clipped[i]:
-            whole[k] = area[i]
+            fu, fv = shape_factors(cov[i, 0], cov[i, 1], cov[i, 2])
+            whole[k] = area[i], _elongation(cov[i, 0], cov[i, 1], cov[i, 2]), fu, fv
             k += 1
     if k == 0:
         return cut
-    med = np.median(whole[:k])
+    med = np.median(whole[:k, 0])
     r = np.sqrt(med / np.pi)
+    fu = fv = 1.0
+    if np.median(whole[:k, 1]) > ROUND_MAX_ELONG:
+        fu, fv = np.median(whole[:k, 2]), np.median(whole[:k, 3])
     for i in range(n):
         if not (ok[i] and clipped[i]) or area[i] >= med:
             continue
-        if edge_distance(uv, i, w, h) < r:
-            cut[i] = uncut_centre(uv, i, r, w, h)
+        if edge_distance(uv, i, w, h) < r * max(fu, fv):
+            cut[i] = uncut_centre(uv, i, r, w, h, fu, fv)
     return cut
 
 

@@ -8,7 +8,14 @@ import numba as nb
 import numpy as np
 
 from ._kernels import _elongation
-from ._kernels_cut import UNCOVER_MAX_REF_ELONG, edge_distance, uncover, uncut_centre
+from ._kernels_cut import (
+    ROUND_MAX_ELONG,
+    UNCOVER_MAX_REF_ELONG,
+    edge_distance,
+    shape_factors,
+    uncover,
+    uncut_centre,
+)
 from ._kernels_motion import _coherent, _moved, _similarity, _small_coherent
 from ._kernels_points import (
     CLIPPED,
@@ -52,7 +59,7 @@ def _size_change(m, good, ref_area):
 
 @nb.njit(**_JIT)
 def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_area,
-                 ref_contrast, ref_elong, sign, prm):
+                 ref_contrast, ref_elong, ref_shape, sign, prm):
     """One image of point tracking: measure each predicted point, accept or reject it, and
     grade it (:meth:`.points.PointTracker.step` describes the rules).
 
@@ -100,17 +107,20 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         _measure_one(image, pred[i, 0], pred[i, 1], half[i, 0], half[i, 1], sign[i],
                      seed_r[i], rc, min_c, sigma, sat, m, i, mark, stack, ringbuf)
     ref_med = np.nan                  # the points' median reference area (when one has none)
+    shape_med = np.ones(2)            # and shape (the half-extents' factors, if elongated)
     nf = 0
     for i in range(n):
         nf += np.isfinite(ref_area[i])
     if 0 < nf < n:
-        known = np.empty(nf)
+        known = np.empty((nf, 4))
         j = 0
         for i in range(n):
             if np.isfinite(ref_area[i]):
-                known[j] = ref_area[i]
+                known[j] = ref_area[i], ref_elong[i], ref_shape[i, 0], ref_shape[i, 1]
                 j += 1
-        ref_med = np.median(known)
+        ref_med = np.median(known[:, 0])
+        if np.median(known[:, 1]) > ROUND_MAX_ELONG:
+            shape_med[0], shape_med[1] = np.median(known[:, 2]), np.median(known[:, 3])
     found = np.zeros(n, np.bool_)
     big = np.zeros(n, np.bool_)
     merged = np.zeros(n, np.bool_)
@@ -181,7 +191,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         missed = missed or (has[i] and not good[i] and not merged[i])
     if missed and _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px,
                                ref_area, ref_contrast, ref_elong, sign, search, area_f, min_c,
-                               sigma, sat, mark, stack, ringbuf):
+                               sigma, sat, mark, stack, ringbuf, ref_med):
         suspicious = True
     small = np.zeros(n, np.bool_)          # (after the second look: its points judge too)
     for i in range(n):
@@ -199,19 +209,28 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
             continue
         f = int(m[i, 8])
         el = _elongation(m[i, 5], m[i, 6], m[i, 7])
-        # (the radius of its reference area: its own, or the others' for a point without one)
-        at_edge = (f & CLIPPED) and edge_distance(m, i, w, h) < np.sqrt(ref[i] / np.pi) + 1.5
+        # (the radius of its reference area: its own, or the others' for a point without one;
+        # of an elongated reference, its ellipse's half-extents along u and v)
+        if not np.isfinite(ref_area[i]):
+            fu, fv = shape_med[0], shape_med[1]
+        elif ref_elong[i] > ROUND_MAX_ELONG:
+            fu, fv = ref_shape[i, 0], ref_shape[i, 1]
+        else:
+            fu, fv = 1.0, 1.0
+        at_edge = (f & CLIPPED) and \
+            edge_distance(m, i, w, h) < np.sqrt(ref[i] / np.pi) * max(fu, fv) + 1.5
         if m[i, 2] < occl_f * ref[i] and at_edge:
             good[i] = False                             # leaving the image: missing
             found[i] = False
             continue
         # a spot cut by the image's edge: its centre is that of the whole disc of the point's
         # reference area (its own, or the other points'; scaled by the points' common change
-        # of size) whose part in the image has the spot's centroid; its elongation is the
-        # cut's, not blur
+        # of size; an ellipse of that area for an elongated reference) whose part in the image
+        # has the spot's centroid; its elongation is the cut's, not blur
         cut = at_edge and m[i, 2] < ref[i] and (np.isfinite(ref_area[i]) or
                                                  np.isfinite(ref_med)) and \
-            uncut_centre(m, i, np.sqrt(_size_change(m, good, ref_area) * ref[i] / np.pi), w, h)
+            uncut_centre(m, i, np.sqrt(_size_change(m, good, ref_area) * ref[i] / np.pi), w, h,
+                         fu, fv)
         # a spot partly covered by something in front of it (a disc cut by a straight edge):
         # its centre is that of the disc (about its reference area, scaled likewise) whose
         # visible rim it has (:func:`._kernels_cut.uncover`); it is no reference
@@ -255,9 +274,10 @@ def _partly_merged(m, i, ref_i, ref_elong_i):
 @nb.njit(**_JIT)
 def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_area,
                  ref_contrast, ref_elong, sign, search, area_f, min_c, sigma, sat, mark, stack,
-                 ringbuf):
+                 ringbuf, ref_med):
     """The second look of :func:`track_points` (in place on its arrays); whether some point
-    was found by it."""
+    was found by it. ``ref_med``: the points' median reference area, the reference of a
+    point without one (NaN: its spot's own area)."""
     n = len(good)
     keep = np.zeros(n, np.bool_)
     nk = 0
@@ -293,7 +313,8 @@ def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_ar
         if not np.isfinite(row[0, 0]) or (int(row[0, 8]) & TOUCHES_WINDOW):
             continue
         di = np.sqrt((row[0, 0] - px) ** 2 + (row[0, 1] - py) ** 2)
-        ri = ref_area[i] if np.isfinite(ref_area[i]) else row[0, 2]
+        ri = ref_area[i] if np.isfinite(ref_area[i]) else \
+            (ref_med if np.isfinite(ref_med) else row[0, 2])
         if di > sr + r_px[i] or row[0, 2] > area_f * ri or \
                 (np.isfinite(ref_area[i]) and _partly_merged(row, 0, ri, ref_elong[i])):
             continue
@@ -324,7 +345,7 @@ def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_ar
 
 @nb.njit(**_JIT)
 def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model, lost_age,
-                  ref_area, ref_contrast, ref_elong, gain, coast_frames, nxt, h, w):
+                  ref_area, ref_contrast, ref_elong, ref_shape, gain, coast_frames, nxt, h, w):
     """The tracks after one image (in place): accepted positions, velocities, reference
     appearance (from ``ok`` measurements only), coasting of points just lost or merged (moved
     as the points measured now and before moved: their similarity; none when no point is
@@ -377,6 +398,9 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
                     ref_contrast[i] = m[i, 4]
                 ref_elong[i] = 0.8 * ref_elong[i] + 0.2 * max(
                     _elongation(m[i, 5], m[i, 6], m[i, 7]), 1.0)
+                fu, fv = shape_factors(m[i, 5], m[i, 6], m[i, 7])
+                ref_shape[i, 0] = 0.8 * ref_shape[i, 0] + 0.2 * fu
+                ref_shape[i, 1] = 0.8 * ref_shape[i, 1] + 0.2 * fv
             uv[i, 0], uv[i, 1] = m[i, 0], m[i, 1]
             lost_age[i] = 0
         else:

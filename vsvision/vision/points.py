@@ -18,8 +18,11 @@ Quality of each point's row, in order of precedence (:data:`.detect.QUALITY_PREC
 field's 3×2 px LED is elongated by interlacing: its reference, not blur). A point cut by the
 image's edge is reported at the centre of the whole disc of its reference area (scaled by
 the points' common change of size) whose part in the image has the measured centroid (that
-alone lies up to half a radius inward), its elongation the cut's; it is ``missing`` once
-less than ``occluded_fraction`` of it shows.
+alone lies up to half a radius inward) — of the ellipse of that area and of its reference
+shape, if that is elongated beyond :data:`._kernels_cut.ROUND_MAX_ELONG` (a dot seen
+obliquely: its extent across the edge is not the disc's) — its elongation the cut's; a
+point without a reference of its own takes the others' median area and shape. It is
+``missing`` once less than ``occluded_fraction`` of it shows.
 """
 
 from __future__ import annotations
@@ -137,6 +140,7 @@ class PointTracker:
         self.ref_area = np.full(n, np.nan)
         self.ref_contrast = np.full(n, np.nan)
         self.ref_elong = np.ones(n)
+        self.ref_shape = np.ones((n, 2))   # (its ellipse's half-extents along u, v: see _kc)
         self._vel_known = np.zeros(n, np.bool_)
         self._pred = np.full((n, 2), np.nan)
         self._from_model = np.zeros(n, bool)
@@ -182,10 +186,13 @@ class PointTracker:
                 m[key][big] = val
         ok = np.isfinite(m["uv"][:, 0]) & ~m["touches"]
         # (a spot cut by the image's edge: placed at its disc's centre, no reference)
-        cut = _kc.uncut_spots(m["uv"], m["area"], m["clipped"], ok, *image.shape)
+        cut = _kc.uncut_spots(m["uv"], m["area"], m["cov"], m["clipped"], ok, *image.shape)
         self.ref_area = np.where(ok & ~cut, m["area"], np.nan)
         self.ref_contrast = np.where(ok, m["contrast"], np.nan)
         self.ref_elong = np.where(ok & ~cut, np.maximum(m["elongation"], 1.0), 1.0)
+        self.ref_shape = np.ones((len(uv), 2))
+        for i in np.flatnonzero(ok & ~cut):
+            self.ref_shape[i] = _kc.shape_factors(*m["cov"][i])
         self.uv = np.where(ok[:, None], m["uv"], np.nan)
         q = np.where(ok, OK, MISSING)
         q[ok & m["clipped"]] = BORDER
@@ -270,7 +277,7 @@ class PointTracker:
         some = _kt.update_tracks(m, found, good, qual, pred, self.uv, self.vel,
                                  self._vel_known, self._from_model, self._lost_age,
                                  self.ref_area, self.ref_contrast, self.ref_elong,
-                                 p.velocity_gain, p.coast_frames, nxt, h, w)
+                                 self.ref_shape, p.velocity_gain, p.coast_frames, nxt, h, w)
         # a point lost at the image's edge: every point where it was last seen (else none)
         gone = np.isfinite(before[:, 0]) & ~np.isfinite(self.uv[:, 0])
         if gone.any():
@@ -291,7 +298,7 @@ class PointTracker:
         """The kernel's measurement (:func:`._kernels_track.track_points`) at ``pred``."""
         return _kt.track_points(image, pred, self.uv, self.vel, vel_known, self._from_model,
                                 self._lost_age, self.ref_area, self.ref_contrast,
-                                self.ref_elong, self._sign, self._prm)
+                                self.ref_elong, self.ref_shape, self._sign, self._prm)
 
     def measure_unknown_velocity(self, image: np.ndarray, pred: np.ndarray) -> tuple:
         """The kernel's measurement at ``pred`` (N, 2) px as if no point's velocity were
