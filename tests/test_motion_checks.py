@@ -84,3 +84,26 @@ def test_a_point_that_did_not_move_with_the_others_is_told_apart():
     assert not moved_apart(first, off)
     stuck[0] = np.nan
     assert not moved_apart(first, stuck)
+
+
+def test_over_many_images_a_still_dot_in_perspective_is_no_lamp():
+    """A square plate turning 10 deg about its first dot while its far side shrinks by 10 %
+    (tilting away: a homography; that dot stays put while the others move 16-33 px): it
+    departs from the others' similarity by more than a tenth of their spread (a lamp, for the
+    confirming images' check), from their affine map by less than a fifth (no lamp, for the
+    check over many images). A spot fixed in the image while they move is one either way."""
+    import cv2
+
+    from vsvision.vision.motion_checks import stayed_put
+
+    first = np.array([[100.0, 100.0], [200.0, 100.0], [200.0, 200.0], [100.0, 200.0]])
+    far = np.array([[100.0, 100.0], [190.0, 105.0], [190.0, 195.0], [100.0, 200.0]])
+    a = np.radians(10.0)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    h = cv2.getPerspectiveTransform(first.astype(np.float32),
+                                    ((far - first[0]) @ rot.T + first[0]).astype(np.float32))
+    now = cv2.perspectiveTransform(first[None], h)[0]
+    assert stayed_put(first, now) == 0
+    assert stayed_put(first, now, affine=True) is None
+    lamp = first + [[0.0, 0.0], [25.0, -10.0], [25.0, -10.0], [25.0, -10.0]]
+    assert stayed_put(first, lamp) == stayed_put(first, lamp, affine=True) == 0

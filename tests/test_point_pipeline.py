@@ -673,6 +673,31 @@ def test_a_lamp_fixed_in_the_image_taken_for_a_hidden_dot_is_never_confirmed(pla
     assert found >= 4 * 6                       # acquired with the dot once past the lamp
 
 
+def test_a_lamp_taken_for_a_hidden_dot_of_a_slow_plate_is_forgotten_once_it_moved(plate):
+    """As above, the plate rising 0.5 px per image past a lamp beside the hidden dot's path:
+    too slowly for the confirming images to show the lamp staying put. Once the three dots
+    moved away from it (a fifth of their spread, within the 100 images after the
+    acquisition), the point on the lamp is forgotten, predicted from the others, and found on
+    its own dot (from image 27; without this rule it stays on the lamp in all 60)."""
+    sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 45.0
+    lamp = np.array([[95.0, 190.0]])
+    frames = []
+    rng = np.random.default_rng(4)
+    for k in range(60):
+        uv = sq + [160.0, 170.0 - 0.5 * k]
+        shown = uv if k >= 5 else uv[:3]
+        img = draw_spots((288, 384), np.r_[shown, lamp], 7.0, 200.0, 20.0, 1.5, rng)
+        frames.append((k, img, uv, np.r_[np.ones(3, bool), [k >= 5]]))
+    res = _run(PointPipeline(plate), frames)
+    on_lamp = [k for k, r in enumerate(res) for i, u in zip(r.ids, r.blobs.uv, strict=True)
+               if i == 3 and np.hypot(*(u - lamp[0])) < 1.0]
+    assert on_lamp and max(on_lamp) < 35                      # (it was, at first)
+    late = [(r, f[2]) for f, r in zip(frames, res, strict=True) if f[0] >= 35]
+    assert all(np.hypot(*(r.blobs.uv - uv[r.ids]).T).max() < 0.5 for r, uv in late
+               if len(r.ids))
+    assert sum(3 in r.ids.tolist() for r, _ in late) >= 22    # found on its own dot
+
+
 def test_specks_small_in_the_image_are_no_plate_seen_in_perspective(plate):
     """Four bright specks of unequal size (areas 5x apart) on a dark patch, 30 px apart, and no
     plate in view: a view in strong perspective would fit them, but strong perspective is a

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..geometry import plane_image
 from ._kernels_track import PARTLY_MERGED_AREA
 
 if TYPE_CHECKING:
@@ -99,23 +100,49 @@ def moved_apart(first: np.ndarray, now: np.ndarray) -> bool:
     """Whether one of the points at ``first`` (N, 2) px and now at ``now`` (N, 2) px (NaN
     rows: not in both; four or more) stayed put while the others moved, as
     :data:`CONFIRM_STILL_FRACTION` and :data:`CONFIRM_FIT_FRACTION` say."""
+    return stayed_put(first, now) is not None
+
+
+#: Over many images (``affine``), a point stayed put only if it departs from the map of the
+#: others' places then to now by this fraction of their spread: on ViSP's recording of a
+#: plate in perspective (500 images) a dot that stayed put while the others moved departed
+#: by up to 0.118 of their spread from their affine map, over 50 and 100 images (by 0.25 and
+#: 0.39 from their similarity).
+WATCH_FIT_FRACTION = 0.2
+
+
+def stayed_put(first: np.ndarray, now: np.ndarray, affine: bool = False) -> int | None:
+    """The first of the points at ``first`` (N, 2) px and now at ``now`` (N, 2) px (NaN
+    rows: not in both; four or more) that stayed put while the others moved, as
+    :data:`CONFIRM_STILL_FRACTION` and :data:`CONFIRM_FIT_FRACTION` say; None if none did.
+    With ``affine`` (over many images: a view's perspective changes), the others' motion is
+    the map of their places then to now (:func:`vsvision.geometry.plane_image`: the affine
+    map of three, a homography of more), not their similarity, and the departure must be
+    :data:`WATCH_FIT_FRACTION` of their spread."""
     both = np.flatnonzero(np.isfinite(first[:, 0]) & np.isfinite(now[:, 0]))
     if len(both) < 4:
-        return False
+        return None
     za, zb = first[both, 0] + 1j * first[both, 1], now[both, 0] + 1j * now[both, 1]
     step = np.abs(zb - za)
     for k in range(len(both)):
         o = np.arange(len(both)) != k
         if step[k] >= CONFIRM_STILL_FRACTION * float(np.median(step[o])):
             continue
-        sim = _similarity(za[o], zb[o])
-        if sim is None:
-            continue
         spread = float(np.max(np.abs(za[o] - za[o].mean())))
-        if abs(zb[o].mean() + sim * (za[k] - za[o].mean()) - zb[k]) > \
-                max(AGAIN_FIT_PX, CONFIRM_FIT_FRACTION * spread):
-            return True
-    return False
+        if affine:
+            moved = plane_image(first[both], now[both], o)
+            if moved is None:
+                continue
+            off = float(np.hypot(*(moved[k] - now[both[k]])))
+        else:
+            sim = _similarity(za[o], zb[o])
+            if sim is None:
+                continue
+            off = abs(zb[o].mean() + sim * (za[k] - za[o].mean()) - zb[k])
+        frac = WATCH_FIT_FRACTION if affine else CONFIRM_FIT_FRACTION
+        if off > max(AGAIN_FIT_PX, frac * spread):
+            return int(both[k])
+    return None
 
 
 #: A target whose every point was lost at once and is found again as if no velocity were
@@ -176,7 +203,23 @@ def places_lost_points(tracker: PointTracker, c: Candidates, cand_of: np.ndarray
     return bool((off <= np.maximum(3.0, PREDICTED_AGREE_FRACTION * near)).all())
 
 
-__all__ = ["AGAIN_FIT_PX", "AGAIN_MAX_SCALE", "AGAIN_MAX_TURN_DEG", "CONFIRM_FIT_FRACTION",
-           "CONFIRM_STILL_FRACTION", "DRIFT_RATIO", "DRIFT_TOL_PX", "DRIFT_WATCH_PX",
-           "JUMP_FIT_FRACTION", "PREDICTED_AGREE_FRACTION", "departures", "drifting", "jumped",
-           "moved_apart", "places_lost_points", "plausible_motion"]
+__all__ = [
+    "AGAIN_FIT_PX",
+    "AGAIN_MAX_SCALE",
+    "AGAIN_MAX_TURN_DEG",
+    "CONFIRM_FIT_FRACTION",
+    "CONFIRM_STILL_FRACTION",
+    "DRIFT_RATIO",
+    "DRIFT_TOL_PX",
+    "DRIFT_WATCH_PX",
+    "JUMP_FIT_FRACTION",
+    "PREDICTED_AGREE_FRACTION",
+    "WATCH_FIT_FRACTION",
+    "departures",
+    "drifting",
+    "jumped",
+    "moved_apart",
+    "places_lost_points",
+    "plausible_motion",
+    "stayed_put",
+]

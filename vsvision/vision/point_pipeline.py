@@ -35,7 +35,7 @@ from .detect import (
     _threshold,
     check_image,
 )
-from .motion_checks import moved_apart, places_lost_points, plausible_motion
+from .motion_checks import moved_apart, places_lost_points, plausible_motion, stayed_put
 from .points import PointMeasurement, PointTracker, PointTrackerParams
 from .search_looks import further_looks, perspective_view_checked
 
@@ -47,6 +47,12 @@ TRACKED_AGREE_PX = 3.0
 #: then the few still measured have slipped onto other dots (the target jumped between two
 #: images by more than half its points' spacing: a dropped frame, a cut in the recording).
 OVERRULE_MIN_POINTS = 5
+#: For this many images after an automatic acquisition of a planar target stands, a point
+#: that stayed put since it was made while the others moved is forgotten, and predicted from
+#: the others (:func:`.motion_checks.stayed_put`, their affine map): a lamp fixed in the
+#: image, taken for an LED of a board that moved too slowly over the confirming images to
+#: tell.
+PROBATION_FRAMES = 100
 #: A point lost this many images in a row while predicted inside the image makes whole-field
 #: searches due (with the back-off): the others' geometry may be placing it off its dot.
 LONG_LOST_FRAMES = 3
@@ -100,6 +106,7 @@ class PointPipeline:
         self._pending: list[PointResult] = []
         self._acq_uv: np.ndarray | None = None    # (N, 2) a tentative acquisition's last
         self._acq_first: np.ndarray | None = None  # and first positions
+        self._probation = 0                # images left to watch an acquisition's points
         self._shadow: PointTracker | None = None   # the tracks a tentative acquisition replaced
         self._shadow_results: list[PointResult] = []
         self._lost_inside = np.zeros(target.n_points, int)   # images lost, predicted inside
@@ -153,9 +160,19 @@ class PointPipeline:
                 if moved_apart(self._acq_first, meas.uv):
                     return self._reject(res)   # (a point did not move with the others)
                 self._shadow = None
+                # (the others' image motion maps a plane's points only)
+                self._probation = PROBATION_FRAMES if self.target.is_planar else 0
                 return self._emit(res)
             self._pending.append(res)
             return []
+        if self._probation > 0:
+            self._probation -= 1
+            k = stayed_put(self._acq_first, meas.uv, affine=True)
+            if k is not None:
+                # (a spot fixed in the image since the acquisition: not this point)
+                tr.forget(k)
+                meas.uv[k], meas.area[k], meas.peak[k] = np.nan, np.nan, np.nan
+                meas.quality[k] = MISSING
         lost = ~np.isfinite(meas.uv[:, 0])
         inside = np.isfinite(self.tracker.predicted[:, 0])
         self._lost_inside = np.where(lost & inside, self._lost_inside + 1, 0)

@@ -306,6 +306,19 @@ class PointTracker:
         measurement does, it clears the marks of points the target's geometry placed."""
         return self._measure(image, pred, np.zeros_like(self._vel_known))
 
+    def forget(self, i: int) -> None:
+        """Forget point ``i``'s track and reference (another spot taken for it): from the
+        next image on it is predicted from the others' geometry, as a point lost."""
+        self.uv[i] = np.nan
+        self.ref_area[i] = self.ref_contrast[i] = np.nan
+        self.ref_elong[i] = 1.0
+        self.ref_shape[i] = 1.0
+        self._vel_known[i] = False
+        self.vel[i] = 0.0
+        self._lost_age[i] = max(int(self._lost_age[i]), self.params.coast_frames + 1)
+        self._last_seen[i] = np.nan
+        self._predict_next()
+
     def _consistent(self, uv: np.ndarray, ok: np.ndarray) -> np.ndarray:
         """(N,) bool: False for points that do not fit the target's geometry fitted to the
         others (dropped worst first while five or more remain)."""
