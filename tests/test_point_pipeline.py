@@ -698,6 +698,29 @@ def test_a_lamp_taken_for_a_hidden_dot_of_a_slow_plate_is_forgotten_once_it_move
     assert sum(3 in r.ids.tolist() for r, _ in late) >= 22    # found on its own dot
 
 
+def test_a_track_on_a_lamp_fixed_in_the_image_is_forgotten_once_the_others_moved(plate):
+    """A seed put on a lamp beside its dot (the plate rising 0.5 px per image): once the
+    others moved a fifth of their spread within the last 50 images while it stayed put, the
+    point is forgotten, predicted from them and found on its own dot (from image 50; without
+    this rule it stays on the lamp in all 80)."""
+    sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 45.0
+    lamp = np.array([95.0, 190.0])
+    frames = []
+    rng = np.random.default_rng(4)
+    for k in range(80):
+        uv = sq + [160.0, 170.0 - 0.5 * k]
+        img = draw_spots((288, 384), np.r_[uv, [lamp]], 7.0, 200.0, 20.0, 1.5, rng)
+        frames.append((k, img, uv, np.ones(4, bool)))
+    seeds = np.r_[frames[0][2][:3], [lamp]]
+    res = _run(PointPipeline(plate, init=seeds), frames)
+    at = [dict(zip(r.ids.tolist(), r.blobs.uv, strict=True)) for r in res]
+    on_lamp = [k for k, a in enumerate(at) if 3 in a and np.hypot(*(a[3] - lamp)) < 1.0]
+    assert on_lamp and max(on_lamp) < 55
+    for (k, _, uv, _), a in zip(frames, at, strict=True):
+        if k >= 55:
+            assert 3 in a and np.hypot(*(a[3] - uv[3])) < 0.5, k
+
+
 def test_specks_small_in_the_image_are_no_plate_seen_in_perspective(plate):
     """Four bright specks of unequal size (areas 5x apart) on a dark patch, 30 px apart, and no
     plate in view: a view in strong perspective would fit them, but strong perspective is a

@@ -53,6 +53,10 @@ OVERRULE_MIN_POINTS = 5
 #: image, taken for an LED of a board that moved too slowly over the confirming images to
 #: tell.
 PROBATION_FRAMES = 100
+#: ... and the same over the last this many images of a planar target's tracks (since they
+#: started, if later): an LED that merged with a lamp alike as it passed it, and came out
+#: following the lamp.
+WATCH_FRAMES = 50
 #: A point lost this many images in a row while predicted inside the image makes whole-field
 #: searches due (with the back-off): the others' geometry may be placing it off its dot.
 LONG_LOST_FRAMES = 3
@@ -107,6 +111,7 @@ class PointPipeline:
         self._acq_uv: np.ndarray | None = None    # (N, 2) a tentative acquisition's last
         self._acq_first: np.ndarray | None = None  # and first positions
         self._probation = 0                # images left to watch an acquisition's points
+        self._watch: list[tuple[int, np.ndarray]] = []   # the last images' tracks, positions
         self._shadow: PointTracker | None = None   # the tracks a tentative acquisition replaced
         self._shadow_results: list[PointResult] = []
         self._lost_inside = np.zeros(target.n_points, int)   # images lost, predicted inside
@@ -165,14 +170,21 @@ class PointPipeline:
                 return self._emit(res)
             self._pending.append(res)
             return []
+        k = None
         if self._probation > 0:
             self._probation -= 1
             k = stayed_put(self._acq_first, meas.uv, affine=True)
-            if k is not None:
-                # (a spot fixed in the image since the acquisition: not this point)
-                tr.forget(k)
-                meas.uv[k], meas.area[k], meas.peak[k] = np.nan, np.nan, np.nan
-                meas.quality[k] = MISSING
+        if self.target.is_planar:
+            self._watch.append((tr.n_starts, meas.uv.copy()))
+            if len(self._watch) > WATCH_FRAMES:
+                started, then = self._watch.pop(0)
+                if k is None and started == tr.n_starts:
+                    k = stayed_put(then, meas.uv, affine=True)
+        if k is not None:
+            # (a spot fixed in the image while the others moved: not this point)
+            tr.forget(k)
+            meas.uv[k], meas.area[k], meas.peak[k] = np.nan, np.nan, np.nan
+            meas.quality[k] = MISSING
         lost = ~np.isfinite(meas.uv[:, 0])
         inside = np.isfinite(self.tracker.predicted[:, 0])
         self._lost_inside = np.where(lost & inside, self._lost_inside + 1, 0)

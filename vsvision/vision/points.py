@@ -131,6 +131,7 @@ class PointTracker:
                               p.occluded_fraction, p.blur_factor, p.min_contrast, 0.0, 0.0,
                               p.coherence, p.fit_tol_px])     # as _kernels_track.PARAM_NAMES
         self.reset()
+        self.n_starts = 0                  # tracks started so far (each forgets those before)
 
     def reset(self) -> None:
         """Forget every track."""
@@ -167,6 +168,7 @@ class PointTracker:
         ``grow_to_px``, scalar or (N,) px). ``velocity`` (N, 2) px per image (NaN: unknown):
         the image velocities where known (two acquisitions in a row), else learnt later."""
         self.reset()
+        self.n_starts += 1
         self._shape = image.shape
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         r = self.params.init_search_px if search_px is None else float(search_px)
