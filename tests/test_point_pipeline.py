@@ -678,7 +678,7 @@ def test_a_lamp_taken_for_a_hidden_dot_of_a_slow_plate_is_forgotten_once_it_move
     too slowly for the confirming images to show the lamp staying put. Once the three dots
     moved away from it (a fifth of their spread, within the 100 images after the
     acquisition), the point on the lamp is forgotten, predicted from the others, and found on
-    its own dot (from image 27; without this rule it stays on the lamp in all 60)."""
+    its own dot (from image 31; without this rule it stays on the lamp in all 60)."""
     sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 45.0
     lamp = np.array([[95.0, 190.0]])
     frames = []
@@ -701,8 +701,8 @@ def test_a_lamp_taken_for_a_hidden_dot_of_a_slow_plate_is_forgotten_once_it_move
 def test_a_track_on_a_lamp_fixed_in_the_image_is_forgotten_once_the_others_moved(plate):
     """A seed put on a lamp beside its dot (the plate rising 0.5 px per image): once the
     others moved a fifth of their spread within the last 50 images while it stayed put, the
-    point is forgotten, predicted from them and found on its own dot (from image 50; without
-    this rule it stays on the lamp in all 80)."""
+    point is forgotten, predicted from them and found on its own dot (from image 55, the
+    check running in every fifth image; without this rule it stays on the lamp in all 80)."""
     sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 45.0
     lamp = np.array([95.0, 190.0])
     frames = []
@@ -715,9 +715,9 @@ def test_a_track_on_a_lamp_fixed_in_the_image_is_forgotten_once_the_others_moved
     res = _run(PointPipeline(plate, init=seeds), frames)
     at = [dict(zip(r.ids.tolist(), r.blobs.uv, strict=True)) for r in res]
     on_lamp = [k for k, a in enumerate(at) if 3 in a and np.hypot(*(a[3] - lamp)) < 1.0]
-    assert on_lamp and max(on_lamp) < 55
+    assert on_lamp and max(on_lamp) < 60
     for (k, _, uv, _), a in zip(frames, at, strict=True):
-        if k >= 55:
+        if k >= 60:
             assert 3 in a and np.hypot(*(a[3] - uv[3])) < 0.5, k
 
 

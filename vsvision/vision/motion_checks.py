@@ -124,7 +124,14 @@ def stayed_put(first: np.ndarray, now: np.ndarray, affine: bool = False) -> int 
         return None
     za, zb = first[both, 0] + 1j * first[both, 1], now[both, 0] + 1j * now[both, 1]
     step = np.abs(zb - za)
-    for k in range(len(both)):
+    # (the others' median is at most the whole set's value at the upper middle: none below a
+    # fraction of that stayed put, the usual case, told at once; nor while the whole set
+    # moved less than a third of AGAIN_FIT_PX: no departure could pass it)
+    srt = np.sort(step)
+    n = len(srt)
+    if 0.5 * float(srt[(n - 1) // 2] + srt[n // 2]) < AGAIN_FIT_PX / 3:
+        return None
+    for k in np.flatnonzero(step < CONFIRM_STILL_FRACTION * float(srt[(n + 1) // 2])):
         o = np.arange(len(both)) != k
         if step[k] >= CONFIRM_STILL_FRACTION * float(np.median(step[o])):
             continue

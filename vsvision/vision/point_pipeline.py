@@ -57,6 +57,9 @@ PROBATION_FRAMES = 100
 #: started, if later): an LED that merged with a lamp alike as it passed it, and came out
 #: following the lamp.
 WATCH_FRAMES = 50
+#: Both checks run in every this many images (a few images later than they could, at a
+#: fraction of the cost).
+WATCH_EVERY_FRAMES = 5
 #: A point lost this many images in a row while predicted inside the image makes whole-field
 #: searches due (with the back-off): the others' geometry may be placing it off its dot.
 LONG_LOST_FRAMES = 3
@@ -112,6 +115,7 @@ class PointPipeline:
         self._acq_first: np.ndarray | None = None  # and first positions
         self._probation = 0                # images left to watch an acquisition's points
         self._watch: list[tuple[int, np.ndarray]] = []   # the last images' tracks, positions
+        self._n_watched = 0
         self._shadow: PointTracker | None = None   # the tracks a tentative acquisition replaced
         self._shadow_results: list[PointResult] = []
         self._lost_inside = np.zeros(target.n_points, int)   # images lost, predicted inside
@@ -171,14 +175,17 @@ class PointPipeline:
             self._pending.append(res)
             return []
         k = None
+        self._n_watched += 1
+        due = self._n_watched % WATCH_EVERY_FRAMES == 0
         if self._probation > 0:
             self._probation -= 1
-            k = stayed_put(self._acq_first, meas.uv, affine=True)
+            if due:
+                k = stayed_put(self._acq_first, meas.uv, affine=True)
         if self.target.is_planar:
             self._watch.append((tr.n_starts, meas.uv.copy()))
             if len(self._watch) > WATCH_FRAMES:
                 started, then = self._watch.pop(0)
-                if k is None and started == tr.n_starts:
+                if k is None and due and started == tr.n_starts:
                     k = stayed_put(then, meas.uv, affine=True)
         if k is not None:
             # (a spot fixed in the image while the others moved: not this point)
