@@ -96,6 +96,19 @@ CONFIRM_STILL_FRACTION = 0.3
 CONFIRM_FIT_FRACTION = 0.1
 
 
+def _barycentric(z3: np.ndarray, z: complex) -> np.ndarray | None:
+    """(3,) the barycentric coordinates of ``z`` in the triangle ``z3`` (3,) (complex px):
+    the weights of its image under the affine map of the three; None if they are on a
+    line."""
+    e1, e2, d = z3[1] - z3[0], z3[2] - z3[0], z - z3[0]
+    det = e1.real * e2.imag - e1.imag * e2.real
+    if abs(det) < 1e-9:
+        return None
+    b1 = (d.real * e2.imag - d.imag * e2.real) / det
+    b2 = (e1.real * d.imag - e1.imag * d.real) / det
+    return np.array([1.0 - b1 - b2, b1, b2])
+
+
 def moved_apart(first: np.ndarray, now: np.ndarray) -> bool:
     """Whether one of the points at ``first`` (N, 2) px and now at ``now`` (N, 2) px (NaN
     rows: not in both; four or more) stayed put while the others moved, as
@@ -133,10 +146,18 @@ def stayed_put(first: np.ndarray, now: np.ndarray, affine: bool = False) -> int 
         return None
     for k in np.flatnonzero(step < CONFIRM_STILL_FRACTION * float(srt[(n + 1) // 2])):
         o = np.arange(len(both)) != k
-        if step[k] >= CONFIRM_STILL_FRACTION * float(np.median(step[o])):
+        rest = np.delete(srt, np.searchsorted(srt, step[k]))     # (the others', in order)
+        if step[k] >= CONFIRM_STILL_FRACTION * 0.5 * float(rest[(n - 2) // 2] +
+                                                            rest[(n - 1) // 2]):
             continue
         spread = float(np.max(np.abs(za[o] - za[o].mean())))
-        if affine:
+        if affine and n == 4:
+            # (three others: their affine map, through the point's barycentric coordinates)
+            lam = _barycentric(za[o], za[k])
+            if lam is None:
+                continue
+            off = abs(complex(np.dot(lam, zb[o])) - zb[k])
+        elif affine:
             moved = plane_image(first[both], now[both], o)
             if moved is None:
                 continue
