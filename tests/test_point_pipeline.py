@@ -652,23 +652,29 @@ def test_dots_wider_than_any_element_are_acquired_and_tracked(seeded):
         assert r.blobs.uv == pytest.approx(alone["uv"][r.ids], abs=0.01)
 
 
+def _plate_past_lamp(lamp, n, step_px, hidden_until=0):
+    """``n`` frames of a 90 px square of dots rising ``step_px`` per image past a lamp alike
+    them at ``lamp`` (2,) px, fixed in the image; the fourth dot hidden before image
+    ``hidden_until``."""
+    sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 45.0
+    rng = np.random.default_rng(4)
+    frames = []
+    for k in range(n):
+        uv = sq + [160.0, 170.0 - step_px * k]
+        shown = uv if k >= hidden_until else uv[:3]
+        img = draw_spots((288, 384), np.r_[shown, [lamp]], 7.0, 200.0, 20.0, 1.5, rng)
+        frames.append((k, img, uv, np.r_[np.ones(3, bool), [k >= hidden_until]]))
+    return frames
+
+
 def test_a_lamp_fixed_in_the_image_taken_for_a_hidden_dot_is_never_confirmed(plate):
     """The plate rises 7 px per image past a lamp alike its dots, fixed in the image, while
     the dot beside the lamp is hidden: the four blobs fit the plate and are tracked into the
     next images, but the lamp stays put while the others move, so the acquisition is never
     confirmed; the dot once in view, the plate is acquired with it. No row is wrong."""
-    sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 45.0
-    lamp = np.array([[118.0, 200.0]])
-    frames = []
-    rng = np.random.default_rng(4)
-    for k in range(14):
-        uv = sq + [160.0, 170.0 - 7.0 * k]
-        shown = uv if k >= 5 else uv[:3]
-        img = draw_spots((288, 384), np.r_[shown, lamp], 7.0, 200.0, 20.0, 1.5, rng)
-        vis = np.r_[np.ones(3, bool), [k >= 5]]
-        frames.append((k, img, uv, vis))
+    frames = _plate_past_lamp(np.array([118.0, 200.0]), 14, 7.0, hidden_until=5)
     res = _run(PointPipeline(plate), frames)
-    vis, found, wrong = _tally(plate, frames, res)
+    _, found, wrong = _tally(plate, frames, res)
     assert wrong == 0
     assert found >= 4 * 6                       # acquired with the dot once past the lamp
 
@@ -679,18 +685,11 @@ def test_a_lamp_taken_for_a_hidden_dot_of_a_slow_plate_is_forgotten_once_it_move
     moved away from it (a fifth of their spread, within the 100 images after the
     acquisition), the point on the lamp is forgotten, predicted from the others, and found on
     its own dot (from image 31; without this rule it stays on the lamp in all 60)."""
-    sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 45.0
-    lamp = np.array([[95.0, 190.0]])
-    frames = []
-    rng = np.random.default_rng(4)
-    for k in range(60):
-        uv = sq + [160.0, 170.0 - 0.5 * k]
-        shown = uv if k >= 5 else uv[:3]
-        img = draw_spots((288, 384), np.r_[shown, lamp], 7.0, 200.0, 20.0, 1.5, rng)
-        frames.append((k, img, uv, np.r_[np.ones(3, bool), [k >= 5]]))
+    lamp = np.array([95.0, 190.0])
+    frames = _plate_past_lamp(lamp, 60, 0.5, hidden_until=5)
     res = _run(PointPipeline(plate), frames)
     on_lamp = [k for k, r in enumerate(res) for i, u in zip(r.ids, r.blobs.uv, strict=True)
-               if i == 3 and np.hypot(*(u - lamp[0])) < 1.0]
+               if i == 3 and np.hypot(*(u - lamp)) < 1.0]
     assert on_lamp and max(on_lamp) < 35                      # (it was, at first)
     late = [(r, f[2]) for f, r in zip(frames, res, strict=True) if f[0] >= 35]
     assert all(np.hypot(*(r.blobs.uv - uv[r.ids]).T).max() < 0.5 for r, uv in late
@@ -703,14 +702,8 @@ def test_a_track_on_a_lamp_fixed_in_the_image_is_forgotten_once_the_others_moved
     others moved a fifth of their spread within the last 50 images while it stayed put, the
     point is forgotten, predicted from them and found on its own dot (from image 55, the
     check running in every fifth image; without this rule it stays on the lamp in all 80)."""
-    sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 45.0
     lamp = np.array([95.0, 190.0])
-    frames = []
-    rng = np.random.default_rng(4)
-    for k in range(80):
-        uv = sq + [160.0, 170.0 - 0.5 * k]
-        img = draw_spots((288, 384), np.r_[uv, [lamp]], 7.0, 200.0, 20.0, 1.5, rng)
-        frames.append((k, img, uv, np.ones(4, bool)))
+    frames = _plate_past_lamp(lamp, 80, 0.5)
     seeds = np.r_[frames[0][2][:3], [lamp]]
     res = _run(PointPipeline(plate, init=seeds), frames)
     at = [dict(zip(r.ids.tolist(), r.blobs.uv, strict=True)) for r in res]
