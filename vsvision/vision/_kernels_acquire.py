@@ -464,12 +464,14 @@ def homography_places(q, hs, u, v, frac):
 
 
 @nb.njit(**_JIT)
-def alike_counts(quads, area, app, w, area_ratio, app_ratio):
-    """(M,) the candidates alike the corners of each quadrilateral ``quads`` (M, 4): area
-    (K,) px² within ``area_ratio`` of every corner's area over its weight ``w`` (4,), and
-    appearance ``app`` (K,) within ``app_ratio`` of every corner's."""
+def corner_alike(quads, area, app, w, area_ratio, app_ratio, mask):
+    """The candidates alike the corners of each quadrilateral ``quads`` (M, 4): area (K,) px²
+    within ``area_ratio`` of every corner's area over its weight ``w`` (4,), and appearance
+    ``app`` (K,) within ``app_ratio`` of every corner's. Returns (M,) their counts and, with
+    ``mask``, (M, K) bool which they are (else (0, K))."""
     m, k = quads.shape[0], len(area)
-    out = np.zeros(m, np.int64)
+    counts = np.zeros(m, np.int64)
+    out = np.zeros((m if mask else 0, k), np.bool_)
     for i in range(m):
         a_lo, a_hi, p_lo, p_hi = np.inf, -np.inf, np.inf, -np.inf
         for j in range(4):
@@ -477,10 +479,10 @@ def alike_counts(quads, area, app, w, area_ratio, app_ratio):
             p = app[quads[i, j]]
             a_lo, a_hi = min(a_lo, a), max(a_hi, a)
             p_lo, p_hi = min(p_lo, p), max(p_hi, p)
-        n = 0
         for c in range(k):
             if area[c] * area_ratio >= a_hi and area[c] <= area_ratio * a_lo and \
                     app[c] * app_ratio >= p_hi and app[c] <= app_ratio * p_lo:
-                n += 1
-        out[i] = n
-    return out
+                counts[i] += 1
+                if mask:
+                    out[i, c] = True
+    return counts, out

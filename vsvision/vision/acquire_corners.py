@@ -90,8 +90,8 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
     app = (c.peak if emit else c.contrast).astype(float)
     area_c = c.area.astype(float)
     ratio, app_ratio = float(p.max_area_ratio), 1.5 if emit else float(p.max_contrast_ratio)
-    enough = _ka.alike_counts(quads, area_c, app, k_.weights, ratio, app_ratio) >= \
-        target.n_points                                     # (alike anywhere, first)
+    enough = _ka.corner_alike(quads, area_c, app, k_.weights, ratio, app_ratio, False)[0] \
+        >= target.n_points                                  # (alike anywhere, first)
     quads = quads[enough]
     area = _quad_areas(c.uv[quads])
     # the largest that pass the homography's checks: graded in order of area, as many as
@@ -108,11 +108,7 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
             break
     big = np.array(big, np.int64)
     quads, area = quads[big], area[big]
-    qa, qp = c.area[quads] / k_.weights, app[quads]                    # (M, 4)
-    alike = (c.area[None] * ratio >= qa.max(axis=1)[:, None]) & \
-        (c.area[None] <= ratio * qa.min(axis=1)[:, None]) & \
-        (app[None] * app_ratio >= qp.max(axis=1)[:, None]) & \
-        (app[None] <= app_ratio * qp.min(axis=1)[:, None])
+    _, alike = _ka.corner_alike(quads, area_c, app, k_.weights, ratio, app_ratio, True)
     inside = _ka.inside_counts(c.uv[:, 0].copy(), c.uv[:, 1].copy(), quads, alike,
                               CORNER_EDGE_MARGIN_PX) \
         if len(quads) else np.zeros(0, int)
