@@ -120,3 +120,21 @@ def test_largest_first_is_a_prefix_of_the_stable_sort(seed, k, m):
     got = _largest_first(area, k)
     assert len(got) >= min(k, m)
     assert got.tolist() == full[:len(got)].tolist()
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_candidates_alike_the_corners_are_within_both_ratios_of_every_corner(seed):
+    """A candidate is alike a quadrilateral's corners when its area is within the area ratio
+    of every corner's (over its weight) and its appearance within the appearance ratio."""
+    rng = np.random.default_rng(seed)
+    area, app = rng.uniform(10, 200, 30), rng.uniform(20, 250, 30)
+    quads = np.array([rng.choice(30, 4, replace=False) for _ in range(25)])
+    w = rng.uniform(0.5, 2.0, 4)
+    qa, qp = area[quads] / w, app[quads]
+    want = (area[None] * 3.0 >= qa.max(axis=1)[:, None]) & \
+        (area[None] <= 3.0 * qa.min(axis=1)[:, None]) & \
+        (app[None] * 1.5 >= qp.max(axis=1)[:, None]) & (app[None] <= 1.5 * qp.min(axis=1)[:, None])
+    counts, mask = _ka.corner_alike(quads, area, app, w, 3.0, 1.5, True)
+    assert mask.tolist() == want.tolist() and counts.tolist() == want.sum(axis=1).tolist()
+    assert _ka.corner_alike(quads, area, app, w, 3.0, 1.5, False)[1].shape == (0, 30)
