@@ -174,24 +174,7 @@ class PointPipeline:
                 return self._emit(res)
             self._pending.append(res)
             return []
-        k = None
-        self._n_watched += 1
-        due = self._n_watched % WATCH_EVERY_FRAMES == 0
-        if self._probation > 0:
-            self._probation -= 1
-            if due:
-                k = stayed_put(self._acq_first, meas.uv, affine=True)
-        if self.target.is_planar:
-            self._watch.append((tr.n_starts, meas.uv.copy()))
-            if len(self._watch) > WATCH_FRAMES:
-                started, then = self._watch.pop(0)
-                if k is None and due and started == tr.n_starts:
-                    k = stayed_put(then, meas.uv, affine=True)
-        if k is not None:
-            # (a spot fixed in the image while the others moved: not this point)
-            tr.forget(k)
-            meas.uv[k], meas.area[k], meas.peak[k] = np.nan, np.nan, np.nan
-            meas.quality[k] = MISSING
+        self._watch_still(meas)
         lost = ~np.isfinite(meas.uv[:, 0])
         inside = np.isfinite(self.tracker.predicted[:, 0])
         self._lost_inside = np.where(lost & inside, self._lost_inside + 1, 0)
@@ -292,6 +275,30 @@ class PointPipeline:
         meas = self.tracker.start(image, uv, search_px=2.0, noise_sigma=sigma,
                                   velocity=uv - first, grow_to_px=_grow_to(c, acq.cand_of))
         return meas if self._confirms(meas) else None
+
+    def _watch_still(self, meas: PointMeasurement) -> None:
+        """A point of a planar target that stayed put while the others moved, since the
+        acquisition (:data:`PROBATION_FRAMES`) or over the last :data:`WATCH_FRAMES` images,
+        is forgotten by the tracker and made missing in ``meas`` (in place)."""
+        tr = self.tracker
+        k = None
+        self._n_watched += 1
+        due = self._n_watched % WATCH_EVERY_FRAMES == 0
+        if self._probation > 0:
+            self._probation -= 1
+            if due:
+                k = stayed_put(self._acq_first, meas.uv, affine=True)
+        if self.target.is_planar:
+            self._watch.append((tr.n_starts, meas.uv.copy()))
+            if len(self._watch) > WATCH_FRAMES:
+                started, then = self._watch.pop(0)
+                if k is None and due and started == tr.n_starts:
+                    k = stayed_put(then, meas.uv, affine=True)
+        if k is not None:
+            # (a spot fixed in the image while the others moved: not this point)
+            tr.forget(k)
+            meas.uv[k], meas.area[k], meas.peak[k] = np.nan, np.nan, np.nan
+            meas.quality[k] = MISSING
 
     def _plausible(self, meas: PointMeasurement) -> bool:
         """Whether the points ``meas`` tracks a tentative acquisition's last positions into
