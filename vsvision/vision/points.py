@@ -116,6 +116,9 @@ class PointTracker:
     uv : (N, 2) last accepted positions, px (NaN: lost).
     vel : (N, 2) image velocities, px per image.
     ref_area : (N,) reference areas, px² (NaN: not yet measured).
+    ref_shape : (N, 2) the reference ellipses' half-extents along u and v over the radius of
+        the disc of their area (1, 1: round; :func:`._kernels_cut.shape_factors`).
+    n_starts : how many times tracks were started (each start forgets the tracks before).
     """
 
     def __init__(self, target: PointTarget, cam=None,
@@ -131,7 +134,7 @@ class PointTracker:
                               p.occluded_fraction, p.blur_factor, p.min_contrast, 0.0, 0.0,
                               p.coherence, p.fit_tol_px])     # as _kernels_track.PARAM_NAMES
         self.reset()
-        self.n_starts = 0                  # tracks started so far (each forgets those before)
+        self.n_starts = 0
 
     def reset(self) -> None:
         """Forget every track."""
@@ -141,7 +144,7 @@ class PointTracker:
         self.ref_area = np.full(n, np.nan)
         self.ref_contrast = np.full(n, np.nan)
         self.ref_elong = np.ones(n)
-        self.ref_shape = np.ones((n, 2))   # (its ellipse's half-extents along u, v: see _kc)
+        self.ref_shape = np.ones((n, 2))
         self._vel_known = np.zeros(n, np.bool_)
         self._pred = np.full((n, 2), np.nan)
         self._from_model = np.zeros(n, bool)
