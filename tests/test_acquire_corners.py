@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vsvision.files.target import parse_target
-from vsvision.vision import _kernels_acquire as _ka
+from vsvision.vision import _kernels_corners as _kc
 from vsvision.vision.acquire import AcquireParams, _consts
 from vsvision.vision.acquire_corners import _corners, _largest_first, corner_hypotheses
 from vsvision.vision.candidates import Candidates
@@ -84,7 +84,7 @@ def test_the_inside_counts_are_the_edge_half_planes(seed, margin):
             q[:] = q[::-1]
     alike = rng.random((30, 40)) < 0.8
     alike[np.arange(30)[:, None], quads] = True
-    got = _ka.inside_counts(uv[:, 0].copy(), uv[:, 1].copy(), quads, alike, margin)
+    got = _kc.inside_counts(uv[:, 0].copy(), uv[:, 1].copy(), quads, alike, margin)
     assert got.tolist() == _inside_reference(uv, quads, alike, margin).tolist()
 
 
@@ -103,10 +103,10 @@ def test_homography_places_each_point_on_its_own_nearest_candidate():
     behind = h.copy()
     behind[2] = [0.0, 0.0, -1.0]
     hs = np.stack([h, shrunk, behind])
-    near, ok = _ka.homography_places(q, hs, uv[:, 0].copy(), uv[:, 1].copy(), 0.3)
+    near, ok = _kc.homography_places(q, hs, uv[:, 0].copy(), uv[:, 1].copy(), 0.3)
     assert ok.tolist() == [True, False, False]
     assert near[0].tolist() == [0, 1, 2, 3, 4]
-    _, ok = _ka.homography_places(q, h[None], far[:, 0].copy(), far[:, 1].copy(), 0.3)
+    _, ok = _kc.homography_places(q, h[None], far[:, 0].copy(), far[:, 1].copy(), 0.3)
     assert not ok[0]
 
 
@@ -135,6 +135,6 @@ def test_candidates_alike_the_corners_are_within_both_ratios_of_every_corner(see
     want = (area[None] * 3.0 >= qa.max(axis=1)[:, None]) & \
         (area[None] <= 3.0 * qa.min(axis=1)[:, None]) & \
         (app[None] * 1.5 >= qp.max(axis=1)[:, None]) & (app[None] <= 1.5 * qp.min(axis=1)[:, None])
-    counts, mask = _ka.corner_alike(quads, area, app, w, 3.0, 1.5, True)
+    counts, mask = _kc.corner_alike(quads, area, app, w, 3.0, 1.5, True)
     assert mask.tolist() == want.tolist() and counts.tolist() == want.sum(axis=1).tolist()
-    assert _ka.corner_alike(quads, area, app, w, 3.0, 1.5, False)[1].shape == (0, 30)
+    assert _kc.corner_alike(quads, area, app, w, 3.0, 1.5, False)[1].shape == (0, 30)

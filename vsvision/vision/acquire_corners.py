@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from ..target import PointTarget
-from . import _kernels_acquire as _ka
+from . import _kernels_corners as _kc
 from .acquire import AcquireParams, _consts, _grade4, _screen, _unique_rows, pair_hypotheses
 from .acquire_views import _part
 from .candidates import Candidates
@@ -90,7 +90,7 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
     app = (c.peak if emit else c.contrast).astype(float)
     area_c = c.area.astype(float)
     ratio, app_ratio = float(p.max_area_ratio), 1.5 if emit else float(p.max_contrast_ratio)
-    enough = _ka.corner_alike(quads, area_c, app, k_.weights, ratio, app_ratio, False)[0] \
+    enough = _kc.corner_alike(quads, area_c, app, k_.weights, ratio, app_ratio, False)[0] \
         >= target.n_points                                  # (alike anywhere, first)
     quads = quads[enough]
     area = _quad_areas(c.uv[quads])
@@ -108,8 +108,8 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
             break
     big = np.array(big, np.int64)
     quads, area = quads[big], area[big]
-    _, alike = _ka.corner_alike(quads, area_c, app, k_.weights, ratio, app_ratio, True)
-    inside = _ka.inside_counts(c.uv[:, 0].copy(), c.uv[:, 1].copy(), quads, alike,
+    _, alike = _kc.corner_alike(quads, area_c, app, k_.weights, ratio, app_ratio, True)
+    inside = _kc.inside_counts(c.uv[:, 0].copy(), c.uv[:, 1].copy(), quads, alike,
                               CORNER_EDGE_MARGIN_PX) \
         if len(quads) else np.zeros(0, int)
     keep = inside >= target.n_points - 4
@@ -121,7 +121,7 @@ def corner_hypotheses(c: Candidates, target: PointTarget, p: AcquireParams) -> n
     src = q[idx].astype(np.float32)
     hs = np.array([cv2.getPerspectiveTransform(src, c.uv[quad].astype(np.float32))
                    for quad in quads]).reshape(-1, 3, 3)
-    near, ok = _ka.homography_places(q.astype(float), hs, c.uv[:, 0].copy(),
+    near, ok = _kc.homography_places(q.astype(float), hs, c.uv[:, 0].copy(),
                                      c.uv[:, 1].copy(), CORNER_MATCH_FRACTION)
     near, quads = near[ok], quads[ok]
     near[:, idx] = quads
