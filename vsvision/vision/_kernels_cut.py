@@ -60,6 +60,17 @@ def shape_factors(suu, svv, suv):
 
 
 @nb.njit(**_JIT)
+def median_area_shape(rows):
+    """Spots' (K, 4) rows of area (px²), elongation and :func:`shape_factors`: their median
+    area and, if their median elongation is beyond :data:`ROUND_MAX_ELONG`, their median
+    shape factors (else 1, 1: a disc)."""
+    fu = fv = 1.0
+    if np.median(rows[:, 1]) > ROUND_MAX_ELONG:
+        fu, fv = np.median(rows[:, 2]), np.median(rows[:, 3])
+    return np.median(rows[:, 0]), fu, fv
+
+
+@nb.njit(**_JIT)
 def uncut_centre(m, i, r, w, h, fu=1.0, fv=1.0):
     """A spot cut by the image's edge (``m[i]``, its centroid that of its part inside the
     image, an image of ``w`` × ``h`` px): its centre as that of a disc of radius ``r`` px
@@ -102,11 +113,8 @@ def uncut_spots(uv, area, cov, clipped, ok, h, w):
             k += 1
     if k == 0:
         return cut
-    med = np.median(whole[:k, 0])
+    med, fu, fv = median_area_shape(whole[:k])
     r = np.sqrt(med / np.pi)
-    fu = fv = 1.0
-    if np.median(whole[:k, 1]) > ROUND_MAX_ELONG:
-        fu, fv = np.median(whole[:k, 2]), np.median(whole[:k, 3])
     for i in range(n):
         if not (ok[i] and clipped[i]) or area[i] >= med:
             continue

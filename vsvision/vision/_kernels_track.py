@@ -12,6 +12,7 @@ from ._kernels_cut import (
     ROUND_MAX_ELONG,
     UNCOVER_MAX_REF_ELONG,
     edge_distance,
+    median_area_shape,
     shape_factors,
     uncover,
     uncut_centre,
@@ -118,9 +119,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
             if np.isfinite(ref_area[i]):
                 known[j] = ref_area[i], ref_elong[i], ref_shape[i, 0], ref_shape[i, 1]
                 j += 1
-        ref_med = np.median(known[:, 0])
-        if np.median(known[:, 1]) > ROUND_MAX_ELONG:
-            shape_med[0], shape_med[1] = np.median(known[:, 2]), np.median(known[:, 3])
+        ref_med, shape_med[0], shape_med[1] = median_area_shape(known)
     found = np.zeros(n, np.bool_)
     big = np.zeros(n, np.bool_)
     merged = np.zeros(n, np.bool_)
