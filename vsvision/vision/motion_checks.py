@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..geometry import plane_image
+from . import _kernels_motion as _km
 from ._kernels_track import PARTLY_MERGED_AREA
 
 if TYPE_CHECKING:
@@ -65,10 +66,10 @@ def plausible_motion(a: np.ndarray, b: np.ndarray, fit_px: float | None = None) 
     """Whether points ``a`` (K, 2) px moved to ``b`` (K, 2) px as a similarity within the
     limits above (least squares, complex-number form ``b = s·a + t``; each point within
     ``fit_px`` of it, default :data:`AGAIN_FIT_PX`)."""
-    za, zb = a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1]
-    sim = _similarity(za, zb)
+    sim = _similarity(a, b)
     if sim is None:
         return False
+    za, zb = a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1]
     ca, cb = za - za.mean(), zb - zb.mean()
     scale = abs(sim)
     if not 1.0 / AGAIN_MAX_SCALE <= scale <= AGAIN_MAX_SCALE:
@@ -78,12 +79,14 @@ def plausible_motion(a: np.ndarray, b: np.ndarray, fit_px: float | None = None) 
     return float(np.max(np.abs(cb - sim * ca))) <= (AGAIN_FIT_PX if fit_px is None else fit_px)
 
 
-def _similarity(za: np.ndarray, zb: np.ndarray) -> complex | None:
-    """The least-squares similarity's factor ``s`` of points ``za`` (K,) moved to ``zb`` (K,)
-    (complex px; ``zb - mean(zb) = s · (za - mean(za))``), None when the points coincide."""
-    ca = za - za.mean()
-    den = float(np.sum(np.abs(ca) ** 2))
-    return None if den <= 0 else complex(np.sum(np.conj(ca) * (zb - zb.mean())) / den)
+def _similarity(a: np.ndarray, b: np.ndarray, keep: np.ndarray | None = None
+                ) -> complex | None:
+    """The least-squares similarity's factor ``s`` of the points ``keep`` (K,) bool (default
+    all) at ``a`` (K, 2) px moved to ``b`` (K, 2) px (``b - mean(b) = s · (a - mean(a))`` in
+    complex numbers; :func:`._kernels_motion._similarity`), None when the points coincide."""
+    keep = np.ones(len(a), bool) if keep is None else keep
+    _, _, _, _, zr, zi, den = _km._similarity(a, b, keep)
+    return None if den <= 0 else complex(zr, zi) / den
 
 
 #: An acquisition confirmed stands only if, from the image it was made in to the last one
@@ -94,19 +97,6 @@ def _similarity(za: np.ndarray, zb: np.ndarray) -> complex | None:
 #: robot). A view's perspective changing moves no point that way.
 CONFIRM_STILL_FRACTION = 0.3
 CONFIRM_FIT_FRACTION = 0.1
-
-
-def _barycentric(z3: np.ndarray, z: complex) -> np.ndarray | None:
-    """(3,) the barycentric coordinates of ``z`` in the triangle ``z3`` (3,) (complex px):
-    the weights of its image under the affine map of the three; None if they are on a
-    line."""
-    e1, e2, d = z3[1] - z3[0], z3[2] - z3[0], z - z3[0]
-    det = e1.real * e2.imag - e1.imag * e2.real
-    if abs(det) < 1e-9:
-        return None
-    b1 = (d.real * e2.imag - d.imag * e2.real) / det
-    b2 = (e1.real * d.imag - e1.imag * d.real) / det
-    return np.array([1.0 - b1 - b2, b1, b2])
 
 
 def moved_apart(first: np.ndarray, now: np.ndarray) -> bool:
@@ -151,19 +141,13 @@ def stayed_put(first: np.ndarray, now: np.ndarray, affine: bool = False) -> int 
                                                             rest[(n - 1) // 2]):
             continue
         spread = float(np.max(np.abs(za[o] - za[o].mean())))
-        if affine and n == 4:
-            # (three others: their affine map, through the point's barycentric coordinates)
-            lam = _barycentric(za[o], za[k])
-            if lam is None:
-                continue
-            off = abs(complex(np.dot(lam, zb[o])) - zb[k])
-        elif affine:
+        if affine:
             moved = plane_image(first[both], now[both], o)
             if moved is None:
                 continue
             off = float(np.hypot(*(moved[k] - now[both[k]])))
         else:
-            sim = _similarity(za[o], zb[o])
+            sim = _similarity(first[both], now[both], o)
             if sim is None:
                 continue
             off = abs(zb[o].mean() + sim * (za[k] - za[o].mean()) - zb[k])
