@@ -272,6 +272,44 @@ def test_squares_of_a_checkerboard_are_no_dot_plate(plate, cam384):
     assert acquire_planar(c, plate, cam384, image=img).status == "none"
 
 
+def test_round_blobs_where_the_view_draws_its_dots_out_are_no_plate(plate, cam384):
+    """The plate seen 60 deg off its normal, turned about a diagonal: its 8 mm dots are drawn
+    out 2:1 by the view, and found. Round blobs at the same places, of the same areas and
+    contrasts, fit the same homography, but no view draws them so: not the plate (found
+    without the shape's check: the AprilTag-like case of four round squares on a thin
+    rhombus)."""
+    from vsvision.vision.acquire import AcquireParams
+
+    a = np.radians(60.0)
+    eye = 0.5 * (np.sin(a) * np.array([1.0, -1.0, 0.0]) / np.sqrt(2) +
+                 np.cos(a) * np.array([0.0, 0.0, -1.0]))
+    pose = invert_pose(look_at(eye, np.zeros(3), np.array([0, 1.0, 0])))
+    uv = cam384.project_image(plate.points_in_camera(pose))
+    area = np.pi * (0.008 * cam384.fx / 0.5) ** 2 * np.cos(a)
+
+    def blobs(elongation):
+        c = _cands(uv, area)
+        c.elongation[:] = elongation
+        return c
+
+    drawn_out = acquire_planar(blobs(1.0 / np.cos(a)), plate)
+    assert drawn_out.status == "found"
+    assert np.array_equal(drawn_out.cand_of, np.arange(4))
+    assert acquire_planar(blobs(1.0), plate).status == "none"
+    assert acquire_planar(blobs(1.0), plate, params=AcquireParams(
+        max_rounder_ratio=np.inf)).status == "found"
+    # emitters' blobs are their light's shape: not checked
+    from vsvision.files.target import parse_target
+    from vsvision.io import read_toml
+    from vsvision.resources import resource
+
+    doc = read_toml(resource("sim", "targets/dot_plate.toml"))
+    for pt in doc["points"]:
+        pt["kind"] = "emitter"
+    board = parse_target(doc, "leds")
+    assert acquire_planar(blobs(1.0), board).status == "found"
+
+
 def test_a_board_with_rows_of_leds_is_found(cam384):
     """Points in rows (three or four on a line, as on an LED board or a dot grid) make no turn
     there: neither a rounding error's sign in the target nor the image noise's may reject the

@@ -260,8 +260,47 @@ def _square_to_quad(x, y, h):
     return True
 
 
+#: Blur allowed for in :func:`_rounder_by`'s prediction, px (a standard deviation added to
+#: the foreshortened mark's along both axes: a small or defocused dot is rounder).
+SHAPE_BLUR_PX = 1.0
+
+
 @nb.njit(**_JIT)
-def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w, size_f=1.0):
+def _rounder_by(j00, j01, j10, j11, area, elong):
+    """How much rounder (log of the ratio of elongations) a mark of isotropic second moments
+    (a disc, a square) of image ``area`` px² and measured ``elong`` looks than the view's
+    local Jacobian ``J`` (px per plane unit; its singular values' ratio: the foreshortening)
+    draws it, allowing :data:`SHAPE_BLUR_PX` of blur; 0 where not measured."""
+    if not (np.isfinite(elong) and elong > 0 and area > 0):
+        return 0.0
+    fro = j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11
+    det = abs(j00 * j11 - j01 * j10)
+    disc = np.sqrt(max(fro * fro - 4.0 * det * det, 0.0))
+    s2 = 0.5 * (fro - disc)
+    if not s2 > 0:
+        return 0.0
+    rho = np.sqrt(0.5 * (fro + disc) / s2)      # σ1 / σ2 of J
+    b2 = SHAPE_BLUR_PX ** 2
+    # the mark's ellipse of this area and axis ratio: variances a²/4 and b²/4 along its axes
+    e_pred = np.sqrt((area / (4.0 * np.pi) * rho + b2) / (area / (4.0 * np.pi) / rho + b2))
+    return np.log(e_pred) - np.log(elong)
+
+
+@nb.njit(**_JIT)
+def rounder_by_all(j00, j01, j10, j11, area, elong):
+    """:func:`_rounder_by` of each of (N, M) points (Jacobian entries, areas and elongations,
+    all (N, M)): (N, M)."""
+    out = np.empty(j00.shape)
+    for i in range(j00.shape[0]):
+        for k in range(j00.shape[1]):
+            out[i, k] = _rounder_by(j00[i, k], j01[i, k], j10[i, k], j11[i, k], area[i, k],
+                                    elong[i, k])
+    return out
+
+
+@nb.njit(**_JIT)
+def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w, size_f=1.0,
+           elong=None, shape_tol=np.inf):
     """The homography checks of four-point hypotheses (M, 4), all at once (see
     :func:`vsvision.vision.acquire._grade`, whose definitions these are): each hypothesis'
     homography (M, 3, 3) from the target's plane (closed form through the unit square;
@@ -269,7 +308,9 @@ def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w, size_f=1.
     (4, 2)), then (M,) passed, appearance score and tilt from upright (deg). ``r_m`` (4,)
     radii, m (NaN: unknown); ``cq``, ``e2`` (2,): the target's centre and +y in its plane;
     ``w`` (4,): as :func:`pair_hypotheses` (the areas' spread is judged as at one radius);
-    ``size_f``: as :func:`pair_hypotheses` (above 1 the radii are a gate, not a score)."""
+    ``size_f``: as :func:`pair_hypotheses` (above 1 the radii are a gate, not a score);
+    ``elong`` (K,) the candidates' elongations and ``shape_tol``: :func:`_rounder_by`'s gate
+    (the median over the four; inf: none)."""
     m = hyp.shape[0]
     hs = np.zeros((m, 3, 3))
     ok = np.zeros(m, np.bool_)
@@ -281,6 +322,7 @@ def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w, size_f=1.
     la = np.empty(4)
     lc = np.empty(4)
     lr = np.empty(4)
+    dsh = np.empty(4)
     radius = True
     for k in range(4):
         if not np.isfinite(r_m[k]):
@@ -310,6 +352,12 @@ def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w, size_f=1.
                 good = False
                 break
             a = area[hyp[n, k]]
+            if shape_tol < np.inf:
+                p2 = pw * pw
+                dsh[k] = _rounder_by((h[0, 0] * pw - px * h[2, 0]) / p2,
+                                     (h[0, 1] * pw - px * h[2, 1]) / p2,
+                                     (h[1, 0] * pw - py * h[2, 0]) / p2,
+                                     (h[1, 1] * pw - py * h[2, 1]) / p2, a, elong[hyp[n, k]])
             la[k] = np.log(a / w[k])
             lc[k] = np.log(max(app[hyp[n, k]], 1e-9))
             if radius:
@@ -320,6 +368,8 @@ def grade4(hyp, u, v, area, app, q, q_from_square_inv, r_m, cq, e2, w, size_f=1.
                 lr[k] = np.log(max(ratio, 1e-12))
         if not good:
             continue
+        if shape_tol < np.inf and np.median(dsh) > shape_tol:
+            continue                         # round blobs where the view draws them out
         sc = np.std(la) + np.std(lc)
         if radius:
             if size_f == 1.0:                # (a loose gate only: no score)

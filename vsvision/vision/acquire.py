@@ -13,7 +13,9 @@ hypothesis must also *look* like the target:
    keep every point in front (no fold) and not mirror the target (its seen side faces the
    camera); areas (against the homography's local scale and ``radius_m`` when given) must agree
    across points, and so must contrasts and surround levels (painted marks on one body) or peak
-   brightness (emitters, whatever lies behind them); painted points on a plate (the target's
+   brightness (emitters, whatever lies behind them); painted marks must not look far rounder
+   than the homography's foreshortening draws them (``max_rounder_ratio``: four round blobs
+   on a thin quadrilateral are no square seen steeply); painted points on a plate (the target's
    ``[body] kind = "plate"``) must have plain plate between them, as their surround (a
    checkerboard's squares fit a square's geometry, not its plain plate); with intrinsics, the
    pose (OpenCV's SQPnP) must reproject the points and face them to the camera. The costlier
@@ -63,6 +65,11 @@ class AcquireParams:
         Symmetric labellings closer than this in uprightness are ambiguous.
     ambiguity_ratio : float
         Another candidate set scoring within this factor of the best makes the result ambiguous.
+    max_rounder_ratio : float
+        Painted marks (discs, squares: isotropic second moments) must not look rounder than
+        the hypothesis' view draws them out by more than this factor in elongation (the
+        median over the points, with a pixel of blur allowed): four round blobs on a thin
+        quadrilateral are no target seen steeply, whose marks the view would stretch alike.
     emitter_size_factor : float
         An emitter's blob may be up to this factor larger or smaller in radius than the
         image of its ``radius_m`` (the radius-to-spacing ratio, each blob's area against
@@ -77,6 +84,7 @@ class AcquireParams:
     fit_tol_px: float = 2.0
     upright_margin_deg: float = 20.0
     ambiguity_ratio: float = 1.5
+    max_rounder_ratio: float = 1.8
     emitter_size_factor: float = 3.0
 
 
@@ -104,6 +112,13 @@ class Acquisition:
     n_hypotheses: int = 0
     cam_from_target: np.ndarray | None = None
     outshone: bool = False
+
+
+def _shape_tol(target: PointTarget, p: AcquireParams) -> float:
+    """The gate on marks rounder than the view draws them (log of ``max_rounder_ratio``);
+    inf for emitters, whose blobs' shapes are their light's, not the view's."""
+    emitting = any(k == "emitter" for k in target.kind)
+    return np.inf if emitting else float(np.log(p.max_rounder_ratio))
 
 
 def _size_factor(target: PointTarget, p: AcquireParams) -> float:
@@ -296,7 +311,8 @@ def _grade4(hyp: np.ndarray, c: Candidates, target: PointTarget, q: np.ndarray,
                       c.area.astype(float), (c.peak if emit else c.contrast).astype(float),
                       np.ascontiguousarray(q, dtype=float), np.linalg.inv(sq),
                       np.asarray(target.radius_m, dtype=float), q.mean(axis=0),
-                      _plane_y(target, q), _consts(target).weights, _size_factor(target, p))
+                      _plane_y(target, q), _consts(target).weights, _size_factor(target, p),
+                      c.elongation.astype(float), _shape_tol(target, p))
 
 
 def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,
@@ -315,6 +331,16 @@ def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,
            - (hx[:, 1] * pw - px * hw[:, 1]) * (hy[:, 0] * pw - py * hw[:, 0])) / pw**4
     ok &= (det > 0).all(axis=0)                                # px² per m², per point
     area = c.area[hyp]
+    tol = _shape_tol(target, p)
+    if tol < np.inf:
+        # round blobs where the view draws the marks out (the local Jacobian's entries)
+        p2 = pw ** 2
+        rounder = _ka.rounder_by_all((hx[:, 0] * pw - px * hw[:, 0]) / p2,
+                                     (hx[:, 1] * pw - px * hw[:, 1]) / p2,
+                                     (hy[:, 0] * pw - py * hw[:, 0]) / p2,
+                                     (hy[:, 1] * pw - py * hw[:, 1]) / p2, area.T.copy(),
+                                     c.elongation[hyp].T.astype(float))
+        ok &= ~(np.median(rounder, axis=0) > tol)
     k_ = _consts(target)
     ct = c.peak[hyp] if k_.emit else c.contrast[hyp]
     score = np.log(area / k_.weights).std(axis=1) + \
