@@ -310,6 +310,34 @@ def test_round_blobs_where_the_view_draws_its_dots_out_are_no_plate(plate, cam38
     assert acquire_planar(blobs(1.0), board).status == "found"
 
 
+def test_specks_are_no_painted_marks(plate):
+    """Four specks of 3 px² on a square of the plate's radius-to-spacing ratio (a texture's,
+    found on ViSP's rotated Klimt image) are no plate; with no least area they were, and as
+    emitters (a field's LEDs are a few pixels) they are a board of LEDs."""
+    from vsvision.files.target import parse_target
+    from vsvision.io import read_toml
+    from vsvision.resources import resource
+    from vsvision.vision.acquire import AcquireParams
+
+    area = 3.0
+    uv = _square([190.0, 140.0], np.sqrt(area / np.pi) / 0.008 * 0.1, 5)
+    assert acquire_planar(_cands(uv, area), plate).status == "none"
+    assert acquire_planar(_cands(uv, area), plate,
+                          params=AcquireParams(min_mark_area_px=0.1)).status == "found"
+    doc = read_toml(resource("sim", "targets/dot_plate.toml"))
+    for pt in doc["points"]:
+        pt["kind"] = "emitter"
+    assert acquire_planar(_cands(uv, area), parse_target(doc, "leds")).status == "found"
+    # the plate among specks: its blobs' indices are the candidates' own
+    big = _square([190.0, 140.0], np.sqrt(140 / np.pi) / 0.008 * 0.1, 5)
+    specks, dots = _cands(uv + [0.0, 100.0], area), _cands(big)
+    both = Candidates(*(np.concatenate([getattr(specks, f), getattr(dots, f)])
+                        for f in ("uv", "area", "peak", "contrast", "elongation",
+                                  "background", "saturated", "clipped")))
+    acq = acquire_planar(both, plate)
+    assert acq.status == "found" and np.array_equal(acq.cand_of, np.arange(4, 8))
+
+
 def test_a_board_with_rows_of_leds_is_found(cam384):
     """Points in rows (three or four on a line, as on an LED board or a dot grid) make no turn
     there: neither a rounding error's sign in the target nor the image noise's may reject the

@@ -65,6 +65,11 @@ class AcquireParams:
         Symmetric labellings closer than this in uprightness are ambiguous.
     ambiguity_ratio : float
         Another candidate set scoring within this factor of the best makes the result ambiguous.
+    min_mark_area_px : float
+        Painted marks smaller than this, px² (a dot 1.3 px in radius), are not acquired
+        unless the image's edge cuts them: a texture's specks look the same, and radius
+        against spacing tells nothing at a pixel (seed such a target with ``--init``).
+        Emitters' blobs (a field's 3×2 px LED) are kept.
     max_rounder_ratio : float
         Painted marks (discs, squares: isotropic second moments) must not look rounder than
         the hypothesis' view draws them out by more than this factor in elongation (the
@@ -84,6 +89,7 @@ class AcquireParams:
     fit_tol_px: float = 2.0
     upright_margin_deg: float = 20.0
     ambiguity_ratio: float = 1.5
+    min_mark_area_px: float = 5.0
     max_rounder_ratio: float = 1.8
     emitter_size_factor: float = 3.0
 
@@ -149,6 +155,16 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     p = params or AcquireParams()
     n = target.n_points
     none = np.full(n, -1)
+    small = (c.area < p.min_mark_area_px) & ~c.clipped
+    if small.any() and not any(k == "emitter" for k in target.kind):
+        # (specks: no evidence; the search runs on the others, its indices mapped back)
+        keep = np.flatnonzero(~small)
+        acq = acquire_planar(c.subset(keep), target, cam, p, image)
+        mapped = none.copy()
+        got = acq.cand_of >= 0
+        mapped[got] = keep[acq.cand_of[got]]
+        acq.cand_of = mapped
+        return acq
     k_ = _consts(target)
     q = k_.q
     if k_.on_a_line:
