@@ -317,6 +317,27 @@ def test_a_start_s_windows_grow_to_dots_known_to_be_wide(plate, rng):
         assert (m.quality == OK).all()
 
 
+def test_dots_near_saturation_in_noise_keep_their_reference_as_they_shrink(plate, rng):
+    """Dots at 250 grey levels in noise of 8 (a noisy camera: their peaks clip at 255, every
+    image ``saturated`` but a few) going away, from 7 to 4 px in radius over 40 images: their reference
+    area follows them as an ``ok`` one's would, so none is called occluded (with the reference
+    frozen at the start's, the last 15 images were)."""
+    from vsvision.vision.detect import SATURATED
+
+    tr = PointTracker(plate)
+    n_sat = 0
+    for k in range(40):
+        r = 7.0 - 3.0 * k / 39
+        uv = _square([150.0 + 0.5 * k, 120.0], 6.0 * r)
+        img = draw_spots((240, 320), uv, r, 238.0, 12.0, 8.0, rng)
+        m = tr.start(img, uv, noise_sigma=8.0) if k == 0 else tr.step(img, 8.0)
+        assert np.isin(m.quality, (SATURATED, OK)).all(), (k, m.quality)
+        n_sat += int((m.quality == SATURATED).sum())
+        assert m.uv == pytest.approx(uv, abs=0.25)
+    assert n_sat > 0.9 * 160
+    assert tr.ref_area == pytest.approx(m.area, rel=0.25)        # (noise adds a few px²)
+
+
 def _square(c, side=45.0):
     return np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * side + c
 

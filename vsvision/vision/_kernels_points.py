@@ -9,9 +9,12 @@ import numpy as np
 
 _JIT = {"cache": True, "nogil": True}
 
-#: Flag bits of a measurement (column 9 of :func:`measure_points`' output); ``COVERED`` is set
-#: by the tracker (:func:`._kernels_cut.uncover`): a disc partly covered, placed at its centre.
+#: Flag bits of a measurement (column 9 of :func:`measure_points`' output); ``COVERED`` and
+#: ``PLAIN`` are set by the tracker: a disc partly covered, placed at its centre
+#: (:func:`._kernels_cut.uncover`); a saturated spot that is otherwise ``ok`` (its appearance
+#: a reference, as an ``ok`` one's).
 NO_SIGNAL, TOUCHES_WINDOW, CLIPPED, SATURATED, OTHER_BLOB, COVERED = 1, 2, 4, 8, 16, 32
+PLAIN = 64
 #: Output columns: u, v, area (px² above the half-contrast level), peak (grey levels, of the
 #: input), contrast (peak over the background, grey levels), σuu, σvv, σuv (px²), flags,
 #: background (grey levels), the seed's distance to the prediction (px), the third central

@@ -23,6 +23,7 @@ from ._kernels_points import (
     COVERED,
     N_OUT,
     NO_SIGNAL,
+    PLAIN,
     SATURATED,
     TOUCHES_WINDOW,
     _measure_one,
@@ -243,6 +244,8 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
             quality[i] = _OCCLUDED
         elif f & SATURATED:
             quality[i] = _SATURATED
+            if not at_edge and not (el > blur_f * ref_elong[i] and not cut):
+                m[i, 8] = int(m[i, 8]) | PLAIN      # (else ok: a reference too)
         elif el > blur_f * ref_elong[i] and not cut:
             quality[i] = _BLURRED
         elif at_edge:
@@ -252,6 +255,10 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
     return m, found, good, quality, suspicious
 
 
+#: A saturated spot otherwise ``ok`` updates its point's reference appearance unless it is this
+#: many times the reference area (an LED's core joined by a lamp's alike as it passes: left to
+#: the merge checks, not learnt).
+SATURATED_REF_GROWTH = 1.25
 #: A spot this many times the point's reference area and this many times more elongated is
 #: the point partly merged with another (a blob alike passing by).
 PARTLY_MERGED_AREA = 1.5
@@ -346,14 +353,14 @@ def _second_look(image, pred, prev, m, good, merged, found, d, ref, r_px, ref_ar
 def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model, lost_age,
                   ref_area, ref_contrast, ref_elong, ref_shape, gain, coast_frames, nxt, h, w):
     """The tracks after one image (in place): accepted positions, velocities, reference
-    appearance (from ``ok`` measurements only), coasting of points just lost or merged (moved
-    as the points measured now and before moved: their similarity; none when no point is
-    measured: the tracks end); ``nxt`` (N, 2) gets the next image's predictions
-    (position + velocity; NaN where the centre leaves an ``h`` × ``w`` image by more than half
-    the point's radius); the rows of ``m`` of points not ``found`` get NaN in their first four
-    columns (position, area, peak). Returns whether some point lacks a measurement of
-    its own now while two or more have one (the caller then predicts it from the others'
-    geometry)."""
+    appearance (from ``ok`` measurements, and saturated ones otherwise ``ok``), coasting of
+    points just lost or merged (moved as the points measured now and before moved: their
+    similarity; none when no point is measured: the tracks end); ``nxt`` (N, 2) gets the next
+    image's predictions (position + velocity; NaN where the centre leaves an ``h`` × ``w``
+    image by more than half the point's radius); the rows of ``m`` of points not ``found``
+    get NaN in their first four columns (position, area, peak). Returns whether some point
+    lacks a measurement of its own now while two or more have one (the caller then predicts
+    it from the others' geometry)."""
     n = len(good)
     n_good = 0
     for i in range(n):
@@ -386,7 +393,10 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
                 else:
                     vel[i, 0], vel[i, 1] = sx, sy
                 vel_known[i] = True
-            if quality[i] == _OK and not (int(m[i, 8]) & COVERED):
+            plain = quality[i] == _OK or (
+                quality[i] == _SATURATED and (int(m[i, 8]) & PLAIN) > 0 and
+                np.isfinite(ref_area[i]) and m[i, 2] <= SATURATED_REF_GROWTH * ref_area[i])
+            if plain and not (int(m[i, 8]) & COVERED):
                 if np.isfinite(ref_area[i]):
                     ref_area[i] = 0.8 * ref_area[i] + 0.2 * m[i, 2]
                 else:
