@@ -318,10 +318,10 @@ def test_a_start_s_windows_grow_to_dots_known_to_be_wide(plate, rng):
 
 
 def test_dots_near_saturation_in_noise_keep_their_reference_as_they_shrink(plate, rng):
-    """Dots at 250 grey levels in noise of 8 (a noisy camera: their peaks clip at 255, every
-    image ``saturated`` but a few) going away, from 7 to 4 px in radius over 40 images: their reference
-    area follows them as an ``ok`` one's would, so none is called occluded (with the reference
-    frozen at the start's, the last 15 images were)."""
+    """Dots at 250 grey levels in noise of 8 (a noisy camera: their peaks clip at 255, all but
+    a few rows ``saturated``) going away, from 7 to 4 px in radius over 40 images: their
+    reference area follows them as an ``ok`` one's would, so none is called occluded (with the
+    reference frozen at the start's, the last 15 images were)."""
     from vsvision.vision.detect import SATURATED
 
     tr = PointTracker(plate)
