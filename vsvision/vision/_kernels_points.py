@@ -15,6 +15,9 @@ _JIT = {"cache": True, "nogil": True}
 #: a reference, as an ``ok`` one's).
 NO_SIGNAL, TOUCHES_WINDOW, CLIPPED, SATURATED, OTHER_BLOB, COVERED = 1, 2, 4, 8, 16, 32
 PLAIN = 64
+#: ... unless it is this many times the reference area (an LED's core joined by a lamp's alike
+#: as it passes: left to the merge checks, not learnt).
+PLAIN_MAX_GROWTH = 1.25
 #: Output columns: u, v, area (px² above the half-contrast level), peak (grey levels, of the
 #: input), contrast (peak over the background, grey levels), σuu, σvv, σuv (px²), flags,
 #: background (grey levels), the seed's distance to the prediction (px), the third central

@@ -24,6 +24,7 @@ from ._kernels_points import (
     N_OUT,
     NO_SIGNAL,
     PLAIN,
+    PLAIN_MAX_GROWTH,
     SATURATED,
     TOUCHES_WINDOW,
     _measure_one,
@@ -240,13 +241,15 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
                         np.sqrt(_size_change(m, good, ref_area) * ref[i] / np.pi), ref_elong[i]):
             cut = True
             m[i, 8] = f | COVERED
+        blurred = el > blur_f * ref_elong[i] and not cut
         if m[i, 2] < occl_f * ref[i]:
             quality[i] = _OCCLUDED
         elif f & SATURATED:
             quality[i] = _SATURATED
-            if not at_edge and not (el > blur_f * ref_elong[i] and not cut):
+            if not at_edge and not blurred and np.isfinite(ref_area[i]) and \
+                    m[i, 2] <= PLAIN_MAX_GROWTH * ref_area[i]:
                 m[i, 8] = int(m[i, 8]) | PLAIN      # (else ok: a reference too)
-        elif el > blur_f * ref_elong[i] and not cut:
+        elif blurred:
             quality[i] = _BLURRED
         elif at_edge:
             quality[i] = _BORDER
@@ -255,10 +258,6 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
     return m, found, good, quality, suspicious
 
 
-#: A saturated spot otherwise ``ok`` updates its point's reference appearance unless it is this
-#: many times the reference area (an LED's core joined by a lamp's alike as it passes: left to
-#: the merge checks, not learnt).
-SATURATED_REF_GROWTH = 1.25
 #: A spot this many times the point's reference area and this many times more elongated is
 #: the point partly merged with another (a blob alike passing by).
 PARTLY_MERGED_AREA = 1.5
@@ -393,9 +392,7 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
                 else:
                     vel[i, 0], vel[i, 1] = sx, sy
                 vel_known[i] = True
-            plain = quality[i] == _OK or (
-                quality[i] == _SATURATED and (int(m[i, 8]) & PLAIN) > 0 and
-                np.isfinite(ref_area[i]) and m[i, 2] <= SATURATED_REF_GROWTH * ref_area[i])
+            plain = quality[i] == _OK or (quality[i] == _SATURATED and (int(m[i, 8]) & PLAIN) > 0)
             if plain and not (int(m[i, 8]) & COVERED):
                 if np.isfinite(ref_area[i]):
                     ref_area[i] = 0.8 * ref_area[i] + 0.2 * m[i, 2]
