@@ -52,6 +52,37 @@ def _moved(x, y, ax, ay, bx, by, zr, zi):
 
 
 @nb.njit(**_JIT)
+def affine3(q, uv, keep, out):
+    """The images ``out`` (N, 2) of points ``q`` (N, 2) (NaN rows give NaN) under the affine
+    map that takes the three points ``keep`` (N,) bool to ``uv`` (N, 2), through each
+    point's barycentric coordinates in their triangle; False (``out`` untouched) when they
+    are (nearly) on a line. The three-point case of :func:`vsvision.geometry.plane_image`,
+    compiled."""
+    k = np.empty(3, np.int64)
+    j = 0
+    for i in range(len(keep)):
+        if keep[i]:
+            if j < 3:
+                k[j] = i
+            j += 1
+    if j != 3:
+        return False
+    e1x, e1y = q[k[1], 0] - q[k[0], 0], q[k[1], 1] - q[k[0], 1]
+    e2x, e2y = q[k[2], 0] - q[k[0], 0], q[k[2], 1] - q[k[0], 1]
+    det = e1x * e2y - e1y * e2x
+    if not abs(det) > 1e-12 * np.sqrt((e1x * e1x + e1y * e1y) * (e2x * e2x + e2y * e2y)):
+        return False
+    for i in range(len(q)):
+        dx, dy = q[i, 0] - q[k[0], 0], q[i, 1] - q[k[0], 1]
+        b1 = (dx * e2y - dy * e2x) / det
+        b2 = (e1x * dy - e1y * dx) / det
+        for c in range(2):
+            out[i, c] = uv[k[0], c] + b1 * (uv[k[1], c] - uv[k[0], c]) + \
+                b2 * (uv[k[2], c] - uv[k[0], c])
+    return True
+
+
+@nb.njit(**_JIT)
 def _spacing(prev, keep, ax, ay):
     """The median distance of the points ``keep`` (N,) at ``prev`` (N, 2) px from their
     centroid (ax, ay), px (one or more kept)."""

@@ -27,6 +27,7 @@ point without a reference of its own takes the others' median area and shape. It
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -285,12 +286,11 @@ class PointTracker:
                                  self.ref_shape, p.velocity_gain, p.coast_frames, nxt, h, w)
         # a point lost at the image's edge: every point where it was last seen (else none)
         gone = np.isfinite(before[:, 0]) & ~np.isfinite(self.uv[:, 0])
-        if gone.any():
-            edge = np.min([before[:, 0], before[:, 1], w - 1 - before[:, 0],
-                           h - 1 - before[:, 1]], 0)
-            self._last_seen[gone] = np.nan
-            near = edge <= np.sqrt(np.nan_to_num(self.ref_area, nan=12.0) / np.pi) + 3
-            self._last_seen[gone & near] = before
+        for i in np.flatnonzero(gone):
+            x, y = before[i]
+            a = self.ref_area[i] if np.isfinite(self.ref_area[i]) else 12.0
+            near = min(x, y, w - 1 - x, h - 1 - y) <= math.sqrt(a / math.pi) + 3
+            self._last_seen[i] = before if near else np.nan
         if some:
             self._predict_next()                       # some predicted from the geometry
         else:
@@ -351,7 +351,7 @@ class PointTracker:
         with 2 — of a planar target; a pose of a non-planar target with intrinsics and 4+,
         NaN rows for the points it turns away); ``None`` when too few."""
         if self.planar:
-            return plane_image(self.q, uv, keep, predict_only)
+            return _plane_image(self.q, uv, keep, predict_only)
         k = np.flatnonzero(keep)
         if self.cam is None or len(k) < 4:
             return None
@@ -390,7 +390,7 @@ class PointTracker:
                 # left carries it (their plane's affine map misses it by the perspective)
                 for i in np.flatnonzero(lost & np.isfinite(self._last_seen[:, :, 0]).any(1)):
                     at = self._last_seen[i]
-                    carried = plane_image(np.nan_to_num(at), nxt, real & np.isfinite(at[:, 0]))
+                    carried = _plane_image(at, nxt, real & np.isfinite(at[:, 0]))
                     fit[i] = fit[i] if carried is None else carried[i]
             if fit is not None:
                 nxt[lost] = fit[lost]
@@ -401,6 +401,16 @@ class PointTracker:
                 (nxt[:, 1] > h - 0.5)
             nxt[out] = np.nan                            # its centre left the image
         self._pred = nxt
+
+
+def _plane_image(q: np.ndarray, uv: np.ndarray, keep: np.ndarray,
+                 predict_only: bool = False) -> np.ndarray | None:
+    """:func:`vsvision.geometry.plane_image`, its three-point case compiled
+    (:func:`._kernels_motion.affine3`; NaN rows of ``q`` give NaN rows)."""
+    if np.count_nonzero(keep) == 3:
+        out = np.full((len(q), 2), np.nan)
+        return out if _km.affine3(q, uv, keep, out) else None
+    return plane_image(q, uv, keep, predict_only)
 
 
 __all__ = ["PointMeasurement", "PointTracker", "PointTrackerParams"]
