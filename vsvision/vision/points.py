@@ -14,8 +14,9 @@ Quality of each point's row, in order of precedence (:data:`.detect.QUALITY_PREC
 ``merged`` (its region holds another target point's prediction too), ``occluded`` (area below
 ``occluded_fraction`` of its reference), ``saturated``, ``blurred`` (elongation above
 ``blur_factor`` times its reference shape's), ``border`` (window clipped by the image edge),
-``ok``. The reference area and shape are running averages over the point's ``ok`` frames (a
-field's 3×2 px LED is elongated by interlacing: its reference, not blur). A point cut by the
+``ok``. The reference area and shape are running averages over the point's ``ok`` frames and
+its ``saturated`` ones otherwise ``ok`` and not grown by a quarter (a field's 3×2 px LED is
+elongated by interlacing: its reference, not blur). A point cut by the
 image's edge is reported at the centre of the whole disc of its reference area (scaled by
 the points' common change of size) whose part in the image has the measured centroid (that
 alone lies up to half a radius inward) — of the ellipse of that area and of its reference
