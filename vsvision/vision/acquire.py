@@ -120,11 +120,16 @@ class Acquisition:
     outshone: bool = False
 
 
+def _any_emitter(target: PointTarget) -> bool:
+    """Whether some point of the target is an emitter (its blob's size and shape are its
+    light's, not the view's)."""
+    return any(k == "emitter" for k in target.kind)
+
+
 def _shape_tol(target: PointTarget, p: AcquireParams) -> float:
     """The gate on marks rounder than the view draws them (log of ``max_rounder_ratio``);
-    inf for emitters, whose blobs' shapes are their light's, not the view's."""
-    emitting = any(k == "emitter" for k in target.kind)
-    return np.inf if emitting else float(np.log(p.max_rounder_ratio))
+    inf with emitters."""
+    return np.inf if _any_emitter(target) else float(np.log(p.max_rounder_ratio))
 
 
 def _size_factor(target: PointTarget, p: AcquireParams) -> float:
@@ -156,7 +161,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     n = target.n_points
     none = np.full(n, -1)
     small = (c.area < p.min_mark_area_px) & ~c.clipped
-    if small.any() and not any(k == "emitter" for k in target.kind):
+    if small.any() and not _any_emitter(target):
         # (specks: no evidence; the search runs on the others, its indices mapped back)
         keep = np.flatnonzero(~small)
         acq = acquire_planar(c.subset(keep), target, cam, p, image)
