@@ -11,7 +11,7 @@ import numpy as np
 
 from ..geometry import plane_image
 from . import _kernels_motion as _km
-from ._kernels_track import PARTLY_MERGED_AREA
+from ._kernels_second_look import PARTLY_MERGED_AREA
 
 if TYPE_CHECKING:
     from .candidates import Candidates
@@ -193,7 +193,7 @@ def places_lost_points(tracker: PointTracker, c: Candidates, cand_of: np.ndarray
     least) from where the measured ones' geometry (three or more) puts it — four points fit
     any blob for the fourth, and a clutter spot alike the dots beyond the plate would take a
     hidden dot's id — and never a point just lost (its track coasting) on a blob
-    :data:`._kernels_track.PARTLY_MERGED_AREA` times its area (merged with a blob alike
+    :data:`._kernels_second_look.PARTLY_MERGED_AREA` times its area (merged with a blob alike
     passing by)."""
     tracked = np.isfinite(uv[:, 0])
     new = ~tracked & (cand_of >= 0)
