@@ -1,8 +1,10 @@
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vsvision.vision.motion_checks import drifting
+from vsvision.geometry import plane_image
+from vsvision.vision.motion_checks import drifting, plane_map
 
 
 @settings(max_examples=60, deadline=None)
@@ -107,3 +109,25 @@ def test_over_many_images_a_still_dot_in_perspective_is_no_lamp():
     assert stayed_put(first, now, affine=True) is None
     lamp = first + [[0.0, 0.0], [25.0, -10.0], [25.0, -10.0], [25.0, -10.0]]
     assert stayed_put(first, lamp) == stayed_put(first, lamp, affine=True) == 0
+
+
+@given(st.integers(0, 2 ** 32 - 1), st.integers(3, 8))
+def test_three_points_affine_map_is_the_least_squares_one(seed, n):
+    """The compiled three-point map (barycentric coordinates) gives the exact affine
+    map :func:`vsvision.geometry.plane_image` solves for; NaN rows stay NaN; three points on
+    a line give none."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-0.1, 0.1, (n, 2))
+    uv = rng.uniform(0.0, 400.0, (n, 2))
+    keep = np.zeros(n, bool)
+    keep[rng.choice(n, 3, replace=False)] = True
+    a, b = plane_image(q, uv, keep), plane_map(q, uv, keep)
+    e1, e2 = np.diff(q[keep], axis=0)
+    if abs(e1[0] * e2[1] - e1[1] * e2[0]) > 1e-6:
+        assert b == pytest.approx(a, rel=1e-6, abs=1e-6)
+    lost = ~keep
+    q[np.flatnonzero(lost)[:1]] = np.nan
+    out = plane_map(q, uv, keep)
+    assert np.isnan(out[np.flatnonzero(lost)[:1]]).all() and np.isfinite(out[keep]).all()
+    q[keep] = np.array([[0.0, 0.0], [0.01, 0.02], [0.03, 0.06]])
+    assert plane_map(q, uv, keep) is None

@@ -338,31 +338,6 @@ def test_dots_near_saturation_in_noise_keep_their_reference_as_they_shrink(plate
     assert tr.ref_area == pytest.approx(m.area, rel=0.25)        # (noise adds a few px²)
 
 
-@given(st.integers(0, 2 ** 32 - 1), st.integers(3, 8))
-def test_three_points_affine_map_is_the_least_squares_one(seed, n):
-    """The tracker's compiled three-point map (barycentric coordinates) gives the exact affine
-    map :func:`vsvision.geometry.plane_image` solves for; NaN rows stay NaN; three points on
-    a line give none."""
-    from vsvision.geometry import plane_image
-    from vsvision.vision.points import _plane_image
-
-    rng = np.random.default_rng(seed)
-    q = rng.uniform(-0.1, 0.1, (n, 2))
-    uv = rng.uniform(0.0, 400.0, (n, 2))
-    keep = np.zeros(n, bool)
-    keep[rng.choice(n, 3, replace=False)] = True
-    a, b = plane_image(q, uv, keep), _plane_image(q, uv, keep)
-    e1, e2 = np.diff(q[keep], axis=0)
-    if abs(e1[0] * e2[1] - e1[1] * e2[0]) > 1e-6:
-        assert b == pytest.approx(a, rel=1e-6, abs=1e-6)
-    lost = ~keep
-    q[np.flatnonzero(lost)[:1]] = np.nan
-    out = _plane_image(q, uv, keep)
-    assert np.isnan(out[np.flatnonzero(lost)[:1]]).all() and np.isfinite(out[keep]).all()
-    q[keep] = np.array([[0.0, 0.0], [0.01, 0.02], [0.03, 0.06]])
-    assert _plane_image(q, uv, keep) is None
-
-
 def _square(c, side=45.0):
     return np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * side + c
 

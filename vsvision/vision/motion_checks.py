@@ -89,6 +89,18 @@ def _similarity(a: np.ndarray, b: np.ndarray, keep: np.ndarray | None = None
     return None if den <= 0 else complex(zr, zi) / den
 
 
+def plane_map(q: np.ndarray, uv: np.ndarray, keep: np.ndarray,
+              predict_only: bool = False) -> np.ndarray | None:
+    """:func:`vsvision.geometry.plane_image` (the images (N, 2) px of plane points ``q``
+    (N, 2) under the map fitted to the points ``keep`` (N,) bool at ``uv`` (N, 2) px), its
+    three-point affine case compiled (:func:`._kernels_motion.affine3`; NaN rows of ``q``
+    give NaN rows)."""
+    if np.count_nonzero(keep) == 3:
+        out = np.full((len(q), 2), np.nan)
+        return out if _km.affine3(q, uv, keep, out) else None
+    return plane_image(q, uv, keep, predict_only)
+
+
 #: An acquisition confirmed stands only if, from the image it was made in to the last one
 #: confirming it, no point stayed put — moved less than this fraction of the others' median
 #: motion — while departing from the similarity the others moved by (fitted without it) by
@@ -119,8 +131,8 @@ def stayed_put(first: np.ndarray, now: np.ndarray, affine: bool = False) -> int 
     rows: not in both; four or more) that stayed put while the others moved, as
     :data:`CONFIRM_STILL_FRACTION` and :data:`CONFIRM_FIT_FRACTION` say; None if none did.
     With ``affine`` (over many images: a view's perspective changes), the others' motion is
-    the map of their places then to now (:func:`vsvision.geometry.plane_image`: the affine
-    map of three, a homography of more), not their similarity, and the departure must be
+    the map of their places then to now (:func:`plane_map`: the affine map of three, a
+    homography of more), not their similarity, and the departure must be
     :data:`WATCH_FIT_FRACTION` of their spread."""
     both = np.flatnonzero(np.isfinite(first[:, 0]) & np.isfinite(now[:, 0]))
     if len(both) < 4:
@@ -142,7 +154,7 @@ def stayed_put(first: np.ndarray, now: np.ndarray, affine: bool = False) -> int 
             continue
         spread = float(np.max(np.abs(za[o] - za[o].mean())))
         if affine:
-            moved = plane_image(first[both], now[both], o)
+            moved = plane_map(first[both], now[both], o)
             if moved is None:
                 continue
             off = float(np.hypot(*(moved[k] - now[both[k]])))
@@ -232,6 +244,7 @@ __all__ = [
     "jumped",
     "moved_apart",
     "places_lost_points",
+    "plane_map",
     "plausible_motion",
     "stayed_put",
 ]

@@ -33,12 +33,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import plane_image
 from ..target import PointTarget
 from . import _kernels_cut as _kc
 from . import _kernels_motion as _km
 from . import _kernels_track as _kt
 from .detect import _TYPE_MAX, BLURRED, BORDER, MISSING, OCCLUDED, OK, SATURATED
+from .motion_checks import jumped, plane_map
 from .spot_measure import measure_at
 
 
@@ -249,8 +249,6 @@ class PointTracker:
         out = self._measure(image, pred, self._vel_known)
         if not out[1].any() and np.isfinite(self.uv[:, 0]).sum() >= 3 and \
                 self._vel_known.any():                   # every point lost at once
-            from .motion_checks import jumped
-
             out = jumped(self, image, pred) or out
         m, found, good, qual, suspicious = out
         if suspicious:
@@ -352,7 +350,7 @@ class PointTracker:
         with 2 — of a planar target; a pose of a non-planar target with intrinsics and 4+,
         NaN rows for the points it turns away); ``None`` when too few."""
         if self.planar:
-            return _plane_image(self.q, uv, keep, predict_only)
+            return plane_map(self.q, uv, keep, predict_only)
         k = np.flatnonzero(keep)
         if self.cam is None or len(k) < 4:
             return None
@@ -391,7 +389,7 @@ class PointTracker:
                 # left carries it (their plane's affine map misses it by the perspective)
                 for i in np.flatnonzero(lost & np.isfinite(self._last_seen[:, :, 0]).any(1)):
                     at = self._last_seen[i]
-                    carried = _plane_image(at, nxt, real & np.isfinite(at[:, 0]))
+                    carried = plane_map(at, nxt, real & np.isfinite(at[:, 0]))
                     fit[i] = fit[i] if carried is None else carried[i]
             if fit is not None:
                 nxt[lost] = fit[lost]
@@ -402,16 +400,6 @@ class PointTracker:
                 (nxt[:, 1] > h - 0.5)
             nxt[out] = np.nan                            # its centre left the image
         self._pred = nxt
-
-
-def _plane_image(q: np.ndarray, uv: np.ndarray, keep: np.ndarray,
-                 predict_only: bool = False) -> np.ndarray | None:
-    """:func:`vsvision.geometry.plane_image`, its three-point case compiled
-    (:func:`._kernels_motion.affine3`; NaN rows of ``q`` give NaN rows)."""
-    if np.count_nonzero(keep) == 3:
-        out = np.full((len(q), 2), np.nan)
-        return out if _km.affine3(q, uv, keep, out) else None
-    return plane_image(q, uv, keep, predict_only)
 
 
 __all__ = ["PointMeasurement", "PointTracker", "PointTrackerParams"]
