@@ -2,7 +2,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vsvision.vision.acquire_checks import outshone, rim_order
+from vsvision.vision.acquire_checks import outshining, outshone, rim_order, scene_level
 from vsvision.vision.candidates import Candidates
 
 
@@ -60,3 +60,24 @@ def test_specks_are_outshone_by_three_dots_far_larger_and_as_bright():
     assert not outshone(faint, np.arange(4), np.ones(4))
     two = _cands(specks + dots[:2], [30, 8, 39, 16, 128, 127], [160, 128, 122, 155, 211, 197])
     assert not outshone(two, np.arange(4), np.ones(4))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.0, 0.5), st.integers(40, 700))
+def test_emitters_outshine_most_of_the_scene_or_nearly_its_brightest(seed, lit, width):
+    """The level an emitter's blob must reach: the scene's 90th percentile, or 0.8 of its
+    brightest areas (the 99.9th percentile) where something brighter (a clipped window, a
+    fraction ``lit`` of the image) covers more than a tenth of it; blobs below it are left
+    out, the others kept in their order."""
+    rng = np.random.default_rng(seed)
+    img = rng.integers(0, 150, (300, width)).astype(np.uint8)
+    img[:, : int(lit * width)] = 255
+    level = scene_level(img)
+    step = max(1, int(np.sqrt(img.size / 20000)))
+    p90, p999 = np.quantile(img[::step, ::step], [0.9, 0.999], method="lower")
+    assert level == min(float(p90), 0.8 * float(p999))
+    assert level < 255
+    peaks = np.array([level + 1, level - 1, level, 255.0])
+    c = Candidates(np.zeros((4, 2)), np.ones(4), peaks, np.ones(4), np.ones(4), np.zeros(4),
+                   np.zeros(4, bool), np.zeros(4, bool))
+    assert outshining(c, img).peak.tolist() == [level + 1, level, 255.0]

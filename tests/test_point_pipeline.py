@@ -728,3 +728,40 @@ def test_specks_small_in_the_image_are_no_plate_seen_in_perspective(plate):
         frames.append((k, img, np.full((4, 2), np.nan), np.zeros(4, bool)))
     res = _run(PointPipeline(plate), frames)
     assert not any(len(r.ids) for r in res)
+
+
+def _led_board():
+    from vsvision.files.target import parse_target
+
+    return parse_target({"name": "leds", "polarity": "bright",
+                         "points": [{"id": i, "xyz_m": [x, y, 0.0],
+                                     "normals": [[0.0, 0.0, -1.0]], "radius_m": 0.003,
+                                     "kind": "emitter"}
+                                    for i, (x, y) in enumerate([(-0.05, -0.05), (0.05, -0.05),
+                                                                (0.05, 0.05), (-0.05, 0.05)])]},
+                        "leds")
+
+
+@pytest.mark.parametrize("peak, found", [(135.0, False), (255.0, True)])
+def test_leds_outshine_the_scene_printed_marks_do_not(peak, found):
+    """A lit table (grey 180) fills most of the image; on a dark device (grey 60) four small
+    marks in a square: printed ones (grey 135, as a real lab camera sees a keypad's letters)
+    are no LED board, however alike and bright against the device; LEDs at the same places
+    (saturated) are acquired."""
+    rng = np.random.default_rng(3)
+    marks = np.array([[150.0, 120.0], [190.0, 121.0], [191.0, 161.0], [149.0, 160.0]])
+    frames = []
+    for k in range(4):
+        uv = marks + [1.5 * k, 0.5 * k]
+        img = draw_spots((288, 384), uv, 2.0, peak - 60.0, 0.0, 0.0, rng).astype(float)
+        img[80:200, 110:230] += 60.0
+        img[:80] += 180.0
+        img[200:] += 180.0
+        img[:, :110] = np.maximum(img[:, :110], 180.0)
+        img[:, 230:] = np.maximum(img[:, 230:], 180.0)
+        img = np.clip(img + rng.normal(0.0, 2.0, img.shape), 0, 255).astype(np.uint8)
+        frames.append((k, img, uv, np.ones(4, bool)))
+    board = _led_board()
+    vis, got, wrong = _tally(board, frames, _run(PointPipeline(board), frames))
+    assert wrong == 0
+    assert (got == vis) if found else (got == 0)

@@ -1,6 +1,7 @@
 """Appearance checks of acquisition (:mod:`.acquire`): painted marks on a plate have plain
 plate between their neighbours along the rim of their hull, and a set of marks far less
-salient than other blobs alike each other may not stand for the target."""
+salient than other blobs alike each other may not stand for the target; a target of emitters
+is searched for among the blobs that outshine most of the scene."""
 
 from __future__ import annotations
 
@@ -18,6 +19,35 @@ from .candidates import Candidates
 OUTSHINE_RATIO = 2.5
 #: ... or this many times larger and at least as contrasted.
 OUTSIZE_RATIO = 3.0
+#: An emitter's blob peaks at this quantile of the image's grey levels or above: a light
+#: source outshines most of its scene (text, specks and edges on a lit table in a real lab's
+#: images peak below it, however bright against their own surround) ...
+SCENE_QUANTILE = 0.9
+#: ... or at this fraction of its brightest areas (this quantile) at least: a window or lamp
+#: the exposure clips may cover more of the image and outshine the LEDs.
+BRIGHTEST_QUANTILE, BRIGHTEST_FRACTION = 0.999, 0.8
+#: The quantiles are taken over about this many pixels (a regular subsample of the image).
+SCENE_SAMPLE_PX = 20000
+
+
+def scene_level(image: np.ndarray) -> float:
+    """The grey level an emitter's blob must peak at in ``image`` (H, W): the lower of its
+    :data:`SCENE_QUANTILE` and :data:`BRIGHTEST_FRACTION` of its :data:`BRIGHTEST_QUANTILE`
+    (over a regular subsample of about :data:`SCENE_SAMPLE_PX` pixels)."""
+    step = max(1, int(np.sqrt(image.size / SCENE_SAMPLE_PX)))
+    sub = np.ravel(image[::step, ::step])
+    k = [int(SCENE_QUANTILE * (len(sub) - 1)), int(BRIGHTEST_QUANTILE * (len(sub) - 1))]
+    part = np.partition(sub, k)
+    return min(float(part[k[0]]), BRIGHTEST_FRACTION * float(part[k[1]]))
+
+
+def outshining(c: Candidates, image: np.ndarray) -> Candidates:
+    """The bright candidates ``c`` of ``image`` that may be emitters: those whose peak reaches
+    :func:`scene_level` (in their order)."""
+    if not len(c):
+        return c
+    keep = c.peak >= scene_level(image)
+    return c if keep.all() else c.subset(np.flatnonzero(keep))
 
 
 def rim_order(q: np.ndarray, order: np.ndarray) -> np.ndarray:

@@ -134,6 +134,15 @@ class Candidates:
     def __len__(self) -> int:
         return len(self.uv)
 
+    @staticmethod
+    def concat(parts: list[Candidates]) -> Candidates:
+        """The candidates of ``parts`` in turn (``touching`` dropped); one part: itself."""
+        if len(parts) == 1:
+            return parts[0]
+        return Candidates(*[np.concatenate([getattr(c, f) for c in parts])
+                            for f in ("uv", "area", "peak", "contrast", "elongation",
+                                      "background", "saturated", "clipped")])
+
     def subset(self, keep: np.ndarray) -> Candidates:
         """The candidates ``keep`` (an index or bool array), in its order."""
         return Candidates(*(None if getattr(self, f.name) is None else getattr(self, f.name)[keep]

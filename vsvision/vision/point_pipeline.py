@@ -23,6 +23,7 @@ import numpy as np
 
 from ..target import PointTarget
 from .acquire import AcquireParams, Acquisition, acquire_planar
+from .acquire_checks import outshining
 from .acquire_views import acquire_facets, acquire_partial
 from .blob_tracks import BlobTracks
 from .candidates import CandidateParams, Candidates, find_candidates
@@ -105,6 +106,7 @@ class PointPipeline:
         self.max_backoff = int(max_backoff_frames)
         self.init = None if init is None else np.asarray(init, dtype=float).reshape(-1, 2)
         self.polarities = sorted(set(target.polarity))
+        self._emitters = all(k == "emitter" for k in target.kind)
         self._wait = 0
         self._backoff = 0
         self._last_cands: np.ndarray | None = None     # (K, 2) of the last failed search
@@ -383,10 +385,12 @@ class PointPipeline:
         params = params or self.cand_params
         key = ("candidates", params)
         if key not in self._memo:
-            self._memo[key] = {pol: find_candidates(image, pol, params, sigma, self._memo)
-                               for pol in self.polarities}
-        cands = self._memo[key]
-        return cands[self.polarities[0]] if len(self.polarities) == 1 else _merge(cands)
+            # (a target of emitters: among the blobs that outshine most of the scene)
+            self._memo[key] = Candidates.concat([
+                outshining(c, image) if self._emitters and pol == "bright" else c
+                for pol in self.polarities
+                for c in [find_candidates(image, pol, params, sigma, self._memo)]])
+        return self._memo[key]
 
     def _search_due(self, image: np.ndarray, sigma: float) -> bool:
         """Whether a whole-field search runs now: not while backing off, unless the image's
@@ -436,13 +440,6 @@ def _grow_to(c: Candidates, cand_of: np.ndarray) -> np.ndarray:
 def _nothing(n: int) -> PointMeasurement:
     return PointMeasurement(np.full((n, 2), np.nan), np.full(n, np.nan), np.full(n, np.nan),
                             np.full(n, MISSING, dtype=np.int8))
-
-
-def _merge(cands: dict[str, Candidates]) -> Candidates:
-    parts = list(cands.values())
-    return Candidates(*[np.concatenate([getattr(c, f) for c in parts])
-                        for f in ("uv", "area", "peak", "contrast", "elongation", "background",
-                                  "saturated", "clipped")])
 
 
 _DET = DetectorParams()
