@@ -128,6 +128,50 @@ def test_the_flat_fields_shortcut_finds_what_the_top_hat_finds(rng):
         _same(find_candidates(field, "bright", fast), find_candidates(field, "bright"))
 
 
+@pytest.mark.parametrize("rank_by", ["contrast", "peak"])
+def test_a_flat_fields_compiled_search_is_its_regions_measured_and_ranked(rng, rank_by):
+    """On a dark, flat field the compiled search gives what its pieces give: each region of
+    the field (above its median plus the level) measured from its box's centre
+    (:func:`measure_at`), the whole ones within the area limit kept, ranked (stable) by
+    contrast or peak, over fields of 1 to 40 spots of several sizes, 8- and
+    16-bit."""
+    from vsvision.vision import _kernels as _k
+    from vsvision.vision.detect import field_stats
+    from vsvision.vision.spot_measure import measure_at
+    from vsvision.vision.synthetic import random_layout
+
+    p = CandidateParams(flat_shortcut=True, rank_by=rank_by)
+    n_flat = 0
+    for k in range(30):
+        n = int(rng.integers(1, 41))
+        img = draw_spots((256, 512), random_layout(rng, n, (256, 512), 14),
+                         rng.uniform(1.0, 5.0, n), float(rng.uniform(60.0, 255.0)), 8.0, 2.0, rng)
+        if k % 3 == 0:
+            img = img.astype(np.uint16) * 250
+        got = find_candidates(img, "bright", p)
+        rowmax, _, med, sigma = field_stats(img)
+        level = max(p.min_contrast * 0.5, 6.0 * sigma)
+        st, flat = _k.flat_regions(img, img.dtype.type(med + level), rowmax, float(med),
+                                   p.min_area_px, p.max_area_px, p.min_fill, p.min_contrast,
+                                   p.max_candidates)
+        if not flat:
+            continue
+        n_flat += 1
+        side = np.maximum(st[:, 2], st[:, 3])
+        m = measure_at(img, st[:, :2] + (st[:, 2:4] - 1) / 2.0,
+                       np.stack([side // 2 + 4] * 2, 1), "bright", side / 2.0 + 0.5,
+                       p.min_contrast, sigma, attempts=p.attempts)
+        ok = np.flatnonzero(np.isfinite(m["uv"][:, 0]) & ~m["touches"] &
+                            (m["area"] <= p.max_area_px))
+        order = ok[np.argsort(-m[rank_by][ok], kind="stable")]
+        order = order[~_k.later_duplicates(np.ascontiguousarray(m["uv"][order]), 1.0)]
+        assert len(got) == len(order)
+        for name in ("uv", "area", "peak", "contrast", "elongation", "background",
+                     "saturated", "clipped"):
+            np.testing.assert_array_equal(getattr(got, name), m[name][order], err_msg=name)
+    assert n_flat >= 20
+
+
 def test_searches_sharing_a_memo_find_what_each_finds_alone(rng):
     """One image searched with several settings in turn (both polarities, split or not, two
     elements, a contrast that keeps the threshold but loses a dim dot), sharing one memo:

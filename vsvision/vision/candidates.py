@@ -20,7 +20,8 @@ import cv2
 import numpy as np
 
 from . import _kernels as _k
-from .detect import check_image, field_stats
+from . import _kernels_candidates as _kc
+from .detect import _TYPE_MAX, check_image, field_stats
 from .spot_measure import measure_at
 
 #: A spot-like region of the top-hat this many times the area of the spot measured in it is
@@ -179,7 +180,10 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
     if noise_sigma is None:
         noise_sigma = stats[3]
     level = max(params.min_contrast * 0.5, 6.0 * float(noise_sigma))
-    st = _flat_regions(image, level, params, stats[0], stats[2]) if flat else None
+    if flat:
+        found = _flat_candidates(image, level, params, stats, float(noise_sigma))
+        if found is not None:
+            return found
     memo = {} if memo is None else memo
 
     s = int(params.downscale)
@@ -193,38 +197,35 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
                           np.maximum(st[:, 2], st[:, 3]) / 2.0 + 0.5, params.min_contrast,
                           float(noise_sigma), attempts=params.attempts)
 
-    if st is None:
-        small = image if s == 1 else cv2.resize(
-            image, (image.shape[1] // s, image.shape[0] // s), interpolation=cv2.INTER_AREA)
-        k = int(min(params.tophat_px, max(3, min(small.shape) | 1)))
-        key = (polarity, k, level, s)
-        if key not in memo:
-            ker = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
-            op = cv2.MORPH_TOPHAT if polarity == "bright" else cv2.MORPH_BLACKHAT
-            hat = np.ascontiguousarray(cv2.morphologyEx(small, op, ker))
-            # regions of the top-hat (a compiled scan that skips empty rows and blocks)
-            regions = _k.find_regions_area(hat, hat.dtype.type(level), _k._row_maxima(hat))
-            if s > 1:                       # boxes and areas in the image's own pixels
-                regions[:, :4] *= s
-                regions[:, 4] *= s * s
-            memo[key] = hat, regions
-        hat, regions = memo[key]
-        ok = _spot_like(regions, params)
-        if s > 1:
-            params = replace(params, split=False, crowded=False, keep_touching=False)
-        key = key + (params.min_area_px, params.max_area_px, params.min_fill,
-                     params.min_contrast, params.attempts, float(noise_sigma))
-        if key not in memo:                 # the spot-like regions, measured
-            memo[key] = regions[ok], measure(regions[ok]) if ok.any() else None
-        st, m = memo[key]
-        more = _split(regions, ok, hat, level, params)
-        if m is not None and params.crowded:      # the spots beside those measured
-            more = np.concatenate([more, _crowded(st, m, hat, level, params)])
-        if len(more):                       # and those cut again
-            st, m2 = np.concatenate([st, more]), measure(more)
-            m = m2 if m is None else {name: np.concatenate([m[name], m2[name]]) for name in m}
-    else:
-        m = measure(st) if len(st) else None
+    small = image if s == 1 else cv2.resize(
+        image, (image.shape[1] // s, image.shape[0] // s), interpolation=cv2.INTER_AREA)
+    k = int(min(params.tophat_px, max(3, min(small.shape) | 1)))
+    key = (polarity, k, level, s)
+    if key not in memo:
+        ker = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
+        op = cv2.MORPH_TOPHAT if polarity == "bright" else cv2.MORPH_BLACKHAT
+        hat = np.ascontiguousarray(cv2.morphologyEx(small, op, ker))
+        # regions of the top-hat (a compiled scan that skips empty rows and blocks)
+        regions = _k.find_regions_area(hat, hat.dtype.type(level), _k._row_maxima(hat))
+        if s > 1:                       # boxes and areas in the image's own pixels
+            regions[:, :4] *= s
+            regions[:, 4] *= s * s
+        memo[key] = hat, regions
+    hat, regions = memo[key]
+    ok = _spot_like(regions, params)
+    if s > 1:
+        params = replace(params, split=False, crowded=False, keep_touching=False)
+    key = key + (params.min_area_px, params.max_area_px, params.min_fill,
+                 params.min_contrast, params.attempts, float(noise_sigma))
+    if key not in memo:                 # the spot-like regions, measured
+        memo[key] = regions[ok], measure(regions[ok]) if ok.any() else None
+    st, m = memo[key]
+    more = _split(regions, ok, hat, level, params)
+    if m is not None and params.crowded:      # the spots beside those measured
+        more = np.concatenate([more, _crowded(st, m, hat, level, params)])
+    if len(more):                       # and those cut again
+        st, m2 = np.concatenate([st, more]), measure(more)
+        m = m2 if m is None else {name: np.concatenate([m[name], m2[name]]) for name in m}
     if m is None:
         return _empty()
     seeds = st[:, :2] + (st[:, 2:4] - 1) / 2.0
@@ -260,22 +261,27 @@ def find_candidates(image: np.ndarray, polarity: str = "bright",
                       touching[order] if params.keep_touching else None)
 
 
-def _flat_regions(image: np.ndarray, level: float, params: CandidateParams,
-                  rowmax: np.ndarray, med: float) -> np.ndarray | None:
-    """The regions (K, 6) of :func:`._kernels.find_regions_area` above the field's median
-    ``med`` (:func:`.detect.field_stats`, with the rows' maxima ``rowmax`` (H,)) plus
-    ``level`` found on ``image`` itself (their peaks over the median), if the field is
-    dark and flat — every region spot-like, none touching another (a gap of a pixel between
-    boxes) — so that a top-hat would remove nothing; None otherwise."""
+def _flat_candidates(image: np.ndarray, level: float, params: CandidateParams,
+                     stats: tuple, noise_sigma: float) -> Candidates | None:
+    """The candidates of a dark, flat field — every region above the field's median ``med``
+    plus ``level`` spot-like, none touching another (a gap of a pixel between boxes): a
+    top-hat would remove nothing — found and measured on ``image`` itself in one compiled
+    call (:func:`._kernels_candidates.flat_candidates`); None if the field is not such.
+    ``stats``: :func:`.detect.field_stats`'s."""
+    rowmax, _, med, _ = stats
     t = med + level
-    top = float(np.iinfo(image.dtype).max) if image.dtype.kind == "u" else np.inf
-    if t >= top:
+    if t >= _TYPE_MAX.get(image.dtype, np.inf):
         return None
-    st, flat = _k.flat_regions(image, image.dtype.type(t), rowmax, float(med),
-                               float(params.min_area_px), float(params.max_area_px),
-                               float(params.min_fill), float(params.min_contrast),
-                               int(params.max_candidates))
-    return st if flat else None
+    flat, out = _kc.flat_candidates(image, image.dtype.type(t), rowmax, float(med),
+                                    float(params.min_area_px), float(params.max_area_px),
+                                    float(params.min_fill), float(params.min_contrast),
+                                    int(params.max_candidates), noise_sigma,
+                                    _TYPE_MAX.get(image.dtype, np.inf), int(params.attempts),
+                                    params.rank_by == "peak")
+    if not flat:
+        return None
+    return Candidates(out[:, :2], out[:, 2], out[:, 3], out[:, 4], out[:, 5], out[:, 6],
+                      out[:, 7] > 0, out[:, 8] > 0)
 
 
 def _split(st: np.ndarray, ok: np.ndarray, hat: np.ndarray, level: float,
