@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vsvision.geometry import plane_image
-from vsvision.vision.motion_checks import drifting, plane_map
+from vsvision.vision.motion_checks import CONFIRM_STILL_FRACTION, drifting, fixed_spots, plane_map
 
 
 @settings(max_examples=60, deadline=None)
@@ -131,3 +131,23 @@ def test_three_points_affine_map_is_the_least_squares_one(seed, n):
     assert np.isnan(out[np.flatnonzero(lost)[:1]]).all() and np.isfinite(out[keep]).all()
     q[keep] = np.array([[0.0, 0.0], [0.01, 0.02], [0.03, 0.06]])
     assert plane_map(q, uv, keep) is None
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-40, 40), st.floats(-40, 40)), min_size=4, max_size=8),
+       st.lists(st.booleans(), min_size=8, max_size=8), st.integers(0, 7))
+def test_fixed_spots_are_those_that_moved_far_less_than_the_most(steps, still, lost):
+    """The points that stayed put (moved by less than a fraction of the largest motion) and
+    only those, lost points never; the largest mover never; none when all are lost."""
+    n = len(steps)
+    rng = np.random.default_rng(n)
+    first = rng.uniform(0, 300, (n, 2))
+    step = np.array(steps) * np.where(np.array(still[:n]), 0.0, 1.0)[:, None]
+    now = first + step
+    now[lost % n] = np.nan
+    got = fixed_spots(first, now)
+    size = np.hypot(*(now - first).T)           # (as the positions give them: NaN lost)
+    top = np.nanmax(size)
+    assert got.tolist() == [i for i in range(n) if size[i] < CONFIRM_STILL_FRACTION * top]
+    assert (lost % n) not in got.tolist()
+    assert fixed_spots(first, np.full_like(first, np.nan)).tolist() == []

@@ -765,3 +765,24 @@ def test_leds_outshine_the_scene_printed_marks_do_not(peak, found):
     vis, got, wrong = _tally(board, frames, _run(PointPipeline(board), frames))
     assert wrong == 0
     assert (got == vis) if found else (got == 0)
+
+
+def test_an_acquisition_on_two_spots_fixed_in_the_image_is_withdrawn_and_not_made_again():
+    """No LED board in view: four alike LEDs, two of them lamps fixed in the image at a
+    square's diagonal, two moving past them (a camera watching a robot), fit the board. Once
+    two of the four stayed put while the others moved, none of the acquisition's ids is to
+    trust: every point is dropped (not only the one checked), and no later acquisition takes
+    those spots, so that nothing is reported from then on (without it: three of the four
+    reported in every image to the end)."""
+    board = _led_board()
+    rng = np.random.default_rng(1)
+    lamps = np.array([[150.0, 100.0], [210.0, 160.0]])
+    frames = []
+    for k in range(60):
+        moving = np.array([[210.0, 100.0], [150.0, 160.0]]) + [1.0 * k, 0.3 * k]
+        img = draw_spots((288, 384), np.r_[lamps, moving], 3.0, 255.0, 10.0, 2.0, rng)
+        frames.append((k, img, np.full((4, 2), -100.0), np.zeros(4, bool)))
+    res = _run(PointPipeline(board), frames)
+    n = [len(r.ids) for r in res]
+    assert len(res) == 60
+    assert 0 < sum(n[:10]) and sum(n[12:]) == 0

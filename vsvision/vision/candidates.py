@@ -144,6 +144,25 @@ class Candidates:
                             for f in ("uv", "area", "peak", "contrast", "elongation",
                                       "background", "saturated", "clipped")])
 
+    def placed(self, cand_of: np.ndarray) -> np.ndarray:
+        """(N, 2) the positions an acquisition (``cand_of`` (N,) indices, -1 where it places
+        none) gives the points, px (NaN rows where none)."""
+        return np.where((cand_of >= 0)[:, None], self.uv[np.maximum(cand_of, 0)], np.nan)
+
+    def grow_to(self, cand_of: np.ndarray) -> np.ndarray:
+        """(N,) half-sides a start's windows on an acquisition's candidates (``cand_of``, as
+        :meth:`placed`) may grow to: twice the candidates' radii plus 8, px."""
+        area = np.where(cand_of >= 0, self.area[np.maximum(cand_of, 0)], 0.0)
+        return 2.0 * np.sqrt(np.nan_to_num(area) / np.pi) + 8.0
+
+    def away_from(self, uv: np.ndarray, radius_px: float) -> Candidates:
+        """The candidates farther than ``radius_px`` from every point of ``uv`` (K, 2) px."""
+        if not len(uv) or not len(self):
+            return self
+        d = np.hypot(*(self.uv[:, None] - uv[None]).transpose(2, 0, 1))
+        far = ~(d <= radius_px).any(axis=1)
+        return self if far.all() else self.subset(np.flatnonzero(far))
+
     def subset(self, keep: np.ndarray) -> Candidates:
         """The candidates ``keep`` (an index or bool array), in its order."""
         return Candidates(*(None if getattr(self, f.name) is None else getattr(self, f.name)[keep]

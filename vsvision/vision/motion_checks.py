@@ -169,6 +169,18 @@ def stayed_put(first: np.ndarray, now: np.ndarray, affine: bool = False) -> int 
     return None
 
 
+def fixed_spots(first: np.ndarray, now: np.ndarray) -> np.ndarray:
+    """The points at ``first`` (N, 2) px and now at ``now`` (N, 2) px (NaN rows: lost) that
+    stayed put while the others moved: indices (K,) of those that moved by less than
+    :data:`CONFIRM_STILL_FRACTION` of the largest motion. An acquisition of four points made
+    on two such spots (lamps fixed in the image) gives none of its ids to trust, where one
+    spot taken for a point leaves the others' labelling right."""
+    step = np.hypot(*(now - first).T)
+    if not np.isfinite(step).any():
+        return np.zeros(0, int)
+    return np.flatnonzero(step < CONFIRM_STILL_FRACTION * np.nanmax(step))
+
+
 #: A target whose every point was lost at once and is found again as if no velocity were
 #: known stands if its points moved as a plausible similarity within this fraction of their
 #: spread (:data:`AGAIN_FIT_PX` at least: the view's perspective may change in a jerk).
@@ -241,6 +253,7 @@ __all__ = [
     "WATCH_FIT_FRACTION",
     "departures",
     "drifting",
+    "fixed_spots",
     "jumped",
     "moved_apart",
     "places_lost_points",

@@ -36,7 +36,13 @@ from .detect import (
     _threshold,
     check_image,
 )
-from .motion_checks import moved_apart, places_lost_points, plausible_motion, stayed_put
+from .motion_checks import (
+    fixed_spots,
+    moved_apart,
+    places_lost_points,
+    plausible_motion,
+    stayed_put,
+)
 from .points import PointMeasurement, PointTracker, PointTrackerParams
 from .search_looks import further_looks, perspective_view_checked
 
@@ -61,6 +67,9 @@ WATCH_FRAMES = 50
 #: Both checks run in every this many images (a few images later than they could, at a
 #: fraction of the cost).
 WATCH_EVERY_FRAMES = 5
+#: No acquisition takes a candidate within this of a spot that stayed put while the target
+#: moved (the last 32 such spots), px.
+FIXED_SPOT_PX = 3.0
 #: A point lost this many images in a row while predicted inside the image makes whole-field
 #: searches due (with the back-off): the others' geometry may be placing it off its dot.
 LONG_LOST_FRAMES = 3
@@ -117,6 +126,7 @@ class PointPipeline:
         self._acq_first: np.ndarray | None = None  # and first positions
         self._probation = 0                # images left to watch an acquisition's points
         self._watch: list[tuple[int, np.ndarray]] = []   # the last images' tracks, positions
+        self._fixed = np.empty((0, 2))     # (K, 2) px: spots that stayed put, taken for points
         self._n_watched = 0
         self._shadow: PointTracker | None = None   # the tracks a tentative acquisition replaced
         self._shadow_results: list[PointResult] = []
@@ -143,12 +153,12 @@ class PointPipeline:
             meas = tr.start(image, self.init, noise_sigma=sigma, grow_to_px=min(image.shape) / 4)
             self.init = None
             return self._emit(self._result(meas))
-        meas = tr.step(image, sigma) if tr.n_tracked else _nothing(n)
+        meas = tr.step(image, sigma) if tr.n_tracked else PointMeasurement.nothing(n)
         if self._tentative:
             if self._shadow is not None:
                 # the tracks the acquisition replaced go on alongside, in case it is rejected
                 held = self._shadow.step(image, sigma) if self._shadow.n_tracked else \
-                    _nothing(n)
+                    PointMeasurement.nothing(n)
                 self._shadow_results.append(self._result(held))
             tracked = self._confirms(meas)
             if not tracked or not self._plausible(meas):
@@ -239,14 +249,14 @@ class PointPipeline:
         self._backoff, self._wait = 0, 0
         seen = acq.cand_of >= 0
         self._n_acquired = int(seen.sum())
-        seeds = _placed(c, acq.cand_of)
+        seeds = c.placed(acq.cand_of)
         self._acq_uv = self._acq_first = seeds
         held = self._result(meas) if np.isfinite(meas.uv[:, 0]).any() else None
         if held is not None and self.confirm_frames > 0:
             # points still tracked: their tracks are kept aside until the acquisition stands
             self._shadow, self._shadow_results = copy.deepcopy(self.tracker), [held]
         meas = self.tracker.start(image, seeds, search_px=2.0, noise_sigma=sigma,
-                                  grow_to_px=_grow_to(c, acq.cand_of))
+                                  grow_to_px=c.grow_to(acq.cand_of))
         res = self._result(meas)
         if self.confirm_frames <= 0:
             return self._emit(res)
@@ -270,12 +280,12 @@ class PointPipeline:
         seen = acq.cand_of >= 0
         if int(seen.sum()) < self._n_acquired:
             return None
-        uv = _placed(c, acq.cand_of)
+        uv = c.placed(acq.cand_of)
         both = seen & np.isfinite(first[:, 0])
         if both.sum() < 3 or not plausible_motion(first[both], uv[both]):
             return None
         meas = self.tracker.start(image, uv, search_px=2.0, noise_sigma=sigma,
-                                  velocity=uv - first, grow_to_px=_grow_to(c, acq.cand_of))
+                                  velocity=uv - first, grow_to_px=c.grow_to(acq.cand_of))
         return meas if self._confirms(meas) else None
 
     def _watch_still(self, meas: PointMeasurement) -> None:
@@ -286,10 +296,12 @@ class PointPipeline:
         k = None
         self._n_watched += 1
         due = self._n_watched % WATCH_EVERY_FRAMES == 0
+        early = False
         if self._probation > 0:
             self._probation -= 1
             if due:
                 k = stayed_put(self._acq_first, meas.uv, affine=True)
+                early = k is not None
         if self.target.is_planar:
             self._watch.append((tr.n_starts, meas.uv.copy()))
             if len(self._watch) > WATCH_FRAMES:
@@ -297,10 +309,15 @@ class PointPipeline:
                 if k is None and due and started == tr.n_starts:
                     k = stayed_put(then, meas.uv, affine=True)
         if k is not None:
-            # (a spot fixed in the image while the others moved: not this point)
-            tr.forget(k)
-            meas.uv[k], meas.area[k], meas.peak[k] = np.nan, np.nan, np.nan
-            meas.quality[k] = MISSING
+            # (a spot fixed in the image while the others moved: not this point, nor any
+            # acquisition's; two of four so since the acquisition: none of its ids to trust)
+            still = fixed_spots(self._acq_first, meas.uv) if early else []
+            drop = np.arange(len(meas.uv)) if self._n_acquired <= 4 and len(still) > 1 else [k]
+            self._fixed = np.r_[self._fixed, meas.uv[still if len(still) > 1 else [k]]][-32:]
+            for j in drop:
+                tr.forget(j)
+            meas.uv[drop], meas.area[drop], meas.peak[drop] = np.nan, np.nan, np.nan
+            meas.quality[drop] = MISSING
 
     def _plausible(self, meas: PointMeasurement) -> bool:
         """Whether the points ``meas`` tracks a tentative acquisition's last positions into
@@ -364,8 +381,8 @@ class PointPipeline:
             out = self._shadow_results
             self.tracker = self._shadow
         else:
-            out = [self._result(_nothing(self.target.n_points)) for _ in self._pending]
-            out.append(self._result(_nothing(self.target.n_points)))
+            none = PointMeasurement.nothing(self.target.n_points)
+            out = [self._result(none) for _ in range(len(self._pending) + 1)]
             self.tracker.reset()
         self._shadow, self._shadow_results = None, []
         self._pending, self._tentative = [], 0
@@ -385,11 +402,13 @@ class PointPipeline:
         params = params or self.cand_params
         key = ("candidates", params)
         if key not in self._memo:
-            # (a target of emitters: among the blobs that outshine most of the scene)
+            # (a target of emitters: among the blobs that outshine most of the scene; none
+            # where a spot stayed put while the target moved)
             self._memo[key] = Candidates.concat([
                 outshining(c, image) if self._emitters and pol == "bright" else c
                 for pol in self.polarities
-                for c in [find_candidates(image, pol, params, sigma, self._memo)]])
+                for c in [find_candidates(image, pol, params, sigma, self._memo)]
+            ]).away_from(self._fixed, FIXED_SPOT_PX)
         return self._memo[key]
 
     def _search_due(self, image: np.ndarray, sigma: float) -> bool:
@@ -423,23 +442,6 @@ class PointPipeline:
         blobs = Blobs(meas.uv[found], meas.area[found], meas.peak[found],
                       meas.quality[found].astype(np.int8))
         return PointResult(blobs, ids.astype(int), ids.astype(int), self.target.ids[~found])
-
-
-def _placed(c: Candidates, cand_of: np.ndarray) -> np.ndarray:
-    """(N, 2) the positions an acquisition (``cand_of`` (N,) into ``c``) gives the points,
-    px (NaN rows where it places none)."""
-    return np.where((cand_of >= 0)[:, None], c.uv[np.maximum(cand_of, 0)], np.nan)
-
-
-def _grow_to(c: Candidates, cand_of: np.ndarray) -> np.ndarray:
-    """(N,) half-sides a start's windows may grow to: twice the placed candidates' radii, px."""
-    area = np.where(cand_of >= 0, c.area[np.maximum(cand_of, 0)], 0.0)
-    return 2.0 * np.sqrt(np.nan_to_num(area) / np.pi) + 8.0
-
-
-def _nothing(n: int) -> PointMeasurement:
-    return PointMeasurement(np.full((n, 2), np.nan), np.full(n, np.nan), np.full(n, np.nan),
-                            np.full(n, MISSING, dtype=np.int8))
 
 
 _DET = DetectorParams()

@@ -103,6 +103,12 @@ class PointMeasurement:
     peak: np.ndarray
     quality: np.ndarray
 
+    @staticmethod
+    def nothing(n: int) -> PointMeasurement:
+        """N points, all missing."""
+        return PointMeasurement(np.full((n, 2), np.nan), np.full(n, np.nan),
+                                np.full(n, np.nan), np.full(n, MISSING, dtype=np.int8))
+
 
 class PointTracker:
     """Window tracking of a target's N points with persistent ids.
