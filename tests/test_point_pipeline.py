@@ -746,8 +746,8 @@ def _led_board():
 def test_leds_outshine_the_scene_printed_marks_do_not(peak, found):
     """A lit table (grey 180) fills most of the image; on a dark device (grey 60) four small
     marks in a square: printed ones (grey 135, as a real lab camera sees a keypad's letters)
-    are no LED board, however alike and bright against the device; LEDs at the same places
-    (saturated) are acquired."""
+    are no LED board, however alike and bright against the device (the search's reason says
+    why); LEDs at the same places (saturated) are acquired."""
     rng = np.random.default_rng(3)
     marks = np.array([[150.0, 120.0], [190.0, 121.0], [191.0, 161.0], [149.0, 160.0]])
     frames = []
@@ -762,9 +762,13 @@ def test_leds_outshine_the_scene_printed_marks_do_not(peak, found):
         img = np.clip(img + rng.normal(0.0, 2.0, img.shape), 0, 255).astype(np.uint8)
         frames.append((k, img, uv, np.ones(4, bool)))
     board = _led_board()
-    vis, got, wrong = _tally(board, frames, _run(PointPipeline(board), frames))
+    pipe = PointPipeline(board)
+    vis, got, wrong = _tally(board, frames, _run(pipe, frames))
     assert wrong == 0
     assert (got == vis) if found else (got == 0)
+    # (the reason a search fails says so, and what to do)
+    assert found or ("dimmer than most of the scene" in pipe.last_status and \
+        "--init" in pipe.last_status)
 
 
 def test_an_acquisition_on_two_spots_fixed_in_the_image_is_withdrawn_and_not_made_again():

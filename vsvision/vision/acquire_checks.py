@@ -41,13 +41,19 @@ def scene_level(image: np.ndarray) -> float:
     return min(float(part[k[0]]), BRIGHTEST_FRACTION * float(part[k[1]]))
 
 
-def outshining(c: Candidates, image: np.ndarray) -> Candidates:
+def outshining(c: Candidates, image: np.ndarray, notes: dict | None = None) -> Candidates:
     """The bright candidates ``c`` of ``image`` that may be emitters: those whose peak reaches
-    :func:`scene_level` (in their order)."""
+    :func:`scene_level` (in their order); ``notes``: a dict whose ``dimmer`` says how many
+    were left out (for a search's reason), if any."""
     if not len(c):
         return c
     keep = c.peak >= scene_level(image)
-    return c if keep.all() else c.subset(np.flatnonzero(keep))
+    if keep.all():
+        return c
+    if notes is not None:
+        notes["dimmer"] = (f" ({int((~keep).sum())} blobs dimmer than most of the scene left "
+                           f"out: an LED outshines it; seed dim ones with --init)")
+    return c.subset(np.flatnonzero(keep))
 
 
 def rim_order(q: np.ndarray, order: np.ndarray) -> np.ndarray:

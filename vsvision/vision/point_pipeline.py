@@ -236,7 +236,8 @@ class PointPipeline:
                 acq = Acquisition("none", np.full(len(acq.cand_of), -1),
                                   reason="the blobs found are not where the points still "
                                          "tracked place the others")
-        self.last_status = acq.status if acq.status == "found" else f"{acq.status}: {acq.reason}"
+        self.last_status = acq.status if acq.status == "found" else f"{acq.status}: {acq.reason}" \
+            + self._memo.get("dimmer", "")
         if acq.status != "found":
             self._last_cands = c.uv
             self._fail_count()
@@ -405,7 +406,7 @@ class PointPipeline:
             # (a target of emitters: among the blobs that outshine most of the scene; none
             # where a spot stayed put while the target moved)
             self._memo[key] = Candidates.concat([
-                outshining(c, image) if self._emitters and pol == "bright" else c
+                outshining(c, image, self._memo) if self._emitters and pol == "bright" else c
                 for pol in self.polarities
                 for c in [find_candidates(image, pol, params, sigma, self._memo)]
             ]).away_from(self._fixed, FIXED_SPOT_PX)
