@@ -24,6 +24,7 @@ import numpy as np
 from ..target import PointTarget
 from .acquire import AcquireParams, Acquisition, acquire_planar
 from .acquire_checks import outshining
+from .acquire_target import _emitters
 from .acquire_views import acquire_facets, acquire_partial
 from .blob_tracks import BlobTracks
 from .candidates import CandidateParams, Candidates, find_candidates
@@ -115,7 +116,7 @@ class PointPipeline:
         self.max_backoff = int(max_backoff_frames)
         self.init = None if init is None else np.asarray(init, dtype=float).reshape(-1, 2)
         self.polarities = sorted(set(target.polarity))
-        self._emitters = all(k == "emitter" for k in target.kind)
+        self._emitters = _emitters(target)
         self._wait = 0
         self._backoff = 0
         self._last_cands: np.ndarray | None = None     # (K, 2) of the last failed search
@@ -290,9 +291,10 @@ class PointPipeline:
         return meas if self._confirms(meas) else None
 
     def _watch_still(self, meas: PointMeasurement) -> None:
-        """A point of a planar target that stayed put while the others moved, since the
-        acquisition (:data:`PROBATION_FRAMES`) or over the last :data:`WATCH_FRAMES` images,
-        is forgotten by the tracker and made missing in ``meas`` (in place)."""
+        """A planar target's point that stayed put while the others moved, since the acquisition
+        (:data:`PROBATION_FRAMES`) or over the last :data:`WATCH_FRAMES` images, is forgotten
+        and made missing in ``meas`` (in place; all four of an acquisition two of which stayed
+        put so since it, :func:`.fixed_spots`), its spot kept from later searches."""
         tr = self.tracker
         k = None
         self._n_watched += 1
@@ -310,8 +312,7 @@ class PointPipeline:
                 if k is None and due and started == tr.n_starts:
                     k = stayed_put(then, meas.uv, affine=True)
         if k is not None:
-            # (a spot fixed in the image while the others moved: not this point, nor any
-            # acquisition's; two of four so since the acquisition: none of its ids to trust)
+            # (a spot fixed in the image: no point; two of four: none of the ids to trust)
             still = fixed_spots(self._acq_first, meas.uv) if early else []
             drop = np.arange(len(meas.uv)) if self._n_acquired <= 4 and len(still) > 1 else [k]
             self._fixed = np.r_[self._fixed, meas.uv[still if len(still) > 1 else [k]]][-32:]
