@@ -290,8 +290,9 @@ class PointTracker:
                                  self.ref_area, self.ref_contrast, self.ref_elong,
                                  self.ref_shape, p.velocity_gain, p.coast_frames, nxt, h, w)
         # a point lost at the image's edge: every point where it was last seen (else none)
-        gone = np.isfinite(before[:, 0]) & ~np.isfinite(self.uv[:, 0])
-        for i in np.flatnonzero(gone):
+        lost_now = np.isnan(self.uv[:, 0])
+        gone = np.flatnonzero(lost_now & np.isfinite(before[:, 0])) if lost_now.any() else ()
+        for i in gone:
             x, y = before[i]
             a = self.ref_area[i] if np.isfinite(self.ref_area[i]) else 12.0
             near = min(x, y, w - 1 - x, h - 1 - y) <= math.sqrt(a / math.pi) + 3
