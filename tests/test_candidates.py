@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from vsvision.vision.candidates import CandidateParams, find_candidates
+from vsvision.vision.candidates import CandidateParams, Candidates, find_candidates
 from vsvision.vision.synthetic import draw_spots
 
 
@@ -234,3 +234,27 @@ def test_dots_wider_than_any_element_are_found_on_the_image_averaged_down(rng):
     assert area == pytest.approx(np.pi * np.array([60.0, 90.0, 5.0]) ** 2, rel=0.1)
     with pytest.raises(ValueError, match="downscale"):
         CandidateParams(downscale=0)
+
+
+def test_candidates_join_keep_away_from_spots_and_place_an_acquisition():
+    """Two searches' candidates joined in turn; those within a radius of given spots left
+    out (in their order, nothing else changed); an acquisition's indices give its points'
+    positions (NaN where none) and window reach (twice the radii plus 8 px)."""
+    def cands(uv, area):
+        n = len(uv)
+        return Candidates(np.asarray(uv, float), np.asarray(area, float), np.full(n, 200.0),
+                          np.full(n, 50.0), np.ones(n), np.zeros(n), np.zeros(n, bool),
+                          np.zeros(n, bool))
+
+    a, b = cands([[10, 10], [50, 50]], [12.0, 20.0]), cands([[100, 20]], [30.0])
+    both = Candidates.concat([a, b])
+    assert both.uv.tolist() == [[10, 10], [50, 50], [100, 20]]
+    assert Candidates.concat([a]) is a
+    kept = both.away_from(np.array([[51.0, 52.0], [300.0, 300.0]]), 3.0)
+    assert kept.uv.tolist() == [[10, 10], [100, 20]] and kept.area.tolist() == [12.0, 30.0]
+    assert both.away_from(np.array([[51.0, 53.0]]), 3.0) is both     # (3.16 px: kept)
+    assert both.away_from(np.empty((0, 2)), 3.0) is both
+    at = both.placed(np.array([2, -1, 0]))
+    assert at[0].tolist() == [100, 20] and np.isnan(at[1]).all() and at[2].tolist() == [10, 10]
+    reach = both.grow_to(np.array([2, -1]))
+    assert reach == pytest.approx([2 * np.sqrt(30.0 / np.pi) + 8.0, 8.0])
