@@ -236,7 +236,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     if not hyps:
         return Acquisition("none", none, reason="no arrangement of blobs looks like the target")
     if painted:
-        sal = np.array([np.median(c.contrast[h[2]]) for h in hyps])
+        sal = np.median(c.contrast[np.stack([h[2] for h in hyps])], axis=1)
         hyps = [h for h, s_ in zip(hyps, sal, strict=True)
                 if s_ * OUTSHINE_RATIO >= sal.max()]
     hyps.sort(key=lambda t: t[0])
