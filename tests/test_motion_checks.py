@@ -137,8 +137,8 @@ def test_three_points_affine_map_is_the_least_squares_one(seed, n):
 @given(st.lists(st.tuples(st.floats(-40, 40), st.floats(-40, 40)), min_size=4, max_size=8),
        st.lists(st.booleans(), min_size=8, max_size=8), st.integers(0, 7))
 def test_fixed_spots_are_those_that_moved_far_less_than_the_most(steps, still, lost):
-    """The points that stayed put (moved by less than a fraction of the largest motion) and
-    only those, lost points never; the largest mover never; none when all are lost."""
+    """The points that stayed put (moved by less than a fraction of the median motion) and
+    only those, lost points never; none when all are lost."""
     n = len(steps)
     rng = np.random.default_rng(n)
     first = rng.uniform(0, 300, (n, 2))
@@ -147,7 +147,7 @@ def test_fixed_spots_are_those_that_moved_far_less_than_the_most(steps, still, l
     now[lost % n] = np.nan
     got = fixed_spots(first, now)
     size = np.hypot(*(now - first).T)           # (as the positions give them: NaN lost)
-    top = np.nanmax(size)
-    assert got.tolist() == [i for i in range(n) if size[i] < CONFIRM_STILL_FRACTION * top]
+    mid = np.nanmedian(size)
+    assert got.tolist() == [i for i in range(n) if size[i] < CONFIRM_STILL_FRACTION * mid]
     assert (lost % n) not in got.tolist()
     assert fixed_spots(first, np.full_like(first, np.nan)).tolist() == []

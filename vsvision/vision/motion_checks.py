@@ -172,13 +172,14 @@ def stayed_put(first: np.ndarray, now: np.ndarray, affine: bool = False) -> int 
 def fixed_spots(first: np.ndarray, now: np.ndarray) -> np.ndarray:
     """The points at ``first`` (N, 2) px and now at ``now`` (N, 2) px (NaN rows: lost) that
     stayed put while the others moved: indices (K,) of those that moved by less than
-    :data:`CONFIRM_STILL_FRACTION` of the largest motion. An acquisition of four points made
-    on two such spots (lamps fixed in the image) gives none of its ids to trust, where one
-    spot taken for a point leaves the others' labelling right."""
+    :data:`CONFIRM_STILL_FRACTION` of the median motion (not of the largest: one point
+    sliding far, onto something else, leaves the others no less moved). An acquisition of
+    four points made on two such spots (lamps fixed in the image) gives none of its ids to
+    trust, where one spot taken for a point leaves the others' labelling right."""
     step = np.hypot(*(now - first).T)
     if not np.isfinite(step).any():
         return np.zeros(0, int)
-    return np.flatnonzero(step < CONFIRM_STILL_FRACTION * np.nanmax(step))
+    return np.flatnonzero(step < CONFIRM_STILL_FRACTION * np.nanmedian(step))
 
 
 #: A target whose every point was lost at once and is found again as if no velocity were
