@@ -81,3 +81,6 @@ def test_emitters_outshine_most_of_the_scene_or_nearly_its_brightest(seed, lit, 
     c = Candidates(np.zeros((4, 2)), np.ones(4), peaks, np.ones(4), np.ones(4), np.zeros(4),
                    np.zeros(4, bool), np.zeros(4, bool))
     assert outshining(c, img).peak.tolist() == [level + 1, level, 255.0]
+    memo = {}                           # (an image's searches share its level, and say why)
+    assert outshining(c, img, memo).peak.tolist() == [level + 1, level, 255.0]
+    assert memo["scene_level"] == level and "1 blobs dimmer" in memo["dimmer"]

@@ -41,18 +41,21 @@ def scene_level(image: np.ndarray) -> float:
     return min(float(part[k[0]]), BRIGHTEST_FRACTION * float(part[k[1]]))
 
 
-def outshining(c: Candidates, image: np.ndarray, notes: dict | None = None) -> Candidates:
+def outshining(c: Candidates, image: np.ndarray, memo: dict | None = None) -> Candidates:
     """The bright candidates ``c`` of ``image`` that may be emitters: those whose peak reaches
-    :func:`scene_level` (in their order); ``notes``: a dict whose ``dimmer`` says how many
-    were left out (for a search's reason), if any."""
+    :func:`scene_level` (in their order). ``memo``: a dict kept for this image (as
+    :func:`.candidates.find_candidates`' memo), where its ``scene_level`` is kept for the next
+    search and ``dimmer`` says how many were left out (for a search's reason), if any."""
     if not len(c):
         return c
-    keep = c.peak >= scene_level(image)
+    memo = {} if memo is None else memo
+    if "scene_level" not in memo:
+        memo["scene_level"] = scene_level(image)
+    keep = c.peak >= memo["scene_level"]
     if keep.all():
         return c
-    if notes is not None:
-        notes["dimmer"] = (f" ({int((~keep).sum())} blobs dimmer than most of the scene left "
-                           f"out: an LED outshines it; seed dim ones with --init)")
+    memo["dimmer"] = (f" ({int((~keep).sum())} blobs dimmer than most of the scene left "
+                      f"out: an LED outshines it; seed dim ones with --init)")
     return c.subset(np.flatnonzero(keep))
 
 
