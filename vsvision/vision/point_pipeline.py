@@ -299,12 +299,12 @@ class PointPipeline:
         k = None
         self._n_watched += 1
         due = self._n_watched % WATCH_EVERY_FRAMES == 0
-        early = False
+        still = []                 # (the points still since the acquisition, when it fired)
         if self._probation > 0:
             self._probation -= 1
             if due:
                 k = stayed_put(self._acq_first, meas.uv, affine=True)
-                early = k is not None
+                still = [] if k is None else fixed_spots(self._acq_first, meas.uv)
         if self.target.is_planar:
             self._watch.append((tr.n_starts, meas.uv.copy()))
             if len(self._watch) > WATCH_FRAMES:
@@ -313,9 +313,9 @@ class PointPipeline:
                     k = stayed_put(then, meas.uv, affine=True)
         if k is not None:
             # (a spot fixed in the image: no point; two of four: none of the ids to trust)
-            still = fixed_spots(self._acq_first, meas.uv) if early else []
-            drop = np.arange(len(meas.uv)) if self._n_acquired <= 4 and len(still) > 1 else [k]
-            self._fixed = np.r_[self._fixed, meas.uv[still if len(still) > 1 else [k]]][-32:]
+            whole = self._n_acquired <= 4 and len(still) > 1
+            drop = np.arange(len(meas.uv)) if whole else [k]
+            self._fixed = np.r_[self._fixed, meas.uv[still if whole else [k]]][-32:]
             for j in drop:
                 tr.forget(j)
             meas.uv[drop], meas.area[drop], meas.peak[drop] = np.nan, np.nan, np.nan
