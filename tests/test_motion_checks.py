@@ -136,7 +136,7 @@ def test_three_points_affine_map_is_the_least_squares_one(seed, n):
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(st.floats(-40, 40), st.floats(-40, 40)), min_size=4, max_size=8),
        st.lists(st.booleans(), min_size=8, max_size=8), st.integers(0, 7))
-def test_fixed_spots_are_those_that_moved_far_less_than_the_most(steps, still, lost):
+def test_fixed_spots_are_those_that_moved_far_less_than_the_median(steps, still, lost):
     """The points that stayed put (moved by less than a fraction of the median motion) and
     only those, lost points never; none when all are lost."""
     n = len(steps)
