@@ -42,7 +42,11 @@ BLENDED_COAST_FRAMES = 50
 #: Order of the settings vector of :func:`track_points` (:class:`.points.PointTrackerParams`).
 PARAM_NAMES = ("search_px", "max_speed_px", "max_area_factor", "occluded_fraction",
                "blur_factor", "min_contrast", "noise_sigma", "saturation", "coherence",
-               "fit_tol_px")
+               "fit_tol_px", "velocity_gain", "coast_frames")
+#: :func:`step_points`' outcomes: the tracks updated; updated, some point to be placed by the
+#: others' geometry; the raw measurement left to the caller (some innovation is large, or
+#: every point tracked was lost at once)
+UPDATED, UPDATED_PLACE, CHECK = 0, 1, 2
 
 
 @nb.njit(**_JIT)
@@ -364,3 +368,56 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
             for j in range(4):
                 m[i, j] = np.nan
     return n_real < n and n_real >= 2
+
+
+@nb.njit(**_JIT)
+def finish_step(m, found, good, quality, pred, uv, vel, vel_known, from_model, lost_age,
+                ref_area, ref_contrast, ref_elong, ref_shape, last_seen, prm, h, w):
+    """The tracks after an image's accepted measurement (:func:`update_tracks`, settings
+    ``prm`` as :data:`PARAM_NAMES`); a point lost now within its radius + 3 px of the
+    ``h`` × ``w`` image's edge gets every point's position before as ``last_seen[i]`` (N, 2)
+    (else NaN: it did not leave the image); merged with clutter reads ``missing``. Returns
+    the next image's predictions (N, 2) px and :data:`UPDATED` or :data:`UPDATED_PLACE`."""
+    n = len(pred)
+    nxt = np.empty((n, 2))
+    before = uv.copy()
+    some = update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
+                         lost_age, ref_area, ref_contrast, ref_elong, ref_shape, prm[10],
+                         int(prm[11]), nxt, h, w)
+    for i in range(n):
+        if np.isnan(uv[i, 0]) and np.isfinite(before[i, 0]):
+            x, y = before[i, 0], before[i, 1]
+            a = ref_area[i] if np.isfinite(ref_area[i]) else 12.0
+            near = min(min(x, y), min(w - 1 - x, h - 1 - y)) <= np.sqrt(a / np.pi) + 3
+            for j in range(n):
+                last_seen[i, j, 0] = before[j, 0] if near else np.nan
+                last_seen[i, j, 1] = before[j, 1] if near else np.nan
+        if quality[i] == _BLENDED:
+            quality[i] = _MISSING
+    return nxt, UPDATED_PLACE if some else UPDATED
+
+
+@nb.njit(**_JIT)
+def step_points(image, pred, uv, vel, vel_known, from_model, lost_age, ref_area,
+                ref_contrast, ref_elong, ref_shape, last_seen, sign, prm):
+    """One image of point tracking in one call: :func:`track_points`, then, unless the
+    caller must check it (:data:`CHECK`: some innovation is large, or no point was found
+    while three or more were tracked, with some velocity known), :func:`finish_step`.
+    Returns ``m``, ``found``, ``good``, ``quality`` as :func:`track_points` does, the next
+    image's predictions (N, 2) px (unset with :data:`CHECK`) and the outcome."""
+    m, found, good, quality, suspicious = track_points(
+        image, pred, uv, vel, vel_known, from_model, lost_age, ref_area, ref_contrast,
+        ref_elong, ref_shape, sign, prm)
+    n = len(pred)
+    n_found = n_tracked = n_known = 0
+    for i in range(n):
+        n_found += found[i]
+        n_tracked += np.isfinite(uv[i, 0])
+        n_known += vel_known[i]
+    if suspicious or (n_found == 0 and n_tracked >= 3 and n_known > 0):
+        return m, found, good, quality, np.empty((n, 2)), CHECK
+    h, w = image.shape
+    nxt, outcome = finish_step(m, found, good, quality, pred, uv, vel, vel_known, from_model,
+                               lost_age, ref_area, ref_contrast, ref_elong, ref_shape,
+                               last_seen, prm, h, w)
+    return m, found, good, quality, nxt, outcome

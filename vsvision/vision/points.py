@@ -28,7 +28,6 @@ point without a reference of its own takes the others' median area and shape. It
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -140,7 +139,8 @@ class PointTracker:
         p = self.params
         self._prm = np.array([p.search_px, p.max_speed_px, p.max_area_factor,
                               p.occluded_fraction, p.blur_factor, p.min_contrast, 0.0, 0.0,
-                              p.coherence, p.fit_tol_px])     # as _kernels_track.PARAM_NAMES
+                              p.coherence, p.fit_tol_px, p.velocity_gain,
+                              p.coast_frames])              # as _kernels_track.PARAM_NAMES
         self.reset()
         self.n_starts = 0
 
@@ -248,62 +248,62 @@ class PointTracker:
         ends every track (the pipeline then searches the whole image). Compiled
         (:mod:`._kernels_track`).
         """
-        p = self.params
         self._shape = image.shape
         pred = self._pred
         self._prm[6:8] = noise_sigma, _TYPE_MAX.get(image.dtype, np.inf)
-        out = self._measure(image, pred, self._vel_known)
-        if not out[1].any() and np.isfinite(self.uv[:, 0]).sum() >= 3 and \
-                self._vel_known.any():                   # every point lost at once
-            out = jumped(self, image, pred) or out
-        m, found, good, qual, suspicious = out
-        if suspicious:
-            # points placed by the geometry, and points never measured ``ok`` (no reference
-            # yet: a first sighting merged with a lamp beside it stays unconfirmed)
-            placed = self._from_model | ~np.isfinite(self.ref_area)
-            drop = good & ~self._consistent(m[:, :2], good) if good.sum() >= 5 else \
-                np.zeros(len(good), bool)
-            if placed.any():
-                new = good & placed & ~drop
-                if new.any() and (good & ~placed & ~drop).sum() >= 4:
-                    # a point found where the others' geometry placed it (coming into view,
-                    # or back) must fit that geometry, fitted without it, within fit_tol_px:
-                    # a neighbour's spot or clutter nearby would pull the next images' off
-                    fit = self.model(m[:, :2], good & ~placed & ~drop)
-                    if fit is not None:
-                        res = np.hypot(*(fit - m[:, :2]).T)
-                        drop |= new & ~(res <= p.fit_tol_px)
-                elif new.any():
-                    # too few others to check it by: it must at least look like itself
-                    # (clutter where three points' affine map puts a fourth reads as an
-                    # occluded or blurred dot)
-                    drop |= new & ((qual == OCCLUDED) | (qual == BLURRED))
-            if drop.any():
-                good &= ~drop
-                found &= ~drop
-                qual[drop] = MISSING
-        nxt = np.empty_like(pred)
-        h, w = image.shape
-        before = self.uv.copy()
-        some = _kt.update_tracks(m, found, good, qual, pred, self.uv, self.vel,
-                                 self._vel_known, self._from_model, self._lost_age,
-                                 self.ref_area, self.ref_contrast, self.ref_elong,
-                                 self.ref_shape, p.velocity_gain, p.coast_frames, nxt, h, w)
-        # a point lost at the image's edge: every point where it was last seen (else none)
-        lost_now = np.isnan(self.uv[:, 0])
-        gone = np.flatnonzero(lost_now & np.isfinite(before[:, 0])) if lost_now.any() else ()
-        for i in gone:
-            x, y = before[i]
-            a = self.ref_area[i] if np.isfinite(self.ref_area[i]) else 12.0
-            near = min(x, y, w - 1 - x, h - 1 - y) <= math.sqrt(a / math.pi) + 3
-            self._last_seen[i] = before if near else np.nan
-        if some:
+        m, found, good, qual, nxt, outcome = _kt.step_points(
+            image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
+            self.ref_area, self.ref_contrast, self.ref_elong, self.ref_shape, self._last_seen,
+            self._sign, self._prm)
+        if outcome == _kt.CHECK:
+            out = m, found, good, qual, True
+            if not found.any() and np.isfinite(self.uv[:, 0]).sum() >= 3 and \
+                    self._vel_known.any():                   # every point lost at once
+                out = jumped(self, image, pred) or out
+            m, found, good, qual = out[:4]
+            if out[4]:
+                self._check(m, found, good, qual)
+            nxt, outcome = _kt.finish_step(
+                m, found, good, qual, pred, self.uv, self.vel, self._vel_known,
+                self._from_model, self._lost_age, self.ref_area, self.ref_contrast,
+                self.ref_elong, self.ref_shape, self._last_seen, self._prm, *image.shape)
+        if outcome == _kt.UPDATED_PLACE:
             self._predict_next()                       # some predicted from the geometry
         else:
             self._pred = nxt                           # (the kernel cleared _from_model)
-        qual[qual == _kt._BLENDED] = MISSING
         # (rows of points not found: NaN, set by the kernel in its own array)
         return PointMeasurement(m[:, :2], m[:, 2], m[:, 3], qual)
+
+    def _check(self, m: np.ndarray, found: np.ndarray, good: np.ndarray,
+               qual: np.ndarray) -> None:
+        """Drop (in place) the accepted spots that do not fit the target's geometry with the
+        others, when some innovation is large: with five or more points, the worst first
+        (:meth:`_consistent`); a point found where the others' geometry placed it, or one not
+        yet measured ``ok`` (a first sighting merged with a lamp beside it stays
+        unconfirmed), within ``fit_tol_px`` of that geometry fitted without it."""
+        p = self.params
+        placed = self._from_model | ~np.isfinite(self.ref_area)
+        drop = good & ~self._consistent(m[:, :2], good) if good.sum() >= 5 else \
+            np.zeros(len(good), bool)
+        if placed.any():
+            new = good & placed & ~drop
+            if new.any() and (good & ~placed & ~drop).sum() >= 4:
+                # a point found where the others' geometry placed it (coming into view,
+                # or back) must fit that geometry, fitted without it, within fit_tol_px:
+                # a neighbour's spot or clutter nearby would pull the next images' off
+                fit = self.model(m[:, :2], good & ~placed & ~drop)
+                if fit is not None:
+                    res = np.hypot(*(fit - m[:, :2]).T)
+                    drop |= new & ~(res <= p.fit_tol_px)
+            elif new.any():
+                # too few others to check it by: it must at least look like itself
+                # (clutter where three points' affine map puts a fourth reads as an
+                # occluded or blurred dot)
+                drop |= new & ((qual == OCCLUDED) | (qual == BLURRED))
+        if drop.any():
+            good &= ~drop
+            found &= ~drop
+            qual[drop] = MISSING
 
     def _measure(self, image: np.ndarray, pred: np.ndarray, vel_known: np.ndarray) -> tuple:
         """The kernel's measurement (:func:`._kernels_track.track_points`) at ``pred``."""
