@@ -2,7 +2,10 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from vsvision.vision import _kernels_points as _kp
 from vsvision.vision.spot_measure import measure_at
 from vsvision.vision.synthetic import draw_spots
 
@@ -115,3 +118,31 @@ def test_a_lit_plateau_s_light_gradient_does_not_pull_its_centre(rng):
         blurred.append(m["uv"][0] - c)
     assert np.sqrt(np.mean(np.square(errs))) < 0.03             # 0.109 px before, now 0.014
     assert np.sqrt(np.mean(np.square(blurred))) < 0.03          # 0.022 px, as before
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**31), gw=st.integers(3, 62), gh=st.integers(3, 40),
+       other=st.booleans(), sigma=st.sampled_from([0.0, 1.0, 4.0]))
+def test_the_skirt_grown_on_bit_masks_is_the_pixel_by_pixel_one(seed, gw, gh, other, sigma):
+    """Any region (mark 1) and other regions (mark 3) in a box: the same two rings."""
+    rng = np.random.default_rng(seed)
+    img = 40.0 + rng.integers(0, 30, (gh + 4, gw + 4))    # (ties: the rule's ≥)
+    mark = np.zeros((gh + 4, gw + 4), np.int8)
+    box = mark[2:2 + gh, 2:2 + gw]
+    box[rng.random((gh, gw)) < rng.uniform(0.05, 0.4)] = 1
+    if other:
+        box[(rng.random((gh, gw)) < rng.uniform(0.05, 0.3)) & (box == 0)] = 3
+    rows = np.zeros((2 * gh, 2), np.int64)
+    for r in range(gh):
+        rows[r, 0] = sum(1 << j for j in np.flatnonzero(box[r] == 1))
+        rows[r, 1] = sum(1 << j for j in np.flatnonzero(box[r] == 3))
+    floor, rise = 4.0 * sigma, 2.0 * sigma + 1.0
+    for sign, bg in ((1.0, 40.0), (-1.0, -70.0)):          # (signed levels: bg + 0..30)
+        want = mark.copy()
+        _kp._skirt_raster(img, want, 2, 2 + gw, 2, 2 + gh, 1, 1, sign, bg, floor, rise, other)
+        got = rows.copy()
+        _kp._skirt_bits(img, got, 2, 2 + gw, 2, 2 + gh, 1, 1, sign, bg, floor, rise, other)
+        ring = got[gh:, 0] | got[gh:, 1]
+        bits = np.array([[(int(v) >> j) & 1 for j in range(gw)] for v in ring], bool)
+        assert np.array_equal(bits, want[2:2 + gh, 2:2 + gw] == 2)
+        assert not (got[gh:, 0] & got[gh:, 1]).any()          # (the rings are apart)

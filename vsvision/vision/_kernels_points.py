@@ -115,6 +115,103 @@ def _nearest_above(image, pu, pv, r2, x0, x1, y0, y1, sign, level):
     return sx, sy
 
 
+#: The widest box whose skirt is grown on rows as bit masks (:func:`_skirt_bits`), px.
+SKIRT_BITS_MAX_WIDTH = 62
+
+
+@nb.njit(**_JIT)
+def _dilated(rows, more, r):
+    """The 8-neighbourhood of row ``r``'s bits and its two neighbour rows', of the bit masks
+    ``rows | more``."""
+    a, b, c = rows[r - 1] | more[r - 1], rows[r] | more[r], rows[r + 1] | more[r + 1]
+    return a | (a << 1) | (a >> 1) | b | (b << 1) | (b >> 1) | c | (c << 1) | (c >> 1)
+
+
+@nb.njit(**_JIT)
+def _skirt_bits(image, rows, gx0, gx1, gy0, gy1, x0, y0, sign, bg, floor, rise, other):
+    """:func:`_skirt_raster` on the box's rows as bit masks (bit ``j``: column ``gx0 + j``;
+    the box at most :data:`SKIRT_BITS_MAX_WIDTH` wide): ``rows`` (2·(gy1 - gy0), 2) int64,
+    the region's rows and other regions' (marks 1, 3) in ``rows[:gh]``; the two rings
+    (marks 2) go to ``rows[gh:]``."""
+    gw, gh = gx1 - gx0, gy1 - gy0
+    own, oth = rows[:gh, 0], rows[:gh, 1]
+    ring1, ring2 = rows[gh:, 0], rows[gh:, 1]
+    inner = ((np.int64(1) << (gw - 1)) - 1) & ~np.int64(1) if gw >= 2 else np.int64(0)
+    for r in range(1, gh - 1):                       # the first ring: beside the region
+        n = _dilated(own, own, r) & inner & ~own[r] & ~oth[r]
+        if other:
+            n &= ~_dilated(oth, oth, r)              # never beside another region
+        ring1[r] = n
+    for r in range(1, gh - 1):                       # the second ring: beside either
+        n = _dilated(own, ring1, r) & inner & ~(own[r] | ring1[r] | oth[r])
+        if other:
+            n &= ~_dilated(oth, oth, r)
+        # pruned: a pixel with weight above all its first-ring neighbours (by more than the
+        # noise), the rise of something else
+        y = gy0 + r
+        for j in range(1, gw - 1):
+            if not (n >> j) & 1:
+                continue
+            x = gx0 + j
+            val = sign * np.float64(image[y0 + y, x0 + x])
+            if val - bg <= floor:
+                continue
+            rim = True
+            for dy in range(-1, 2):
+                row = ring1[r + dy]
+                for dx in range(-1, 2):
+                    if (row >> (j + dx)) & 1 and sign * np.float64(
+                            image[y0 + y + dy, x0 + x + dx]) >= val - rise:
+                        rim = False
+            if rim:
+                n &= ~(np.int64(1) << j)
+        ring2[r] = n
+
+
+@nb.njit(**_JIT)
+def _skirt_raster(image, mark, gx0, gx1, gy0, gy1, x0, y0, sign, bg, floor, rise, other):
+    """The skirt of :func:`_measure_spot` (marks 2) in the box ``[gx0, gx1) × [gy0, gy1)``
+    of ``mark`` (the window's, at ``x0``, ``y0`` in ``image``), scanned pixel by pixel."""
+    for g in range(2):
+        for y in range(gy0 + 1, gy1 - 1):
+            for x in range(gx0 + 1, gx1 - 1):
+                if mark[y, x] != 0:
+                    continue
+                grow = False
+                for dy in range(-1, 2):
+                    for dx in range(-1, 2):
+                        m = mark[y + dy, x + dx]
+                        if m == 1 or (g == 1 and m == 2):
+                            grow = True
+                if grow:
+                    mark[y, x] = 4
+        if other or g == 1:
+            # pruned: beside another region; on the second ring, a pixel with weight above
+            # all its first-ring neighbours (by more than the noise)
+            for y in range(gy0 + 1, gy1 - 1):
+                for x in range(gx0 + 1, gx1 - 1):
+                    if mark[y, x] != 4:
+                        continue
+                    val = sign * np.float64(image[y0 + y, x0 + x])
+                    rim = g == 1 and val - bg > floor
+                    if not (rim or other):
+                        continue
+                    for dy in range(-1, 2):
+                        for dx in range(-1, 2):
+                            m = mark[y + dy, x + dx]
+                            if m == 3:
+                                mark[y, x] = 0
+                            elif rim and m == 2 and sign * np.float64(
+                                    image[y0 + y + dy, x0 + x + dx]) >= val - rise:
+                                rim = False
+                    if rim:
+                        mark[y, x] = 0
+        for y in range(gy0, gy1):
+            for x in range(gx0, gx1):
+                if mark[y, x] == 4:
+                    mark[y, x] = 2
+
+
 @nb.njit(**_JIT)
 def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contrast,
                   noise_sigma, sat, out, k, mark, stack, bg_q, frac, ringbuf):
@@ -127,7 +224,8 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     (pixels below that level, never into another region above it); its centroid and second
     moments are weighted by the excess over the background above ``4·noise_sigma`` (the
     centroid of a spot with a plateau by that excess over the plateau's plane of light: its
-    coverage).
+    coverage). ``mark`` (≥ 2·hh+1, ≥ 2·hw+1) int8 and ``stack`` (≥ (2·hh+1)·(2·hw+3), 2)
+    int64 are scratch (``stack``: the region's pixels, then its box's rows as bit masks).
     """
     h, w = image.shape
     for j in range(N_OUT):
@@ -203,9 +301,8 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     top = 1
     touches = False
     bx0, bx1, by0, by1 = sx - x0, sx - x0, sy - y0, sy - y0
-    while top > 0:
-        top -= 1
-        yy, xx = stack[top, 0], stack[top, 1]
+    while n < top:                                # (a queue: stack[:n] ends as the region)
+        yy, xx = stack[n, 0], stack[n, 1]
         n += 1
         bx0, bx1 = min(bx0, xx), max(bx1, xx)
         by0, by1 = min(by0, yy), max(by1, yy)
@@ -229,12 +326,23 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     # the work below is confined to the region's box grown by 3 px
     gx0, gx1 = max(bx0 - 3, 0), min(bx1 + 4, ww)
     gy0, gy1 = max(by0 - 3, 0), min(by1 + 4, wh)
+    # (a box narrow enough: its rows as bit masks, after the region in ``stack``: marks 1
+    # and 3, then the skirt's two rings)
+    bits = gx1 - gx0 <= SKIRT_BITS_MAX_WIDTH
+    gh = gy1 - gy0
+    rows = stack[n:n + 2 * gh]
+    if bits:
+        rows[:] = 0
+        for q in range(n):
+            rows[stack[q, 0] - gy0, 0] |= np.int64(1) << (stack[q, 1] - gx0)
     other = False
     for y in range(gy0, gy1):
         for x in range(gx0, gx1):
             if mark[y, x] == 0 and sign * np.float64(image[y0 + y, x0 + x]) > level:
                 mark[y, x] = 3
                 other = True
+                if bits:
+                    rows[y - gy0, 1] |= np.int64(1) << (x - gx0)
     if other:
         flags |= OTHER_BLOB
     # skirt: grow twice over pixels below the level (mark 2), never beside another region
@@ -242,44 +350,10 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     # the bright edge of a plate two pixels from a dot)
     rise = 2.0 * noise_sigma + 1.0
     floor = 4.0 * noise_sigma
-    for g in range(2):
-        for y in range(gy0 + 1, gy1 - 1):
-            for x in range(gx0 + 1, gx1 - 1):
-                if mark[y, x] != 0:
-                    continue
-                grow = False
-                for dy in range(-1, 2):
-                    for dx in range(-1, 2):
-                        m = mark[y + dy, x + dx]
-                        if m == 1 or (g == 1 and m == 2):
-                            grow = True
-                if grow:
-                    mark[y, x] = 4
-        if other or g == 1:
-            # pruned: beside another region; on the second ring, a pixel with weight above
-            # all its first-ring neighbours (by more than the noise)
-            for y in range(gy0 + 1, gy1 - 1):
-                for x in range(gx0 + 1, gx1 - 1):
-                    if mark[y, x] != 4:
-                        continue
-                    val = sign * np.float64(image[y0 + y, x0 + x])
-                    rim = g == 1 and val - bg > floor
-                    if not (rim or other):
-                        continue
-                    for dy in range(-1, 2):
-                        for dx in range(-1, 2):
-                            m = mark[y + dy, x + dx]
-                            if m == 3:
-                                mark[y, x] = 0
-                            elif rim and m == 2 and sign * np.float64(
-                                    image[y0 + y + dy, x0 + x + dx]) >= val - rise:
-                                rim = False
-                    if rim:
-                        mark[y, x] = 0
-        for y in range(gy0, gy1):
-            for x in range(gx0, gx1):
-                if mark[y, x] == 4:
-                    mark[y, x] = 2
+    if bits:
+        _skirt_bits(image, rows, gx0, gx1, gy0, gy1, x0, y0, sign, bg, floor, rise, other)
+    else:
+        _skirt_raster(image, mark, gx0, gx1, gy0, gy1, x0, y0, sign, bg, floor, rise, other)
     if frac > 0.5:                                  # weights above whatever the spot sits on
         floor = max(floor, 2.0 * level - best - bg)
     # a spot with a plateau (PLATEAU_AREA_PX pixels above the level or more): the plateau's
@@ -338,9 +412,10 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
     cw = cu_ = cv_ = 0.0
     peak_raw = image[sy, sx]
     for y in range(gy0, gy1):
+        spot = rows[y - gy0, 0] | rows[gh + y - gy0, 0] | rows[gh + y - gy0, 1] if bits else 0
         for x in range(gx0, gx1):
             m = mark[y, x]
-            if m == 1 or m == 2:
+            if ((spot >> (x - gx0)) & 1) if bits else (m == 1 or m == 2):
                 e = sign * np.float64(image[y0 + y, x0 + x]) - bg
                 if e > floor:
                     sw += e
@@ -413,7 +488,7 @@ def measure_points(image, pred, half, sign, seed_r, ref_contrast, min_contrast, 
         hmax = max(hmax, 2 * half[k, 1] + 1)
         wmax = max(wmax, 2 * half[k, 0] + 1)
     mark = np.empty((hmax, wmax), np.int8)
-    stack = np.empty((hmax * wmax, 2), np.int64)
+    stack = np.empty((hmax * wmax + 2 * hmax, 2), np.int64)   # (a region, its box's rows)
     ringbuf = np.empty(2 * (hmax + wmax) + N_OUT)
     for k in range(m):
         if not (np.isfinite(pred[k, 0]) and np.isfinite(pred[k, 1])):

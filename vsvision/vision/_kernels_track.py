@@ -101,7 +101,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         wmax = max(wmax, 2 * hw + 1)
     m = np.empty((n, N_OUT))
     mark = np.empty((hmax, wmax), np.int8)
-    stack = np.empty((hmax * wmax, 2), np.int64)
+    stack = np.empty((hmax * wmax + 2 * hmax, 2), np.int64)   # (a region, its box's rows)
     ringbuf = np.empty(2 * (hmax + wmax) + N_OUT)
     has = np.zeros(n, np.bool_)
     for i in range(n):
