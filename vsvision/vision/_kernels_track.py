@@ -372,14 +372,14 @@ def update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
 
 @nb.njit(**_JIT)
 def finish_step(m, found, good, quality, pred, uv, vel, vel_known, from_model, lost_age,
-                ref_area, ref_contrast, ref_elong, ref_shape, last_seen, prm, h, w):
+                ref_area, ref_contrast, ref_elong, ref_shape, last_seen, prm, nxt, h, w):
     """The tracks after an image's accepted measurement (:func:`update_tracks`, settings
-    ``prm`` as :data:`PARAM_NAMES`); a point lost now within its radius + 3 px of the
-    ``h`` × ``w`` image's edge gets every point's position before as ``last_seen[i]`` (N, 2)
-    (else NaN: it did not leave the image); merged with clutter reads ``missing``. Returns
-    the next image's predictions (N, 2) px and :data:`UPDATED` or :data:`UPDATED_PLACE`."""
+    ``prm`` as :data:`PARAM_NAMES`, the next image's predictions to ``nxt`` (N, 2) px); a
+    point lost now within its radius + 3 px of the ``h`` × ``w`` image's edge gets every
+    point's position before as ``last_seen[i]`` (N, 2) (else NaN: it did not leave the
+    image); merged with clutter reads ``missing``. Returns :data:`UPDATED` or
+    :data:`UPDATED_PLACE`."""
     n = len(pred)
-    nxt = np.empty((n, 2))
     before = uv.copy()
     some = update_tracks(m, found, good, quality, pred, uv, vel, vel_known, from_model,
                          lost_age, ref_area, ref_contrast, ref_elong, ref_shape, prm[10],
@@ -394,30 +394,33 @@ def finish_step(m, found, good, quality, pred, uv, vel, vel_known, from_model, l
                 last_seen[i, j, 1] = before[j, 1] if near else np.nan
         if quality[i] == _BLENDED:
             quality[i] = _MISSING
-    return nxt, UPDATED_PLACE if some else UPDATED
+    return UPDATED_PLACE if some else UPDATED
 
 
 @nb.njit(**_JIT)
 def step_points(image, pred, uv, vel, vel_known, from_model, lost_age, ref_area,
-                ref_contrast, ref_elong, ref_shape, last_seen, sign, prm):
+                ref_contrast, ref_elong, ref_shape, last_seen, sign, prm, nxt):
     """One image of point tracking in one call: :func:`track_points`, then, unless the
     caller must check it (:data:`CHECK`: some innovation is large, or no point was found
-    while three or more were tracked, with some velocity known), :func:`finish_step`.
-    Returns ``m``, ``found``, ``good``, ``quality`` as :func:`track_points` does, the next
-    image's predictions (N, 2) px (unset with :data:`CHECK`) and the outcome."""
+    while three or more were tracked, with some velocity known), :func:`finish_step` (the
+    next image's predictions to ``nxt``). Returns ``m`` and ``quality`` as
+    :func:`track_points` does, its ``found`` and ``good`` as the columns of one (N, 2) array,
+    and the outcome."""
     m, found, good, quality, suspicious = track_points(
         image, pred, uv, vel, vel_known, from_model, lost_age, ref_area, ref_contrast,
         ref_elong, ref_shape, sign, prm)
     n = len(pred)
+    fg = np.empty((n, 2), np.bool_)
     n_found = n_tracked = n_known = 0
     for i in range(n):
+        fg[i, 0], fg[i, 1] = found[i], good[i]
         n_found += found[i]
         n_tracked += np.isfinite(uv[i, 0])
         n_known += vel_known[i]
     if suspicious or (n_found == 0 and n_tracked >= 3 and n_known > 0):
-        return m, found, good, quality, np.empty((n, 2)), CHECK
+        return m, quality, fg, CHECK
     h, w = image.shape
-    nxt, outcome = finish_step(m, found, good, quality, pred, uv, vel, vel_known, from_model,
-                               lost_age, ref_area, ref_contrast, ref_elong, ref_shape,
-                               last_seen, prm, h, w)
-    return m, found, good, quality, nxt, outcome
+    outcome = finish_step(m, found, good, quality, pred, uv, vel, vel_known, from_model,
+                          lost_age, ref_area, ref_contrast, ref_elong, ref_shape, last_seen,
+                          prm, nxt, h, w)
+    return m, quality, fg, outcome

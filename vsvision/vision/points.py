@@ -155,6 +155,7 @@ class PointTracker:
         self.ref_shape = np.ones((n, 2))
         self._vel_known = np.zeros(n, np.bool_)
         self._pred = np.full((n, 2), np.nan)
+        self._spare = np.empty((n, 2))                 # (the next predictions' buffer)
         self._from_model = np.zeros(n, bool)
         self._lost_age = np.zeros(n, dtype=int)
         self._last_seen = np.full((n, n, 2), np.nan)   # (N, N, 2) all as each left the image
@@ -251,11 +252,13 @@ class PointTracker:
         self._shape = image.shape
         pred = self._pred
         self._prm[6:8] = noise_sigma, _TYPE_MAX.get(image.dtype, np.inf)
-        m, found, good, qual, nxt, outcome = _kt.step_points(
+        nxt = self._spare
+        m, qual, fg, outcome = _kt.step_points(
             image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
             self.ref_area, self.ref_contrast, self.ref_elong, self.ref_shape, self._last_seen,
-            self._sign, self._prm)
+            self._sign, self._prm, nxt)
         if outcome == _kt.CHECK:
+            found, good = fg[:, 0].copy(), fg[:, 1].copy()
             out = m, found, good, qual, True
             if not found.any() and np.isfinite(self.uv[:, 0]).sum() >= 3 and \
                     self._vel_known.any():                   # every point lost at once
@@ -263,14 +266,15 @@ class PointTracker:
             m, found, good, qual = out[:4]
             if out[4]:
                 self._check(m, found, good, qual)
-            nxt, outcome = _kt.finish_step(
+            outcome = _kt.finish_step(
                 m, found, good, qual, pred, self.uv, self.vel, self._vel_known,
                 self._from_model, self._lost_age, self.ref_area, self.ref_contrast,
-                self.ref_elong, self.ref_shape, self._last_seen, self._prm, *image.shape)
+                self.ref_elong, self.ref_shape, self._last_seen, self._prm, nxt, *image.shape)
         if outcome == _kt.UPDATED_PLACE:
             self._predict_next()                       # some predicted from the geometry
         else:
-            self._pred = nxt                           # (the kernel cleared _from_model)
+            # (the kernel cleared _from_model; the predictions' two buffers swap)
+            self._pred, self._spare = nxt, pred
         # (rows of points not found: NaN, set by the kernel in its own array)
         return PointMeasurement(m[:, :2], m[:, 2], m[:, 3], qual)
 
