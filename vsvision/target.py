@@ -397,7 +397,7 @@ class PointTarget:
         t = np.asarray(cam_from_target, dtype=float)
         pc = self.points_in_camera(t)
         nc = self.normals @ t[:3, :3].T                       # (N, 2, 3)
-        facing = np.nan_to_num((nc * pc[:, None, :]).sum(-1), nan=1.0) < 0
+        facing = (nc * pc[:, None, :]).sum(-1) < 0           # (a NaN normal: False)
         return (pc[:, 2] > 0) & facing.any(axis=1)
 
     def image(self, cam_from_target: np.ndarray, cam, margin_px: float = 0.0

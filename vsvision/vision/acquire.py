@@ -393,7 +393,7 @@ def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
     camera; its score term (the mean reprojection error over the tolerance), or None if it
     fails."""
     uv = c.uv[idx]
-    tol = max(p.fit_tol_px, 0.02 * float(np.ptp(uv, axis=0).max()))
+    tol = max(p.fit_tol_px, 0.02 * float((uv.max(axis=0) - uv.min(axis=0)).max()))
     obj = np.ascontiguousarray(target.points, dtype=np.float64)
     try:
         ok, rvec, tvec = cv2.solvePnP(obj, np.ascontiguousarray(uv, np.float64), cam.K,
