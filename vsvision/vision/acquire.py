@@ -388,18 +388,18 @@ def _grade(hyp: np.ndarray, h: np.ndarray, ok: np.ndarray, c: Candidates,
 
 def _pose_check(idx: np.ndarray, c: Candidates, target: PointTarget, cam,
                 p: AcquireParams) -> float | None:
-    """The intrinsics' check of a hypothesis (N,): the pose (IPPE for a planar target, else
-    SQPnP) must reproject its blobs within the fit tolerance and face every point to the
-    camera; its score term (the mean reprojection error over the tolerance), or None if it
-    fails."""
+    """The intrinsics' check of a hypothesis (N,): the pose (SQPnP) must reproject its blobs
+    within the fit tolerance and face every point to the camera; its score term (the mean
+    reprojection error over the tolerance), or None if it fails. (IPPE, faster on a plane,
+    returns the one pose of its two of least error: for a square seen nearly face on, often
+    the one turned away.)"""
     uv = c.uv[idx]
     tol = max(p.fit_tol_px, 0.02 * float((uv.max(axis=0) - uv.min(axis=0)).max()))
     obj = np.ascontiguousarray(target.points, dtype=np.float64)
     try:
         ok, rvec, tvec = cv2.solvePnP(obj, np.ascontiguousarray(uv, np.float64), cam.K,
                                       cam.dist_coeffs,
-                                      flags=cv2.SOLVEPNP_IPPE if target.is_planar else
-                                      cv2.SOLVEPNP_SQPNP)
+                                      flags=cv2.SOLVEPNP_SQPNP)
     except cv2.error:
         return None
     if not ok:
