@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vsvision.errors import InputError
 from vsvision.vision.detect import (
@@ -9,7 +11,9 @@ from vsvision.vision.detect import (
     SATURATED,
     DetectorParams,
     detect,
+    field_stats,
     measure_windows,
+    noise_sigma,
 )
 from vsvision.vision.synthetic import draw_spots, random_layout
 
@@ -125,3 +129,20 @@ def test_fixed_threshold_and_windows(rng):
     assert uv[0] == pytest.approx(truth[0], abs=0.01)
     assert peak[0] == 210 and contrast[0] == pytest.approx(200)
     assert 20 < area[0] < 35
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), h=st.integers(1, 300), w=st.integers(1, 600),
+       dtype=st.sampled_from(["uint8", "uint16", "float32"]), spread=st.integers(0, 255))
+def test_the_noise_alone_is_the_field_statistics_noise(seed, h, w, dtype, spread):
+    """Any image size and type: the noise estimate the point pipeline takes per image is
+    field_stats' to the last bit, and robust (a median): noise of σ 4 reads about 4."""
+    rng = np.random.default_rng(seed)
+    img = (rng.integers(0, spread + 1, (h, w)) + 100).astype(dtype)
+    assert noise_sigma(img) == field_stats(img)[3]
+
+
+def test_the_noise_of_gaussian_noise_is_its_sigma(rng):
+    img = np.clip(rng.normal(60.0, 4.0, (288, 384)), 0, 255).astype(np.uint8)
+    img[100:140, 100:300] = 255                          # (a bright area: no noise)
+    assert noise_sigma(img) == pytest.approx(4.0, rel=0.3)

@@ -61,6 +61,17 @@ def field_stats_u8(image):
         for x in range(0, w, 16):
             hs[image[y, x]] += 1
             ns += 1
+    vmax = np.float64(rowmax[0])
+    for y in range(1, h):
+        vmax = max(vmax, np.float64(rowmax[y]))
+    return rowmax, vmax, _kth_hist(hs, ns // 2), neighbour_mad_u8(image)
+
+
+@nb.njit(**_JIT)
+def neighbour_mad_u8(image):
+    """The median absolute difference of horizontal neighbours of a uint8 image over rows
+    4, 20, 36 … and their first 256 columns, from a histogram (0 without any)."""
+    h, w = image.shape
     # four interleaved histograms: consecutive increments do not wait on each other
     h4 = np.zeros((4, 256), np.int64)
     nd = 0
@@ -73,11 +84,7 @@ def field_stats_u8(image):
     hd = np.empty(256, np.int64)
     for i in range(256):
         hd[i] = h4[0, i] + h4[1, i] + h4[2, i] + h4[3, i]
-    med = _kth_hist(hd, nd // 2) if nd else 0.0
-    vmax = np.float64(rowmax[0])
-    for y in range(1, h):
-        vmax = max(vmax, np.float64(rowmax[y]))
-    return rowmax, vmax, _kth_hist(hs, ns // 2), med
+    return _kth_hist(hd, nd // 2) if nd else 0.0
 
 
 @nb.njit(**_JIT)

@@ -158,10 +158,22 @@ def field_stats(image: np.ndarray) -> tuple[np.ndarray, float, float, float]:
         vmax = float(rowmax.max())
         sub = image[::8, ::16].ravel()
         bg = float(np.partition(sub, sub.size // 2)[sub.size // 2])
-        rows = image[4::16, :256].astype(np.float64)
-        d = np.abs(rows[:, 1:] - rows[:, :-1]).ravel()
-        mad = float(np.partition(d, d.size // 2)[d.size // 2]) if d.size else 0.0
+        mad = _neighbour_mad(image)
     return rowmax, float(vmax), float(bg), mad / (0.6745 * np.sqrt(2.0))
+
+
+def noise_sigma(image: np.ndarray) -> float:
+    """A checked image's noise standard deviation, grey levels, as :func:`field_stats` gives
+    it (from the median absolute difference of horizontal neighbours), alone."""
+    mad = _k.neighbour_mad_u8(image) if image.dtype == np.uint8 else _neighbour_mad(image)
+    return float(mad / (0.6745 * np.sqrt(2.0)))
+
+
+def _neighbour_mad(image: np.ndarray) -> float:
+    """:func:`._kernels.neighbour_mad_u8` of an image of another type."""
+    rows = image[4::16, :256].astype(np.float64)
+    d = np.abs(rows[:, 1:] - rows[:, :-1]).ravel()
+    return float(np.partition(d, d.size // 2)[d.size // 2]) if d.size else 0.0
 
 
 def _threshold(image: np.ndarray, params: DetectorParams) -> tuple[float | None, float,

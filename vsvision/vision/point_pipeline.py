@@ -32,10 +32,9 @@ from .detect import (
     AMBIGUOUS,
     MISSING,
     Blobs,
-    DetectorParams,
     PointResult,
-    _threshold,
     check_image,
+    noise_sigma,
 )
 from .motion_checks import (
     fixed_spots,
@@ -74,10 +73,6 @@ FIXED_SPOT_PX = 3.0
 #: A point lost this many images in a row while predicted inside the image makes whole-field
 #: searches due (with the back-off): the others' geometry may be placing it off its dot.
 LONG_LOST_FRAMES = 3
-
-
-def _noise(image: np.ndarray) -> float:
-    return float(_threshold(image, _DET)[1])
 
 
 class PointPipeline:
@@ -145,7 +140,7 @@ class PointPipeline:
         final (an automatic acquisition's first images are held back until it is confirmed or
         rejected)."""
         image = check_image(image)
-        sigma = _noise(image)
+        sigma = noise_sigma(image)
         self._memo = {}          # this image's top-hats and candidates (:func:`find_candidates`)
         tr = self.tracker
         n = self.target.n_points
@@ -446,5 +441,4 @@ class PointPipeline:
         return PointResult(blobs, ids.astype(int), ids.astype(int), self.target.ids[~found])
 
 
-_DET = DetectorParams()
 __all__ = ["BlobTracks", "PointPipeline", "PointResult"]
