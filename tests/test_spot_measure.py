@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vsvision.vision import _kernels_points as _kp
+from vsvision.vision import _kernels_skirt as _ks
 from vsvision.vision.spot_measure import measure_at
 from vsvision.vision.synthetic import draw_spots
 
@@ -139,9 +139,9 @@ def test_the_skirt_grown_on_bit_masks_is_the_pixel_by_pixel_one(seed, gw, gh, ot
     floor, rise = 4.0 * sigma, 2.0 * sigma + 1.0
     for sign, bg in ((1.0, 40.0), (-1.0, -70.0)):          # (signed levels: bg + 0..30)
         want = mark.copy()
-        _kp._skirt_raster(img, want, 2, 2 + gw, 2, 2 + gh, 1, 1, sign, bg, floor, rise, other)
+        _ks.skirt_raster(img, want, 2, 2 + gw, 2, 2 + gh, 1, 1, sign, bg, floor, rise, other)
         got = rows.copy()
-        _kp._skirt_bits(img, got, 2, 2 + gw, 2, 2 + gh, 1, 1, sign, bg, floor, rise, other)
+        _ks.skirt_bits(img, got, 2, 2 + gw, 2, 2 + gh, 1, 1, sign, bg, floor, rise, other)
         ring = got[gh:, 0] | got[gh:, 1]
         bits = np.array([[(int(v) >> j) & 1 for j in range(gw)] for v in ring], bool)
         assert np.array_equal(bits, want[2:2 + gh, 2:2 + gw] == 2)
