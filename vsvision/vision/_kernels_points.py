@@ -366,6 +366,14 @@ def _measure_spot(image, pu, pv, hw, hh, sign, seed_r, ref_contrast, min_contras
 
 
 @nb.njit(**_JIT)
+def scratch(hmax, wmax):
+    """The scratch arrays of :func:`_measure_one` for windows up to ``hmax`` × ``wmax`` px:
+    ``mark``, ``stack`` (a region's pixels, then its box's rows) and ``ringbuf``."""
+    return (np.empty((hmax, wmax), np.int8), np.empty((hmax * wmax + 2 * hmax, 2), np.int64),
+            np.empty(2 * (hmax + wmax) + N_OUT))
+
+
+@nb.njit(**_JIT)
 def measure_points(image, pred, half, sign, seed_r, ref_contrast, min_contrast, noise_sigma, sat,
                    attempts=4):
     """Measure one spot per prediction.
@@ -392,9 +400,7 @@ def measure_points(image, pred, half, sign, seed_r, ref_contrast, min_contrast, 
     for k in range(m):
         hmax = max(hmax, 2 * half[k, 1] + 1)
         wmax = max(wmax, 2 * half[k, 0] + 1)
-    mark = np.empty((hmax, wmax), np.int8)
-    stack = np.empty((hmax * wmax + 2 * hmax, 2), np.int64)   # (a region, its box's rows)
-    ringbuf = np.empty(2 * (hmax + wmax) + N_OUT)
+    mark, stack, ringbuf = scratch(hmax, wmax)
     for k in range(m):
         if not (np.isfinite(pred[k, 0]) and np.isfinite(pred[k, 1])):
             for j in range(N_OUT):

@@ -28,6 +28,7 @@ from ._kernels_points import (
     SATURATED,
     TOUCHES_WINDOW,
     _measure_one,
+    scratch,
 )
 from ._kernels_second_look import _partly_merged, _second_look
 
@@ -100,9 +101,7 @@ def track_points(image, pred, prev, vel, vel_known, from_model, lost_age, ref_ar
         hmax = max(hmax, 2 * hw + 1)
         wmax = max(wmax, 2 * hw + 1)
     m = np.empty((n, N_OUT))
-    mark = np.empty((hmax, wmax), np.int8)
-    stack = np.empty((hmax * wmax + 2 * hmax, 2), np.int64)   # (a region, its box's rows)
-    ringbuf = np.empty(2 * (hmax + wmax) + N_OUT)
+    mark, stack, ringbuf = scratch(hmax, wmax)
     has = np.zeros(n, np.bool_)
     for i in range(n):
         has[i] = np.isfinite(pred[i, 0]) and np.isfinite(pred[i, 1])
