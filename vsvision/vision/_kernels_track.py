@@ -45,9 +45,9 @@ PARAM_NAMES = ("search_px", "max_speed_px", "max_area_factor", "occluded_fractio
                "blur_factor", "min_contrast", "noise_sigma", "saturation", "coherence",
                "fit_tol_px", "velocity_gain", "coast_frames")
 #: :func:`step_points`' outcomes: the tracks updated; updated, some point to be placed by the
-#: others' geometry; the raw measurement left to the caller (some innovation is large, or
-#: every point tracked was lost at once)
-UPDATED, UPDATED_PLACE, CHECK = 0, 1, 2
+#: others' geometry; the raw measurement left to the caller, some innovation being large, or
+#: every point tracked lost at once (three or more, some velocity known)
+UPDATED, UPDATED_PLACE, CHECK, ALL_LOST = 0, 1, 2, 3
 
 
 @nb.njit(**_JIT)
@@ -400,11 +400,11 @@ def finish_step(m, found, good, quality, pred, uv, vel, vel_known, from_model, l
 def step_points(image, pred, uv, vel, vel_known, from_model, lost_age, ref_area,
                 ref_contrast, ref_elong, ref_shape, last_seen, sign, prm, nxt):
     """One image of point tracking in one call: :func:`track_points`, then, unless the
-    caller must check it (:data:`CHECK`: some innovation is large, or no point was found
-    while three or more were tracked, with some velocity known), :func:`finish_step` (the
-    next image's predictions to ``nxt``). Returns ``m`` and ``quality`` as
-    :func:`track_points` does, its ``found`` and ``good`` as the columns of one (N, 2) array,
-    and the outcome."""
+    caller must look again (:data:`ALL_LOST`: no point was found while three or more were
+    tracked, with some velocity known) or check it (:data:`CHECK`: some innovation is
+    large), :func:`finish_step` (the next image's predictions to ``nxt``). Returns ``m`` and
+    ``quality`` as :func:`track_points` does, its ``found`` and ``good`` as the columns of
+    one (N, 2) array, and the outcome."""
     m, found, good, quality, suspicious = track_points(
         image, pred, uv, vel, vel_known, from_model, lost_age, ref_area, ref_contrast,
         ref_elong, ref_shape, sign, prm)
@@ -416,7 +416,9 @@ def step_points(image, pred, uv, vel, vel_known, from_model, lost_age, ref_area,
         n_found += found[i]
         n_tracked += np.isfinite(uv[i, 0])
         n_known += vel_known[i]
-    if suspicious or (n_found == 0 and n_tracked >= 3 and n_known > 0):
+    if n_found == 0 and n_tracked >= 3 and n_known > 0:
+        return m, quality, fg, ALL_LOST
+    if suspicious:
         return m, quality, fg, CHECK
     h, w = image.shape
     outcome = finish_step(m, found, good, quality, pred, uv, vel, vel_known, from_model,

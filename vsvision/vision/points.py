@@ -257,14 +257,13 @@ class PointTracker:
             image, pred, self.uv, self.vel, self._vel_known, self._from_model, self._lost_age,
             self.ref_area, self.ref_contrast, self.ref_elong, self.ref_shape, self._last_seen,
             self._sign, self._prm, nxt)
-        if outcome == _kt.CHECK:
+        if outcome in (_kt.CHECK, _kt.ALL_LOST):
             found, good = fg[:, 0].copy(), fg[:, 1].copy()
-            out = m, found, good, qual, True
-            if not found.any() and np.isfinite(self.uv[:, 0]).sum() >= 3 and \
-                    self._vel_known.any():                   # every point lost at once
+            out = m, found, good, qual, outcome == _kt.CHECK
+            if outcome == _kt.ALL_LOST:                      # (no point found: nothing to check)
                 out = jumped(self, image, pred) or out
-            m, found, good, qual = out[:4]
-            if out[4]:
+            m, found, good, qual, suspicious = out
+            if suspicious:
                 self._check(m, found, good, qual)
             outcome = _kt.finish_step(
                 m, found, good, qual, pred, self.uv, self.vel, self._vel_known,
