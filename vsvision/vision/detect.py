@@ -159,14 +159,20 @@ def field_stats(image: np.ndarray) -> tuple[np.ndarray, float, float, float]:
         sub = image[::8, ::16].ravel()
         bg = float(np.partition(sub, sub.size // 2)[sub.size // 2])
         mad = _neighbour_mad(image)
-    return rowmax, float(vmax), float(bg), mad / (0.6745 * np.sqrt(2.0))
+    return rowmax, float(vmax), float(bg), _mad_sigma(mad)
 
 
 def noise_sigma(image: np.ndarray) -> float:
     """A checked image's noise standard deviation, grey levels, as :func:`field_stats` gives
     it (from the median absolute difference of horizontal neighbours), alone."""
     mad = _k.neighbour_mad_u8(image) if image.dtype == np.uint8 else _neighbour_mad(image)
-    return float(mad / (0.6745 * np.sqrt(2.0)))
+    return float(_mad_sigma(mad))
+
+
+def _mad_sigma(mad: float) -> float:
+    """The standard deviation of Gaussian noise whose neighbours' differences have the
+    median absolute value ``mad`` (grey levels)."""
+    return mad / (0.6745 * np.sqrt(2.0))
 
 
 def _neighbour_mad(image: np.ndarray) -> float:
