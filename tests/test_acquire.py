@@ -446,3 +446,42 @@ def test_unique_rows_are_numpys(shape, k):
     got = _acq._unique_rows(h)
     want = np.unique(h, axis=0)
     assert got.shape == want.shape and (got == want).all()
+
+
+
+def test_a_lamp_alike_off_the_led_board_is_no_led_of_it(cam384):
+    """Four LEDs on a dark board, one of them hidden, and a lamp alike on the wall below the
+    board: LEDs alike fit any quadrilateral, but between the lamp and the LEDs lies the wall,
+    not the plain board."""
+    from vsvision.files.target import parse_target
+    from vsvision.vision.synthetic import draw_spots
+
+    doc = {"name": "led board", "polarity": "bright",
+           "body": {"kind": "plate", "size_m": [0.135, 0.135, 0.005], "albedo": 0.05},
+           "points": [{"id": i, "xyz_m": [x, y, 0.0], "normals": [[0.0, 0.0, -1.0]],
+                       "radius_m": 0.004, "kind": "emitter"}
+                      for i, (x, y) in enumerate([(-0.05, -0.05), (0.05, -0.05),
+                                                  (0.05, 0.05), (-0.05, 0.05)])]}
+    board = parse_target(doc, "board")
+    yy, xx = np.mgrid[0:768, 0:1536]
+    wall = (110 + 40 * np.sin(xx / 37.0) * np.sin(yy / 53.0)).astype(np.float32)
+    pose = invert_pose(look_at(np.array([0.0, 0.0, -0.55]), np.array([0.02, 0.0, 0.0]),
+                               np.array([0.05, 1.0, 0.0])))
+    img, uv, vis = render_planar_scene(cam384, board, pose, np.random.default_rng(5), wall)
+    assert vis.all()
+    r_px = 0.004 * cam384.fx / 0.55
+    lamp_cam = np.array([-0.05, 0.1, 0.0]) @ pose[:3, :3].T + pose[:3, 3]    # below the board
+    lamp = cam384.project(lamp_cam[None])[0]
+    out = img.astype(np.float64)
+    for centre, radius, level in ((uv[3], r_px + 2.0, 15.0), (lamp, r_px, 230.0)):
+        cover = draw_spots(img.shape, centre[None], radius, 1.0, 0.0, dtype=np.float64)
+        out = out * (1.0 - cover) + level * cover          # LED 3 hidden; the lamp lit
+    img = np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    c = find_candidates(img, "bright")
+    assert len(c) == 4                                  # three LEDs and the lamp
+    at = int(np.argmin(np.hypot(*(c.uv - lamp).T)))
+    assert np.hypot(*(c.uv[at] - lamp)) < 0.5
+    # without the image, the lamp is taken for an LED of the board
+    acq = acquire_planar(c, board)
+    assert acq.status == "found" and at in acq.cand_of
+    assert acquire_planar(c, board, image=img).status == "none"

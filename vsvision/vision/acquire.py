@@ -15,9 +15,10 @@ hypothesis must also *look* like the target:
    across points, and so must contrasts and surround levels (painted marks on one body) or peak
    brightness (emitters, whatever lies behind them); painted marks must not look far rounder
    than the homography's foreshortening draws them (``max_rounder_ratio``: four round blobs
-   on a thin quadrilateral are no square seen steeply); painted points on a plate (the target's
-   ``[body] kind = "plate"``) must have plain plate between them, as their surround (a
-   checkerboard's squares fit a square's geometry, not its plain plate); with intrinsics, the
+   on a thin quadrilateral are no square seen steeply); points on a plate (the target's
+   ``[body] kind = "plate"``), painted marks or emitters, must have plain plate between them,
+   as their surround (a checkerboard's squares fit a square's geometry, not its plain plate; a
+   lamp alike the LEDs, off their board, has other things between it and them); with intrinsics, the
    pose (OpenCV's SQPnP) must reproject the points and face them to the camera. The costlier
    checks run in score order and stop once no later hypothesis could matter.
 3. Choice: the best-scoring set of candidates. **Symmetric targets** (a square's four rotations):
@@ -154,8 +155,8 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
     target : a planar target (N ≥ 4).
     cam : intrinsics of the image (optional; a stronger check when given).
     params : acquisition settings.
-    image : (H, W) the image the candidates come from (optional): with it, painted points on
-        a plate body must have plain plate between them (:func:`.acquire_checks.plain_between`).
+    image : (H, W) the image the candidates come from (optional): with it, points on a plate
+        body must have plain plate between them (:func:`.acquire_checks.plain_between`).
     """
     p = params or AcquireParams()
     n = target.n_points
@@ -207,7 +208,7 @@ def acquire_planar(c: Candidates, target: PointTarget, cam=None,
             else:                                 # least squares (OpenCV), then all at once
                 ok, h, fit = _homographies(allh, c, q, p)
                 ok, score, tilt = _grade(allh, h, ok, c, target, q, p)
-            if image is not None and target.body.get("kind") == "plate" and painted and \
+            if image is not None and target.body.get("kind") == "plate" and \
                     ok.any():
                 ok[ok] = plain_between(allh[ok], c, k_.rim, image)
             sc_all = (score + fit)[ok]
