@@ -222,7 +222,8 @@ class PointTarget:
         Per point, ``bright`` (brighter than its surround) or ``dark``.
     body : dict
         The body carrying the points, for rendering: ``kind`` (``box``, ``plate``, ``none``),
-        ``size_m`` (3 floats) and ``albedo`` (0–1).
+        ``size_m`` (3 floats) and ``albedo`` (0–1). A ``plate`` is also evidence for
+        acquisition: plain plate lies between its points.
     """
 
     name: str

@@ -4,7 +4,7 @@ A target file::
 
     name = "dot_plate"
     polarity = "bright"            # or "dark"; a point may override it
-    [body]                         # optional, for rendering
+    [body]                         # optional: rendering; a plate is plain between points
     kind = "plate"                 # "box", "plate" or "none"
     size_m = [0.2, 0.2, 0.005]
     albedo = 0.05
