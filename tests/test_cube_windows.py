@@ -226,3 +226,39 @@ def test_three_leds_with_a_dark_place_for_the_fourth_are_no_side(cam, cube, rng)
     win, lab = CubeWindows(cam, cube, "front"), LedLabeller(cam, cube, "front")
     blobs, _ = win.measure(gone, lab)
     assert len(blobs) == 0 and not lab.has_prior
+
+
+def test_leds_half_in_front_of_a_window_are_flagged_doubtful(tmp_path):
+    """The helix in a room of over-exposed windows (scene seed 3), rendered open loop: LEDs
+    measured by their coverage alone whose shape the LED's ellipse explains poorly are
+    ``doubtful`` — every LED measured more than 0.25 px off is, the others are within 0.15 px."""
+    import csv
+
+    import cv2
+
+    from vsvision.cli.commands import main
+    from vsvision.servo.setup import load_setup
+    from vsvision.vision.pipeline import VisionPipeline
+
+    sets = ["--set", "scene.backdrop=windows", "--set", "scene.seed=3"]
+    assert main(["render", "helix", "--out", str(tmp_path), "--frames", "30", "-q", *sets]) == 0
+    truth = {}
+    with open(tmp_path / "truth.csv") as fh:
+        for r in csv.DictReader(fh):
+            if r["field"] == "even":
+                truth[int(r["frame"]), int(r["led_id"])] = (float(r["u_px"]), float(r["v_px"]))
+    setup = load_setup("helix", {"scene.backdrop": "windows", "scene.seed": 3})
+    pipe = VisionPipeline(setup.camera, setup.cube, field="even", face=setup.cfg.start.face,
+                          mode="windows", backoff=False)
+    doubtful_err, other_err = [], []
+    for k in range(30):
+        img = cv2.imread(str(tmp_path / f"f{k:06d}_even.png"), cv2.IMREAD_UNCHANGED)
+        res = pipe.process(img, k, "field", "even")
+        uv, kept = res.led_uv(), res.led_uv(doubtful=False)
+        assert np.isnan(kept[res.doubtful]).all()
+        for i in range(4):
+            if np.isfinite(uv[i, 0]):
+                err = float(np.hypot(*(uv[i] - truth[k, i])))
+                (doubtful_err if i in res.doubtful else other_err).append(err)
+    assert len(doubtful_err) >= 3 and max(doubtful_err) > 0.25
+    assert max(other_err) < 0.15

@@ -99,6 +99,7 @@ class TrackingController:
             self._gate2 = float(c.outlier_px) ** 2
         self._last_uv = np.full((8, 2), np.nan)
         self._last_t = np.full(8, -np.inf)
+        self._fields: dict[float, np.ndarray] = {}       # recent fields, by exposure time
         self._seen_t = None
         self._pending: list[tuple[float, np.ndarray]] = []
         self.coasted = np.zeros(8, bool)
@@ -156,6 +157,7 @@ class TrackingController:
         for uv in fields:
             seen = np.isfinite(uv[:, 0])
             self._last_uv[seen], self._last_t[seen] = uv[seen], t_s
+            self._remember(t_s, uv)
 
     def freshen(self, k: int, t_e: float, uv_m: np.ndarray, depth_true
                 ) -> tuple[float, np.ndarray]:
@@ -214,18 +216,29 @@ class TrackingController:
         for t_e, uv in self._pending:
             seen = np.isfinite(uv[:, 0])
             self._last_uv[seen], self._last_t[seen] = uv[seen], t_e
+            self._remember(t_e, uv)
         self._pending.clear()
+
+    def _remember(self, t_e: float, uv: np.ndarray) -> None:
+        """Keep the field exposed at ``t_e`` (its LEDs (8, 2) px) while an LED last seen in it
+        may coast (``coast_s``)."""
+        self._fields[t_e] = uv
+        for t in [t for t in self._fields if t < t_e - self.c.coast_s - 1e-9]:
+            del self._fields[t]
 
     def coast(self, t_e: float, uv_m: np.ndarray, depth_true) -> np.ndarray:
         """The measurement with briefly missing LEDs (seen within ``controller.coast_s``)
         filled by prediction: their last measured position moved by the screws commanded
         since (eq. 6, with the reference's depths), so that a dropout does not jolt the
-        command."""
+        command; and by that prediction's error on the LEDs measured now (the median over three
+        or more of them, predicted from the same field): the camera does not move exactly as
+        commanded, and an LED coasting longer drifts as far."""
         self._flush_seen()
         seen = np.isfinite(uv_m[:, 0])
         if t_e != self._seen_t:
             self._last_uv[seen], self._last_t[seen] = uv_m[seen], t_e
             self._seen_t = t_e
+            self._remember(t_e, uv_m)
         if seen.all():
             return uv_m
         lost = ~seen & (t_e - self._last_t <= self.c.coast_s + 1e-9) & \
@@ -240,9 +253,17 @@ class TrackingController:
             screws, durs = _commands_since(t_last, t_e, self.plan.t, self.log.T,
                                            int(np.searchsorted(self.plan.t, t_e + 1e-9)),
                                            self.dt)
-            pred = predict_from_commands(self._last_uv[ids], z[ids], self.plan.cam, screws,
-                                         durs) if screws else self._last_uv[ids]
-            out[ids] = pred
+            # (the LEDs measured now and in that field, predicted with them: three at least)
+            then = self._fields.get(float(t_last))
+            others = seen & np.isfinite(then[:, 0]) if then is not None else np.zeros(8, bool)
+            others &= others.sum() >= 3
+            src = np.concatenate([self._last_uv[ids], then[others]]) if others.any() \
+                else self._last_uv[ids]
+            pred = predict_from_commands(src, np.concatenate([z[ids], z[others]]),
+                                         self.plan.cam, screws, durs) if screws else src
+            n = int(ids.sum())
+            out[ids] = pred[:n] + (np.median(uv_m[others] - pred[n:], axis=0)
+                                   if others.any() else 0.0)
         self.coasted = lost
         return out
 

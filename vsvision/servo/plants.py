@@ -62,7 +62,8 @@ class RenderedPlant:
         return self.world.world_from_cam
 
     def measure(self, parity: str, faults=None) -> np.ndarray:
-        """Render field ``parity`` now and measure it: LED pixels (8, 2), NaN not found.
+        """Render field ``parity`` now and measure it: LED pixels (8, 2), NaN not found (or
+        measured doubtfully: :attr:`vsvision.vision.pipeline.FieldResult.doubtful`).
 
         ``faults`` (:class:`vsvision.plant.faults.FrameFaults`) go into the image: hidden LEDs
         are not drawn, reflections are drawn as LED-sized spots, the noise is scaled."""
@@ -77,7 +78,9 @@ class RenderedPlant:
             noise=self._image_noise)
         res = self.pipeline.process(img, self._frame, source="rendered field", field=parity)
         self._frame += 1
-        return res.led_uv()
+        # (an LED measured doubtfully is no measurement for the loop: the controller predicts
+        # it from the others, which place it better)
+        return res.led_uv(doubtful=False)
 
     def field_camera(self, parity: str):
         """True intrinsics of field ``parity``."""

@@ -1,5 +1,6 @@
 """What acquisition derives from a target alone: its plane coordinates, basis pair, turning
-order, hull, rim and area weights (computed once per target and kept on it), and its radii."""
+order, hull, rim and area weights (computed once per target and kept on it), and its radii;
+and the LED cube's side as a planar target of its own."""
 
 from __future__ import annotations
 
@@ -7,8 +8,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..target import PointTarget
+from ..target import FACE_NORMALS, PointTarget
 from .acquire_checks import rim_order
+
+
+def face_target(cube, face: str) -> PointTarget:
+    """The four LEDs of side ``face`` as a planar target (their ids kept)."""
+    ids = cube.face_leds(face)
+    n = FACE_NORMALS[face]
+    normals = np.full((4, 2, 3), np.nan)
+    normals[:, 0] = n
+    return PointTarget(f"{face} side", ids, cube.points[ids].copy(), normals,
+                       np.full(4, cube.led_radius_m), ("emitter",) * 4, ("bright",) * 4,
+                       {"kind": "none"})
 
 
 def _emitters(target: PointTarget) -> bool:

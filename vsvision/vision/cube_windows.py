@@ -29,6 +29,7 @@ from ..target import FACE_NORMALS, PointTarget
 from ._kernels import later_duplicates
 from ._kernels_led import led_centroids
 from .acquire import AcquireParams, acquire_planar
+from .acquire_target import face_target
 from .acquire_three import acquire_three
 from .candidates import CandidateParams, find_candidates
 from .detect import (
@@ -42,7 +43,7 @@ from .detect import (
     window_origins,
 )
 from .label import solve_pose
-from .led_shape import LED_TRACKED_SHAPE_RMS, led_like, moved_lines
+from .led_shape import LED_DOUBT_SHAPE_RMS, LED_TRACKED_SHAPE_RMS, led_like, moved_lines
 from .motion_checks import DRIFT_WATCH_PX, departures, drifting
 from .spot_measure import measure_at
 
@@ -66,17 +67,6 @@ LED_CANDIDATES = CandidateParams(tophat_px=15, min_contrast=25.0, min_area_px=1.
                                  max_area_px=120.0, min_fill=0.3, attempts=4,
                                  split=True, split_fractions=(0.5, 0.6, 0.75, 0.9),
                                  rank_by="peak", keep_touching=True)
-
-
-def face_target(cube, face: str) -> PointTarget:
-    """The four LEDs of side ``face`` as a planar target (their ids kept)."""
-    ids = cube.face_leds(face)
-    n = FACE_NORMALS[face]
-    normals = np.full((4, 2, 3), np.nan)
-    normals[:, 0] = n
-    return PointTarget(f"{face} side", ids, cube.points[ids].copy(), normals,
-                       np.full(4, cube.led_radius_m), ("emitter",) * 4, ("bright",) * 4,
-                       {"kind": "none"})
 
 
 class CubeWindows:
@@ -105,6 +95,7 @@ class CubeWindows:
         self._edge_axes = (np.abs(n1) + np.abs(n2) > 0.5).astype(float)
         self.confirmed: tuple[Blobs, np.ndarray] | None = None
         self.n_searches = 0
+        self.doubtful = np.empty(0, dtype=int)   # (ids measured doubtfully: LED_DOUBT_SHAPE_RMS)
 
     def needs_full_field(self, lab) -> bool:
         """Whether the next field is searched whole (fewer than four LEDs tracked — too few
@@ -122,6 +113,7 @@ class CubeWindows:
         acquires the cube: :attr:`confirmed` then holds its blobs and ids once the next field
         confirms them, for a reader that may report them late)."""
         self.confirmed: tuple[Blobs, np.ndarray] | None = None
+        self.doubtful = np.empty(0, dtype=int)
         whole = self.needs_full_field(lab)
         if self._sigma is None or whole:
             # the noise, from a field seen whole (a renderer of regions of interest leaves the
@@ -189,6 +181,7 @@ class CubeWindows:
         # an LED whose window runs into something wider (half in front of an over-exposed
         # window) is measured by its coverage alone, if it looks like one
         good = ~ok & near & like
+        doubt = good & (from_pred[:, 4] > LED_DOUBT_SHAPE_RMS)
         m["uv"][good] = from_pred[good, :2]
         m["peak"][good] = from_pred[good, 3]
         ok |= good
@@ -208,6 +201,7 @@ class CubeWindows:
         uv = np.where(near[sel, None], from_pred[sel, :2], uv)
         keep = self._rigid(idx[sel], uv, lab)
         sel, uv = sel[keep], uv[keep]
+        self.doubtful = idx[sel[doubt[sel]]]
         blobs = Blobs(uv, m["area"][sel], m["peak"][sel], q[sel].astype(np.int8))
         return blobs, lab.update(blobs.uv, always_model=True)
 

@@ -12,6 +12,11 @@ LED_AREA_RANGE = (0.5, 2.0)
 LED_SHAPE_RMS = 0.12
 #: The same for an LED tracked (measured within the gate of the labeller's prediction).
 LED_TRACKED_SHAPE_RMS = 0.3
+#: An LED measured by its coverage alone (half in front of a window's glare) whose ellipse
+#: explains the coverage only to more than this RMS is doubtful: its centre may be up to ~1 px
+#: off (a window's edge or frame through it), where the others place it well (a servo loop
+#: had better predict it from them: :attr:`.pipeline.FieldResult.doubtful`).
+LED_DOUBT_SHAPE_RMS = 0.15
 
 
 def moved_lines(lines: np.ndarray, d: np.ndarray) -> np.ndarray:

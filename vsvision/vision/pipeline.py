@@ -12,6 +12,7 @@ import csv
 import os
 import re
 from dataclasses import dataclass
+from dataclasses import field as dc_field
 from pathlib import Path
 
 import cv2
@@ -69,6 +70,9 @@ class FieldResult:
         its field (nothing reported yet: :attr:`pending`); None otherwise.
     confirmed_previous : (blobs, ids) of the previous image of this field, its acquisition
         now confirmed (for a reader that reports it late).
+    doubtful : ids of LEDs measured by their coverage alone with a shape the LED's ellipse
+        explains poorly (half in front of a window's glare:
+        :data:`.led_shape.LED_DOUBT_SHAPE_RMS`), their centres possibly up to ~1 px off.
     """
 
     frame: int
@@ -81,17 +85,21 @@ class FieldResult:
     missing_quality: int = MISSING
     held: tuple | None = None
     confirmed_previous: tuple | None = None
+    doubtful: np.ndarray = dc_field(default_factory=lambda: np.empty(0, dtype=int))
 
     @property
     def pending(self) -> bool:
         """Whether the image acquired the target, to be confirmed by the next one."""
         return self.held is not None
 
-    def led_uv(self) -> np.ndarray:
-        """(8, 2) positions by LED id, px (NaN where not measured)."""
+    def led_uv(self, doubtful: bool = True) -> np.ndarray:
+        """(8, 2) positions by LED id, px (NaN where not measured; and where
+        :attr:`doubtful` unless ``doubtful``)."""
         out = np.full((8, 2), np.nan)
         lab = self.ids >= 0
         out[self.ids[lab]] = self.blobs.uv[lab]
+        if not doubtful:
+            out[self.doubtful] = np.nan
         return out
 
 
@@ -155,7 +163,7 @@ class VisionPipeline:
             lab = self._labellers[name] = LedLabeller(cam, self.cube, self.face, self.gate_px,
                                                       cold_start_tol_px=self.cold_start_tol_px)
         expected = lab.expected()
-        confirmed, held = None, None
+        confirmed, held, doubtful = None, None, np.empty(0, dtype=int)
         if self.mode == "windows":
             try:
                 img = check_image(img)
@@ -165,7 +173,7 @@ class VisionPipeline:
             if win is None:
                 win = self._windows[name] = CubeWindows(cam, self.cube, self.face)
             blobs, ids = win.measure(img, lab)
-            confirmed, held = win.confirmed, win.held
+            confirmed, held, doubtful = win.confirmed, win.held, win.doubtful
         else:
             try:
                 blobs = detect(img, self.detector)
@@ -194,7 +202,7 @@ class VisionPipeline:
         found[ids[ids >= 0]] = True
         missing = np.flatnonzero(expected & ~found)
         return FieldResult(frame, name, blobs, ids, missing, img, held=held,
-                           confirmed_previous=confirmed)
+                           confirmed_previous=confirmed, doubtful=doubtful)
 
 
     def _to_windows(self, image, frame, source, field) -> FieldResult:
