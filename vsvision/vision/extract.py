@@ -100,7 +100,7 @@ class _CubeStep:
 
     def __init__(self, cam: CameraIntrinsics, cube: LedCube, face: str,
                  detector: DetectorParams | None, stills: bool = False) -> None:
-        self.pipe = VisionPipeline(cam, cube, "even", face, detector)
+        self.pipe = VisionPipeline(cam, cube, "even", face, detector, place_cut=True)
         self._held = None
         self.stills = stills            # a held acquisition stands unconfirmed at the end
 

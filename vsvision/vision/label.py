@@ -251,6 +251,11 @@ class LedLabeller:
         return ids
 
     @property
+    def pose_fresh(self) -> bool:
+        """Whether :attr:`cam_from_cube` was fitted to the LEDs of the last frame labelled."""
+        return self._fresh_pose
+
+    @property
     def motion(self) -> np.ndarray | None:
         """(8, 2) px: the LEDs' image motion from the last frame to the next that the cube's
         last two poses predict (None without them)."""

@@ -23,6 +23,7 @@ from ..errors import InputError
 from ..io import write_csv_atomic
 from ..target import LedCube
 from .cube_windows import CubeWindows
+from .cut_leds import measure_cut
 from .detect import (
     MERGED,
     MISSING,
@@ -123,18 +124,23 @@ class VisionPipeline:
         nothing is tracked (:mod:`.cube_windows`: cluttered scenes); ``auto``: ``field`` until
         an image holds more than 12 blobs, or a field whose background is lit (median above
         :data:`LIT_BACKGROUND`) shows no cube, ``windows`` from then on.
+    place_cut : place an LED cut short of its predicted area (seen past the cube's silhouette)
+        where the pose fitted to the LEDs left whole projects it (:func:`.cut_leds.measure_cut`;
+        ``False``: its centroid, as the paper's vision system measured it; either way an LED
+        under half its predicted area is ``occluded``).
     """
 
     def __init__(self, field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto",
                  face: str = "front", detector: DetectorParams | None = None,
                  gate_px: float = 8.0, cold_start_tol_px: float = 2.0,
-                 mode: str = "auto", backoff: bool = True) -> None:
+                 mode: str = "auto", backoff: bool = True, place_cut: bool = False) -> None:
         if mode not in ("auto", "field", "windows"):
             raise ValueError(f"mode must be auto, field or windows, got {mode!r}")
         self.field_cam, self.cube, self.field = field_cam, cube, field
         self.face, self.detector, self.gate_px = face, detector or DetectorParams(), gate_px
         self.cold_start_tol_px = cold_start_tol_px
         self.mode, self.backoff = mode, bool(backoff)
+        self.place_cut = bool(place_cut)
         self._cold: dict[str, list[int]] = {}          # parity -> [wait, backoff, n_blobs]
         self._labellers: dict[str, LedLabeller] = {}
         self._windows: dict[str, object] = {}
@@ -174,6 +180,13 @@ class VisionPipeline:
                 win = self._windows[name] = CubeWindows(cam, self.cube, self.face)
             blobs, ids = win.measure(img, lab)
             confirmed, held, doubtful = win.confirmed, win.held, win.doubtful
+            if confirmed is not None:
+                confirmed = (measure_cut(*confirmed, self.cube, cam, self.place_cut,
+                                         lab.cam_from_cube, by_area=False),
+                             confirmed[1])
+            if held is not None:
+                held = (measure_cut(*held, self.cube, cam, self.place_cut,
+                                    lab.cam_from_cube, by_area=False), held[1])
         else:
             try:
                 blobs = detect(img, self.detector)
@@ -198,6 +211,8 @@ class VisionPipeline:
                     st[0], st[2] = st[1], len(blobs)
                 elif (ids >= 0).any():
                     st[0] = st[1] = 0
+        blobs = measure_cut(blobs, ids, self.cube, cam, self.place_cut, lab.cam_from_cube,
+                            by_area=self.mode != "windows", hint_fitted=lab.pose_fresh)
         found = np.zeros(8, bool)
         found[ids[ids >= 0]] = True
         missing = np.flatnonzero(expected & ~found)
