@@ -154,3 +154,28 @@ def test_extract_places_the_cut_leds_of_its_csv(edge_render, tmp_path):
     sc = score_files(csv_path, out / "truth.csv")
     assert sc.label_errors == 0 and sc.n_matched > 1000
     assert sc.rms_ok_px < 0.05
+
+
+@given(st.floats(-np.pi, np.pi), st.floats(-0.5, 0.5), st.floats(0.4, 2.0),
+       st.floats(-1.0, 1.0), st.lists(st.integers(-1, 7), min_size=0, max_size=8),
+       st.floats(0.0, 1.0))
+def test_the_compiled_look_test_is_the_facing_cosine_and_the_areas(yaw, lift, dist, limit,
+                                                                   ids, cut):
+    from vsvision.vision._kernels_body import needs_look
+
+    cube = load_cube()
+    pose = _looking_at(dist * np.array([np.sin(yaw), lift, -np.cos(yaw)]))
+    cos = cube.facing_cos(invert_pose(pose))
+    ids = np.array(ids, dtype=np.int64)
+    k = len(ids)
+    quality = np.where(np.arange(k) % 3 == 2, 1, 0).astype(np.int8)     # every third merged
+    area = 20.0 - 19.0 * cut * (np.arange(k) == 0)
+    use = (ids >= 0) & (quality != 1)
+    area_l, body = needs_look(ids, quality, area, pose, cube.led_faces(), cube.edge_m / 2,
+                              limit, True, 1, 0, 0.5)
+    if use.sum() < 4:
+        assert not area_l and not body
+        return
+    assert body == bool((cos[ids[use]] < limit).any())
+    ok = use & (quality == 0)
+    assert area_l == bool(ok.sum() >= 3 and area[use].min() < 0.5 * area[ok].max())

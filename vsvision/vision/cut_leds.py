@@ -11,12 +11,14 @@ projects it (its position along the edge stays as measured).
 
 from __future__ import annotations
 
+import statistics
+
 import numpy as np
 
 from ..camera import CameraIntrinsics
 from ..geometry import transform_points
 from ..target import LedCube
-from ._kernels_body import led_shows
+from ._kernels_body import led_shows, needs_look, project, refine_pose
 from .detect import MERGED, OCCLUDED, OK, Blobs
 from .label import solve_pose
 
@@ -25,7 +27,7 @@ OCCLUDED_FRACTION = 0.5
 #: An LED whose disc the body hides in part (less than this fraction of it visible) is cut.
 CUT_VISIBLE = 0.95
 #: An LED facing the camera at a cosine under this is looked at for a cut.
-GRAZING_COS = 0.3
+GRAZING_COS = 0.5
 #: Without a pose to look at, an LED under this fraction of the largest area is looked at.
 CUT_FRACTION = 0.9
 #: The LEDs left whole must fit their pose within this, px, for the cut ones to be placed.
@@ -58,7 +60,7 @@ def area_ratio(area: np.ndarray, depth_m: np.ndarray, ref: np.ndarray | None = N
     if ref.shape != area.shape or not ref.any():
         raise ValueError("ref must be (M,) bool with at least one LED")
     az2 = area * depth ** 2
-    k = float(np.median(az2[ref]))
+    k = statistics.median(az2[ref].tolist())          # (on a handful: faster than numpy's)
     return az2 / k if k > 0 else np.ones(len(area))
 
 
@@ -124,53 +126,51 @@ def measure_cut(blobs: Blobs, ids: np.ndarray, cube: LedCube, cam: CameraIntrins
     by_area : whether the areas are the LEDs' own (thresholded spots on a dark field; not
         a window's measure, which may hold a bright background's glare).
     """
-    # (the common case, no LED near the body's silhouette, on Python numbers: fast)
-    id_l, q_l, a_l = np.asarray(ids).tolist(), blobs.quality.tolist(), blobs.area.tolist()
-    sel = [k for k, (i, q) in enumerate(zip(id_l, q_l, strict=True)) if i >= 0 and q != MERGED]
-    if len(sel) < 4:
+    ids = np.asarray(ids)
+    if pose_hint is not None:
+        # (the common case, no LED near the body's silhouette, in one compiled call)
+        need_area, need_body = needs_look(ids, blobs.quality, blobs.area,
+                                          np.asarray(pose_hint, dtype=float),
+                                          cube.led_faces(), cube.edge_m / 2, GRAZING_COS,
+                                          by_area, MERGED, OK, OCCLUDED_FRACTION)
+        if not (need_area or need_body):
+            return blobs
+    idx = np.flatnonzero((ids >= 0) & (blobs.quality != MERGED))
+    if len(idx) < 4:
         return blobs
-    areas = [a_l[k] for k in sel]
-    clear = [a_l[k] for k in sel if q_l[k] == OK]   # the reference: LEDs measured whole, clear
-    by_area = by_area and len(clear) >= 3
-    need_area = by_area and min(areas) < OCCLUDED_FRACTION * max(clear)
-    idx = np.array(sel)
-    lid = np.asarray(ids)[idx]
-    if need_area:
-        need_body = True
-    elif pose_hint is not None:
-        hint = np.asarray(pose_hint, dtype=float)
-        cube_from_cam = np.eye(4)
-        cube_from_cam[:3, 3] = -hint[:3, :3].T @ hint[:3, 3]   # (the facing needs the eye)
-        need_body = bool((cube.facing_cos(cube_from_cam)[lid] < GRAZING_COS).any())
-    else:
-        need_body = min(areas) < CUT_FRACTION * max(areas)
-    if not need_body:
-        return blobs
-    uv = blobs.uv[idx]
-    pose = pose_hint if hint_fitted and pose_hint is not None else \
-        solve_pose(lid, uv, cube, cam)
+    lid = ids[idx]
+    areas = blobs.area[idx].astype(float)
+    ref = blobs.quality[idx] == OK         # the reference areas: LEDs measured whole, clear
+    if pose_hint is None:
+        need_area = by_area and np.count_nonzero(ref) >= 3 and \
+            areas.min() < OCCLUDED_FRACTION * areas[ref].max()
+        need_body = need_area or areas.min() < CUT_FRACTION * areas.max()
+        if not need_body:
+            return blobs
+    uv = np.ascontiguousarray(blobs.uv[idx], dtype=float)
+    obj = np.ascontiguousarray(cube.points[lid])
+    pose = _fit(pose_hint, obj, uv, np.ones(len(idx), bool), cam, lid, cube,
+                1.0) if not (hint_fitted and pose_hint is not None) else pose_hint
     if pose is None:
         return blobs
-    pts = transform_points(pose, cube.points[lid])
+    pts = transform_points(pose, obj)
     if not (pts[:, 2] > 0).all():
         return blobs
-    shows, seen_m = visible_part(pose, cube, lid)
+    shows, seen_m = visible_part(pose, cube, lid) if need_body else \
+        (np.ones(len(idx)), obj)
     occ = shows < OCCLUDED_FRACTION
     if need_area:
-        # (area_ratio, the reference those measured whole and clear)
-        az2 = np.array(areas) * pts[:, 2] ** 2
-        occ |= az2 < OCCLUDED_FRACTION * float(np.median(az2[blobs.quality[idx] == OK]))
+        occ |= area_ratio(areas, pts[:, 2], ref) < OCCLUDED_FRACTION
     cut = shows < CUT_VISIBLE
     moved, new_uv = np.zeros(0, dtype=int), None
     if place and cut.any() and np.count_nonzero(~cut) >= 4:
-        fit = solve_pose(lid[~cut], uv[~cut], cube, cam)
+        fit = _fit(pose, obj, uv, ~cut, cam, lid, cube, MAX_FIT_PX)
         if fit is not None:
-            proj = cam.project_image(transform_points(fit, cube.points[lid]))
+            proj = _project(cam, fit, obj)
             off = np.linalg.norm(proj - uv, axis=1)
             # the body biases a centroid across its edge only: the direction in which the
             # visible part's centroid lies off the LED's centre
-            across = cam.project_image(transform_points(pose, seen_m[cut])) - \
-                cam.project_image(pts[cut])
+            across = _project(cam, pose, seen_m[cut]) - _project(cam, pose, obj[cut])
             norm = np.linalg.norm(across, axis=1, keepdims=True)
             go = (norm[:, 0] > 1e-6) & (off[cut] <= MAX_MOVE_PX)
             if off[~cut].max() <= MAX_FIT_PX and go.any():
@@ -187,3 +187,25 @@ def measure_cut(blobs: Blobs, ids: np.ndarray, cube: LedCube, cam: CameraIntrins
         out_uv = out_uv.copy()
         out_uv[moved] = new_uv
     return Blobs(out_uv, blobs.area, blobs.peak, quality)
+
+
+def _fit(guess: np.ndarray | None, obj: np.ndarray, uv: np.ndarray, use: np.ndarray,
+         cam: CameraIntrinsics, ids: np.ndarray, cube: LedCube, max_px: float
+         ) -> np.ndarray | None:
+    """The pose ``cam_from_cube`` fitted to the LEDs ``use`` of ``obj`` (M, 3) seen at ``uv``
+    (M, 2): Gauss-Newton from ``guess`` (a pinhole camera; kept if it fits them within
+    ``max_px``), else SQPnP (:func:`.label.solve_pose`)."""
+    if guess is not None and cam.distortion is None:
+        pose, worst = refine_pose(np.ascontiguousarray(guess, dtype=float), obj, uv, use,
+                                  cam.fx, cam.fy, cam.u0, cam.v0, 4)
+        if worst <= max_px:
+            return pose
+    return solve_pose(ids[use], uv[use], cube, cam)
+
+
+def _project(cam: CameraIntrinsics, cam_from_cube: np.ndarray, obj: np.ndarray) -> np.ndarray:
+    """(M, 2) px: the image of the points ``obj`` (M, 3) m (cube frame) at the pose."""
+    if cam.distortion is None:
+        return project(np.ascontiguousarray(cam_from_cube, dtype=float),
+                       np.ascontiguousarray(obj, dtype=float), cam.fx, cam.fy, cam.u0, cam.v0)
+    return cam.project_image(transform_points(cam_from_cube, obj))
