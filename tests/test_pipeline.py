@@ -155,3 +155,40 @@ def test_a_lit_scene_without_a_cube_in_field_mode_switches_to_windows(cam, cube,
     got = [auto.process(img, k, "x", "even").ids for k in range(2)]
     assert auto.mode == "windows" and sorted(got[1].tolist()) == [0, 1, 2, 3]
     assert not any((field.process(img, k, "x", "even").ids >= 0).any() for k in range(2))
+
+
+def test_a_lone_led_flagged_merged_for_its_size_is_one_led(cam, cube):
+    """Detection flags a blob ``merged`` when it is much larger than the others (an LED
+    nearer the camera): labelled, with no other LED of the cube's pose near it, it is one LED
+    (``ok``, or ``saturated`` at the saturation level); beside another LED in view, or just
+    past the silhouette, it stays ``merged``."""
+    from vsvision.geometry import make_pose
+    from vsvision.vision.detect import MERGED, OK, SATURATED, Blobs
+    from vsvision.vision.pipeline import unmerge_lone
+
+    pose = make_pose(np.eye(3), np.array([0.0, 0.0, 0.7]))          # facing the front
+    ids = cube.face_leds("front")
+    uv = cam.project_image(cube.points_in_camera(pose))[ids]
+    q = np.array([MERGED, MERGED, OK, OK], dtype=np.int8)
+    blobs = Blobs(uv, np.array([40.0, 40.0, 20.0, 20.0]), np.array([255.0, 240.0, 230, 230]),
+                  q)
+    out = unmerge_lone(blobs, ids, pose, cube, cam, 16.0, 255.0)
+    assert list(out.quality) == [SATURATED, OK, OK, OK]
+    assert list(blobs.quality) == list(q)                       # a copy
+    # looking along the front side from the right: LED 1 lies just past the silhouette,
+    # beside LED 0 in the image, so a large blob at LED 0 may be both (three labelled: the
+    # pose given is used)
+    eye = np.array([1.0, 0.0, -0.137])
+    z = np.array([0.0, 0.0, -0.127]) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    from vsvision.geometry import invert_pose
+
+    edge = invert_pose(make_pose(np.stack([x, np.cross(z, x), z], axis=1), eye))
+    proj = cam.project_image(cube.points_in_camera(edge))
+    assert np.linalg.norm(proj[1] - proj[0]) < 16.0
+    three = np.array([0, 2, 4])
+    near = Blobs(proj[three], np.array([40.0, 20.0, 20.0]), np.full(3, 230.0),
+                 np.array([MERGED, OK, OK], dtype=np.int8))
+    assert unmerge_lone(near, three, edge, cube, cam, 16.0, 255.0).quality[0] == MERGED

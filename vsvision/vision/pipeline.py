@@ -20,6 +20,7 @@ import numpy as np
 
 from ..camera import CameraIntrinsics
 from ..errors import InputError
+from ..geometry import invert_pose
 from ..io import write_csv_atomic
 from ..target import LedCube
 from .cube_windows import CubeWindows
@@ -27,15 +28,18 @@ from .cut_leds import measure_cut
 from .detect import (
     MERGED,
     MISSING,
+    OK,
     QUALITY_NAMES,
+    SATURATED,
     Blobs,
     DetectorParams,
     check_image,
     detect,
     field_stats,
+    saturation_level,
 )
 from .fields import select_field
-from .label import LedLabeller
+from .label import LedLabeller, solve_pose
 
 CSV_COLUMNS = ("frame", "field", "t_s", "led_id", "track_id", "u_px", "v_px", "area_px",
                "peak", "quality")
@@ -211,6 +215,8 @@ class VisionPipeline:
                     st[0], st[2] = st[1], len(blobs)
                 elif (ids >= 0).any():
                     st[0] = st[1] = 0
+            blobs = unmerge_lone(blobs, ids, lab.cam_from_cube, self.cube, cam,
+                                 2 * self.gate_px, saturation_level(img, self.detector))
         blobs = measure_cut(blobs, ids, self.cube, cam, self.place_cut, lab.cam_from_cube,
                             by_area=self.mode != "windows", hint_fitted=lab.pose_fresh)
         found = np.zeros(8, bool)
@@ -236,6 +242,44 @@ def _background(img: np.ndarray) -> float:
     """The background grey level of a field: the median of every 8th row's every 16th pixel,
     as the detection's threshold takes it (:func:`.detect.field_stats`)."""
     return field_stats(img)[2]
+
+
+def unmerge_lone(blobs: Blobs, ids: np.ndarray, cam_from_cube: np.ndarray | None,
+                 cube: LedCube, cam: CameraIntrinsics, near_px: float, saturation: float
+                 ) -> Blobs:
+    """``blobs`` with the labelled blobs that detection flagged ``merged`` for their size or
+    shape alone — no other LED of the cube in view (or nearly) at ``cam_from_cube`` (4, 4) within
+    ``near_px`` of it: an LED nearer the camera than the others — flagged as one LED
+    (``saturated`` at a peak of ``saturation`` or more, else ``ok``); the pose fitted to the
+    labelled LEDs (four or more) or else ``cam_from_cube``. A copy; ``blobs`` itself when
+    there is none (or no pose). A blob within 10 px of the image's edge stays as it is
+    (its ``border`` is not known here)."""
+    ids = np.asarray(ids)
+    k = np.flatnonzero((ids >= 0) & (blobs.quality == MERGED))
+    if not len(k):
+        return blobs
+    lab = np.flatnonzero(ids >= 0)
+    if len(lab) >= 4:         # the pose of this image (the labeller's may be many frames old)
+        fit = solve_pose(ids[lab], blobs.uv[lab], cube, cam)
+        cam_from_cube = cam_from_cube if fit is None else fit
+    if cam_from_cube is None:
+        return blobs
+    pts = cube.points_in_camera(cam_from_cube)
+    proj = cam.project_image(pts)
+    # in view, or nearly: an LED just past the silhouette may still show beside another
+    vis = (pts[:, 2] > 0) & (cube.facing_cos(invert_pose(cam_from_cube)) > -0.2)
+    quality = blobs.quality.copy()
+    for i in k.tolist():
+        u, v = blobs.uv[i]
+        if not (10 <= u <= cam.width - 11 and 10 <= v <= cam.height - 11):
+            continue
+        other = vis & (np.arange(len(proj)) != ids[i])
+        if (np.linalg.norm(proj[other] - blobs.uv[i], axis=1) < near_px).any():
+            continue
+        quality[i] = SATURATED if blobs.peak[i] >= saturation else OK
+    if (quality == blobs.quality).all():
+        return blobs
+    return Blobs(blobs.uv, blobs.area, blobs.peak, quality)
 
 
 def usable_blobs(blobs: Blobs, predicted: np.ndarray, gate_px: float) -> np.ndarray:
