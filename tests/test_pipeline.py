@@ -136,9 +136,9 @@ def test_extract_names_the_field_with_nan_pixels(tmp_path, cam, cube):
 def test_a_lit_scene_without_a_cube_in_field_mode_switches_to_windows(cam, cube, scene_seed):
     """The helix's start in the `windows` room (a real PyBullet render): over-exposed windows
     hold the whole-field threshold above the LEDs, half of each LED over a window — few blobs,
-    and none labelled. The field's lit background (its median above 20 grey levels) then
-    switches the pipeline to windows, which acquires the side faced (reported with the next
-    field's confirmation); the field mode never labels it. (Scene seed 3: an LED mostly over a
+    and none labelled. A whole-field search that finds no cube then switches the pipeline to
+    windows, which acquires the side faced (reported with the next field's confirmation); the
+    field mode never labels it. (Scene seed 3: an LED mostly over a
     window, its candidate sized with its pixels of unknown coverage as the fitted ellipse
     covers them — else it is too small beside the others, and two clutter spots win.)"""
     from vsvision.files.experiment import load_experiment
@@ -192,3 +192,32 @@ def test_a_lone_led_flagged_merged_for_its_size_is_one_led(cam, cube):
     near = Blobs(proj[three], np.array([40.0, 20.0, 20.0]), np.full(3, 230.0),
                  np.array([MERGED, OK, OK], dtype=np.int8))
     assert unmerge_lone(near, three, edge, cube, cam, 16.0, 255.0).quality[0] == MERGED
+
+
+@pytest.mark.parametrize("effect", ["over_exposed", "motion_blur", "defocus"])
+def test_a_camera_that_hides_the_leds_from_the_field_search_is_met_by_windows(cam, cube,
+                                                                             effect):
+    """A real PyBullet render of the helix's start, black world, through what a real camera
+    does: a gain of 2.5 lifts the cube's grey side above the whole-field threshold (the LEDs
+    are one region with it); 7 px of motion blur or a defocus of σ = 2 px merge the LEDs'
+    images. No cube is found over the whole field, so the auto mode switches to windows and
+    acquires the four LEDs (reported with the next field's confirmation), each within 1 px of
+    where the untouched field puts them; the field mode alone never finds them."""
+    from vsvision.files.experiment import load_experiment
+    from vsvision.servo.setup import build_setup
+    from vsvision.vision.synthetic import camera_effect
+
+    cfg, path = load_experiment("helix")
+    world = build_setup(cfg, path).make_world(np.random.default_rng(0))
+    try:
+        raw = world.render_field("even", full=True)
+    finally:
+        world.close()
+    img = camera_effect(raw, effect, np.random.default_rng(1))
+    auto, field, plain = (VisionPipeline(cam, cube, "even", mode=m)
+                          for m in ("auto", "field", "field"))
+    got = [auto.process(img, k, "x", "even") for k in range(2)][1]
+    assert auto.mode == "windows" and sorted(got.ids.tolist()) == [0, 1, 2, 3]
+    ref = plain.process(raw, 0, "x", "even").led_uv()
+    assert np.all(np.linalg.norm(got.led_uv()[:4] - ref[:4], axis=1) < 1.0)
+    assert not any((field.process(img, k, "x", "even").ids >= 0).any() for k in range(2))

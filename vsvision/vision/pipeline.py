@@ -33,6 +33,7 @@ from .detect import (
     SATURATED,
     Blobs,
     DetectorParams,
+    auto_threshold,
     check_image,
     detect,
     field_stats,
@@ -126,8 +127,9 @@ class VisionPipeline:
     mode : ``field``: whole-field detection in every image (the paper's black fields);
         ``windows``: each LED measured in its own window, the whole field searched only while
         nothing is tracked (:mod:`.cube_windows`: cluttered scenes); ``auto``: ``field`` until
-        an image holds more than 12 blobs, or a field whose background is lit (median above
-        :data:`LIT_BACKGROUND`) shows no cube, ``windows`` from then on.
+        an image holds more than 12 blobs, or a whole-field search finds no cube (a lit
+        background, a side of the cube above the detection threshold, LEDs blurred together),
+        ``windows`` from then on.
     place_cut : place an LED cut short of its predicted area (seen past the cube's silhouette)
         where the pose fitted to the LEDs left whole projects it (:func:`.cut_leds.measure_cut`;
         ``False``: its centroid, as the paper's vision system measured it; either way an LED
@@ -206,9 +208,9 @@ class VisionPipeline:
             else:
                 ids = lab.update(blobs.uv, usable_blobs(blobs, lab.predicted, self.gate_px))
                 if cold and not (ids >= 0).any() and self.mode == "auto" and \
-                        _background(img) > LIT_BACKGROUND:
-                    # no cube found on a lit scene (large bright areas hold the threshold
-                    # above the LEDs, and few blobs)
+                        hides_leds(img, blobs, self.detector):
+                    # no cube found on a field the whole-field search may miss it in: each
+                    # LED in a window of its own from now on
                     return self._to_windows(image, frame, source, field)
                 if cold and not (ids >= 0).any():
                     st[1] = min(max(1, 2 * st[1]), 32)
@@ -238,10 +240,20 @@ class VisionPipeline:
 LIT_BACKGROUND = 20.0
 
 
-def _background(img: np.ndarray) -> float:
-    """The background grey level of a field: the median of every 8th row's every 16th pixel,
-    as the detection's threshold takes it (:func:`.detect.field_stats`)."""
-    return field_stats(img)[2]
+def hides_leds(img: np.ndarray, blobs: Blobs, detector: DetectorParams) -> bool:
+    """Whether a whole-field search of ``img`` that found ``blobs`` and no cube may have
+    missed one that windows would find: a lit background (median above
+    :data:`LIT_BACKGROUND`: large bright areas hold the threshold above the LEDs), a surface
+    above the threshold (more pixels above it than the blobs and one blob too large hold: a
+    side of the cube lifted above it by a camera's gain or gamma, or the LEDs' peak lowered
+    by defocus), or two or more blobs, all ``merged`` (LEDs smeared by motion blur)."""
+    if len(blobs) >= 2 and (blobs.quality == MERGED).all():
+        return True
+    if field_stats(img)[2] > LIT_BACKGROUND:
+        return True
+    t = auto_threshold(img, detector)[0]
+    return t is not None and \
+        int(np.count_nonzero(img > t)) > float(blobs.area.sum()) + detector.max_area_px
 
 
 def unmerge_lone(blobs: Blobs, ids: np.ndarray, cam_from_cube: np.ndarray | None,
