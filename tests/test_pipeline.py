@@ -194,15 +194,17 @@ def test_a_lone_led_flagged_merged_for_its_size_is_one_led(cam, cube):
     assert unmerge_lone(near, three, edge, cube, cam, 16.0, 255.0).quality[0] == MERGED
 
 
-@pytest.mark.parametrize("effect", ["over_exposed", "motion_blur", "defocus"])
-def test_a_camera_that_hides_the_leds_from_the_field_search_is_met_by_windows(cam, cube,
-                                                                             effect):
+@pytest.mark.parametrize(("effect", "mode"), [("over_exposed", "auto"),
+                                              ("motion_blur", "windows"),
+                                              ("defocus", "auto")])
+def test_the_cube_through_a_real_cameras_effects_is_found(cam, cube, effect, mode):
     """A real PyBullet render of the helix's start, black world, through what a real camera
-    does: a gain of 2.5 lifts the cube's grey side above the whole-field threshold (the LEDs
-    are one region with it); 7 px of motion blur or a defocus of σ = 2 px merge the LEDs'
-    images. No cube is found over the whole field, so the auto mode switches to windows and
-    acquires the four LEDs (reported with the next field's confirmation), each within 1 px of
-    where the untouched field puts them; the field mode alone never finds them."""
+    does: a gain of 2.5 or a defocus of σ = 2 px put the cube's grey side above the
+    whole-field threshold, which is then taken again over the side's level (the field mode
+    finds the LEDs); 7 px of motion blur merges every LED's image with nothing else — no cube
+    is found over the whole field, the field mode alone never finds it, and the auto mode
+    switches to windows. Either way the four LEDs are labelled (in windows, with the next
+    field's confirmation), each within 1 px of where the untouched field puts them."""
     from vsvision.files.experiment import load_experiment
     from vsvision.servo.setup import build_setup
     from vsvision.vision.synthetic import camera_effect
@@ -217,7 +219,8 @@ def test_a_camera_that_hides_the_leds_from_the_field_search_is_met_by_windows(ca
     auto, field, plain = (VisionPipeline(cam, cube, "even", mode=m)
                           for m in ("auto", "field", "field"))
     got = [auto.process(img, k, "x", "even") for k in range(2)][1]
-    assert auto.mode == "windows" and sorted(got.ids.tolist()) == [0, 1, 2, 3]
+    assert auto.mode == mode and sorted(got.ids.tolist()) == [0, 1, 2, 3]
     ref = plain.process(raw, 0, "x", "even").led_uv()
     assert np.all(np.linalg.norm(got.led_uv()[:4] - ref[:4], axis=1) < 1.0)
-    assert not any((field.process(img, k, "x", "even").ids >= 0).any() for k in range(2))
+    in_field = any((field.process(img, k, "x", "even").ids >= 0).any() for k in range(2))
+    assert in_field == (mode == "auto")

@@ -267,7 +267,10 @@ def detect(image: np.ndarray, params: DetectorParams | None = None) -> Blobs:
     size (the largest box plus ``margin_px`` on each side, :func:`measure_windows`). A region
     more elongated than ``max_elongation`` (or, among 3 or more, larger than
     ``merge_area_factor`` times the median area) is a merged pair when its area allows two
-    LEDs; regions outside the area limits or beyond twice the elongation are rejected.
+    LEDs; regions outside the area limits or beyond twice the elongation are rejected. When
+    fewer than four blobs are found and more pixels lie above the automatic threshold than
+    they and one region too large hold (a surface above it: the cube's side), the threshold
+    is taken again over that surface's level (the median of the pixels above the first).
 
     Parameters
     ----------
@@ -282,7 +285,22 @@ def detect(image: np.ndarray, params: DetectorParams | None = None) -> Blobs:
     """
     params = params or _DEFAULT
     image = check_image(image)
-    return _detect(image, params, _threshold(image, params))
+    stats = _threshold(image, params)
+    blobs = _detect(image, params, stats)
+    t = stats[0]
+    if t is not None and params.threshold is None and len(blobs) < 4:
+        # a surface above the threshold — a side of the cube lifted over it by the camera's
+        # gain or gamma, or dim or defocused LEDs — holds the LEDs in one region with it: the
+        # threshold is taken again over that surface's level (the median above the first)
+        above = image > t
+        if int(np.count_nonzero(above)) > float(blobs.area.sum()) + params.max_area_px:
+            level, vmax = float(np.median(image[above])), float(stats[2].max())
+            if vmax - level >= params.min_contrast:
+                again = _detect(image, params, (level + params.auto_fraction * (vmax - level),
+                                                stats[1], stats[2]))
+                if len(again) > len(blobs):
+                    blobs = again
+    return blobs
 
 
 def _detect(image: np.ndarray, params: DetectorParams,
