@@ -128,6 +128,26 @@ def test_rendered_centroids_match_the_analytic_projection(world, setup):
     assert ef == pytest.approx(e, abs=1e-9)
 
 
+@pytest.mark.parametrize("overrides", [{"sensor.led_peak": 120.0},
+                                       {"sensor.led_peak": 150.0}])
+def test_fast_mode_measures_as_a_full_render_when_the_side_reaches_the_threshold(overrides):
+    """Dim LEDs (peak 120 or 150 over the side's 50) put the whole-field detection's threshold
+    under the cube's grey side: a render of the regions around the LEDs alone would show the
+    side in patches, each a blob. Those fields are rendered whole in fast mode too, so fast
+    mode measures exactly what a full render does (noise-free), over random poses."""
+    cfg, path = load_experiment("helix", {"sensor.read_noise": 0.0, **overrides})
+    s = build_setup(cfg, path)
+    w = s.make_world(np.random.default_rng(0))
+    try:
+        poses = list(poses_around_start(s, np.random.default_rng(2), 10))
+        e = rendered_errors(w, poses)
+        ef = rendered_errors(w, poses, fast=True)
+    finally:
+        w.close()
+    assert len(e) > 30
+    assert ef == pytest.approx(e, abs=1e-9)
+
+
 def test_leds_partly_hidden_at_grazing_views(world, setup):
     """Seen past the edge, LEDs of the far side are partly hidden by the cube: found, with
     a bias of a fraction of a pixel (measured: mean 0.07 px, max 0.24 px)."""

@@ -1,3 +1,3 @@
 """The package version (one source: the wheel's metadata reads it from here)."""
 
-__version__ = "0.2.0"
+__version__ = "0.2.1"

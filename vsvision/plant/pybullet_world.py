@@ -34,6 +34,11 @@ from .sensor import NoiseSource, SensorModel, composite_leds, finish
 #: detection window's margin and background ring), and the least half-size ``(u, v)``, px (the
 #: tracker's 15×11 window around a prediction up to 3 px off).
 ROI_PAD_PX = 5
+#: A black world's field is rendered whole even in fast mode when the cube's grey (plus four
+#: noise σ) reaches this fraction of the field's brightest LED pixel: the whole-field
+#: detection's threshold (``DetectorParams.auto_fraction``) may then be under the side, which
+#: a render of the regions around the LEDs alone would show only in patches.
+FAST_FACE_FRACTION = 0.3
 ROI_MIN_HALF_PX = (10, 8)
 #: Extra half-size (u, v) of the regions of interest in a real scene (:mod:`.scene`), px.
 SCENE_ROI_EXTRA_PX = (10, 7)
@@ -430,6 +435,13 @@ class PyBulletWorld:
                     if s > 1 else pe[None]
                 centres = np.concatenate([centres, more], axis=1)
         composite_leds(img, cam, centres, self.cube.led_radius_m, self.sensor, depth)
+        if self.fast and not full and self.scene is None and \
+                self.sensor.cube_grey + 4.0 * self.sensor.read_noise >= \
+                FAST_FACE_FRACTION * min(float(img.max()), self.sensor.saturation):
+            # the cube's side may reach the whole-field detection's threshold (dim, blurred
+            # LEDs): the pipeline looks at all of it, so it is rendered whole (its noise not
+            # yet drawn, the same as a full render's)
+            return self.render_field(parity, world_from_cam, hidden, True, noise)
         if lens is not None:
             img = lens.apply(img)
             cam = self.field_cams[parity]
