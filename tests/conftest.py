@@ -59,3 +59,18 @@ def sweep(plate, cam384):
     from vsvision.vision.synthetic import planar_sequence
 
     return list(planar_sequence(plate, cam384, np.random.default_rng(3), 60, "sweep"))
+
+
+@pytest.fixture(scope="session")
+def helix_start_field():
+    """The even field the helix's camera sees at its start, black world, a full PyBullet
+    render (read noise σ = 1, world seed 0)."""
+    from vsvision.files.experiment import load_experiment
+    from vsvision.servo.setup import build_setup
+
+    cfg, path = load_experiment("helix")
+    world = build_setup(cfg, path).make_world(np.random.default_rng(0))
+    try:
+        return world.render_field("even", full=True)
+    finally:
+        world.close()

@@ -151,22 +151,16 @@ def test_the_noise_of_gaussian_noise_is_its_sigma(rng):
 
 @pytest.mark.parametrize(("effect", "within_px"),
                          [("over_exposed", 0.5), ("gamma", 0.5), ("defocus", 1.0)])
-def test_leds_on_a_side_above_the_threshold_are_found_over_its_level(effect, within_px):
+def test_leds_on_a_side_above_the_threshold_are_found_over_its_level(effect, within_px,
+                                                                      helix_start_field):
     """A real PyBullet render of the helix's start through a camera's gain of 2.5, a gamma of
     0.5 or a defocus of σ = 2 px: the cube's grey side is above the automatic threshold, the
     LEDs in one region with it, too large to be a blob. The threshold taken again over the
     side's level finds the four LEDs, each within 0.5 px of where the untouched render puts
     them (1 px defocused: blurred half over the side, half over the black)."""
-    from vsvision.files.experiment import load_experiment
-    from vsvision.servo.setup import build_setup
     from vsvision.vision.synthetic import camera_effect
 
-    cfg, path = load_experiment("helix")
-    world = build_setup(cfg, path).make_world(np.random.default_rng(0))
-    try:
-        raw = world.render_field("even", full=True)
-    finally:
-        world.close()
+    raw = helix_start_field
     ref = detect(raw)
     assert len(ref) == 4
     img = camera_effect(raw, effect, np.random.default_rng(1))

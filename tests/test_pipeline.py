@@ -197,7 +197,8 @@ def test_a_lone_led_flagged_merged_for_its_size_is_one_led(cam, cube):
 @pytest.mark.parametrize(("effect", "mode"), [("over_exposed", "auto"),
                                               ("motion_blur", "windows"),
                                               ("defocus", "auto")])
-def test_the_cube_through_a_real_cameras_effects_is_found(cam, cube, effect, mode):
+def test_the_cube_through_a_real_cameras_effects_is_found(cam, cube, effect, mode,
+                                                          helix_start_field):
     """A real PyBullet render of the helix's start, black world, through what a real camera
     does: a gain of 2.5 or a defocus of σ = 2 px put the cube's grey side above the
     whole-field threshold, which is then taken again over the side's level (the field mode
@@ -205,16 +206,9 @@ def test_the_cube_through_a_real_cameras_effects_is_found(cam, cube, effect, mod
     is found over the whole field, the field mode alone never finds it, and the auto mode
     switches to windows. Either way the four LEDs are labelled (in windows, with the next
     field's confirmation), each within 1 px of where the untouched field puts them."""
-    from vsvision.files.experiment import load_experiment
-    from vsvision.servo.setup import build_setup
     from vsvision.vision.synthetic import camera_effect
 
-    cfg, path = load_experiment("helix")
-    world = build_setup(cfg, path).make_world(np.random.default_rng(0))
-    try:
-        raw = world.render_field("even", full=True)
-    finally:
-        world.close()
+    raw = helix_start_field
     img = camera_effect(raw, effect, np.random.default_rng(1))
     auto, field, plain = (VisionPipeline(cam, cube, "even", mode=m)
                           for m in ("auto", "field", "field"))
