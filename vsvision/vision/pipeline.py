@@ -130,10 +130,11 @@ class VisionPipeline:
         an image holds more than 12 blobs, or a whole-field search finds no cube (a lit
         background, a side of the cube above the detection threshold, LEDs blurred together),
         ``windows`` from then on.
-    place_cut : place an LED cut short of its predicted area (seen past the cube's silhouette)
-        where the pose fitted to the LEDs left whole projects it (:func:`.cut_leds.measure_cut`;
-        ``False``: its centroid, as the paper's vision system measured it; either way an LED
-        under half its predicted area is ``occluded``).
+    place_cut : move an LED that the cube's body cuts (seen past its silhouette, less than
+        95 % of it showing) across the body's edge to where the pose fitted to the LEDs left
+        whole projects it (:func:`.cut_leds.measure_cut`; ``False``: its centroid, as the
+        paper's vision system measured it; either way an LED of which less than half shows
+        is ``occluded``).
     """
 
     def __init__(self, field_cam: CameraIntrinsics, cube: LedCube, field: str = "auto",
