@@ -26,27 +26,11 @@ from . import _kernels as _k
 from ._pybullet import connect_direct, pb
 from .gl import FAR_M, NEAR_M, projection_matrix, view_matrix
 from .kinematics import Chain, gantry_ik
-from .lens import CANVAS_PAD_PX, LensWarp
+from .lens import LensWarp
+from .regions import SCENE_FACING_MARGIN, cube_region, fast_renders_whole, led_regions
 from .render_helper import render_region
 from .sensor import NoiseSource, SensorModel, composite_leds, finish
 
-#: Regions of interest of the fast mode: half-size beyond each LED image's semi-axes, px (a
-#: detection window's margin and background ring), and the least half-size ``(u, v)``, px (the
-#: tracker's 15×11 window around a prediction up to 3 px off).
-ROI_PAD_PX = 5
-#: A black world's field is rendered whole even in fast mode when the cube's grey (plus four
-#: noise σ) reaches this fraction of the field's brightest LED pixel: the whole-field
-#: detection's threshold (``DetectorParams.auto_fraction``) may then be under the side, which
-#: a render of the regions around the LEDs alone would show only in patches.
-FAST_FACE_FRACTION = 0.3
-ROI_MIN_HALF_PX = (10, 8)
-#: Extra half-size (u, v) of the regions of interest in a real scene (:mod:`.scene`), px.
-SCENE_ROI_EXTRA_PX = (10, 7)
-#: In a real scene, regions are also rendered around the LEDs turned away by up to this much
-#: in facing cosine beyond the pipeline's -0.1 (which it applies at a pose a field old: the
-#: cosine changes by under 0.01 a field in the experiments; the helix's far LEDs, at -0.15,
-#: are not rendered).
-SCENE_FACING_MARGIN = 0.04
 #: Regions of at least this many pixels are split with the render helper (when parallel).
 PARALLEL_MIN_PX = 12000
 
@@ -329,26 +313,11 @@ class PyBulletWorld:
 
     def _cube_region(self, cam: CameraIntrinsics,
                      cam_from_cube: np.ndarray) -> tuple[int, int, int, int] | None:
-        """The field region ``(x0, y0, w, h)`` holding the cube's image (the bounding box of its
-        projected corners, 2 px wider; the scene holds nothing else: the robot has no visual
-        shapes); the whole field when a corner is near or behind the camera; None when the cube
-        is out of the field."""
-        half = self.cube.edge_m / 2
-        corners = np.array([[x, y, z] for x in (-half, half) for y in (-half, half)
-                            for z in (-half, half)])
-        if self.scene is not None and self.scene.second_cube_offset is not None:
-            corners = np.r_[corners, corners + self.scene.second_cube_offset]
-        pts = corners @ cam_from_cube[:3, :3].T + cam_from_cube[:3, 3]
-        if (pts[:, 2] <= 2 * NEAR_M).any():
-            return 0, 0, cam.width, cam.height
-        uv = cam.project(pts)
-        x0, y0 = np.floor(uv.min(axis=0)).astype(int) - 2
-        x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + 3
-        x0, y0 = max(x0, 0), max(y0, 0)
-        x1, y1 = min(x1, cam.width), min(y1, cam.height)
-        if x1 <= x0 or y1 <= y0:
-            return None
-        return int(x0), int(y0), int(x1 - x0), int(y1 - y0)
+        """The field region holding the cube's image (and its second copy's, in a scene that
+        has one): :func:`.regions.cube_region` (the scene holds nothing else: the robot has no
+        visual shapes)."""
+        second = self.scene.second_cube_offset if self.scene is not None else None
+        return cube_region(cam, cam_from_cube, self.cube.edge_m, second)
 
     def render_field(self, parity: str = "even",
                      world_from_cam: np.ndarray | None = None,
@@ -395,21 +364,6 @@ class PyBulletWorld:
         else:
             # Regions of interest: the scene is rendered only around the LEDs drawn (a black
             # field elsewhere); the LEDs are then composited as in a full render.
-            z = pts[draw, 2]
-            r = self.cube.led_radius_m
-            hu = max(int(np.ceil(cam.fx * r / z.min())) + ROI_PAD_PX, ROI_MIN_HALF_PX[0]) \
-                if len(z) else 0
-            hv = max(int(np.ceil(cam.fy * r / z.min())) + ROI_PAD_PX, ROI_MIN_HALF_PX[1]) \
-                if len(z) else 0
-            if self.scene is not None:
-                # a real scene: the pipeline measures each LED in a window of its own around
-                # a prediction; rendered with margin, so that it sees what a full render shows
-                hu, hv = hu + SCENE_ROI_EXTRA_PX[0], hv + SCENE_ROI_EXTRA_PX[1]
-            if lens is not None:
-                # a field window spans up to lens.scale canvas pixels per pixel, and the
-                # resampling reads one pixel beyond
-                hu = int(np.ceil(hu * lens.scale)) + CANVAS_PAD_PX
-                hv = int(np.ceil(hv * lens.scale)) + CANVAS_PAD_PX
             around = draw
             if self.scene is not None:
                 # also around the LEDs about to turn into view, which the pipeline predicts
@@ -418,13 +372,15 @@ class PyBulletWorld:
                 around = draw | ((pts[:, 2] > 0.05) & cam.in_image(uv, -10.0)
                                  & (self.cube.facing_cos(cube_from_cam) >
                                     -0.1 - SCENE_FACING_MARGIN))
-            for cu, cv in np.rint(uv[around]).astype(int).tolist():
-                x0, y0 = max(cu - hu, 0), max(cv - hv, 0)
-                x1, y1 = min(cu + hu + 1, cam.width), min(cv + hv + 1, cam.height)
-                if x1 <= x0 or y1 <= y0:
-                    continue
-                self._render_region(cam, view, (x0, y0, x1 - x0, y1 - y0), img, depth)
-                rois.append((x0, y0, x1 - x0, y1 - y0))
+            # (sized for the nearest LED drawn; wider in a real scene, whose pipeline
+            # measures each LED in a window of its own around a prediction, so that it sees
+            # what a full render shows; scaled through a lens)
+            z = pts[draw, 2]
+            for roi in led_regions(cam, uv[around], float(z.min()) if len(z) else None,
+                                   self.cube.led_radius_m, self.scene is not None,
+                                   lens.scale if lens is not None else None):
+                self._render_region(cam, view, roi, img, depth)
+                rois.append(roi)
         if self.scene is not None:
             # the room where the rendered scene shows nothing, and the extra emitters (over the
             # exposure, as the LEDs) composited with the LEDs
@@ -436,8 +392,7 @@ class PyBulletWorld:
                 centres = np.concatenate([centres, more], axis=1)
         composite_leds(img, cam, centres, self.cube.led_radius_m, self.sensor, depth)
         if self.fast and not full and self.scene is None and \
-                self.sensor.cube_grey + 4.0 * self.sensor.read_noise >= \
-                FAST_FACE_FRACTION * min(float(img.max()), self.sensor.saturation):
+                fast_renders_whole(self.sensor, float(img.max())):
             # the cube's side may reach the whole-field detection's threshold (dim, blurred
             # LEDs): the pipeline looks at all of it, so it is rendered whole (its noise not
             # yet drawn, the same as a full render's)
