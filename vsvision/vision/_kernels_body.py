@@ -9,6 +9,7 @@ import numba as nb
 import numpy as np
 
 from .._facing import side_cos
+from .._jit import se3_into
 
 _JIT = {"cache": True, "nogil": True}
 
@@ -85,12 +86,13 @@ def led_shows(eye, centres, radius, half, n_rings, n_angles):
 def refine_pose(cam_from_obj, obj, uv, use, fx, fy, u0, v0, iters):
     """Gauss-Newton on the reprojection error of the points ``obj[use]`` (M, 3) m seen at
     ``uv[use]`` (M, 2) px through a pinhole camera (``fx, fy, u0, v0`` px), from the pose
-    ``cam_from_obj`` (4, 4), ``iters`` steps (each a twist applied on the left, the rotation by
-    Rodrigues' formula). Returns the pose and its largest residual over those points, px
-    (inf if a point falls behind the camera)."""
+    ``cam_from_obj`` (4, 4), ``iters`` steps (each a twist applied on the left, by the SE(3)
+    exponential :func:`vsvision._jit.se3_into`). Returns the pose and its largest residual
+    over those points, px (inf if a point falls behind the camera)."""
     pose = cam_from_obj.copy()
     m = obj.shape[0]
-    for _ in range(iters + 1):
+    step, back = np.empty((4, 4)), np.empty((4, 4))
+    for it in range(iters + 1):
         h = np.zeros((6, 6))
         g = np.zeros(6)
         worst = 0.0
@@ -118,23 +120,11 @@ def refine_pose(cam_from_obj, obj, uv, use, fx, fy, u0, v0, iters):
                 g[a] += ju[a] * eu + jv[a] * ev
                 for b in range(6):
                     h[a, b] += ju[a] * ju[b] + jv[a] * jv[b]
-        if _ == iters:
+        if it == iters:
             return pose, worst
         d = -np.linalg.solve(h + 1e-12 * np.eye(6), g)
-        wx, wy, wz = d[3], d[4], d[5]
-        th = math.sqrt(wx * wx + wy * wy + wz * wz)
-        r = np.eye(3)
-        if th > 1e-12:
-            kx, ky, kz = wx / th, wy / th, wz / th
-            c, s = math.cos(th), math.sin(th)
-            k = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
-            r = r + s * k + (1.0 - c) * (k @ k)
-        new = np.eye(4)
-        rot = np.ascontiguousarray(pose[:3, :3])
-        new[:3, :3] = r @ rot
-        for a in range(3):
-            new[a, 3] = r[a, 0] * pose[0, 3] + r[a, 1] * pose[1, 3] + r[a, 2] * pose[2, 3] + d[a]
-        pose = new
+        se3_into(d[0], d[1], d[2], d[3], d[4], d[5], step, back)   # the twist, on the left
+        pose = step @ pose
     return pose, np.inf
 
 
