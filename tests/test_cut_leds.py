@@ -179,3 +179,25 @@ def test_the_compiled_look_test_is_the_facing_cosine_and_the_areas(yaw, lift, di
     assert body == bool((cos[ids[use]] < limit).any())
     ok = use & (quality == 0)
     assert area_l == bool(ok.sum() >= 3 and area[use].min() < 0.5 * area[ok].max())
+
+
+@given(st.floats(-0.3, 0.3), st.floats(0.5, 1.2), st.lists(st.floats(-0.02, 0.02), min_size=6,
+                                                            max_size=6))
+def test_the_compiled_pose_refinement_recovers_the_pose_of_exact_projections(yaw, dist, dp):
+    """Gauss-Newton from a pose 2 cm / 0.02 rad off, on noise-free LED images: the pose comes
+    back within 1e-6 and its residual is under 1e-6 px."""
+    from vsvision.camera import CameraIntrinsics
+    from vsvision.geometry import se3_exp
+    from vsvision.vision._kernels_body import refine_pose
+
+    cube = load_cube()
+    cam = CameraIntrinsics(fx=495.0, fy=330.0, u0=256.0, v0=128.0, width=512, height=256)
+    pose = _looking_at(dist * np.array([np.sin(yaw), 0.1, -np.cos(yaw)]))
+    ids = np.flatnonzero(cube.facing_cos(invert_pose(pose)) > 0.2)
+    obj = np.ascontiguousarray(cube.points[ids])
+    uv = cam.project_image(transform_points(pose, obj))
+    guess = se3_exp(np.array(dp), 1.0) @ pose
+    got, worst = refine_pose(guess, obj, uv, np.ones(len(ids), bool), cam.fx, cam.fy, cam.u0,
+                             cam.v0, 6)
+    assert worst < 1e-6
+    np.testing.assert_allclose(got, pose, atol=1e-6)
